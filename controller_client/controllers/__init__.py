@@ -1,0 +1,68 @@
+"""Controllers by name, and loading a user's own: 'path/to/file.py:Class' or 'pkg.mod:Class'.
+
+A controller is a small object with reset(welcome) and __call__(k, y) -> u. It learns
+everything about the plant from the WELCOME message, never from plant code.
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+from pathlib import Path
+
+from .passive import Passive
+from .pd import PD
+
+REGISTRY: dict[str, type] = {
+    "passive": Passive,
+    "pd": PD,
+}
+
+
+class ControllerLoadError(ValueError):
+    pass
+
+
+def _load_class(spec: str) -> type:
+    target, _, cls_name = spec.rpartition(":")
+    if target.endswith(".py") or "/" in target:
+        path = Path(target)
+        if not path.is_file():
+            raise ControllerLoadError(f"controller {spec!r}: no file {path}")
+        mod_spec = importlib.util.spec_from_file_location(f"pantocosim_user_{path.stem}", path)
+        module = importlib.util.module_from_spec(mod_spec)
+        try:
+            mod_spec.loader.exec_module(module)
+        except Exception as e:
+            raise ControllerLoadError(f"controller {spec!r}: importing {path} failed: {e!r}") from e
+    else:
+        try:
+            module = importlib.import_module(target)
+        except ImportError as e:
+            raise ControllerLoadError(f"controller {spec!r}: cannot import {target}: {e}") from e
+    cls = getattr(module, cls_name, None)
+    if cls is None:
+        raise ControllerLoadError(f"controller {spec!r}: {target} has no {cls_name!r}")
+    return cls
+
+
+def make_controller(spec: str, params: dict | None = None):
+    """A controller instance from a registered name or 'file.py:Class' / 'pkg.mod:Class'."""
+    params = dict(params or {})
+    if ":" in spec:
+        cls = _load_class(spec)
+    elif spec in REGISTRY:
+        cls = REGISTRY[spec]
+    else:
+        raise ControllerLoadError(f"unknown controller {spec!r}; registered: {', '.join(sorted(REGISTRY))}, "
+                                  "or give 'path/file.py:Class' / 'package.module:Class'")
+    try:
+        inspect.signature(cls).bind(**params)
+    except TypeError as e:
+        raise ControllerLoadError(f"controller {spec!r}: bad parameters {sorted(params)}: {e}") from None
+    ctl = cls(**params)
+    for method in ("reset", "__call__"):
+        if not callable(getattr(ctl, method, None)):
+            raise ControllerLoadError(f"controller {spec!r} has no {method}(); a controller needs "
+                                      "reset(welcome) and __call__(k, y) -> u")
+    return ctl

@@ -1,0 +1,90 @@
+"""controller-client: run a controller against a plant server, one process per controller."""
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+
+from protocol import errors as E
+from protocol.transports.token import load_token
+
+from .client import run_controller
+from .controllers import REGISTRY, ControllerLoadError, make_controller
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+EPILOG = f"""\
+registered controllers: {', '.join(sorted(REGISTRY))}
+your own: a file and class, e.g. my_ctl.py:MyController, or package.module:Class;
+the class needs reset(welcome) and __call__(k, y) -> list of floats.
+
+examples:
+  controller-client passive --endpoint tcp://127.0.0.1:7447
+  controller-client pd --endpoint tcp://10.0.0.5:7447 --set kp=1500 --set kd=80
+
+auth: when the plant has a token, set PANTOCOSIM_TOKEN (or PANTOCOSIM_TOKEN_FILE) here too.
+exit status: 0 the run finished (the plant said BYE); 1 the run failed (plant lost, protocol
+error, rejected); 2 bad usage (unknown controller, bad parameter).
+"""
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="controller-client", description="Connect a controller to a pantocosim plant server and "
+        "answer every step until the run ends.", epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("controller", metavar="NAME", help="registered name, or file.py:Class / pkg.mod:Class")
+    p.add_argument("--endpoint", required=True, help="the plant's endpoint, e.g. tcp://127.0.0.1:7447")
+    p.add_argument("--name", help="the name this controller shows to the plant (default: NAME)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="a controller parameter (VALUE read as TOML, else as a string); repeatable")
+    p.add_argument("--standby", action="store_true", help="connect without becoming active")
+    p.add_argument("--shadow", action="store_true", help="while standby, answer every STATE (recorded only)")
+    p.add_argument("--takeover", action="store_true", help="become active at the next step boundary")
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to keep trying to reach the plant (default 10)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    params = {}
+    for item in args.sets:
+        key, sep, value = item.partition("=")
+        if not sep:
+            print(f"controller-client: --set {item!r}: expected KEY=VALUE", file=sys.stderr)
+            return EXIT_USAGE
+        params[key.strip()] = _parse_value(value.strip())
+    try:
+        controller = make_controller(args.controller, params)
+        token = load_token()
+    except (ControllerLoadError, E.ConfigError) as e:
+        print(f"controller-client: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    name = args.name or args.controller
+    try:
+        result = run_controller(controller, args.endpoint, name=name, token=token,
+                                connect_timeout=args.connect_timeout, standby=args.standby,
+                                shadow=args.shadow, takeover=args.takeover)
+    except E.PantocosimError as e:
+        print(f"controller-client [{name}]: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f"controller-client [{name}]: interrupted", file=sys.stderr)
+        return 130
+    if not args.quiet:
+        print(f"controller-client [{name}]: answered {result.steps_answered} steps; "
+              f"plant said: {result.bye.reason}")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""The controller side of the lockstep: connect, handshake, then answer every STATE with
+one CONTROL until the plant says BYE. The mirror of plant_server/server.py."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from protocol import errors as E
+from protocol.auth import auth_tag
+from protocol.channel import Channel
+from protocol.lockstep import Side
+from protocol.messages import (
+    PROTOCOL, Activate, Bye, Deactivate, Hello, Reject, ServerHello, State, Welcome,
+)
+from protocol.transports import connect
+
+
+@dataclass
+class ClientResult:
+    steps_answered: int
+    bye: Bye | None
+    welcome: Welcome
+
+
+def handshake(conn, *, name: str, role: str, token: bytes | None, timeout: float,
+              standby=False, shadow=False, takeover=False) -> tuple[Channel, Welcome]:
+    ch = Channel(conn, Side.CLIENT)
+    hello = ch.recv(timeout)
+    if not isinstance(hello, ServerHello):  # the table allows nothing else first
+        raise E.UnexpectedMessage(f"expected SERVER_HELLO, got {hello.type.name}", peer=ch.peer)
+    if hello.protocol != PROTOCOL:
+        raise E.VersionMismatch(f"server speaks {hello.protocol!r}, this client speaks {PROTOCOL!r}: "
+                                "upgrade one side", peer=ch.peer)
+    tag = auth_tag(token, hello.nonce) if token is not None else None
+    ch.send(Hello(PROTOCOL, role, name, tag, standby, shadow, takeover))
+    reply = ch.recv(timeout)
+    if isinstance(reply, Reject):
+        ch.close()
+        raise E.Rejected(f"rejected [{reply.code}]: {reply.reason}", peer=ch.peer)
+    ch.peer = f"plant {hello.server!r} ({conn.peer})"
+    return ch, reply
+
+
+def run_controller(controller, endpoint: str, *, name: str = "controller", token: bytes | None = None,
+                   connect_timeout: float = 10.0, idle_timeout: float = 3600.0, standby: bool = False,
+                   shadow: bool = False, takeover: bool = False,
+                   transport_options: dict | None = None) -> ClientResult:
+    """Serve `controller` to the plant at `endpoint` until the run ends.
+
+    The wait for each STATE has a deadline: the plant's step deadline while active (a
+    plant that stops talking mid-run is dead), `idle_timeout` while standby.
+    """
+    conn = connect(endpoint, connect_timeout, **(transport_options or {}))
+    ch, welcome = handshake(conn, name=name, role="controller", token=token, timeout=connect_timeout,
+                            standby=standby, shadow=shadow, takeover=takeover)
+    answered = 0
+    try:
+        controller.reset(welcome)
+        active = welcome.active
+        m_ctrl = len(welcome.controls)
+        # The plant may take a moment between WELCOME and step 0 (other peers, plots).
+        wait = max(welcome.step_deadline, connect_timeout) if active else idle_timeout
+        while True:
+            m = ch.recv(wait)
+            if type(m) is State:
+                u = controller(m.k, m.y)
+                if len(u) != m_ctrl or not all(map(math.isfinite, u)):
+                    raise E.LocalProtocolError(
+                        f"controller {name!r} returned {list(u)!r} for step {m.k}: it must return "
+                        f"{m_ctrl} finite value(s)", step=m.k)
+                ch.send_control(m.k, u)
+                answered += 1
+                wait = welcome.step_deadline if active else idle_timeout
+            elif isinstance(m, Bye):
+                ch.close()
+                return ClientResult(answered, m, welcome)
+            elif isinstance(m, Activate):
+                active, wait = True, welcome.step_deadline
+            elif isinstance(m, Deactivate):
+                active, wait = False, idle_timeout
+    except E.PantocosimError as e:
+        ch.fail(e)
+        raise
+    except BaseException as e:
+        ch.fail(E.LocalProtocolError(f"controller {name!r} crashed: {e!r}"))
+        raise

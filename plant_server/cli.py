@@ -1,0 +1,132 @@
+"""plant-server: run, serve and report pantograph-catenary co-simulations."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from protocol import errors as E
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+EPILOG = """\
+examples:
+  plant-server run scenarios/quickstart.toml                 plant + controller, two processes over TCP
+  plant-server run scenarios/quickstart.toml --transport memory   one process (the reference trace)
+  plant-server run scenarios/pd.toml --set plant.speed=300 --set controller.params.kp=1500
+  plant-server serve scenarios/quickstart.toml --endpoint tcp://127.0.0.1:7447
+      then, in another terminal or on another host:
+  controller-client pd --endpoint tcp://127.0.0.1:7447
+  plant-server report results/quickstart                     statistics + plots, also of a crashed run
+
+--set KEY=VALUE overrides a scenario key by its dotted path; VALUE is read as a TOML value,
+else as a plain string (e.g. --set plant.catenary="SYT 7.0/9.8").
+exit status: 0 success; 1 the run failed (controller lost, protocol error); 2 bad scenario,
+bad usage or configuration (every problem is listed with its key path).
+"""
+
+
+def _add_scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", metavar="SCENARIO", help="a scenario file (TOML)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, e.g. plant.speed=300; repeatable")
+    p.add_argument("--out", type=Path, metavar="DIR", help="results folder (default: the scenario's output.dir)")
+    p.add_argument("--no-pin", action="store_true",
+                   help="do not pin plant and controller to one CPU (pinning is the default for local runs)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="plant-server", description=__doc__, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run a scenario: plant + its controller as a separate process",
+                         description="Run the scenario: start the plant, start the scenario's controller "
+                         "as a separate OS process that connects over TCP (or a thread with --transport "
+                         "memory), step in lockstep, write the results folder.")
+    _add_scenario_args(run)
+    run.add_argument("--transport", choices=("tcp", "memory"), help="override transport.kind")
+
+    serve = sub.add_parser("serve", help="serve a scenario's plant and wait for a controller to connect",
+                           description="Listen on ENDPOINT and run the scenario with the controller that "
+                           "connects (controller-client NAME --endpoint ENDPOINT, from any terminal or host).")
+    _add_scenario_args(serve)
+    serve.add_argument("--endpoint", required=True, metavar="ENDPOINT",
+                       help="tcp://HOST:PORT (port 0 picks a free one; a non-loopback HOST needs a token)")
+
+    rep = sub.add_parser("report", help="rebuild summary.json and plots from a results folder",
+                         description="Read DIR/trace.csv (also a partial one from a crashed run) and "
+                         "DIR/run.json; write DIR/summary.json statistics and DIR/plots/*.png.")
+    rep.add_argument("dir", type=Path, metavar="DIR")
+    rep.add_argument("--no-plots", action="store_true")
+    return p
+
+
+def _print_summary(res, label: str) -> None:
+    s = res.summary
+    cf = s.get("contact_force") or {}
+    rate = f"{s['steps_per_s']:,.0f} steps/s" if s.get("steps_per_s") else "-"
+    wall = f"{s['wall_s']:.2f} s" if s.get("wall_s") is not None else "-"
+    print(f"{label}: {s.get('steps')} steps over {s.get('transport')} in {wall} ({rate})")
+    if cf:
+        print("contact force: mean {mean:.1f} N  std {std:.1f} N  max {max:.1f} N  min {min:.1f} N  "
+              "loss {loss_pct:.2f} %".format(**{k: (v if v is not None else float('nan'))
+                                               for k, v in cf.items() if isinstance(v, (int, float, type(None)))}))
+    print(f"results: {res.out_dir}/  (trace.csv, summary.json, events.jsonl, plots/)")
+
+
+def _run(args, serve: bool) -> int:
+    from .launch import run_scenario
+    from .progress import ProgressBar
+    from .scenario import load_scenario
+    sc = load_scenario(args.scenario, args.sets)
+    bar = None if args.quiet else ProgressBar(sc.n_steps, label=sc.name)
+    res = run_scenario(sc, out_dir=args.out, transport=getattr(args, "transport", None),
+                       pin=False if args.no_pin else None, progress=bar, plots=False if args.no_plots else None,
+                       endpoint=getattr(args, "endpoint", None), spawn_controller=not serve)
+    if not res.ok:
+        print(f"plant-server: run failed: {res.error}", file=sys.stderr)
+        print(f"plant-server: partial results in {res.out_dir}/ (last complete step "
+              f"{res.summary.get('last_complete_step')})", file=sys.stderr)
+        return EXIT_FAILED
+    if not args.quiet:
+        _print_summary(res, sc.name)
+    return EXIT_OK
+
+
+def _report(args) -> int:
+    from .report import build_report
+    if not (args.dir / "trace.csv").is_file():
+        print(f"plant-server report: {args.dir} has no trace.csv; give a results folder", file=sys.stderr)
+        return EXIT_USAGE
+    s = build_report(args.dir, plots=not args.no_plots)
+    cf = s.get("contact_force") or {}
+    print(f"{args.dir}: {s.get('last_complete_step')} last complete step, complete={s.get('complete')}")
+    if cf:
+        print(f"contact force: mean {cf.get('mean')} std {cf.get('std')} max {cf.get('max')} min {cf.get('min')}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command in ("run", "serve"):
+            return _run(args, serve=args.command == "serve")
+        if args.command == "report":
+            return _report(args)
+    except E.ScenarioError as e:
+        print(f"plant-server: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except (E.ConfigError, E.ConnectError) as e:
+        print(f"plant-server: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("plant-server: interrupted", file=sys.stderr)
+        return 130
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,25 @@
+"""Security by default: loopback unless told otherwise, and a token to listen elsewhere."""
+from __future__ import annotations
+
+import ipaddress
+
+from protocol.endpoints import Endpoint
+from protocol.errors import ConfigError
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a host name: it may resolve to anything
+
+
+def check_bind(endpoint: Endpoint, token: bytes | None) -> None:
+    if endpoint.kind == "memory" or is_loopback(endpoint.host) or token is not None:
+        return
+    raise ConfigError(
+        f"refusing to listen on {endpoint} without a token: anyone who can reach it could drive "
+        "the plant. Set PANTOCOSIM_TOKEN=<secret> (or PANTOCOSIM_TOKEN_FILE=<file>) here and on "
+        "every controller, or listen on 127.0.0.1")

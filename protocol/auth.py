@@ -1,0 +1,18 @@
+"""Authentication: HELLO.auth = HMAC-SHA256(token, nonce) over the server's fresh nonce."""
+from __future__ import annotations
+
+import hashlib
+import hmac
+
+NONCE_SIZE = 16
+
+
+def auth_tag(token: bytes, nonce: bytes) -> bytes:
+    return hmac.new(token, nonce, hashlib.sha256).digest()
+
+
+def verify(token: bytes | None, nonce: bytes, tag: bytes | None) -> bool:
+    """True when no token is configured, or the tag proves knowledge of it (constant time)."""
+    if token is None:
+        return True
+    return tag is not None and hmac.compare_digest(auth_tag(token, nonce), tag)

@@ -1,0 +1,106 @@
+"""A Channel is one live protocol connection: codec + lockstep state machine on top of a
+transport connection (anything with send(bytes), recv(timeout) -> bytes, close(), peer).
+
+It imports no I/O itself; the transport object it is handed does the moving of bytes.
+Both the plant server and the controller client talk through it, so both enforce the
+same rules, and a `tap` sees every payload both ways (for the wire recording).
+"""
+from __future__ import annotations
+
+from typing import Callable, Protocol
+
+from . import errors as E
+from .codec import decode, encode, encode_control, encode_state
+from .lockstep import Lockstep, Side
+from .messages import Control, Error, Message, State
+
+Tap = Callable[[str, bytes, "int | None"], None]  # (direction "tx"|"rx", payload, step)
+
+
+class Connection(Protocol):
+    peer: str
+
+    def send(self, payload: bytes) -> None: ...
+    def recv(self, timeout: float) -> bytes: ...
+    def close(self) -> None: ...
+
+
+def _with_context(e: E.PantocosimError, peer: str, step: int | None) -> E.PantocosimError:
+    """The same error, now naming the peer and the step (codec errors know neither)."""
+    if e.peer is None or (e.step is None and step is not None):
+        new = type(e)(e.message, peer=e.peer or peer, step=e.step if e.step is not None else step)
+        new.__cause__ = e.__cause__
+        return new
+    return e
+
+
+class Channel:
+    __slots__ = ("conn", "machine", "tap", "name")
+
+    def __init__(self, conn: Connection, side: Side, *, peer: str | None = None, tap: Tap | None = None):
+        self.conn = conn
+        self.machine = Lockstep(side, peer or conn.peer)
+        self.tap = tap
+        self.name = ""
+
+    @property
+    def peer(self) -> str:
+        return self.machine.peer
+
+    @peer.setter
+    def peer(self, value: str) -> None:
+        self.machine.peer = value
+
+    def send(self, m: Message) -> None:
+        self.machine.send(m)
+        payload = encode(m)
+        if self.tap:
+            self.tap("tx", payload, getattr(m, "k", None))
+        self.conn.send(payload)
+
+    def send_state(self, k: int, y) -> None:
+        """Hot path for the plant: one STATE."""
+        self.machine.send(State(k, y))
+        payload = encode_state(k, y)
+        if self.tap:
+            self.tap("tx", payload, k)
+        self.conn.send(payload)
+
+    def send_control(self, k: int, u) -> None:
+        """Hot path for the controller: one CONTROL."""
+        self.machine.send(Control(k, u))
+        payload = encode_control(k, u)
+        if self.tap:
+            self.tap("tx", payload, k)
+        self.conn.send(payload)
+
+    def recv(self, timeout: float, *, step: int | None = None) -> Message:
+        """The next message, checked against the table. Raises PeerError when the peer
+        sent ERROR, the transport's PeerClosed / PeerTimeout, or a RemoteProtocolError."""
+        try:
+            payload = self.conn.recv(timeout)
+            m = decode(payload)
+            if self.tap:
+                self.tap("rx", payload, getattr(m, "k", step))
+            self.machine.receive(m)
+        except E.PantocosimError as e:
+            raise _with_context(e, self.peer, step) from None
+        if isinstance(m, Error):
+            raise E.PeerError(f"peer gave up: [{m.code}] {m.message}", peer=self.peer, step=step)
+        return m
+
+    def fail(self, error: E.PantocosimError) -> None:
+        """Tell the peer why we give up (best effort), then close."""
+        code = getattr(error, "code", "error")
+        try:
+            if not self.machine.closed:
+                self.send(Error(code, error.message if isinstance(error, E.PantocosimError) else str(error)))
+        except E.PantocosimError:
+            pass
+        self.close()
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except Exception:  # closing must never raise over the original problem
+            pass

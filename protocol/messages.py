@@ -1,0 +1,158 @@
+"""Protocol v1 messages: one frozen dataclass per message type (see SPEC.md).
+
+The per-step messages (State, Control) are the hot path and stay tiny; the handshake
+messages carry maps so that they can grow optional fields without a version bump.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+PROTOCOL = "pantocosim/1"
+
+ROLES = ("controller", "admin", "observer")
+
+
+class MsgType(IntEnum):
+    SERVER_HELLO = 1
+    HELLO = 2
+    WELCOME = 3
+    REJECT = 4
+    STATE = 5
+    CONTROL = 6
+    SWAP = 7
+    SWAP_RESULT = 8
+    ACTIVATE = 9
+    DEACTIVATE = 10
+    BYE = 11
+    ERROR = 12
+
+
+@dataclass(frozen=True, slots=True)
+class ServerHello:
+    protocol: str
+    server: str
+    nonce: bytes
+    type = MsgType.SERVER_HELLO
+
+
+@dataclass(frozen=True, slots=True)
+class Hello:
+    protocol: str
+    role: str
+    name: str
+    auth: bytes | None = None
+    standby: bool = False   # connect without taking over; wait to be activated
+    shadow: bool = False    # while standby, receive every STATE and answer it (recorded only)
+    takeover: bool = False  # become the active controller at the next step boundary
+    type = MsgType.HELLO
+
+
+@dataclass(frozen=True, slots=True)
+class Signal:
+    name: str
+    unit: str
+
+
+@dataclass(frozen=True, slots=True)
+class ControlSignal:
+    name: str
+    unit: str
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True, slots=True)
+class Welcome:
+    session: str
+    dt: float
+    t0: float
+    n_steps: int
+    measurements: tuple[Signal, ...]
+    controls: tuple[ControlSignal, ...]
+    model: dict[str, Any]
+    scenario_hash: str
+    active: bool
+    start_step: int = 0
+    step_deadline: float = 5.0
+    params: dict[str, Any] = field(default_factory=dict)  # the controller's [controller.params]
+    type = MsgType.WELCOME
+
+    def measurement_index(self, name: str) -> int:
+        """Index of a measurement by name; a KeyError that lists what the plant offers."""
+        for i, s in enumerate(self.measurements):
+            if s.name == name:
+                return i
+        offered = ", ".join(s.name for s in self.measurements)
+        raise KeyError(f"the plant has no measurement {name!r}; it offers: {offered}")
+
+
+@dataclass(frozen=True, slots=True)
+class Reject:
+    code: str
+    reason: str
+    type = MsgType.REJECT
+
+
+@dataclass(frozen=True, slots=True)
+class State:
+    k: int
+    y: tuple[float, ...]
+    type = MsgType.STATE
+
+
+@dataclass(frozen=True, slots=True)
+class Control:
+    k: int
+    u: tuple[float, ...]
+    type = MsgType.CONTROL
+
+
+@dataclass(frozen=True, slots=True)
+class Swap:
+    to: str
+    at_step: int | None = None
+    type = MsgType.SWAP
+
+
+@dataclass(frozen=True, slots=True)
+class SwapResult:
+    ok: bool
+    to: str
+    requested_step: int | None
+    effective_step: int | None
+    reason: str = ""
+    type = MsgType.SWAP_RESULT
+
+
+@dataclass(frozen=True, slots=True)
+class Activate:
+    k: int
+    history: tuple[tuple[float, ...], ...] = ()  # recent [k, y...] rows for a warm start
+    type = MsgType.ACTIVATE
+
+
+@dataclass(frozen=True, slots=True)
+class Deactivate:
+    k: int
+    leave: bool = False
+    type = MsgType.DEACTIVATE
+
+
+@dataclass(frozen=True, slots=True)
+class Bye:
+    reason: str
+    summary: dict[str, Any] = field(default_factory=dict)
+    type = MsgType.BYE
+
+
+@dataclass(frozen=True, slots=True)
+class Error:
+    code: str
+    message: str
+    type = MsgType.ERROR
+
+
+Message = (ServerHello | Hello | Welcome | Reject | State | Control | Swap | SwapResult
+           | Activate | Deactivate | Bye | Error)

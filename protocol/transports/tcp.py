@@ -1,0 +1,135 @@
+"""TCP transport: blocking sockets, TCP_NODELAY, one sendall per frame, buffered reads,
+a deadline on every wait. Moves frames; knows nothing about messages."""
+from __future__ import annotations
+
+import socket
+import time
+
+from ..endpoints import Endpoint
+from ..errors import ConnectError, PeerClosed, PeerTimeout
+from ..framing import DEFAULT_MAX_FRAME, FrameBuffer, frame
+
+_RECV_CHUNK = 1 << 16
+
+
+def _describe(addr) -> str:
+    host, port = addr[0], addr[1]
+    return f"tcp {'[' + host + ']' if ':' in host else host}:{port}"
+
+
+class TcpConnection:
+    def __init__(self, sock: socket.socket, *, max_frame: int = DEFAULT_MAX_FRAME, peer: str | None = None):
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock = sock
+        self._buf = FrameBuffer(max_frame)
+        self._max_frame = max_frame
+        self._timeout: float | None = None
+        try:
+            self.peer = peer or _describe(sock.getpeername())
+        except OSError:
+            self.peer = peer or "tcp peer"
+        self.closed = False
+
+    def send(self, payload: bytes) -> None:
+        try:
+            self._sock.sendall(frame(payload, self._max_frame))
+        except OSError as e:
+            self.closed = True
+            raise PeerClosed(f"connection lost while sending ({e.strerror or e})", peer=self.peer) from None
+
+    def recv(self, timeout: float) -> bytes:
+        payload = self._buf.next_frame()
+        if payload is not None:
+            return payload
+        deadline = time.monotonic() + timeout
+        remaining = timeout
+        while True:
+            if remaining != self._timeout:  # settimeout is cheap, but skip it when unchanged
+                self._sock.settimeout(remaining)
+                self._timeout = remaining
+            try:
+                data = self._sock.recv(_RECV_CHUNK)
+            except socket.timeout:
+                raise PeerTimeout(self._timeout_message(timeout), peer=self.peer) from None
+            except OSError as e:
+                self.closed = True
+                raise PeerClosed(f"connection lost ({e.strerror or e})", peer=self.peer) from None
+            if not data:
+                self.closed = True
+                pending = self._buf.pending
+                raise PeerClosed("peer closed the connection" +
+                                 (f" in the middle of a frame ({pending} bytes pending)" if pending else ""),
+                                 peer=self.peer)
+            self._buf.feed(data)
+            payload = self._buf.next_frame()
+            if payload is not None:
+                return payload
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise PeerTimeout(self._timeout_message(timeout), peer=self.peer)
+
+    def _timeout_message(self, timeout: float) -> str:
+        pending = self._buf.pending
+        tail = (f"; {pending} bytes of an unfinished frame are pending (slow or stuck peer)"
+                if pending else "")
+        return f"no complete message within {timeout:g} s{tail}"
+
+    def close(self) -> None:
+        self.closed = True
+        try:
+            self._sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        self._sock.close()
+
+
+class TcpListener:
+    def __init__(self, endpoint: Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, backlog: int = 16):
+        family = socket.AF_INET6 if ":" in endpoint.host else socket.AF_INET
+        self._sock = socket.socket(family, socket.SOCK_STREAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self._sock.bind((endpoint.host, endpoint.port))
+        except OSError as e:
+            self._sock.close()
+            raise ConnectError(f"cannot listen on {endpoint}: {e.strerror or e}") from None
+        self._sock.listen(backlog)
+        self._max_frame = max_frame
+        host, port = self._sock.getsockname()[:2]
+        self.endpoint = Endpoint("tcp", host, port)
+        self.address = str(self.endpoint)
+
+    def accept(self, timeout: float) -> TcpConnection:
+        self._sock.settimeout(timeout)
+        try:
+            sock, _ = self._sock.accept()
+        except socket.timeout:
+            raise PeerTimeout(f"no connection within {timeout:g} s", peer=self.address) from None
+        except OSError as e:
+            raise PeerClosed(f"listener closed ({e.strerror or e})", peer=self.address) from None
+        sock.settimeout(None)
+        return TcpConnection(sock, max_frame=self._max_frame)
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_FRAME) -> TcpConnection:
+    """Connect, retrying refused connections until the deadline (the server may still be starting)."""
+    deadline = time.monotonic() + timeout
+    last: OSError | None = None
+    while True:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s ({last.strerror if last else 'timeout'}); "
+                               "is the plant server running and is the port right?")
+        try:
+            sock = socket.create_connection((endpoint.host, endpoint.port), timeout=remaining)
+        except (ConnectionRefusedError, socket.timeout) as e:
+            last = e if isinstance(e, OSError) else None
+            time.sleep(min(0.05, max(remaining, 0)))
+            continue
+        except OSError as e:
+            raise ConnectError(f"cannot connect to {endpoint}: {e.strerror or e}") from None
+        sock.settimeout(None)
+        return TcpConnection(sock, max_frame=max_frame, peer=f"server {endpoint}")
