@@ -40,6 +40,9 @@ class RunFailed(E.PantocosimError):
 
     code = "run-failed"
 
+    def _render(self) -> str:  # the message already names the controller and the step
+        return self.message
+
 
 @dataclass
 class RunOutcome:
@@ -156,14 +159,15 @@ class PlantServer:
 
     def _lose(self, ch, name, k, error, times, *, timeout=False):
         """The active controller is gone or broke the protocol: record it, tell it, abort."""
-        detail = str(error)
+        detail = error.message
         if timeout and times:
             p99 = sorted(times)[int(0.99 * (len(times) - 1))]
             detail += f" (deadline {self.opts.step_deadline:g} s; p99 step time so far {p99 * 1e6:.0f} µs)"
         self.rec.event("controller_lost", peer=ch.peer, name=name, step=k, error=detail,
-                       kind=type(error).__name__)
+                       error_code=error.code, error_type=type(error).__name__)
         if isinstance(error, E.RemoteProtocolError):
             ch.fail(error)
         else:
             ch.close()
-        raise RunFailed(f"controller {name!r} lost at step {k}: {detail}", step=k) from None
+        raise RunFailed(f"controller {name!r} lost at step {k} [{error.code}]: {detail} ({ch.peer})",
+                        step=k) from None

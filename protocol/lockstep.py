@@ -141,7 +141,7 @@ class Lockstep:
     def _check_control(self, m: Control, remote: bool):
         if m.k != self.last_state_k:
             self._fail(E.WrongStep, f"CONTROL for step {m.k}, but the open step is "
-                       f"{self.last_state_k}", remote, m.k)
+                       f"{self.last_state_k}", remote, self.last_state_k)
         self._check_vector(m.u, self.n_ctrl, "CONTROL", "controls", m.k, remote)
         self.last_control_k = m.k
 

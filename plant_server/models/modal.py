@@ -39,6 +39,23 @@ def _without_modal_mass(chain: Chain) -> Chain:
                    state_names=tuple(n for n in chain.state_names if not n.endswith("_cat")))
 
 
+def _damper_bracket(mode, m: float, zeta0: float, k_mean: float) -> tuple[float, float]:
+    """[lo, hi] around the damper that gives zeta0: grow hi from small values, since a
+    too large damper locks m_c and another mode becomes the lowest."""
+    c_crit = 2.0 * math.sqrt(k_mean * m)
+    lo = 0.0
+    if mode(m, lo)[1] > zeta0:
+        raise ValueError(f"the lowest mode is damped above {zeta0:.4f} even without a catenary damper; "
+                         "give c_c explicitly")
+    for frac in (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0):
+        hi = frac * c_crit
+        if mode(m, hi)[1] > zeta0:
+            return lo, hi
+        lo = hi
+    raise ValueError(f"no catenary damper keeps the damping ratio {zeta0:.4f} of the lowest mode "
+                     f"(m_c = {m:.3f} kg); give c_c explicitly")
+
+
 def choose_modal_mass(chain: Chain, target_hz: float, *, m_c: float | None = None,
                       c_c: float | None = None) -> tuple[float, float]:
     """(m_c, c_c); a value given is kept, the other chosen. Alternates two brentq solves
@@ -58,13 +75,8 @@ def choose_modal_mass(chain: Chain, target_hz: float, *, m_c: float | None = Non
         if m_c is None:
             m = brentq(lambda mm: mode(mm, c)[0] - target_hz, 1e-6, 1e6, xtol=1e-14, rtol=1e-14)
         if c_c is None:
-            c_hi = 4.0 * math.sqrt(chain.k_mean * m)
-            try:
-                c = brentq(lambda cc: mode(m, cc)[1] - zeta0, 0.0, c_hi, xtol=1e-12, rtol=1e-14)
-            except ValueError:
-                raise ValueError(
-                    f"no catenary damper keeps the damping ratio {zeta0:.4f} of the lowest mode "
-                    f"(m_c = {m:.3f} kg); give c_c explicitly") from None
+            c = brentq(lambda cc: mode(m, cc)[1] - zeta0, *_damper_bracket(mode, m, zeta0, chain.k_mean),
+                       xtol=1e-12, rtol=1e-14)
         if abs(m - m_old) <= 1e-12 * m and abs(c - c_old) <= 1e-12 * max(c, 1.0):
             break
     else:

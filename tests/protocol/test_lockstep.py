@@ -66,7 +66,7 @@ def test_control_for_wrong_step():
     srv = server_at_step(4)
     with pytest.raises(E.WrongStep) as ei:
         srv.receive(Control(5, (0.0,)))
-    assert ei.value.step == 5 and ei.value.peer == "controller 'pd'"
+    assert ei.value.step == 4 and ei.value.peer == "controller 'pd'"
     assert "open step is 4" in str(ei.value)
 
 

@@ -1,0 +1,174 @@
+"""The in-process plant API: a thin stateful shell around the pure model functions.
+
+    plant = make_plant(model="thesis-2mass", catenary="SYT 15/15", speed_kmh=250.0)
+    y = plant.reset()            # measurements at t0, in static equilibrium
+    y = plant.step([u])          # u held over [t_k, t_k+1); measurements at t_k+1
+
+Measurement names are a contract (controllers, analysis, the trace read them).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol, Sequence, runtime_checkable
+
+from .models.aero import DIRECTIONS
+from .models.catenary import catenary_from_name
+from .models.chain import ACTUATORS, Chain, build_chain
+from .models.dynamics import evaluate, rhs
+from .models.equilibrium import static_equilibrium
+from .models.integrator import INTEGRATOR, rk4_exchange_step
+from .models.linearize import linear_model
+from .models.params import PantographParams, load_params
+from .models.speed import make_speed
+
+__all__ = ["Plant", "PantographPlant", "make_plant", "CONTROL_LIMIT"]
+
+CONTROL_LIMIT = 2000.0  # N, the control force range of actuators 'frame' and 'head'
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """What every plant offers the serving loop."""
+
+    dt: float
+    measurements: tuple[tuple[str, str], ...]  # (name, unit)
+    controls: tuple[tuple[str, str, float, float], ...]  # (name, unit, lo, hi)
+
+    def reset(self) -> list[float]: ...
+
+    def step(self, u: Sequence[float]) -> list[float]: ...
+
+    def describe(self) -> dict: ...
+
+
+def measurement_names(chain: Chain) -> tuple[tuple[str, str], ...]:
+    names = [("x", "m"), ("v", "m/s"), ("contact_force", "N"), ("in_contact", "1"), ("k_cat", "N/m"),
+             ("wire_height", "m"), ("stagger", "m")]
+    for body in chain.body_names:
+        names += [(f"z_{body}", "m"), (f"vz_{body}", "m/s"), (f"az_{body}", "m/s^2")]
+    if chain.i_roll >= 0:
+        names += [("roll", "rad"), ("roll_rate", "rad/s")]
+    if chain.i_cat >= 0:
+        names += [("z_cat", "m"), ("vz_cat", "m/s")]
+    return tuple(names + [("stop_force", "N"), ("aero_force", "N"), ("control_force", "N")])
+
+
+class PantographPlant:
+    """Pantograph + lumped catenary, stepped at dt with the control held (ZOH)."""
+
+    def __init__(self, *, params: PantographParams, chain: Chain, catenary, catenary_name: str, speed,
+                 direction: str, dt: float, substeps: int, t0: float, x0: float):
+        self.params, self.chain, self.catenary, self.speed = params, chain, catenary, speed
+        self.catenary_name, self.direction = catenary_name, direction
+        self.dt, self.substeps, self.t0, self.x0 = dt, substeps, t0, x0
+        self.measurements = measurement_names(chain)
+        lim = 0.0 if chain.act_body < 0 else CONTROL_LIMIT
+        self.controls = (("force", "N", -lim, lim),)
+        self._lo, self._hi = -lim, lim
+        # where the per-body outputs sit in the state and its derivative
+        nq = chain.n_q
+        self._body_idx = tuple((i, nq + i) for i in range(chain.n_bodies))
+        self._extra_idx = tuple(j for idx in (chain.i_roll, chain.i_cat) if idx >= 0 for j in (idx, nq + idx))
+        self._args_tail = (chain, catenary, speed)
+        self.k = 0
+        self.state: list[float] = []
+        self.reset()
+
+    @property
+    def t(self) -> float:
+        return self.t0 + self.k * self.dt
+
+    def reset(self) -> list[float]:
+        """Back to t0, in static equilibrium at x0 on the local stiffness; y_0."""
+        self.k = 0
+        self.state = static_equilibrium(self.t0, self.chain, self.catenary, self.speed)
+        return self._observe(self.t0, self.state, 0.0)
+
+    def step(self, u: Sequence[float]) -> list[float]:
+        if len(u) != 1:
+            raise ValueError(f"expected 1 control value (force), got {len(u)}")
+        force = float(u[0])
+        if not math.isfinite(force):
+            raise ValueError(f"control force must be finite, got {u[0]!r}")
+        force = self._lo if force < self._lo else (self._hi if force > self._hi else force)
+        t_k = self.t0 + self.k * self.dt
+        self.state = rk4_exchange_step(rhs, t_k, self.state, self.dt, self.substeps, (force, *self._args_tail))
+        self.k += 1
+        return self._observe(self.t0 + self.k * self.dt, self.state, force)
+
+    def _observe(self, t: float, s: list[float], force: float) -> list[float]:
+        deriv, f_c, f_stop, aero, k_cat, w, y, x = evaluate(t, s, force, *self._args_tail)
+        out = [x, self.speed.velocity(t), f_c, 1.0 if f_c > 0.0 else 0.0, k_cat, w, y]
+        for i, j in self._body_idx:
+            out += (s[i], s[j], deriv[j])
+        out += [s[j] for j in self._extra_idx]
+        out += (f_stop, aero, force if self.chain.act_body >= 0 else 0.0)
+        return out
+
+    def describe(self) -> dict:
+        """Plain data (str/int/float/bool/list/dict) for WELCOME and the run metadata."""
+        chain = self.chain
+        catenary = {"name": self.catenary_name, **self.catenary.describe()}
+        out = {
+            "model": self.params.name,
+            "parameters": self.params.as_dict(),
+            "catenary": catenary,
+            "speed": self.speed.describe(),
+            "direction": self.direction,
+            "preload": float(chain.preload),
+            "static_contact_force": float(chain.f_static),
+            "actuator": chain.actuator,
+            "dt": float(self.dt), "t0": float(self.t0), "x0": float(self.x0),
+            "substeps": int(self.substeps),
+            "integrator": INTEGRATOR,
+            "measurements": [list(m) for m in self.measurements],
+            "controls": [list(c) for c in self.controls],
+            "linear_model": linear_model(chain),
+        }
+        if chain.modal:
+            out["modal_catenary"] = {"m_c": float(chain.m_c), "c_c": float(chain.c_c),
+                                     "c_contact": float(chain.c_contact),
+                                     "target_hz": float(self.params.catenary_mode_hz)}
+        return out
+
+
+def _choose_preload(params: PantographParams, preload, catenary: str) -> PantographParams:
+    """Explicit preload > override > set value; a thesis set with choices [50, 60] takes
+    50 N on SYT 7.0/9.8 and 60 N otherwise (thesis 3.1.2: the usual pairing)."""
+    if preload is not None:
+        value = float(preload)
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"preload must be a positive number of N, got {preload!r}")
+        return params.with_preload(value)
+    if params.preload is not None:
+        return params
+    soft = catenary.removeprefix("fe:") == "SYT 7.0/9.8"
+    return params.with_preload(params.preload_choices[0] if soft else params.preload_choices[-1])
+
+
+def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict | None = None,
+               direction: str = "closed", preload: float | None = None, speed_kmh: float | None = None,
+               speed_profile=None, actuator: str = "frame", overrides: dict | None = None,
+               dt: float = 1e-3, substeps: int = 1, t0: float = 0.0, x0: float = 0.0) -> PantographPlant:
+    """Build a plant; every bad argument raises ValueError saying what is allowed."""
+    if direction not in DIRECTIONS:
+        raise ValueError(f"unknown direction {direction!r}; allowed: {', '.join(DIRECTIONS)}")
+    if actuator not in ACTUATORS:
+        raise ValueError(f"unknown actuator {actuator!r}; allowed: {', '.join(ACTUATORS)}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+    if not (math.isfinite(t0) and math.isfinite(x0)):
+        raise ValueError("t0 and x0 must be finite")
+    overrides = dict(overrides or {})
+    if preload is not None and ({"preload", "static_uplift"} & set(overrides)):
+        raise ValueError("preload given both as an argument and in overrides; give it once")
+    params = _choose_preload(load_params(model, overrides), preload, catenary)
+    cat = catenary_from_name(catenary, catenary_params)
+    speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))
+    chain = build_chain(params, actuator=actuator, k_mean=cat.k_mean, direction=direction,
+                        v_ref=speed.velocity(float(t0)))
+    return PantographPlant(params=params, chain=chain, catenary=cat, catenary_name=catenary, speed=speed,
+                           direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0))

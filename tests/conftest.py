@@ -1,0 +1,37 @@
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "mass_spring.py"
+sys.path.insert(0, str(ROOT / "examples"))
+
+
+def spawn_controller(spec: str, endpoint: str, *extra: str, **kw) -> subprocess.Popen:
+    """A real controller process: `python -m controller_client SPEC --endpoint …`."""
+    return subprocess.Popen([sys.executable, "-m", "controller_client", spec, "--endpoint", endpoint,
+                             "--quiet", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, **kw)
+
+
+def wait_for_rows(path: Path, n: int, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and path.read_text().count("\n") > n:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"{path} did not reach {n} rows in {timeout} s")
+
+
+@pytest.fixture
+def run_cli(tmp_path):
+    """Run a console script as a real process; returns the CompletedProcess."""
+    def run(*args: str, timeout: float = 120.0, env: dict | None = None) -> subprocess.CompletedProcess:
+        e = dict(os.environ, **(env or {}))
+        return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True,
+                              timeout=timeout, cwd=tmp_path, env=e)
+    return run
