@@ -319,16 +319,10 @@ def steady_periods(t, v, force=None, *, x=None, accel_tol: float = 0.05,
 
 # ---------------------------------------------------------------------- analyse
 def _col(trace, name):
-    try:
-        if name in trace:
-            a = np.asarray(trace[name], dtype=float)
-            return a
-    except TypeError:
-        pass
-    return None
+    return np.asarray(trace[name], dtype=float) if name in trace else None
 
 
-def _series_block(x, z, t, mask, span, window_info):
+def _series_block(x, z, mask, span, window_info):
     """Peak-to-peak per span (all whole spans) and window statistics of z."""
     block: dict[str, Any] = {}
     if span and x is not None:
@@ -361,13 +355,14 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
     ``run_meta``: run.json content (plant.span, plant.droppers, plant.speed_kmh, dt,
     scenario). ``analysis_cfg``: the scenario's [analysis] table (skip_spans,
     filter_hz; optional harmonics, accel_tol, min_duration, settle_s); defaults to
-    run_meta["scenario"]["analysis"].
+    run_meta["analysis"] over run_meta["scenario"]["analysis"].
     """
     meta = dict(run_meta or {})
     if analysis_cfg is None:
-        analysis_cfg = (meta.get("scenario") or {}).get("analysis") or {}
+        analysis_cfg = {**((meta.get("scenario") or {}).get("analysis") or {}),
+                        **(meta.get("analysis") or {})}
     cfg = dict(analysis_cfg)
-    skip = int(cfg.get("skip_spans", 2))
+    skip = 2 if cfg.get("skip_spans") is None else int(cfg["skip_spans"])
     filter_hz = cfg.get("filter_hz", 20.0)
     n_harm = int(cfg.get("harmonics", 5))
     plant = meta.get("plant") or {}
@@ -428,12 +423,12 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
 
     z_head = _col(trace, "z_head")
     if z_head is not None:
-        result["head"] = _series_block(x, z_head, t, mask, span, window)
+        result["head"] = _series_block(x, z_head, mask, span, window)
     else:
         notes.append("no 'z_head' column")
     roll = _col(trace, "roll")
     if roll is not None:
-        result["roll"] = _series_block(x, roll, t, mask, span, window)
+        result["roll"] = _series_block(x, roll, mask, span, window)
 
     # passing frequencies from the speed actually run over the window
     speed = None

@@ -46,12 +46,19 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Run the scenario: start the plant, start the scenario's controller "
                          "as a separate OS process that connects over TCP (or a thread with --transport "
                          "memory), step in lockstep, write the results folder.")
+    run.epilog = ("examples:\n  plant-server run scenarios/quickstart.toml\n"
+                  "  plant-server run scenarios/pd.toml --set plant.speed=300 --out results/pd300\n"
+                  "  plant-server run scenarios/quickstart.toml --transport memory   # one process, reference trace")
+    run.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(run)
     run.add_argument("--transport", choices=("tcp", "memory"), help="override transport.kind")
 
     serve = sub.add_parser("serve", help="serve a scenario's plant and wait for a controller to connect",
                            description="Listen on ENDPOINT and run the scenario with the controller that "
                            "connects (controller-client NAME --endpoint ENDPOINT, from any terminal or host).")
+    serve.epilog = ("example:\n  plant-server serve scenarios/pd.toml --endpoint tcp://127.0.0.1:7447\n"
+                    "  controller-client pd --endpoint tcp://127.0.0.1:7447     # in another terminal")
+    serve.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(serve)
     serve.add_argument("--endpoint", required=True, metavar="ENDPOINT",
                        help="tcp://HOST:PORT (port 0 picks a free one; a non-loopback HOST needs a token)")
@@ -59,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="rebuild summary.json and plots from a results folder",
                          description="Read DIR/trace.csv (also a partial one from a crashed run) and "
                          "DIR/run.json; write DIR/summary.json statistics and DIR/plots/*.png.")
+    rep.epilog = "example:\n  plant-server report results/quickstart"
+    rep.formatter_class = argparse.RawDescriptionHelpFormatter
     rep.add_argument("dir", type=Path, metavar="DIR")
     rep.add_argument("--no-plots", action="store_true")
     return p

@@ -17,6 +17,7 @@ from .models.catenary import catenary_from_name
 from .models.chain import ACTUATORS, Chain, build_chain
 from .models.dynamics import evaluate, rhs
 from .models.equilibrium import static_equilibrium
+from .models.fast_two_body import make_two_body_stepper
 from .models.integrator import INTEGRATOR, rk4_exchange_step
 from .models.linearize import linear_model
 from .models.params import PantographParams, load_params
@@ -58,7 +59,7 @@ class PantographPlant:
     """Pantograph + lumped catenary, stepped at dt with the control held (ZOH)."""
 
     def __init__(self, *, params: PantographParams, chain: Chain, catenary, catenary_name: str, speed,
-                 direction: str, dt: float, substeps: int, t0: float, x0: float):
+                 direction: str, dt: float, substeps: int, t0: float, x0: float, fast_path: bool = True):
         self.params, self.chain, self.catenary, self.speed = params, chain, catenary, speed
         self.catenary_name, self.direction = catenary_name, direction
         self.dt, self.substeps, self.t0, self.x0 = dt, substeps, t0, x0
@@ -71,6 +72,10 @@ class PantographPlant:
         self._body_idx = tuple((i, nq + i) for i in range(chain.n_bodies))
         self._extra_idx = tuple(j for idx in (chain.i_roll, chain.i_cat) if idx >= 0 for j in (idx, nq + idx))
         self._args_tail = (chain, catenary, speed)
+        # bit-identical unrolled path for 2-body chains at constant speed (models/fast_two_body.py)
+        fast = make_two_body_stepper(chain, catenary, speed) if fast_path else None
+        self._fast_step, self._fast_observe = fast if fast else (None, None)
+        self._control_out = chain.act_body >= 0
         self.k = 0
         self.state: list[float] = []
         self.reset()
@@ -93,17 +98,29 @@ class PantographPlant:
             raise ValueError(f"control force must be finite, got {u[0]!r}")
         force = self._lo if force < self._lo else (self._hi if force > self._hi else force)
         t_k = self.t0 + self.k * self.dt
-        self.state = rk4_exchange_step(rhs, t_k, self.state, self.dt, self.substeps, (force, *self._args_tail))
+        if self._fast_step is not None:
+            self.state = self._fast_step(t_k, self.state, force, self.dt, self.substeps)
+        else:
+            self.state = rk4_exchange_step(rhs, t_k, self.state, self.dt, self.substeps,
+                                           (force, *self._args_tail))
         self.k += 1
         return self._observe(self.t0 + self.k * self.dt, self.state, force)
 
     def _observe(self, t: float, s: list[float], force: float) -> list[float]:
+        if self._fast_observe is not None:
+            a0, a1, f_c, f_stop, k_cat, w, y, x = self._fast_observe(t, s, force)
+            tail = (f_stop, self.chain.aero_ref, force if self._control_out else 0.0)
+            head = [x, self.speed.v, f_c, 1.0 if f_c > 0.0 else 0.0, k_cat, w, y]
+            if len(s) == 4:  # z_frame, z_head, vz_frame, vz_head
+                return head + [s[0], s[2], a0, s[1], s[3], a1, *tail]
+            # z_frame, z_head, roll, vz_frame, vz_head, roll_rate
+            return head + [s[0], s[3], a0, s[1], s[4], a1, s[2], s[5], *tail]
         deriv, f_c, f_stop, aero, k_cat, w, y, x = evaluate(t, s, force, *self._args_tail)
         out = [x, self.speed.velocity(t), f_c, 1.0 if f_c > 0.0 else 0.0, k_cat, w, y]
         for i, j in self._body_idx:
             out += (s[i], s[j], deriv[j])
         out += [s[j] for j in self._extra_idx]
-        out += (f_stop, aero, force if self.chain.act_body >= 0 else 0.0)
+        out += (f_stop, aero, force if self._control_out else 0.0)
         return out
 
     def describe(self) -> dict:

@@ -159,9 +159,12 @@ def plot_band_rms(analysis: Mapping, path: Path) -> str | None:
     ax = axes[0, 0]
     names = [k for k, _ in items]
     vals = [b["rms"] for _, b in items]
+    ticks = [f"{k}\n{b['f_hz']:.2f} Hz" if b.get("f_hz") else
+             f"{k}\n{b['lo_hz']:.2g}-{b['hi_hz']:.3g} Hz" for k, b in items]
     colors = ["tab:red" if k.startswith("span") else "tab:purple" if k == "dropper"
               else "0.5" for k in names]
-    ax.bar(names, vals, color=colors)
+    ax.bar(range(len(vals)), vals, color=colors)
+    ax.set_xticks(range(len(vals)), ticks, fontsize=8)
     for i, b in enumerate(b for _, b in items):
         ax.annotate(f"{b['rms']:.2f}", (i, b["rms"]), ha="center", va="bottom", fontsize=8)
     ax.set_xlabel("frequency band")
@@ -174,11 +177,36 @@ def plot_head(trace, analysis: Mapping, path: Path) -> str | None:
     x, t = _col(trace, "x"), _col(trace, "t")
     pos, xlabel = (x, "position along the track x [m]") if x is not None else (t, "time t [s]")
     rows = [(n, lab, u) for n, lab, u in (("z_head", "head displacement z_head", "m"),
-                                          ("roll", "head roll", "rad")) if n in trace]
+                                          ("roll", "head roll angle", "rad")) if n in trace]
     if pos is None or not rows:
         return None
-    fig, axes = _figure(len(rows), 1, height=3.2 * len(rows) + 0.8, sharex=True)
     span = (analysis.get("window") or {}).get("span_m")
+    pp_rows = [(n, lab, u) for n, lab, u in rows
+               if (analysis.get("head" if n == "z_head" else "roll") or {}).get("pp_per_span")]
+    show_pp = bool(span and x is not None and pp_rows)
+    nrows = len(rows) + (1 if show_pp else 0)
+    fig, axes = _figure(nrows, 1, height=3.0 * nrows + 0.8, sharex=True)
+    if show_pp:
+        ax = axes[-1, 0]
+        twin = None
+        for j, (name, label, unit) in enumerate(pp_rows):
+            block = analysis.get("head" if name == "z_head" else "roll")
+            starts = np.asarray(block["span_index"], float) * span
+            pp = np.asarray([np.nan if p is None else p for p in block["pp_per_span"]], float)
+            target = ax if j == 0 else (twin := ax.twinx())
+            target.step(np.append(starts, starts[-1] + span), np.append(pp, pp[-1]), where="post",
+                        color=f"C{j}", lw=1.2, label=f"{label} [{unit}]")
+            target.set_ylabel(f"peak-to-peak [{unit}]", color=f"C{j}")
+        win = analysis.get("window") or {}
+        if win.get("x_start") is not None and not win.get("reduced"):
+            ax.axvspan(win["x_start"], win["x_end"], color="tab:green", alpha=0.08,
+                       label="evaluation window")
+        ax.set_title("Peak-to-peak per span")
+        handles = ax.get_legend_handles_labels()
+        if twin is not None:
+            h2 = twin.get_legend_handles_labels()
+            handles = (handles[0] + h2[0], handles[1] + h2[1])
+        ax.legend(*handles, loc="upper right", fontsize=8)
     for ax, (name, label, unit) in zip(axes[:, 0], rows):
         ax.plot(*_envelope(pos, _col(trace, name)), color="tab:blue", lw=0.9, label=label)
         if name == "z_head" and "z_frame" in trace:
@@ -188,11 +216,12 @@ def plot_head(trace, analysis: Mapping, path: Path) -> str | None:
         title = label.capitalize()
         if block.get("pp_max") is not None:
             title += f" - max peak-to-peak per span {block['pp_max']:.4g} {unit}"
-        if span and x is not None:
-            for i in block.get("span_index") or []:
-                ax.axvline(i * span, color="0.8", lw=0.5)
+        supports = block.get("span_index") or []
+        if span and x is not None and 0 < len(supports) <= 80:   # supports, when readable
+            ax.vlines(np.asarray(supports) * span, 0, 1, transform=ax.get_xaxis_transform(),
+                      color="0.75", lw=0.5)
         ax.set_title(title)
-        ax.set_ylabel(f"{label.split()[-1]} [{unit}]")
+        ax.set_ylabel(("vertical displacement" if unit == "m" else "roll angle") + f" [{unit}]")
         ax.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel(xlabel)
     return _save(fig, path)

@@ -242,20 +242,25 @@ def _build(name: str, flat: dict, fixed: dict) -> PantographParams:
     )
 
 
-_TERM = re.compile(r"^([0-9.eE+-]*)\*?(v(?:\^(\d+))?)?$")
+_NUMBER = r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_TERM = re.compile(rf"\s*([+-])\s*({_NUMBER})?\s*(?:(\*)\s*)?(v(?:\s*\^\s*(\d+))?)?\s*")
 
 
 def parse_polynomial(text: str) -> tuple[float, ...]:
     """'0.00095*v^2 + 0.0017*v - 0.2' -> (-0.2, 0.0017, 0.00095) (no eval)."""
+    body = text.strip()
+    body = body if body[:1] in "+-" else "+" + body
     coeffs: dict[int, float] = {}
-    for term in re.sub(r"\s+", "", text).replace("-", "+-").split("+"):
-        if not term:
-            continue
-        match = _TERM.match(term)
-        if not match or (not match.group(1).strip("+-") and not match.group(2)):
-            raise ValueError(f"cannot read aero formula {text!r}: term {term!r} (want c*v^n + ...)")
-        coef_text, var, power = match.groups()
-        coef = float(coef_text + ("1" if coef_text in ("", "-", "+") else ""))
+    pos = 0
+    while pos < len(body):
+        match = _TERM.match(body, pos)
+        sign, number, star, var, power = match.groups() if match else (None,) * 5
+        if not match or match.end() == pos or not (number or var) or (star and not (number and var)):
+            raise ValueError(f"cannot read aero formula {text!r} at {body[pos:]!r} (want c*v^n + ...)")
+        coef = (-1.0 if sign == "-" else 1.0) * (float(number) if number else 1.0)
         n = 0 if not var else int(power or 1)
         coeffs[n] = coeffs.get(n, 0.0) + coef
+        pos = match.end()
+    if not coeffs:
+        raise ValueError(f"cannot read aero formula {text!r}: empty")
     return tuple(coeffs.get(i, 0.0) for i in range(max(coeffs) + 1))

@@ -1,0 +1,80 @@
+"""Lockstep throughput and per-step latency: memory and TCP on the quickstart, next to a
+bare TCP ping-pong of the same payload sizes, all in one run on one pinned CPU.
+
+    python bench/lockstep.py [--steps 20000] [--no-pin]
+
+Prints a table; the README quotes it. Numbers, not assertions: this is not a test.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+ROOT = Path(__file__).resolve().parents[1]
+
+from pingpong import pingpong  # noqa: E402
+
+from plant_server.launch import build_plant, pin_to_one_cpu, run_scenario  # noqa: E402
+from plant_server.scenario import load_scenario  # noqa: E402
+from protocol.codec import encode_control, encode_state  # noqa: E402
+
+
+def pct(values, p):
+    s = sorted(values)
+    return s[min(len(s) - 1, int(p * (len(s) - 1)))]
+
+
+def plant_cost(sc, n: int) -> list[float]:
+    plant = build_plant(sc)
+    u = [0.0] * len(plant.controls)
+    plant.reset()
+    clock, out = time.perf_counter, []
+    for _ in range(n):
+        t = clock()
+        plant.step(u)
+        out.append(clock() - t)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "quickstart.toml"))
+    ap.add_argument("--no-pin", action="store_true")
+    args = ap.parse_args()
+    if not args.no_pin:
+        cpu = pin_to_one_cpu()
+        print(f"pinned to CPU {cpu}")
+    dur = args.steps * 0.001
+    sc = load_scenario(args.scenario, [f"run.duration={dur}", "controller.name=passive", "output.plots=false"])
+    plant = build_plant(sc)
+    y0 = plant.reset()
+    ping, pong = len(encode_state(0, y0)) + 4, len(encode_control(0, [0.0] * len(plant.controls))) + 4
+    rows = []
+    cost = plant_cost(sc, args.steps)
+    rows.append(("plant.step alone", None, pct(cost, 0.5), pct(cost, 0.99)))
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in ("memory", "tcp"):
+            res = run_scenario(sc, out_dir=Path(tmp) / kind, transport=kind, pin=False, plots=False)
+            s = res.summary
+            rows.append((f"lockstep {kind}", s["steps_per_s"], s["step_time_us"]["p50"] / 1e6,
+                         s["step_time_us"]["p99"] / 1e6))
+    pp = pingpong(args.steps, ping - 4, pong - 4)
+    rows.append((f"bare TCP ping-pong ({ping}/{pong} B)", 1 / statistics.mean(pp), pct(pp, 0.5), pct(pp, 0.99)))
+    print(f"\n{'':38s} {'steps/s':>10s} {'p50 µs':>8s} {'p99 µs':>8s}")
+    for name, rate, p50, p99 in rows:
+        print(f"{name:38s} {rate and f'{rate:,.0f}' or '-':>10s} {p50 * 1e6:8.1f} {p99 * 1e6:8.1f}")
+    tcp_p50, plant_p50, pp_p50 = rows[2][2], rows[0][2], rows[3][2]
+    overhead = tcp_p50 - plant_p50
+    print(f"\nframework overhead over TCP (tcp p50 - plant p50): {overhead * 1e6:.1f} µs = "
+          f"{overhead / pp_p50:.2f}x the bare ping-pong p50")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,114 @@
+"""The command line as users run it: real processes, real TCP, real files."""
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT, wait_for_rows
+
+QUICK = str(ROOT / "scenarios" / "quickstart.toml")
+PD = str(ROOT / "scenarios" / "pd.toml")
+SHORT = ["--set", "run.duration=2.5", "--no-plots"]
+
+
+def summary(d: Path) -> dict:
+    return json.loads((d / "summary.json").read_text())
+
+
+def test_run_over_tcp_equals_memory_bit_for_bit(run_cli, tmp_path):
+    tcp = run_cli("plant_server", "run", QUICK, "--out", "tcp", *SHORT)
+    assert tcp.returncode == 0, tcp.stderr
+    mem = run_cli("plant_server", "run", QUICK, "--out", "mem", "--transport", "memory", *SHORT)
+    assert mem.returncode == 0, mem.stderr
+    s_tcp, s_mem = summary(tmp_path / "tcp"), summary(tmp_path / "mem")
+    assert s_tcp["transport"] == "tcp" and s_mem["transport"] == "memory"
+    assert s_tcp["trace_sha256"] == s_mem["trace_sha256"]
+    assert s_tcp["steps"] == 2500 and s_tcp["complete"] is True
+    for key in ("mean", "std", "max", "min", "stat_max", "stat_min", "loss_pct"):
+        assert isinstance(s_tcp["contact_force"][key], float)
+    assert "contact force: mean" in tcp.stdout
+    for name in ("trace.csv", "events.jsonl", "run.json", "controller.log"):
+        assert (tmp_path / "tcp" / name).is_file()
+
+
+def test_pd_control_changes_the_contact_force(run_cli, tmp_path):
+    a = run_cli("plant_server", "run", QUICK, "--out", "passive", *SHORT)
+    b = run_cli("plant_server", "run", PD, "--out", "pd", *SHORT)
+    assert a.returncode == 0 and b.returncode == 0, (a.stderr, b.stderr)
+    std_p, std_c = summary(tmp_path / "passive")["contact_force"]["std"], summary(tmp_path / "pd")["contact_force"]["std"]
+    assert abs(std_c - std_p) > 0.05 * std_p, (std_p, std_c)
+
+
+def test_serve_and_controller_client_in_two_terminals(tmp_path):
+    serve = subprocess.Popen([sys.executable, "-m", "plant_server", "serve", QUICK, "--endpoint",
+                              "tcp://127.0.0.1:0", "--out", str(tmp_path / "srv"), *SHORT, "--quiet"],
+                             stderr=subprocess.PIPE, text=True)
+    line = serve.stderr.readline()
+    assert "listening on tcp://127.0.0.1:" in line, line
+    endpoint = line.split("listening on ")[1].split()[0]
+    client = subprocess.run([sys.executable, "-m", "controller_client", "pd", "--endpoint", endpoint,
+                             "--set", "kp=1500"], capture_output=True, text=True, timeout=60)
+    assert client.returncode == 0, client.stderr
+    assert "answered 2500 steps" in client.stdout
+    assert serve.wait(60) == 0
+    assert summary(tmp_path / "srv")["controllers"][0]["name"] == "pd"
+
+
+def test_killed_controller_process_fails_the_run_fast_and_keeps_the_trace(tmp_path):
+    out = tmp_path / "killed"
+    serve = subprocess.Popen([sys.executable, "-m", "plant_server", "serve", QUICK, "--endpoint",
+                              "tcp://127.0.0.1:0", "--out", str(out), "--set", "run.duration=600",
+                              "--set", "output.flush_every=0.05", "--no-plots", "--quiet"],
+                             stderr=subprocess.PIPE, text=True)
+    endpoint = serve.stderr.readline().split("listening on ")[1].split()[0]
+    client = subprocess.Popen([sys.executable, "-m", "controller_client", "passive", "--endpoint", endpoint])
+    wait_for_rows(out / "trace.csv", 2000, timeout=30)
+    client.send_signal(signal.SIGKILL)
+    t0 = time.monotonic()
+    rc = serve.wait(30)
+    err = serve.stderr.read()
+    assert rc == 1 and time.monotonic() - t0 < 6
+    assert "controller 'passive' lost at step" in err and "partial results" in err
+    step = int(err.split("lost at step ")[1].split()[0])
+    rows = (out / "trace.csv").read_text().splitlines()
+    assert int(rows[-1].split(",")[0]) == step - 1
+    s = summary(out)
+    assert s["complete"] is False and s["last_complete_step"] == step - 1
+
+
+def test_a_broken_scenario_lists_every_problem_and_exits_2(run_cli, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[run]\nduraton = 1.0\ndt = "fast"\n[plant]\nspeed = 900.0\nactuator = "wing"\n[colour]\nx = 1\n')
+    r = run_cli("plant_server", "run", str(bad))
+    assert r.returncode == 2
+    for needle in ("run.duraton: unknown key (did you mean 'duration'?)", "run.dt: expected a number",
+                   "plant.speed: 900 km/h is out of range", "plant.actuator: 'wing' is not one of",
+                   "colour: unknown key"):
+        assert needle in r.stderr, r.stderr
+
+
+def test_set_with_a_bad_value_is_a_scenario_problem(run_cli):
+    r = run_cli("plant_server", "run", QUICK, "--set", "plant.speed=fast")
+    assert r.returncode == 2 and "plant.speed: expected a number (km/h), got a string 'fast'" in r.stderr
+
+
+def test_unknown_controller_fails_clearly(run_cli, tmp_path):
+    r = run_cli("plant_server", "run", QUICK, "--set", "controller.name=nosuch", "--set", "run.connect_timeout=20")
+    assert r.returncode == 1
+    assert "unknown controller 'nosuch'" in r.stderr and "registered:" in r.stderr
+
+
+@pytest.mark.parametrize("cmd", [("plant_server", "--help"), ("plant_server", "run", "--help"),
+                                 ("controller_client", "--help")])
+def test_help_teaches(run_cli, cmd):
+    r = run_cli(*cmd)
+    assert r.returncode == 0 and "example" in r.stdout
+
+
+def test_public_bind_without_token_refuses_to_start(run_cli):
+    r = run_cli("plant_server", "serve", QUICK, "--endpoint", "tcp://0.0.0.0:0")
+    assert r.returncode == 2 and "without a token" in r.stderr and "PANTOCOSIM_TOKEN" in r.stderr
