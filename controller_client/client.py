@@ -10,8 +10,10 @@ from protocol.auth import auth_tag
 from protocol.channel import Channel
 from protocol.lockstep import Side
 from protocol.messages import (
-    PROTOCOL, Activate, Bye, Deactivate, Hello, Reject, ServerHello, State, Welcome,
+    PROTOCOL, Activate, Bye, Deactivate, Hello, MsgType, Reject, ServerHello, State, Welcome,
 )
+
+STATE = int(MsgType.STATE)
 from protocol.transports import connect
 
 
@@ -61,14 +63,15 @@ def run_controller(controller, endpoint: str, *, name: str = "controller", token
         # The plant may take a moment between WELCOME and step 0 (other peers, plots).
         wait = max(welcome.step_deadline, connect_timeout) if active else idle_timeout
         while True:
-            m = ch.recv(wait)
-            if type(m) is State:
-                u = controller(m.k, m.y)
+            m = ch.recv_step(wait, STATE)
+            if type(m) is tuple or type(m) is State:
+                k, y = m if type(m) is tuple else (m.k, m.y)
+                u = controller(k, y)
                 if len(u) != m_ctrl or not all(map(math.isfinite, u)):
                     raise E.LocalProtocolError(
-                        f"controller {name!r} returned {list(u)!r} for step {m.k}: it must return "
-                        f"{m_ctrl} finite value(s)", step=m.k)
-                ch.send_control(m.k, u)
+                        f"controller {name!r} returned {list(u)!r} for step {k}: it must return "
+                        f"{m_ctrl} finite value(s)", step=k)
+                ch.send_control(k, u)
                 answered += 1
                 wait = welcome.step_deadline if active else idle_timeout
             elif isinstance(m, Bye):

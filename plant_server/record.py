@@ -1,19 +1,23 @@
 """Streaming results: trace.csv (a row per step), events.jsonl, run.json, summary.json.
 
-Rows are buffered and flushed in chunks (every `flush_every` steps and at every event),
-so a run killed at any point leaves a trace that is complete up to its last flush. The
+Rows are handed to the trace writer in chunks (every `flush_every` steps and at every
+event), so a run killed at any point leaves a trace complete up to its last chunk. The
 trace's sha256 is computed as it is written: equal hashes mean bit-identical traces,
 since floats are written with repr (shortest exact round trip).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
+import subprocess
+import sys
 import threading
 import time
+from array import array
 from pathlib import Path
 from typing import Any
+
+from protocol.framing import frame
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
@@ -33,6 +37,9 @@ def _jsonable(o):
 
 
 class Recorder:
+    """Results of one run. The hot path, `step`, only appends floats to an array; rows are
+    formatted by the trace-writer process (trace_writer.py) chunk by chunk."""
+
     def __init__(self, out_dir: str | Path, *, measurements, controls, dt: float, t0: float = 0.0,
                  flush_every: int = 1000, run_meta: dict | None = None):
         self.dir = Path(out_dir)
@@ -41,43 +48,49 @@ class Recorder:
             (self.dir / stale).unlink(missing_ok=True)
         self.dt, self.t0 = dt, t0
         self.flush_every = max(1, int(flush_every))
-        self._sha = hashlib.sha256()
-        self._rows: list[str] = []
+        self.ncols = 1 + len(measurements) + len(controls)
+        self._rows = array("d")
+        self._pending = 0
         self._lock = threading.Lock()  # events arrive from handshake threads too
         self.rows_written = 0
         self.last_step: int | None = None
-        self._wall0 = time.time()
+        self._result: dict | None = None
         if run_meta is not None:
             write_json_atomic(self.dir / "run.json", run_meta)
-        self._trace = open(self.dir / "trace.csv", "w", newline="")
-        self._events = open(self.dir / "events.jsonl", "a")
         header = ["k", "t [s]"] + [f"{n} [{u}]" for n, u in measurements] + \
                  [f"u_{c[0]} [{c[1]}]" for c in controls]
-        self._write(",".join(header) + "\n")
-        self._trace.flush()
+        self._writer = subprocess.Popen(
+            [sys.executable, "-m", "plant_server.trace_writer"], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, cwd=os.getcwd(), env=_child_env())
+        self._send(json.dumps({"path": str((self.dir / "trace.csv").resolve()), "header": ",".join(header),
+                               "ncols": self.ncols, "t0": t0, "dt": dt, "cpus": _other_cpus()}).encode())
+        self._events = open(self.dir / "events.jsonl", "a")
 
-    def _write(self, text: str) -> None:
-        self._trace.write(text)
-        self._sha.update(text.encode())
+    def _send(self, payload: bytes) -> None:
+        self._writer.stdin.write(frame(payload, 1 << 30))
+        self._writer.stdin.flush()
 
     def step(self, k: int, y, u) -> None:
-        """One row: k, t_k = t0 + k*dt (computed, never accumulated), y_k, u_k."""
-        self._rows.append(f"{k},{self.t0 + k * self.dt!r},{','.join(map(repr, y))},{','.join(map(repr, u))}\n")
+        """One row: k, y_k, u_k (the writer adds t_k = t0 + k*dt, computed, never accumulated)."""
+        rows = self._rows
+        rows.append(k)
+        rows.extend(y)
+        rows.extend(u)
         self.last_step = k
-        if len(self._rows) >= self.flush_every:
+        self._pending += 1
+        if self._pending >= self.flush_every:
             self.flush()
 
     def flush(self) -> None:
         with self._lock:
-            rows, self._rows = self._rows, []  # swap first: the stepping thread keeps appending
-            if rows:
-                self._write("".join(rows))
-                self.rows_written += len(rows)
-            if not self._trace.closed:
-                self._trace.flush()
+            if self._pending and self._writer.stdin and not self._writer.stdin.closed:
+                rows, self._rows = self._rows, array("d")
+                self.rows_written += self._pending
+                self._pending = 0
+                self._send(rows.tobytes())
 
     def event(self, kind: str, **fields) -> None:
-        """Append one event (and flush the trace, so events never run ahead of it)."""
+        """Append one event, after handing the writer every row so far."""
         self.flush()
         rec = {"wall": round(time.time(), 6), "event": kind, "last_step": self.last_step, **fields}
         with self._lock:
@@ -87,15 +100,40 @@ class Recorder:
 
     @property
     def trace_sha256(self) -> str:
-        return self._sha.hexdigest()
+        if self._result is None:
+            raise RuntimeError("the trace hash is known once the recorder is closed")
+        return self._result["sha256"]
 
     def close(self) -> None:
-        if self._trace.closed:
+        if self._result is not None:
             return
         self.flush()
         with self._lock:
-            self._trace.close()
             self._events.close()
+            out, _ = self._writer.communicate(timeout=120)
+        try:
+            self._result = json.loads(out.decode().strip().splitlines()[-1])
+        except (ValueError, IndexError):
+            raise RuntimeError(f"the trace writer failed (exit {self._writer.returncode}); "
+                               f"{self.dir / 'trace.csv'} may be incomplete") from None
 
     def write_summary(self, summary: dict) -> None:
         write_json_atomic(self.dir / "summary.json", summary)
+
+
+def _other_cpus() -> list[int]:
+    """CPUs this (pinned) process does not use: the writer's place, if there is one."""
+    try:
+        mine = os.sched_getaffinity(0)
+        every = set(range(os.cpu_count() or 1))
+        return sorted(every - mine)
+    except (AttributeError, OSError):
+        return []
+
+
+def _child_env() -> dict:
+    """The child must import this very package, also when it is run from a source tree."""
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env

@@ -14,10 +14,12 @@ from typing import Any, Callable
 
 from protocol import errors as E
 from protocol.messages import (
-    PROTOCOL, Bye, Control, ControlSignal, Hello, Reject, Signal, Welcome,
+    PROTOCOL, Bye, ControlSignal, Hello, MsgType, Reject, Signal, Welcome,
 )
 
 from .admission import Admission, Admitted
+
+CONTROL = int(MsgType.CONTROL)
 
 
 @dataclass(frozen=True)
@@ -134,11 +136,12 @@ class PlantServer:
             for k in range(n):
                 t_start = clock()
                 ch.send_state(k, y)
-                m = ch.recv(deadline, step=k)
-                if type(m) is not Control:  # the table allows nothing else here
-                    raise E.UnexpectedMessage(f"{m.type.name} instead of CONTROL", peer=ch.peer, step=k)
-                rec.step(k, y, m.u)
-                y = plant.step(m.u)
+                got = ch.recv_step(deadline, CONTROL, step=k)
+                if type(got) is not tuple:  # the table allows nothing else here
+                    raise E.UnexpectedMessage(f"{got.type.name} instead of CONTROL", peer=ch.peer, step=k)
+                u = got[1]
+                rec.step(k, y, u)
+                y = plant.step(u)
                 times.append(clock() - t_start)
                 if self.progress is not None and k % every == 0:
                     self.progress(k)

@@ -10,9 +10,9 @@ from __future__ import annotations
 from typing import Callable, Protocol
 
 from . import errors as E
-from .codec import decode, encode, encode_control, encode_state
+from .codec import decode, encode, encode_control, encode_state, peek_vector
 from .lockstep import Lockstep, Side
-from .messages import Control, Error, Message, State
+from .messages import Error, Message
 
 Tap = Callable[[str, bytes, "int | None"], None]  # (direction "tx"|"rx", payload, step)
 
@@ -60,7 +60,7 @@ class Channel:
 
     def send_state(self, k: int, y) -> None:
         """Hot path for the plant: one STATE."""
-        self.machine.send(State(k, y))
+        self.machine.send_state(k, y)
         payload = encode_state(k, y)
         if self.tap:
             self.tap("tx", payload, k)
@@ -68,17 +68,38 @@ class Channel:
 
     def send_control(self, k: int, u) -> None:
         """Hot path for the controller: one CONTROL."""
-        self.machine.send(Control(k, u))
+        self.machine.send_control(k, u)
         payload = encode_control(k, u)
         if self.tap:
             self.tap("tx", payload, k)
         self.conn.send(payload)
+
+    def recv_step(self, timeout: float, code: int, *, step: int | None = None):
+        """Hot path: `(k, values)` when the next message is the expected STATE (client) or
+        CONTROL (server) of the open step; any other message goes through `recv`'s full
+        checks and is returned as a Message (or raises)."""
+        try:
+            payload = self.conn.recv(timeout)
+        except E.PantocosimError as e:
+            raise _with_context(e, self.peer, step) from None
+        hit = peek_vector(payload, code)
+        if hit is not None and self.machine.accept_vector(code, hit[0], hit[1]):
+            if self.tap:
+                self.tap("rx", payload, hit[0])
+            return hit
+        return self._check(payload, step)
 
     def recv(self, timeout: float, *, step: int | None = None) -> Message:
         """The next message, checked against the table. Raises PeerError when the peer
         sent ERROR, the transport's PeerClosed / PeerTimeout, or a RemoteProtocolError."""
         try:
             payload = self.conn.recv(timeout)
+        except E.PantocosimError as e:
+            raise _with_context(e, self.peer, step) from None
+        return self._check(payload, step)
+
+    def _check(self, payload: bytes, step: int | None) -> Message:
+        try:
             m = decode(payload)
             if self.tap:
                 self.tap("rx", payload, getattr(m, "k", step))

@@ -207,3 +207,21 @@ def decode(payload: bytes) -> Message:
 
 def all_finite(values) -> bool:
     return all(map(math.isfinite, values))
+
+
+_FLOAT = {float}
+
+
+def peek_vector(payload: bytes, code: int):
+    """Hot path: (k, values) if `payload` is a well-formed per-step message of type `code`,
+    else None, and the caller falls back to `decode` for the full diagnosis. Accepts only
+    what `decode` accepts too, so the two paths cannot disagree on what is valid."""
+    try:
+        obj = msgpack.unpackb(payload)
+    except Exception:
+        return None
+    if type(obj) is list and len(obj) >= 2 and obj[0] == code and type(obj[1]) is int:
+        values = obj[2:]
+        if _FLOAT.issuperset(map(type, values)):
+            return obj[1], values
+    return None

@@ -49,6 +49,11 @@ TRANSITIONS: dict[tuple[St, Side, MsgType], St] = {
     (St.AWAIT_SWAP_RESULT, S, T.SWAP_RESULT): St.ADMIN_IDLE,
     (St.OBSERVING, S, T.STATE): St.OBSERVING,
 }
+# The step cycle, read off the table so the hot paths cannot drift from it.
+_STEP_IDLE = St.IDLE
+_STEP_OPEN = TRANSITIONS[(St.IDLE, S, T.STATE)]
+assert TRANSITIONS[(_STEP_OPEN, C, T.CONTROL)] is _STEP_IDLE
+_STATE, _CONTROL = int(T.STATE), int(T.CONTROL)
 _AFTER_WELCOME = {"controller": St.IDLE, "admin": St.ADMIN_IDLE, "observer": St.OBSERVING}
 
 
@@ -74,6 +79,35 @@ class Lockstep:
 
     def receive(self, m: Message) -> None:
         self._apply(m, sender=C if self.side is S else S, remote=True)
+
+    # Hot paths: the common step, same rules as `_apply`; anything unusual returns False
+    # (or takes the general path) so that the table and its checks give the verdict.
+    def send_state(self, k: int, y) -> None:
+        if (self.state is _STEP_IDLE and k == self.next_k and len(y) == self.n_meas
+                and all(map(_isfinite, y))):
+            self.state, self.last_state_k, self.next_k = _STEP_OPEN, k, k + 1
+        else:
+            self.send(State(k, tuple(y)))
+
+    def send_control(self, k: int, u) -> None:
+        if (self.state is _STEP_OPEN and k == self.last_state_k and len(u) == self.n_ctrl
+                and all(map(_isfinite, u))):
+            self.state, self.last_control_k = _STEP_IDLE, k
+        else:
+            self.send(Control(k, tuple(u)))
+
+    def accept_vector(self, code: int, k: int, values) -> bool:
+        """True if the peer's STATE/CONTROL (already structurally valid) is the expected one."""
+        if self.side is S:
+            if (code == _CONTROL and self.state is _STEP_OPEN and k == self.last_state_k
+                    and len(values) == self.n_ctrl and all(map(_isfinite, values))):
+                self.state, self.last_control_k = _STEP_IDLE, k
+                return True
+        elif (code == _STATE and self.state is _STEP_IDLE and k == self.next_k
+                and len(values) == self.n_meas and all(map(_isfinite, values))):
+            self.state, self.last_state_k, self.next_k = _STEP_OPEN, k, k + 1
+            return True
+        return False
 
     @property
     def closed(self) -> bool:

@@ -2,7 +2,9 @@
 a deadline on every wait. Moves frames; knows nothing about messages."""
 from __future__ import annotations
 
+import errno
 import socket
+import struct
 import time
 
 from ..endpoints import Endpoint
@@ -10,6 +12,15 @@ from ..errors import ConnectError, PeerClosed, PeerTimeout
 from ..framing import DEFAULT_MAX_FRAME, FrameBuffer, frame
 
 _RECV_CHUNK = 1 << 16
+_SEND_TIMEOUT = 30.0  # s a peer may leave our send buffer full before we call it dead
+_TIMEVAL = struct.Struct("@ll")
+_WOULD_BLOCK = (errno.EAGAIN, errno.EWOULDBLOCK)
+
+
+def _timeval(seconds: float) -> bytes:
+    seconds = max(seconds, 1e-6)  # 0 would mean "no timeout" to the kernel
+    whole = int(seconds)
+    return _TIMEVAL.pack(whole, int((seconds - whole) * 1e6))
 
 
 def _describe(addr) -> str:
@@ -20,6 +31,10 @@ def _describe(addr) -> str:
 class TcpConnection:
     def __init__(self, sock: socket.socket, *, max_frame: int = DEFAULT_MAX_FRAME, peer: str | None = None):
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        # Deadlines through SO_RCVTIMEO/SO_SNDTIMEO on a blocking socket: one syscall per
+        # recv, where Python's own socket timeouts add a poll() before each one.
+        sock.settimeout(None)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, _timeval(_SEND_TIMEOUT))
         self._sock = sock
         self._buf = FrameBuffer(max_frame)
         self._max_frame = max_frame
@@ -34,6 +49,9 @@ class TcpConnection:
         try:
             self._sock.sendall(frame(payload, self._max_frame))
         except OSError as e:
+            if e.errno in _WOULD_BLOCK:
+                raise PeerTimeout(f"peer has not read for {_SEND_TIMEOUT:g} s (send buffer full)",
+                                  peer=self.peer) from None
             self.closed = True
             raise PeerClosed(f"connection lost while sending ({e.strerror or e})", peer=self.peer) from None
 
@@ -44,14 +62,14 @@ class TcpConnection:
         deadline = time.monotonic() + timeout
         remaining = timeout
         while True:
-            if remaining != self._timeout:  # settimeout is cheap, but skip it when unchanged
-                self._sock.settimeout(remaining)
+            if remaining != self._timeout:  # a setsockopt only when the deadline changes
+                self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _timeval(remaining))
                 self._timeout = remaining
             try:
                 data = self._sock.recv(_RECV_CHUNK)
-            except socket.timeout:
-                raise PeerTimeout(self._timeout_message(timeout), peer=self.peer) from None
             except OSError as e:
+                if e.errno in _WOULD_BLOCK:
+                    raise PeerTimeout(self._timeout_message(timeout), peer=self.peer) from None
                 self.closed = True
                 raise PeerClosed(f"connection lost ({e.strerror or e})", peer=self.peer) from None
             if not data:
@@ -60,6 +78,10 @@ class TcpConnection:
                 raise PeerClosed("peer closed the connection" +
                                  (f" in the middle of a frame ({pending} bytes pending)" if pending else ""),
                                  peer=self.peer)
+            # The lockstep common case: exactly one whole frame arrived; skip the buffer.
+            if not self._buf.pending and len(data) > 4 and \
+                    int.from_bytes(data[:4], "big") == len(data) - 4 <= self._max_frame:
+                return data[4:]
             self._buf.feed(data)
             payload = self._buf.next_frame()
             if payload is not None:

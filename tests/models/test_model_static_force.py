@@ -75,3 +75,20 @@ def test_dsa380_mean_contact_force_is_static_uplift_plus_aero():
     assert np.all(y["in_contact"] == 1.0)
     assert y["aero_force"][0] == pytest.approx(aero)
     assert y["contact_force"][window].mean() == pytest.approx(70.0 + aero, rel=0.01)
+
+
+def test_aero_follows_a_speed_profile_and_the_force_balance_holds():
+    # 200 -> 250 km/h in 2 s, then constant; closed knee table: 21.99 N -> 41.10 N
+    plant = make_plant(model="thesis-2mass", speed_profile=[[0.0, 200.0], [2.0, 250.0]], preload=60.0)
+    y = run(plant, 20000)
+    assert y["aero_force"][0] == pytest.approx(21.99) and y["aero_force"][-1] == pytest.approx(41.10)
+    assert y["aero_force"][1000] == pytest.approx(21.99 + (31.55 - 21.99) * (225 - 200) / 25, rel=1e-9)
+    assert y["v"][1000] == pytest.approx(225 / 3.6)
+    assert np.all(y["in_contact"] == 1.0)
+    # the k_roof spring is neutral at the start (200 km/h); later mean force still obeys
+    # the momentum balance with the new aero uplift
+    x0 = y["x"][np.searchsorted(y["x"], 250 / 3.6 * 4.0)]
+    window = (y["x"] >= x0) & (y["x"] < x0 + 13 * 65.0)
+    expected = 60.0 + 41.10 - 50.0 * y["z_frame"][window].mean() - 90.0 * y["vz_frame"][window].mean()
+    assert y["contact_force"][window].mean() == pytest.approx(expected, rel=1e-4)
+    assert y["contact_force"][window].mean() == pytest.approx(60.0 + 41.10, rel=0.02)
