@@ -27,6 +27,16 @@ class ClientResult:
 def handshake(conn, *, name: str, role: str, token: bytes | None, timeout: float,
               standby=False, shadow=False, takeover=False) -> tuple[Channel, Welcome]:
     ch = Channel(conn, Side.CLIENT)
+    try:
+        return _handshake(ch, conn, name, role, token, timeout, standby, shadow, takeover)
+    except E.Rejected:
+        raise
+    except E.PantocosimError as e:
+        ch.fail(e)  # e.g. ERROR version: the server learns why at once, not at its deadline
+        raise
+
+
+def _handshake(ch, conn, name, role, token, timeout, standby, shadow, takeover):
     hello = ch.recv(timeout)
     if not isinstance(hello, ServerHello):  # the table allows nothing else first
         raise E.UnexpectedMessage(f"expected SERVER_HELLO, got {hello.type.name}", peer=ch.peer)
@@ -53,10 +63,11 @@ def run_controller(controller, endpoint: str, *, name: str = "controller", token
     plant that stops talking mid-run is dead), `idle_timeout` while standby.
     """
     conn = connect(endpoint, connect_timeout, **(transport_options or {}))
-    ch, welcome = handshake(conn, name=name, role="controller", token=token, timeout=connect_timeout,
-                            standby=standby, shadow=shadow, takeover=takeover)
+    ch = None
     answered = 0
     try:
+        ch, welcome = handshake(conn, name=name, role="controller", token=token, timeout=connect_timeout,
+                                standby=standby, shadow=shadow, takeover=takeover)
         controller.reset(welcome)
         active = welcome.active
         m_ctrl = len(welcome.controls)
@@ -81,9 +92,19 @@ def run_controller(controller, endpoint: str, *, name: str = "controller", token
                 active, wait = True, welcome.step_deadline
             elif isinstance(m, Deactivate):
                 active, wait = False, idle_timeout
+    except E.Rejected:
+        raise
     except E.PantocosimError as e:
-        ch.fail(e)
+        _give_up(ch, conn, e)
         raise
     except BaseException as e:
-        ch.fail(E.LocalProtocolError(f"controller {name!r} crashed: {e!r}"))
+        _give_up(ch, conn, E.LocalProtocolError(f"controller {name!r} crashed: {e!r}"))
         raise
+
+
+def _give_up(ch: Channel | None, conn, error: E.PantocosimError) -> None:
+    """Tell the plant why (ERROR) when the connection still allows it, then close."""
+    if ch is not None:
+        ch.fail(error)
+    else:
+        conn.close()

@@ -13,7 +13,7 @@ from typing import Callable
 from protocol import errors as E
 from protocol.auth import NONCE_SIZE, verify
 from protocol.channel import Channel
-from protocol.lockstep import Side
+from protocol.lockstep import Side, St
 from protocol.messages import PROTOCOL, Hello, Reject, ServerHello, Welcome
 
 
@@ -28,7 +28,8 @@ class Admission:
 
     def __init__(self, listener, *, server_name: str, token: bytes | None, handshake_timeout: float,
                  make_welcome: Callable[[Hello], Welcome | Reject], on_admit: Callable[[Admitted], None],
-                 on_event: Callable[..., None], tap_for: Callable[[str], object] | None = None):
+                 on_event: Callable[..., None], tap_for: Callable[[str], object] | None = None,
+                 on_lost: Callable[[Hello], None] = lambda hello: None):
         self.listener = listener
         self.server_name = server_name
         self.token = token
@@ -37,6 +38,7 @@ class Admission:
         self.on_admit = on_admit
         self.on_event = on_event
         self.tap_for = tap_for
+        self.on_lost = on_lost  # a WELCOME that could not be delivered frees what it promised
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._acceptor = threading.Thread(target=self._accept_loop, name="pantocosim-accept", daemon=True)
@@ -73,6 +75,9 @@ class Admission:
             self._refuse(ch, "version", e.message)
             return
         except E.RemoteProtocolError as e:
+            if ch.machine.state is St.AWAIT_WELCOME:  # a HELLO arrived but is unacceptable
+                self._refuse(ch, "role" if "role" in e.message else e.code, e.message)
+                return
             self.on_event("bad_handshake", peer=ch.peer, error=str(e))
             ch.fail(e)
             return
@@ -94,9 +99,10 @@ class Admission:
             ch.tap = self.tap_for(hello.name)
         try:
             ch.send(reply)
-        except E.TransportError as e:
+        except E.PantocosimError as e:  # incl. a WELCOME too big for the frame limit
             self.on_event("bad_handshake", peer=ch.peer, error=str(e))
-            ch.close()
+            self.on_lost(hello)
+            ch.fail(e)
             return
         self.on_event("connected", peer=ch.peer, role=hello.role, name=hello.name, active=reply.active)
         self.on_admit(Admitted(ch, hello))

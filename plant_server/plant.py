@@ -160,6 +160,8 @@ def _choose_preload(params: PantographParams, preload, catenary: str) -> Pantogr
         return params.with_preload(value)
     if params.preload is not None:
         return params
+    if not params.preload_choices:
+        raise ValueError(f"pantograph {params.name!r} has no preload/static_uplift: give preload")
     soft = catenary.removeprefix("fe:") == "SYT 7.0/9.8"
     return params.with_preload(params.preload_choices[0] if soft else params.preload_choices[-1])
 

@@ -76,7 +76,7 @@ class PlantServer:
         self.admission = Admission(
             listener, server_name=options.server_name, token=options.token,
             handshake_timeout=options.handshake_timeout, make_welcome=self._welcome_for,
-            on_admit=self._admit, on_event=self.rec.event)
+            on_admit=self._admit, on_event=self.rec.event, on_lost=self._welcome_lost)
 
     # --- admission (runs on handshake threads) -----------------------------------------
 
@@ -92,6 +92,10 @@ class PlantServer:
             measurements=self.measurements, controls=self.controls, model=self.model,
             scenario_hash=self.opts.scenario_hash, active=True, start_step=0,
             step_deadline=self.opts.step_deadline, params=dict(self.opts.controller_params))
+
+    def _welcome_lost(self, hello: Hello) -> None:
+        with self._lock:
+            self._active_claimed = False
 
     def _admit(self, a: Admitted) -> None:
         self._arrivals.append(a)
@@ -149,6 +153,11 @@ class PlantServer:
             self._lose(ch, name, k, e, times, timeout=True)
         except (E.TransportError, E.RemoteProtocolError) as e:
             self._lose(ch, name, k, e, times)
+        except Exception as e:  # the plant itself failed (e.g. a non-finite state): say so, both ways
+            why = e.message if isinstance(e, E.PantocosimError) else f"{type(e).__name__}: {e}"
+            self.rec.event("plant_failed", step=k, error=why)
+            ch.fail(E.LocalProtocolError(f"the plant failed at step {k}: {why}"))
+            raise RunFailed(f"the plant failed at step {k}: {why}", step=k) from e
         wall = clock() - wall0
         timeline = [{"name": name, "from_step": 0, "to_step": n - 1}]
         try:

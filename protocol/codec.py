@@ -173,8 +173,8 @@ _MAP_DECODERS: dict[int, Callable[[dict], Message]] = {
 
 
 def _vector(obj: list, name: str) -> Message:
-    if len(obj) < 2 or type(obj[1]) is not int:
-        raise MalformedMessage(f"{name} must be [type, k, v1..vn] with an integer step k")
+    if len(obj) < 2 or type(obj[1]) is not int or obj[1] < 0:
+        raise MalformedMessage(f"{name} must be [type, k, v1..vn] with a non-negative integer step k")
     values = obj[2:]
     for i, v in enumerate(values):
         if type(v) is not float:
@@ -220,7 +220,8 @@ def peek_vector(payload: bytes, code: int):
         obj = msgpack.unpackb(payload)
     except Exception:
         return None
-    if type(obj) is list and len(obj) >= 2 and obj[0] == code and type(obj[1]) is int:
+    if type(obj) is list and len(obj) >= 2 and type(obj[0]) is int and obj[0] == code \
+            and type(obj[1]) is int and obj[1] >= 0:
         values = obj[2:]
         if _FLOAT.issuperset(map(type, values)):
             return obj[1], values

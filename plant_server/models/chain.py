@@ -3,7 +3,8 @@ right-hand side needs precomputed (one formulation for 2-mass, 2-mass + roll, 3-
 
 Generalised coordinates q, measured from the static equilibrium reference:
     [z_<body> for bodies roof -> head] + [roll if the head rolls] + [z_cat if modal]
-and the state is q followed by dq/dt (names vz_<body>, roll_rate, vz_cat).
+and the state is q followed by dq/dt (names vz_<body>, roll_rate, vz_cat). An actuator
+with dynamics of its own (the air spring, thesis ch. 9) will append its states after these.
 
 Reference (q = 0): the static equilibrium on the mean catenary stiffness, unloaded wire
 at w = 0, no stagger, control 0, constant forces at the reference speed. The frame-to-roof

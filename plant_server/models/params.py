@@ -1,9 +1,13 @@
 """Pantograph parameter sets: load by name or from a TOML file, apply overrides.
 
 A set is read from data/pantographs.toml (or a file of the same shape) into one frozen
-`PantographParams`. Every number has a flat override name, numbered from the head down
-as in the thesis (m1 = head, m2 = frame / upper frame, m3 = lower frame; k_i, c_i is the
-link below body i, so k1 is the head suspension and the last k is the link to the roof).
+`PantographParams`. The shape: a 2-mass set gives m1, k1, c1, m2, k2, c2 (and j1, b, l for
+a rolling head); a chain gives lists m, k, c from the head down; optional are ks, ds,
+preload or static_uplift, contact_stiffness, aero (formula or kind) and aero_body.
+
+Every number has a flat override name, numbered from the head down as in the thesis
+(m1 = head, m2 = frame / upper frame, m3 = lower frame; k_i, c_i is the link below body i,
+so k1 is the head suspension and the last k is the link to the roof).
 
     >>> p = load_params("thesis-2mass", {"k1": 4500.0})
     >>> p.body_names, p.masses        # roof -> head: ('frame', 'head'), (15.0, 7.2)
@@ -169,8 +173,9 @@ def _flatten(name: str, t: dict, modal: bool) -> tuple[dict, dict]:
     """(overridable numbers by flat name, the non-numeric rest)."""
     flat: dict[str, float] = {}
     if "m" in t:  # lists from the head down
-        m, k, c = t["m"], t.get("k", []), t.get("c", [])
-        if not (len(m) == len(k) == len(c)) or len(m) not in BODY_NAMES:
+        m, k, c = t["m"], t.get("k"), t.get("c")
+        if not all(isinstance(v, list) for v in (m, k, c)) or not (len(m) == len(k) == len(c)) \
+                or len(m) not in BODY_NAMES:
             raise ValueError(f"pantograph {name!r}: m, k, c must be lists of equal length 1..3")
         for i, (mi, ki, ci) in enumerate(zip(m, k, c), start=1):
             flat[f"m{i}"], flat[f"k{i}"], flat[f"c{i}"] = (_number(name, f"m{i}", mi),
@@ -197,13 +202,17 @@ def _flatten(name: str, t: dict, modal: bool) -> tuple[dict, dict]:
         flat["preload"] = _number(name, "preload", preload)
     if modal:
         flat.update(MODAL_DEFAULTS)
+    # aero: explicit 'aero' (formula or kind) wins; the thesis structure (roll head) takes the
+    # thesis table on the head; otherwise none. A formula acts on the upper frame if any.
     aero = t.get("aero", "thesis-table" if roll else "none")
+    formula_body = "upper" if n == 3 else "head"
     fixed = {
         "description": str(t.get("description", "")), "status": str(t.get("status", "user")),
         "n": n, "roll": roll, "modal": modal, "preload_choices": choices,
         # overridable though absent by default (auto-chosen or chosen per catenary)
         "optional": (("m_c", "c_c") if modal else ()) + (("preload",) if "preload" not in flat else ()),
-        "aero": str(aero), "aero_body": str(t.get("aero_body", "upper" if aero not in ("none", "thesis-table") else "head")),
+        "aero": str(aero),
+        "aero_body": str(t.get("aero_body", formula_body if aero not in ("none", "thesis-table") else "head")),
         "air_spring_range": tuple(t["air_spring_range"]) if "air_spring_range" in t else None,
     }
     return flat, fixed
