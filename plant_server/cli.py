@@ -9,6 +9,27 @@ from protocol import errors as E
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
+# Subcommands that live in their own module: `register(subparsers)` adds the parser and
+# sets `func=main`; `main(args) -> exit code`. A module not written yet is simply absent.
+PLUGGED_COMMANDS = ("plant_server.swap_cmd", "plant_server.replay", "plant_server.calibrate",
+                    "plant_server.study", "plant_server.validation")
+
+
+class _Absent:
+    @staticmethod
+    def register(sub) -> None:
+        pass
+
+
+def _plug(name: str):
+    import importlib
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as e:
+        if e.name == name:
+            return _Absent
+        raise
+
 EPILOG = """\
 examples:
   plant-server run scenarios/quickstart.toml                 plant + controller, two processes over TCP
@@ -62,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(serve)
     serve.add_argument("--endpoint", required=True, metavar="ENDPOINT",
                        help="tcp://HOST:PORT (port 0 picks a free one; a non-loopback HOST needs a token)")
+
+    for module in PLUGGED_COMMANDS:  # each module adds its own subcommand (register) and runs it (main)
+        _plug(module).register(sub)
 
     rep = sub.add_parser("report", help="rebuild summary.json and plots from a results folder",
                          description="Read DIR/trace.csv (also a partial one from a crashed run) and "
@@ -125,6 +149,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args, serve=args.command == "serve")
         if args.command == "report":
             return _report(args)
+        if hasattr(args, "func"):
+            return args.func(args)
     except E.ScenarioError as e:
         print(f"plant-server: {e}", file=sys.stderr)
         return EXIT_USAGE

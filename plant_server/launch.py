@@ -36,14 +36,21 @@ class RunResult:
 
 
 def build_plant(sc: Scenario):
-    from .plant import make_plant
+    """The scenario's plant: the lumped model, or the finite-element one for catenary 'fe:…'."""
     p = sc.plant
+    kwargs = dict(model=p.model, catenary=p.catenary, catenary_params=p.catenary_params or None,
+                  direction=p.direction, preload=p.preload, speed_kmh=p.speed,
+                  speed_profile=list(p.speed_profile) if p.speed_profile else None,
+                  actuator=p.actuator, overrides=p.overrides or None, dt=sc.run.dt,
+                  substeps=sc.run.substeps, t0=sc.run.t0, x0=sc.run.x0)
+    if p.actuator_params:
+        kwargs["actuator_params"] = p.actuator_params
     try:
-        return make_plant(model=p.model, catenary=p.catenary, catenary_params=p.catenary_params or None,
-                          direction=p.direction, preload=p.preload, speed_kmh=p.speed,
-                          speed_profile=list(p.speed_profile) if p.speed_profile else None,
-                          actuator=p.actuator, overrides=p.overrides or None, dt=sc.run.dt,
-                          substeps=sc.run.substeps, t0=sc.run.t0, x0=sc.run.x0)
+        if p.catenary.startswith("fe:"):
+            from .models.fe_plant import make_fe_plant
+            return make_fe_plant(**kwargs)
+        from .plant import make_plant
+        return make_plant(**kwargs)
     except (ValueError, KeyError, FileNotFoundError) as e:
         raise E.ScenarioError(sc.source, [f"plant: {e}"]) from None
 

@@ -48,6 +48,7 @@ class PlantCfg:
     speed: float | None
     speed_profile: tuple[tuple[float, float], ...] | None
     actuator: str
+    actuator_params: dict[str, Any]
     overrides: dict[str, float]
 
 
@@ -203,7 +204,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         t0=r.number("t0", 0.0, unit="s"), x0=r.number("x0", 0.0, unit="m"))
 
     p = c.section("plant", ("model", "catenary", "catenary_params", "direction", "preload", "speed",
-                            "speed_profile", "actuator", "overrides"))
+                            "speed_profile", "actuator", "actuator_params", "overrides"))
     speed = p.number("speed", None, lo=0.0, hi=600.0, unit="km/h")
     profile = p.profile("speed_profile")
     if speed is not None and profile is not None:
@@ -218,7 +219,8 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         direction=p.choice("direction", "closed", DIRECTIONS),
         preload=p.number("preload", None, lo=0.0, hi=500.0, unit="N"),
         speed=speed, speed_profile=profile,
-        actuator=p.choice("actuator", "frame", ACTUATORS), overrides=p.number_table("overrides"))
+        actuator=p.choice("actuator", "frame", ACTUATORS), actuator_params=p.table("actuator_params"),
+        overrides=p.number_table("overrides"))
 
     ctl = c.section("controller", ("name", "params"))
     controller = ControllerCfg(name=ctl.string("name", "passive"), params=ctl.table("params"))
