@@ -89,8 +89,15 @@ def run_controller(controller, endpoint: str, *, name: str = "controller", token
                 ch.close()
                 return ClientResult(answered, m, welcome)
             elif isinstance(m, Activate):
+                # Bumpless transfer: a controller with memory starts from the recent past.
+                warm = getattr(controller, "warm_start", None)
+                if warm is not None:
+                    warm(m.k, m.history)
                 active, wait = True, welcome.step_deadline
             elif isinstance(m, Deactivate):
+                if m.leave:
+                    ch.close()
+                    return ClientResult(answered, None, welcome)
                 active, wait = False, idle_timeout
     except E.Rejected:
         raise

@@ -24,7 +24,7 @@ from protocol.transports.token import load_token
 from .record import Recorder
 from .scenario import Scenario
 from .security import check_bind
-from .server import PlantServer, RunFailed, ServeOptions
+from .server import PlantServer, RunFailed, ScheduledSwap, ServeOptions
 
 
 @dataclass
@@ -81,14 +81,36 @@ def run_meta(sc: Scenario, plant, n_steps: int) -> dict:
     }
 
 
-class _ControllerProcess:
-    """The scenario's controller as a child process: `controller-client NAME --endpoint …`."""
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller a run starts: the scenario's, a [[standby]] entry, or a swap target."""
+    spec: str
+    name: str
+    params: dict
+    standby: bool = False
+    shadow: bool = False
 
-    def __init__(self, sc: Scenario, endpoint: str, log_path: Path):
-        cmd = [sys.executable, "-m", "controller_client", sc.controller.name, "--endpoint", endpoint,
-               "--quiet", "--connect-timeout", str(sc.run.connect_timeout)]
-        for key, value in sc.controller.params.items():
+
+def controllers_of(sc: Scenario) -> list[ControllerSpec]:
+    out = [ControllerSpec(sc.controller.name, sc.controller.name, sc.controller.params)]
+    for s in sc.standby:
+        out.append(ControllerSpec(s.controller, s.name, s.params, standby=True, shadow=s.shadow))
+    for sw in sc.swaps:  # a swap target nobody declared: start it standby with no parameters
+        if sw.to not in {c.name for c in out}:
+            out.append(ControllerSpec(sw.to, sw.to, {}, standby=True))
+    return out
+
+
+class _ControllerProcess:
+    """A controller as a child process: `controller-client SPEC --endpoint … --name NAME`."""
+
+    def __init__(self, c: ControllerSpec, endpoint: str, log_path: Path, connect_timeout: float):
+        cmd = [sys.executable, "-m", "controller_client", c.spec, "--endpoint", endpoint, "--name", c.name,
+               "--quiet", "--connect-timeout", str(connect_timeout)]
+        cmd += ["--standby"] * c.standby + ["--shadow"] * c.shadow
+        for key, value in c.params.items():
             cmd += ["--set", f"{key}={_toml_value(value)}"]
+        self.name = c.name
         self.log_path = log_path
         self._log = open(log_path, "w")
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT)
@@ -97,7 +119,7 @@ class _ControllerProcess:
         rc = self.proc.poll()
         if rc is None:
             return None
-        return f"the controller process exited with status {rc}: {self.tail()}"
+        return f"the controller process {self.name!r} exited with status {rc}: {self.tail()}"
 
     def tail(self) -> str:
         self._log.flush()
@@ -148,18 +170,29 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                    t0=sc.run.t0, flush_every=max(1, round(sc.output.flush_every / sc.run.dt)),
                    run_meta=run_meta(sc, plant, n))
     listener = listen(ep, max_frame=sc.transport.max_frame)
+    swaps = tuple(ScheduledSwap(sw.step if sw.step is not None else int(round(sw.at / sc.run.dt)), sw.to)
+                  for sw in sc.swaps)
     opts = ServeOptions(n_steps=n, dt=sc.run.dt, t0=sc.run.t0, step_deadline=sc.run.step_deadline,
                         handshake_timeout=sc.run.handshake_timeout, connect_timeout=sc.run.connect_timeout,
                         token=token, server_name=f"pantocosim {sc.name}", scenario_hash=sc.hash,
-                        controller_params=sc.controller.params, transport=kind)
-    server = PlantServer(plant, listener, opts, rec, progress=progress)
-    child = thread = None
-    thread_error: list[BaseException] = []
-    if spawn_controller and kind == "memory":
-        thread = _controller_thread(sc, listener.address, token, thread_error)
-    elif spawn_controller:
-        child = _ControllerProcess(sc, listener.address, out / "controller.log")
-        server.peer_alive = child.dead
+                        controller_params=sc.controller.params, transport=kind, swaps=swaps,
+                        history=sc.run.swap_history, on_controller_loss=sc.run.on_controller_loss,
+                        hold_timeout=sc.run.hold_timeout)
+    fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
+    server = PlantServer(plant, listener, opts, rec, progress=progress, fallback=fallback)
+    children: list[_ControllerProcess] = []
+    threads: list[threading.Thread] = []
+    thread_errors: list[BaseException] = []
+    if spawn_controller:
+        for c in controllers_of(sc):
+            if kind == "memory":
+                threads.append(_controller_thread(c, listener.address, token, sc.run.connect_timeout,
+                                                  thread_errors))
+            else:
+                children.append(_ControllerProcess(c, listener.address, out / f"controller-{_safe(c.name)}.log",
+                                                   sc.run.connect_timeout))
+        if children:
+            server.peer_alive = lambda: children[0].dead()
     else:
         print(f"plant-server: listening on {listener.address} (waiting up to "
               f"{sc.run.connect_timeout:g} s for a controller)", file=sys.stderr, flush=True)
@@ -169,30 +202,43 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
         outcome = server.serve()
     except RunFailed as e:
         error = str(e)
-        if child is not None and child.dead():
-            error += f" [{child.tail()}]"
+        dead = [why for c in children if (why := c.dead())]
+        if dead:
+            error += " [" + "; ".join(dead) + "]"
     finally:
         listener.close()
-        if thread is not None:
-            thread.join(timeout=sc.run.step_deadline + 1.0)
-        if child is not None:
-            child.finish()
+        for t in threads:
+            t.join(timeout=sc.run.step_deadline + 1.0)
+        for c in children:
+            c.finish()
         rec.close()
     return _finish(sc, rec, out, outcome, error, kind, plots)
 
 
-def _controller_thread(sc, endpoint, token, errors):
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
+def _fallback_controller(sc: Scenario):
+    from controller_client.controllers import ControllerLoadError, make_controller
+    try:
+        return make_controller(sc.run.fallback)
+    except ControllerLoadError as e:
+        raise E.ScenarioError(sc.source, [f"run.fallback: {e}"]) from None
+
+
+def _controller_thread(c: ControllerSpec, endpoint, token, connect_timeout, errors):
     from controller_client.client import run_controller
     from controller_client.controllers import make_controller
 
     def target():
         try:
-            run_controller(make_controller(sc.controller.name, sc.controller.params), endpoint,
-                           name=sc.controller.name, token=token, connect_timeout=sc.run.connect_timeout)
+            run_controller(make_controller(c.spec, c.params), endpoint, name=c.name, token=token,
+                           connect_timeout=connect_timeout, standby=c.standby, shadow=c.shadow)
         except BaseException as e:  # reported through the server's view of the run
             errors.append(e)
 
-    t = threading.Thread(target=target, name="pantocosim-controller", daemon=True)
+    t = threading.Thread(target=target, name=f"pantocosim-controller-{c.name}", daemon=True)
     t.start()
     return t
 

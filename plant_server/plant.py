@@ -5,11 +5,21 @@
     y = plant.step([u])          # u held over [t_k, t_k+1); measurements at t_k+1
 
 Measurement names are a contract (controllers, analysis, the trace read them).
+
+Actuators: 'frame' / 'head' are ideal forces (the control is the force, clipped to
++-CONTROL_LIMIT), 'none' ignores the control, 'air-spring' (thesis ch. 9,
+models/actuator.py) makes the control the REQUESTED air-spring force as a deviation from
+the static preload; the frame gets the delivered force. Its measurements add, after
+control_force (= the delivered force): actuator_force, actuator_request (the request
+after clipping to the range), actuator_saturated (1 while the request as sent or the
+delivered force lies beyond the range), actuator_rate_limited (1 while the valve runs at
+its rate limit). describe()["actuator"] carries the transfer function and the limits.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Protocol, Sequence, runtime_checkable
 
 from .models.aero import DIRECTIONS
@@ -19,7 +29,7 @@ from .models.dynamics import evaluate, rhs
 from .models.equilibrium import static_equilibrium
 from .models.fast_two_body import make_two_body_stepper
 from .models.integrator import INTEGRATOR, rk4_exchange_step
-from .models.linearize import linear_model
+from .models.linearize import linear_model, linear_model_with_actuator
 from .models.params import PantographParams, load_params
 from .models.speed import make_speed
 
@@ -52,7 +62,25 @@ def measurement_names(chain: Chain) -> tuple[tuple[str, str], ...]:
         names += [("roll", "rad"), ("roll_rate", "rad/s")]
     if chain.i_cat >= 0:
         names += [("z_cat", "m"), ("vz_cat", "m/s")]
-    return tuple(names + [("stop_force", "N"), ("aero_force", "N"), ("control_force", "N")])
+    names += [("stop_force", "N"), ("aero_force", "N"), ("control_force", "N")]
+    if chain.air is not None:
+        names += [("actuator_force", "N"), ("actuator_request", "N"), ("actuator_saturated", "1"),
+                  ("actuator_rate_limited", "1")]
+    return tuple(names)
+
+
+def actuator_description(chain: Chain) -> dict:
+    """model["actuator"]: kind, requested->delivered transfer function (s-domain num/den,
+    descending powers), poles [Hz], limits of the control channel lo/hi [N], rate [N/s]
+    (None = no limit), the body it acts on."""
+    if chain.air is not None:
+        return {**chain.air.describe(), "body": chain.body_names[chain.act_body]}
+    lim = 0.0 if chain.act_body < 0 else CONTROL_LIMIT
+    return {"kind": chain.actuator, "num": [0.0] if chain.act_body < 0 else [1.0], "den": [1.0],
+            "poles_hz": [], "lo": -lim, "hi": lim, "rate": None, "request": "force", "control": "force",
+            "body": chain.body_names[chain.act_body] if chain.act_body >= 0 else None,
+            "about": "ideal actuator: delivered force = control force, clipped to [lo, hi]"
+                     if chain.act_body >= 0 else "no actuator: the control is ignored"}
 
 
 class PantographPlant:
@@ -65,8 +93,10 @@ class PantographPlant:
         self.dt, self.substeps, self.t0, self.x0 = dt, substeps, t0, x0
         self.measurements = measurement_names(chain)
         lim = 0.0 if chain.act_body < 0 else CONTROL_LIMIT
-        self.controls = (("force", "N", -lim, lim),)
-        self._lo, self._hi = -lim, lim
+        self._lo, self._hi = (chain.air.lo, chain.air.hi) if chain.air is not None else (-lim, lim)
+        self.controls = (("force", "N", self._lo, self._hi),)
+        self._air = chain.air
+        self._request = 0.0  # the last request as sent (air spring: saturation flag)
         # where the per-body outputs sit in the state and its derivative
         nq = chain.n_q
         self._body_idx = tuple((i, nq + i) for i in range(chain.n_bodies))
@@ -87,7 +117,13 @@ class PantographPlant:
     def reset(self) -> list[float]:
         """Back to t0, in static equilibrium at x0 on the local stiffness; y_0."""
         self.k = 0
-        self.state = static_equilibrium(self.t0, self.chain, self.catenary, self.speed)
+        chain = self.chain
+        if chain.air is not None:  # the actuator rests at zero deviation: equilibrium of the rest
+            mech = replace(chain, air=None, n_act=0, state_names=chain.state_names[:chain.n_plant_states])
+            self.state = static_equilibrium(self.t0, mech, self.catenary, self.speed) + [0.0] * chain.n_act
+        else:
+            self.state = static_equilibrium(self.t0, chain, self.catenary, self.speed)
+        self._request = 0.0
         return self._observe(self.t0, self.state, 0.0)
 
     def step(self, u: Sequence[float]) -> list[float]:
@@ -96,6 +132,7 @@ class PantographPlant:
         force = float(u[0])
         if not math.isfinite(force):
             raise ValueError(f"control force must be finite, got {u[0]!r}")
+        self._request = force
         force = self._lo if force < self._lo else (self._hi if force > self._hi else force)
         t_k = self.t0 + self.k * self.dt
         if self._fast_step is not None:
@@ -120,13 +157,23 @@ class PantographPlant:
         for i, j in self._body_idx:
             out += (s[i], s[j], deriv[j])
         out += [s[j] for j in self._extra_idx]
-        out += (f_stop, aero, force if self._control_out else 0.0)
+        air = self._air
+        if air is None:
+            out += (f_stop, aero, force if self._control_out else 0.0)
+            return out
+        ia = self.chain.n_plant_states
+        f_act = s[ia + 1]
+        delivered = air.clip(f_act)
+        saturated = not (air.lo <= self._request <= air.hi) or delivered != f_act
+        out += (f_stop, aero, delivered, delivered, force, 1.0 if saturated else 0.0,
+                1.0 if air.rate_limited(s[ia], force) else 0.0)
         return out
 
     def describe(self) -> dict:
         """Plain data (str/int/float/bool/list/dict) for WELCOME and the run metadata."""
         chain = self.chain
         catenary = {"name": self.catenary_name, **self.catenary.describe()}
+        linear = linear_model(chain)
         out = {
             "model": self.params.name,
             "parameters": self.params.as_dict(),
@@ -135,13 +182,15 @@ class PantographPlant:
             "direction": self.direction,
             "preload": float(chain.preload),
             "static_contact_force": float(chain.f_static),
-            "actuator": chain.actuator,
+            "actuator": actuator_description(chain),
             "dt": float(self.dt), "t0": float(self.t0), "x0": float(self.x0),
             "substeps": int(self.substeps),
             "integrator": INTEGRATOR,
             "measurements": [list(m) for m in self.measurements],
             "controls": [list(c) for c in self.controls],
-            "linear_model": linear_model(chain),
+            "linear_model": linear,  # = "linear" (kept for existing readers)
+            "linear": linear,
+            "linear_with_actuator": linear_model_with_actuator(chain),
         }
         if chain.modal:
             out["modal_catenary"] = {"m_c": float(chain.m_c), "c_c": float(chain.c_c),
@@ -168,9 +217,12 @@ def _choose_preload(params: PantographParams, preload, catenary: str) -> Pantogr
 
 def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict | None = None,
                direction: str = "closed", preload: float | None = None, speed_kmh: float | None = None,
-               speed_profile=None, actuator: str = "frame", overrides: dict | None = None,
-               dt: float = 1e-3, substeps: int = 1, t0: float = 0.0, x0: float = 0.0) -> PantographPlant:
-    """Build a plant; every bad argument raises ValueError saying what is allowed."""
+               speed_profile=None, actuator: str = "frame", actuator_params: dict | None = None,
+               overrides: dict | None = None, dt: float = 1e-3, substeps: int = 1, t0: float = 0.0,
+               x0: float = 0.0) -> PantographPlant:
+    """Build a plant; every bad argument raises ValueError saying what is allowed.
+    `actuator_params` ([plant.actuator_params]): the air spring's valve_hz, bellows_hz,
+    bellows_zeta, rate [N/s], lo/hi [N, total force] (models/actuator.py)."""
     if direction not in DIRECTIONS:
         raise ValueError(f"unknown direction {direction!r}; allowed: {', '.join(DIRECTIONS)}")
     if actuator not in ACTUATORS:
@@ -188,6 +240,6 @@ def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict 
     cat = catenary_from_name(catenary, catenary_params)
     speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))
     chain = build_chain(params, actuator=actuator, k_mean=cat.k_mean, direction=direction,
-                        v_ref=speed.velocity(float(t0)))
+                        v_ref=speed.velocity(float(t0)), actuator_params=actuator_params)
     return PantographPlant(params=params, chain=chain, catenary=cat, catenary_name=catenary, speed=speed,
                            direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0))

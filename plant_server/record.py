@@ -17,6 +17,8 @@ from array import array
 from pathlib import Path
 from typing import Any
 
+import msgpack
+
 from protocol.framing import frame
 
 
@@ -41,15 +43,20 @@ class Recorder:
     formatted by the trace-writer process (trace_writer.py) chunk by chunk."""
 
     def __init__(self, out_dir: str | Path, *, measurements, controls, dt: float, t0: float = 0.0,
-                 flush_every: int = 1000, run_meta: dict | None = None):
+                 flush_every: int = 1000, run_meta: dict | None = None, recording: bool = True):
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         for stale in ("trace.csv", "events.jsonl", "summary.json", "recording.msgpack"):
             (self.dir / stale).unlink(missing_ok=True)
         self.dt, self.t0 = dt, t0
         self.flush_every = max(1, int(flush_every))
-        self.ncols = 1 + len(measurements) + len(controls)
+        self.ncols = 1 + len(measurements) + len(controls) + 1  # k, y, u, controller index
         self._rows = array("d")
+        self._frames: list = []       # wire recording records, handed over at flush
+        self._shadows: list = []      # shadow controllers' answers
+        self._names: list[str] = []   # controller names; the trace's last column indexes them
+        self._ctrl = 0.0
+        self.recording = recording
         self._pending = 0
         self._lock = threading.Lock()  # events arrive from handshake threads too
         self.rows_written = 0
@@ -58,12 +65,17 @@ class Recorder:
         if run_meta is not None:
             write_json_atomic(self.dir / "run.json", run_meta)
         header = ["k", "t [s]"] + [f"{n} [{u}]" for n, u in measurements] + \
-                 [f"u_{c[0]} [{c[1]}]" for c in controls]
+                 [f"u_{c[0]} [{c[1]}]" for c in controls] + ["controller"]
         self._writer = subprocess.Popen(
             [sys.executable, "-m", "plant_server.trace_writer"], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, cwd=os.getcwd(), env=_child_env())
-        self._send(json.dumps({"path": str((self.dir / "trace.csv").resolve()), "header": ",".join(header),
-                               "ncols": self.ncols, "t0": t0, "dt": dt, "cpus": _other_cpus()}).encode())
+        rec_header = {"kind": "pantocosim-recording", "version": 1, "dt": dt, "t0": t0,
+                      "measurements": [list(m) for m in measurements], "controls": [list(c) for c in controls],
+                      "run": run_meta or {}}
+        self._send(b"H" + json.dumps({
+            "dir": str(self.dir.resolve()), "header": ",".join(header), "ncols": self.ncols, "t0": t0,
+            "dt": dt, "cpus": _other_cpus(), "recording": recording, "recording_header": rec_header,
+            "controls": [c[0] for c in controls]}, default=_jsonable).encode())
         self._events = open(self.dir / "events.jsonl", "a")
 
     def _send(self, payload: bytes) -> None:
@@ -76,18 +88,48 @@ class Recorder:
         rows.append(k)
         rows.extend(y)
         rows.extend(u)
+        rows.append(self._ctrl)
         self.last_step = k
         self._pending += 1
         if self._pending >= self.flush_every:
             self.flush()
 
+    def active_controller(self, name: str) -> None:
+        """From the next row on, the trace's controller column says `name`."""
+        with self._lock:
+            if name not in self._names:
+                self._names.append(name)
+                self._send(b"N" + json.dumps({"names": self._names}).encode())
+        self._ctrl = float(self._names.index(name))
+
+    def tap_for(self, conn: str):
+        """A channel tap that records every frame of connection `conn`, both ways."""
+        if not self.recording:
+            return None
+        frames, clock = self._frames, time.monotonic
+
+        def tap(direction: str, payload: bytes, k) -> None:
+            frames.append((clock(), direction, conn, k, payload))
+        return tap
+
+    def shadow(self, k: int, name: str, u) -> None:
+        self._shadows.append([k, name, *u])
+
     def flush(self) -> None:
         with self._lock:
-            if self._pending and self._writer.stdin and not self._writer.stdin.closed:
+            if not (self._writer.stdin and not self._writer.stdin.closed):
+                return
+            if self._pending:
                 rows, self._rows = self._rows, array("d")
                 self.rows_written += self._pending
                 self._pending = 0
-                self._send(rows.tobytes())
+                self._send(b"R" + rows.tobytes())
+            for tag, items in ((b"F", self._frames), (b"S", self._shadows)):
+                n = len(items)  # taken in place: taps on other threads keep appending
+                if n:
+                    chunk = items[:n]
+                    del items[:n]
+                    self._send(tag + msgpack.packb(chunk, use_bin_type=True))
 
     def event(self, kind: str, **fields) -> None:
         """Append one event, after handing the writer every row so far."""

@@ -36,6 +36,9 @@ class RunCfg:
     on_controller_loss: str
     t0: float
     x0: float
+    hold_timeout: float
+    fallback: str
+    swap_history: int
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,15 @@ class SwapCfg:
     to: str
     at: float | None
     step: int | None
+
+
+@dataclass(frozen=True)
+class StandbyCfg:
+    """Another controller process started with the run, standby (or shadowing)."""
+    name: str
+    controller: str
+    params: dict[str, Any]
+    shadow: bool
 
 
 @dataclass(frozen=True)
@@ -102,6 +114,7 @@ class Scenario:
     plant: PlantCfg
     controller: ControllerCfg
     swaps: tuple[SwapCfg, ...]
+    standby: tuple[StandbyCfg, ...]
     transport: TransportCfg
     output: OutputCfg
     analysis: AnalysisCfg
@@ -183,9 +196,11 @@ def scenario_from_dict(raw: dict, *, name: str = "scenario", source: str = "<sce
 
 
 def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
-    c.allow_sections("run", "plant", "controller", "swap", "transport", "output", "analysis", "expect")
+    c.allow_sections("run", "plant", "controller", "swap", "standby", "transport", "output", "analysis",
+                     "expect")
     r = c.section("run", ("duration", "distance", "dt", "substeps", "seed", "step_deadline",
-                          "handshake_timeout", "connect_timeout", "on_controller_loss", "t0", "x0"))
+                          "handshake_timeout", "connect_timeout", "on_controller_loss", "t0", "x0",
+                          "hold_timeout", "fallback", "swap_history"))
     duration = r.number("duration", None, lo=0.0, lo_open=True, unit="s")
     distance = r.number("distance", None, lo=0.0, lo_open=True, unit="m")
     if duration is not None and distance is not None:
@@ -201,7 +216,9 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         handshake_timeout=r.number("handshake_timeout", 10.0, lo=0.0, lo_open=True, unit="s"),
         connect_timeout=r.number("connect_timeout", 30.0, lo=0.0, lo_open=True, unit="s"),
         on_controller_loss=r.choice("on_controller_loss", "abort", LOSS_POLICIES),
-        t0=r.number("t0", 0.0, unit="s"), x0=r.number("x0", 0.0, unit="m"))
+        t0=r.number("t0", 0.0, unit="s"), x0=r.number("x0", 0.0, unit="m"),
+        hold_timeout=r.number("hold_timeout", 60.0, lo=0.0, lo_open=True, unit="s"),
+        fallback=r.string("fallback", "passive"), swap_history=r.integer("swap_history", 10, lo=1, hi=100000))
 
     p = c.section("plant", ("model", "catenary", "catenary_params", "direction", "preload", "speed",
                             "speed_profile", "actuator", "actuator_params", "overrides"))
@@ -226,6 +243,13 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
     controller = ControllerCfg(name=ctl.string("name", "passive"), params=ctl.table("params"))
 
     swaps = tuple(_swap(c, i, s) for i, s in enumerate(c.array_of_tables("swap")))
+    standby = tuple(_standby(c, i, s) for i, s in enumerate(c.array_of_tables("standby")))
+    names = [controller.name] + [s.name for s in standby if s]
+    if len(set(names)) != len(names):
+        c.problem(f"standby: controller names must be unique, got {', '.join(names)}")
+    for i, sw in enumerate(swaps):
+        if sw and sw.step is not None and duration is not None and sw.step >= round(duration / (dt or 0.001)):
+            c.problem(f"swap[{i}].step: {sw.step} is beyond the run's last step")
 
     t = c.section("transport", ("kind", "endpoint", "max_frame", "pin"))
     kind = t.choice("kind", "tcp", TRANSPORTS)
@@ -245,6 +269,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
 
     expect = tuple(_expectation(c, k, v) for k, v in c.table_at("expect").items())
     return Scenario(name=name, source=source, run=run, plant=plant, controller=controller, swaps=swaps,
+                    standby=standby,
                     transport=transport, output=output, analysis=analysis, expect=expect, raw=raw)
 
 
@@ -255,6 +280,13 @@ def _swap(c: Checker, i: int, entry: Any) -> SwapCfg | None:
     if (at is None) == (step is None):
         c.problem(f"swap[{i}]: give exactly one of 'at' (s) or 'step'")
     return SwapCfg(to=s.string("to", None, required=True), at=at, step=step)
+
+
+def _standby(c: Checker, i: int, entry: Any) -> StandbyCfg | None:
+    s = c.entry(f"standby[{i}]", entry, ("name", "controller", "params", "shadow"))
+    controller = s.string("controller", None, required=True)
+    return StandbyCfg(name=s.string("name", controller), controller=controller, params=s.table("params"),
+                      shadow=s.boolean("shadow", False))
 
 
 def _expectation(c: Checker, key: str, spec: Any) -> Expectation | None:

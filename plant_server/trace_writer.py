@@ -1,14 +1,18 @@
-"""The trace writer: a child process that turns binary rows into trace.csv.
+"""The trace writer: a child process that turns binary rows into trace.csv and appends
+the wire recording, off the lockstep path.
 
 Formatting floats (repr, exact round trip) costs ~0.35 µs each, the largest single cost
-of a lockstep step. The plant hands whole chunks of float64 rows to this process, which
-runs on another CPU when there is one, so the step loop only appends to an array.
+of a lockstep step. The plant hands whole chunks to this process, which runs on another
+CPU when there is one, so the step loop only appends to arrays and lists.
 
-Wire (stdin): frames of protocol.framing; the first is the JSON header
-{"path", "header", "ncols", "t0", "dt", "cpus"}, each following one is a chunk of rows
-[k, y..., u...] as native float64, and EOF ends it. When the parent dies (even kill -9),
-EOF arrives too and everything received is written. On exit it prints
-{"rows", "sha256", "last_step"} as JSON on stdout.
+Wire (stdin): frames of protocol.framing, each starting with a tag byte:
+  H  JSON header {"dir", "header", "ncols", "t0", "dt", "cpus", "recording": bool}
+  R  rows [k, y..., u..., controller index] as native float64
+  N  JSON {"names": [...]}: controller names by index (the trace's controller column)
+  F  msgpack array of recording records [t_mono, dir, conn, k, payload]
+  S  msgpack array of shadow answers [k, name, u...]
+EOF ends it, also when the parent dies (even kill -9): everything received is written.
+On exit it prints {"rows", "sha256", "last_step"} as JSON on stdout.
 """
 from __future__ import annotations
 
@@ -17,6 +21,9 @@ import json
 import os
 import sys
 from array import array
+from pathlib import Path
+
+import msgpack
 
 from protocol.framing import FrameBuffer
 
@@ -29,54 +36,94 @@ def _move_off(cpus: list[int]) -> None:
         pass
 
 
-def write_rows(out, sha, chunk: bytes, ncols: int, t0: float, dt: float) -> tuple[int, int | None]:
-    values = array("d")
-    values.frombytes(chunk)
-    lines = []
-    last = None
-    for i in range(0, len(values), ncols):
-        k = int(values[i])
-        lines.append(f"{k},{t0 + k * dt!r},{','.join(map(repr, values[i + 1:i + ncols]))}\n")
-        last = k
-    text = "".join(lines)
-    out.write(text)
-    out.flush()
-    sha.update(text.encode())
-    return len(lines), last
+class Writer:
+    def __init__(self, header: dict):
+        self.h = header
+        d = Path(header["dir"])
+        self.trace = open(d / "trace.csv", "w", newline="")
+        self.sha = hashlib.sha256()
+        self.names: list[str] = []
+        self.rows = 0
+        self.last = None
+        self._text(header["header"] + "\n")
+        self.recording = open(d / "recording.msgpack", "ab") if header.get("recording") else None
+        if self.recording is not None and header.get("recording_header") is not None:
+            self.recording.write(msgpack.packb(header["recording_header"], use_bin_type=True))
+            self.recording.flush()
+        self.shadow = None
+        self._dir = d
+
+    def _text(self, text: str) -> None:
+        self.trace.write(text)
+        self.trace.flush()
+        self.sha.update(text.encode())
+
+    def rows_chunk(self, chunk: bytes) -> None:
+        values = array("d")
+        values.frombytes(chunk)
+        ncols, t0, dt, names = self.h["ncols"], self.h["t0"], self.h["dt"], self.names
+        lines = []
+        for i in range(0, len(values), ncols):
+            k = int(values[i])
+            who = names[int(values[i + ncols - 1])] if names else ""
+            lines.append(f"{k},{t0 + k * dt!r},{','.join(map(repr, values[i + 1:i + ncols - 1]))},{who}\n")
+            self.last = k
+        self.rows += len(lines)
+        self._text("".join(lines))
+
+    def frames_chunk(self, chunk: bytes) -> None:
+        if self.recording is None:
+            return
+        pack = msgpack.Packer(use_bin_type=True).pack
+        self.recording.write(b"".join(pack(r) for r in msgpack.unpackb(chunk, raw=False)))
+        self.recording.flush()
+
+    def shadow_chunk(self, chunk: bytes) -> None:
+        if self.shadow is None:
+            self.shadow = open(self._dir / "shadow.csv", "w", newline="")
+            self.shadow.write("k,controller," + ",".join(f"u_{c}" for c in self.h.get("controls", [])) + "\n")
+        self.shadow.write("".join(f"{r[0]},{r[1]},{','.join(map(repr, r[2:]))}\n"
+                                  for r in msgpack.unpackb(chunk, raw=False)))
+        self.shadow.flush()
+
+    def close(self) -> None:
+        for f in (self.trace, self.recording, self.shadow):
+            if f is not None:
+                f.close()
 
 
 def main() -> int:
     stdin = sys.stdin.buffer
     buf = FrameBuffer(max_frame=1 << 30)
-    header = None
-    out = None
-    sha = hashlib.sha256()
-    rows, last = 0, None
+    w = None
     while True:
         data = stdin.read1(1 << 20)
         if data:
             buf.feed(data)
         while (frame := buf.next_frame()) is not None:
-            if header is None:
-                header = json.loads(frame)
+            tag, body = frame[:1], frame[1:]
+            if tag == b"H":
+                header = json.loads(body)
                 _move_off(header.get("cpus", []))
-                out = open(header["path"], "w", newline="")
-                text = header["header"] + "\n"
-                out.write(text)
-                out.flush()
-                sha.update(text.encode())
-            else:
-                n, k = write_rows(out, sha, frame, header["ncols"], header["t0"], header["dt"])
-                rows += n
-                last = k if k is not None else last
+                w = Writer(header)
+            elif tag == b"R":
+                w.rows_chunk(body)
+            elif tag == b"N":
+                w.names = json.loads(body)["names"]
+            elif tag == b"F":
+                w.frames_chunk(body)
+            elif tag == b"S":
+                w.shadow_chunk(body)
         if not data:
             break
-    if out is not None:
-        out.close()
+    result = {"rows": 0, "sha256": hashlib.sha256().hexdigest(), "last_step": None}
+    if w is not None:
+        w.close()
+        result = {"rows": w.rows, "sha256": w.sha.hexdigest(), "last_step": w.last}
     try:
-        sys.stdout.write(json.dumps({"rows": rows, "sha256": sha.hexdigest(), "last_step": last}) + "\n")
+        sys.stdout.write(json.dumps(result) + "\n")
         sys.stdout.flush()
-    except BrokenPipeError:  # the parent is gone; the trace on disk is what matters
+    except BrokenPipeError:  # the parent is gone; the files on disk are what matters
         pass
     return 0
 

@@ -47,7 +47,8 @@ def test_two_processes_over_tcp_give_the_memory_trace_bit_for_bit(tmp_path):
     assert tcp["steps"] == mem["steps"] == N
     assert tcp["trace_sha256"] == mem["trace_sha256"]
     rows = (tmp_path / "tcp" / "trace.csv").read_text().splitlines()
-    assert rows[0] == "k,t [s],x [m],v [m/s],u_force [N]" and len(rows) == N + 1
+    assert rows[0] == "k,t [s],x [m],v [m/s],u_force [N],controller" and len(rows) == N + 1
+    assert rows[-1].endswith(",msd-pd")
     # The controller really acted: the PD damps the oscillation far faster than c = 0.4 would.
     assert abs(float(rows[-1].split(",")[2])) < 1e-4
 

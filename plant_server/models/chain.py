@@ -4,7 +4,9 @@ right-hand side needs precomputed (one formulation for 2-mass, 2-mass + roll, 3-
 Generalised coordinates q, measured from the static equilibrium reference:
     [z_<body> for bodies roof -> head] + [roll if the head rolls] + [z_cat if modal]
 and the state is q followed by dq/dt (names vz_<body>, roll_rate, vz_cat). An actuator
-with dynamics of its own (the air spring, thesis ch. 9) will append its states after these.
+with dynamics of its own (the air spring, thesis ch. 9, models/actuator.py) appends its
+states after these: [act_valve, act_force, act_force_rate] (N, N, N/s; deviations from
+the preload).
 
 Reference (q = 0): the static equilibrium on the mean catenary stiffness, unloaded wire
 at w = 0, no stagger, control 0, constant forces at the reference speed. The frame-to-roof
@@ -18,10 +20,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from .actuator import STATE_NAMES as ACT_STATE_NAMES
+from .actuator import AirSpring, make_air_spring
 from .aero import AeroUplift, make_aero
 from .params import PantographParams
 
-ACTUATORS = ("none", "frame", "head")  # 'air-spring' comes with actuator states appended
+ACTUATORS = ("none", "frame", "head", "air-spring")  # 'air-spring' appends actuator states
 
 __all__ = ["Chain", "build_chain", "stop_force", "series", "ACTUATORS"]
 
@@ -71,10 +75,16 @@ class Chain:
     n_q: int
     i_roll: int  # index in q, -1 = none
     i_cat: int  # index in q, -1 = none
-    state_names: tuple[str, ...]
+    state_names: tuple[str, ...]  # the whole integrated state, actuator states last
+    air: AirSpring | None = None  # actuator 'air-spring': its dynamics and limits
+    n_act: int = 0  # actuator states after the 2 n_q mechanical ones
 
     @property
     def n_states(self) -> int:
+        return 2 * self.n_q + self.n_act
+
+    @property
+    def n_plant_states(self) -> int:
         return 2 * self.n_q
 
     @property
@@ -86,12 +96,19 @@ class Chain:
 
 
 def build_chain(params: PantographParams, *, actuator: str, k_mean: float, direction: str = "closed",
-                v_ref: float = 0.0) -> Chain:
-    """The chain for a parameter set, actuator, mean catenary stiffness and reference speed [m/s]."""
+                v_ref: float = 0.0, actuator_params: dict | None = None) -> Chain:
+    """The chain for a parameter set, actuator, mean catenary stiffness and reference speed [m/s].
+    The air spring acts on the lowest body (the frame) and takes `actuator_params`."""
     if actuator not in ACTUATORS:
         raise ValueError(f"unknown actuator {actuator!r}; allowed: {', '.join(ACTUATORS)}")
     if params.preload is None:
         raise ValueError(f"pantograph {params.name!r}: no preload chosen (choices {params.preload_choices})")
+    air = None
+    if actuator == "air-spring":
+        air = make_air_spring(actuator_params, preload=params.preload, air_spring_range=params.air_spring_range)
+    elif actuator_params:
+        raise ValueError(f"plant.actuator_params {sorted(actuator_params)} apply to actuator 'air-spring' "
+                         f"only, not {actuator!r}")
     if not k_mean > 0.0:
         raise ValueError(f"mean catenary stiffness must be positive, got {k_mean}")
     names = params.body_names
@@ -120,9 +137,10 @@ def build_chain(params: PantographParams, *, actuator: str, k_mean: float, direc
         cat_ref=f_static / k_mean, preload=params.preload, aero=aero,
         aero_body=names.index(params.aero_body) if params.aero_kind != "none" else n - 1,
         aero_ref=aero_ref, actuator=actuator,
-        act_body={"none": -1, "frame": 0, "head": n - 1}[actuator],
+        act_body={"none": -1, "frame": 0, "head": n - 1, "air-spring": 0}[actuator],
         n_bodies=n, n_q=len(q_names), i_roll=i_roll, i_cat=i_cat,
-        state_names=tuple(q_names + rates),
+        state_names=tuple(q_names + rates + (list(ACT_STATE_NAMES) if air else [])),
+        air=air, n_act=len(ACT_STATE_NAMES) if air else 0,
     )
     if params.modal and (params.m_c is None or params.c_c is None):
         from .modal import choose_modal_mass  # needs the linear model of this chain

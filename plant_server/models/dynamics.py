@@ -13,7 +13,10 @@ Forces on the chain (positive up), in deviation from the reference:
     F_c pushes the head down and gives the roll moment -F_c y;
     modal (thesis ch. 8): F_c = max(0, k_c d + c_c' d') while d = z_c - z_cat + p0 > 0,
     and m_c hangs on k(x) and a parallel damper to the moving unloaded wire w(x);
-  - control: u on the actuated body (held over the exchange step).
+  - control: u on the actuated body (held over the exchange step); with the air spring
+    (chain.air, models/actuator.py) u is the request (already clipped to the range by the
+    plant), the body gets the delivered force clip(act_force) and the three actuator
+    states, appended after the mechanical ones, follow the valve + bellows dynamics.
 """
 
 from __future__ import annotations
@@ -82,16 +85,23 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
         f_c = k_cat * kc / (k_cat + kc) * pen if pen > 0.0 else 0.0
     f[h] -= f_c
 
+    air = chain.air
     act = chain.act_body
-    if act >= 0:
+    if air is not None:
+        ia = nq + nq
+        f[act] += air.clip(s[ia + 1])
+    elif act >= 0:
         f[act] += u
 
-    deriv = list(s[nq:])
+    deriv = list(s[nq:nq + nq])
     deriv += [fi * inv_m for fi, inv_m in zip(f, chain.inv_masses)]
     if i_roll >= 0:
         deriv.append((-chain.k_roll * theta - chain.c_roll * s[nq + i_roll] - f_c * y) / chain.j_roll)
     if chain.modal:
         deriv.append(a_cat)
+    if air is not None:
+        v_valve, g = s[ia], s[ia + 2]
+        deriv += (air.valve_rate(v_valve, u), g, air.wn2 * (v_valve - s[ia + 1]) - air.two_zeta_wn * g)
     return deriv, f_c, f_stop, aero, k_cat, w, y, x
 
 

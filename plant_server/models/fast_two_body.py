@@ -21,8 +21,8 @@ def make_two_body_stepper(chain: Chain, catenary, speed):
     step(t_k, state, u, dt, substeps) -> state at t_k + dt
     observe(t, state, u) -> (a_frame, a_head, f_c, f_stop, k_cat, w, y, x)
     """
-    if chain.n_bodies != 2 or chain.modal or not speed.constant:
-        return None
+    if chain.n_bodies != 2 or chain.modal or not speed.constant or chain.air is not None:
+        return None  # the air spring's states take the generic path
     at = catenary.at
     x0, v_train, t0 = speed.x0, speed.v, speed.t0
     k0, k1 = chain.stiffness

@@ -6,6 +6,12 @@ matrices, for controller design.
 
 x: the plant state (deviations from the static equilibrium), u: the control force.
 Outputs are deviations too: contact_force is F_c - F0 (F0 in 'operating_point').
+
+`linear_model` is the plant WITHOUT actuator dynamics: its input is the force on the
+actuated body (for the air spring: the delivered force deviation, named
+'actuator_force'). `linear_model_with_actuator` puts the actuator in series (the air
+spring's 3 states appended, input = the control channel 'force' = the request); for the
+ideal actuators it is the plant model itself, labelled so.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ import numpy as np
 
 from .chain import Chain
 
-__all__ = ["mck_matrices", "linear_model", "state_matrix"]
+__all__ = ["mck_matrices", "linear_model", "linear_model_with_actuator", "state_matrix"]
 
 
 def mck_matrices(chain: Chain, k_cat: float | None = None):
@@ -95,10 +101,43 @@ def linear_model(chain: Chain) -> dict:
     output("control_force", np.zeros(ns), 0.0 if chain.act_body < 0 else 1.0)
     Cm = np.array([r for r, _ in rows])
     Dm = np.array([[d] for _, d in rows])
+    air = chain.air is not None
     return {
         "A": A.tolist(), "B": B.tolist(), "C": Cm.tolist(), "D": Dm.tolist(),
-        "states": list(chain.state_names), "inputs": ["force"], "outputs": names,
+        "states": list(chain.state_names[:ns]), "inputs": ["actuator_force" if air else "force"],
+        "outputs": names,
         "operating_point": {"contact_force": chain.f_static, "k_cat": chain.k_mean},
         "about": "deviations from the static equilibrium at the mean catenary stiffness; contact closed, "
                  "stop inactive, no stagger",
+        "actuator_included": False,
+        "label": ("plant only: input = the air spring's DELIVERED force at the frame (no actuator dynamics)"
+                  if air else f"plant only, ideal actuator '{chain.actuator}': input = the control force"),
+    }
+
+
+def linear_model_with_actuator(chain: Chain) -> dict:
+    """The plant in series with the actuator: x = [plant states, actuator states], u = the
+    control channel 'force' (the air spring's request). Outputs: the plant's, with
+    control_force = the delivered force, plus actuator_force and actuator_request."""
+    plant = linear_model(chain)
+    if chain.air is None:
+        return {**plant, "actuator_included": True,
+                "label": f"ideal actuator '{chain.actuator}': identical to the plant-only model"}
+    act = chain.air.state_space()
+    A, B, C, D = (np.array(plant[k], dtype=float) for k in ("A", "B", "C", "D"))
+    Aa, Ba, Ca, Da = (np.array(act[k], dtype=float) for k in ("A", "B", "C", "D"))
+    n, na = A.shape[0], Aa.shape[0]
+    A_aug = np.block([[A, B @ Ca], [np.zeros((na, n)), Aa]])
+    B_aug = np.vstack([B @ Da, Ba])
+    C_aug = np.vstack([np.hstack([C, D @ Ca]), np.hstack([np.zeros((1, n)), Ca]), np.zeros((1, n + na))])
+    D_aug = np.vstack([D @ Da, Da, np.ones((1, 1))])
+    return {
+        "A": A_aug.tolist(), "B": B_aug.tolist(), "C": C_aug.tolist(), "D": D_aug.tolist(),
+        "states": plant["states"] + list(act["states"]), "inputs": ["force"],
+        "outputs": plant["outputs"] + ["actuator_force", "actuator_request"],
+        "operating_point": {**plant["operating_point"], "preload": chain.air.preload},
+        "about": plant["about"] + "; actuator linear (no range or rate limit)",
+        "actuator_included": True,
+        "label": "plant + air-spring actuator in series: input = the REQUESTED force deviation "
+                 "(the control channel 'force'), states = plant states + act_valve, act_force, act_force_rate",
     }

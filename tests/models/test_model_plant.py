@@ -100,7 +100,7 @@ def test_describe_is_plain_data():
     d = plant.describe()
     assert msgpack.unpackb(msgpack.packb(d)) == d
     assert d["model"] == "thesis-3mass" and d["integrator"] == "rk4" and d["substeps"] == 2
-    assert d["actuator"] == "frame" and d["speed"]["v_kmh"] == pytest.approx(250.0)
+    assert d["actuator"]["kind"] == "frame" and d["speed"]["v_kmh"] == pytest.approx(250.0)
     cat = d["catenary"]
     assert cat["kind"] == "analytic" and cat["span"] == 65.0 and cat["k_mean"] == 2000.0
     assert 2 <= len(cat["x"]) == len(cat["k"]) <= 200

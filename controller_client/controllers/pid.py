@@ -1,0 +1,118 @@
+"""The thesis's "ideal" control: a PID on the contact-force error, applied at the head.
+
+    e = F_ref - F_c
+    u = Kp e + Ki/s e - Kd N s/(s + N) F_c        (derivative on the measurement, filtered)
+
+discretised with Tustin (integral and derivative filter), with back-calculation anti-windup
+(the integrator is bled by Kb (u_sat - v), Kb = Ki/Kp by default), output saturation to the
+control's limits and an optional rate limit du_max [N/s]. Unsaturated and with the
+derivative on the error it equals ct.sample_system(Kp + Ki/s + Kd N s/(s+N), dt, 'tustin')
+(tests/controllers/test_pid.py).
+
+F_ref: the `f_ref` parameter, else the static contact force of the model description
+(welcome.model['static_contact_force'], the mean static force F0), else the mean of the
+measured force over the first `ref_samples` steps (the controller holds u = 0 meanwhile).
+
+Default gains (Kp 10, Ki 100 1/s, Kd 0.02 s, N = 2 pi 100 rad/s) were chosen on the
+thesis 2-mass model with the head actuator: the discrete loop (ZOH plant, 1 ms) keeps a
+gain margin >= 6 dB and phase margin >= 45 deg; see tests/controllers/test_pid.py.
+"""
+from __future__ import annotations
+
+import math
+
+
+class DiscretePID:
+    """Tustin PID: integral, filtered derivative, back-calculation anti-windup, saturation, rate limit."""
+
+    def __init__(self, Kp, Ki, Kd, N, Ts, u_min=-math.inf, u_max=math.inf, Kb=None, du_max=math.inf,
+                 d_on_meas=False):
+        self.Kp, self.Ki, self.Kd, self.N, self.Ts = float(Kp), float(Ki), float(Kd), float(N), float(Ts)
+        self.u_min, self.u_max, self.du_max, self.d_on_meas = u_min, u_max, du_max, d_on_meas
+        self.Kb = (Ki / Kp if Kp else 1.0 / Ts) if Kb is None else float(Kb)  # back-calculation gain 1/Tt
+        self.a = (2.0 - N * Ts) / (2.0 + N * Ts)  # Tustin of Kd N s / (s + N)
+        self.b = 2.0 * Kd * N / (2.0 + N * Ts)
+        self.clear()
+
+    def clear(self, u_prev: float = 0.0):
+        self.I = self.D = self.e1 = self.x1 = self.aw = 0.0
+        self.u1 = u_prev
+
+    def step(self, r: float, y: float) -> float:
+        e = r - y
+        x = -y if self.d_on_meas else e
+        self.I += 0.5 * self.Ki * self.Ts * (e + self.e1) + self.Ts * self.Kb * self.aw  # last step's excess
+        self.D = self.a * self.D + self.b * (x - self.x1)
+        v = self.Kp * e + self.I + self.D
+        u = min(self.u_max, max(self.u_min, v))
+        if self.du_max < math.inf:
+            step = self.du_max * self.Ts
+            u = min(self.u1 + step, max(self.u1 - step, u))
+        self.aw, self.e1, self.x1, self.u1 = u - v, e, x, u
+        return u
+
+    def preset(self, r: float, ys, u_prev: float) -> None:
+        """Bumpless start: settle the derivative filter on the measured history ys (oldest first)
+        and set the integrator so that the next output continues from u_prev."""
+        ys = list(ys)
+        self.clear(u_prev)
+        if not ys:
+            return
+        x_of = (lambda y: -y) if self.d_on_meas else (lambda y: r - y)
+        self.x1 = x_of(ys[0])
+        for y in ys[1:]:
+            x = x_of(y)
+            self.D = self.a * self.D + self.b * (x - self.x1)
+            self.x1 = x
+        self.e1 = r - ys[-1]
+        # the next step adds Kp e + 0.5 Ki Ts (e + e1) + D change; with e ~ e1 and the filter
+        # settled, the output continues from u_prev when I = u_prev - Kp e1 - D - Ki Ts e1
+        self.I = u_prev - self.Kp * self.e1 - self.D - self.Ki * self.Ts * self.e1
+
+
+class PIDIdeal:
+    def __init__(self, kp: float = 10.0, ki: float = 100.0, kd: float = 0.02, n_filter: float = 2 * math.pi * 100,
+                 f_ref: float | None = None, ref_samples: int = 200, du_max: float | None = None,
+                 kb: float | None = None, force: str = "contact_force", applied: str = "control_force"):
+        self.kp, self.ki, self.kd, self.n_filter = float(kp), float(ki), float(kd), float(n_filter)
+        self.f_ref_param = None if f_ref is None else float(f_ref)
+        self.ref_samples = int(ref_samples)
+        self.du_max = math.inf if du_max is None else float(du_max)
+        self.kb = None if kb is None else float(kb)
+        self.force, self.applied = force, applied
+
+    def reset(self, welcome) -> None:
+        self._i = welcome.measurement_index(self.force)
+        names = [s.name for s in welcome.measurements]
+        self._i_applied = names.index(self.applied) if self.applied in names else None
+        c = welcome.controls[0]
+        self._rest = [0.0] * (len(welcome.controls) - 1)
+        self.pid = DiscretePID(self.kp, self.ki, self.kd, self.n_filter, welcome.dt, c.lo, c.hi,
+                               Kb=self.kb, du_max=self.du_max, d_on_meas=True)
+        self.f_ref = self.f_ref_param
+        if self.f_ref is None:
+            f0 = (welcome.model or {}).get("static_contact_force")
+            self.f_ref = None if f0 is None else float(f0)
+        self._acc: list[float] = []
+
+    def warm_start(self, k: int, history) -> None:
+        """Start bumpless from measured rows [k, y...] (oldest first): the filter on the measured
+        force, the integrator continuing from the last applied control."""
+        rows = [list(r) for r in history]
+        if not rows:
+            return
+        ys = [r[1 + self._i] for r in rows]
+        if self.f_ref is None:
+            self.f_ref = sum(ys) / len(ys)
+        u_prev = rows[-1][1 + self._i_applied] if self._i_applied is not None else 0.0
+        self.pid.preset(self.f_ref, ys, u_prev)
+
+    def __call__(self, k: int, y) -> list[float]:
+        f = y[self._i]
+        if self.f_ref is None:  # learn the reference from the first samples, u = 0 meanwhile
+            self._acc.append(f)
+            if len(self._acc) < self.ref_samples:
+                return [0.0, *self._rest]
+            self.f_ref = sum(self._acc) / len(self._acc)
+            self.pid.preset(self.f_ref, self._acc[-3:], 0.0)
+        return [self.pid.step(self.f_ref, f), *self._rest]

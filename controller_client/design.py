@@ -1,0 +1,332 @@
+"""Gain synthesis from the WELCOME model description (never from plant code).
+
+What a design reads from ``welcome.model`` (plant_server/plant.py ``describe()``):
+
+* ``linear_model``: A, B, C, D (nested lists), ``states``, ``outputs``, ``operating_point``
+  {contact_force F0, k_cat k_mean}: the chain linearised about the static equilibrium at
+  the mean catenary stiffness; states are deviations, named like the measurements
+  (z_frame, vz_frame, roll, z_cat, ...); output ``contact_force`` is F_c - F0.
+* ``catenary``: ``span``, ``x``/``k`` (the k(x) table over one span), ``k_mean``.
+* ``speed``: ``v_kmh`` (the reference speed, for the Riccati sweep in time).
+* ``actuator``: a string ("frame", "head", "none") or a dict
+  {"kind", "num", "den", "lo", "hi", "rate"} for an actuator with dynamics (air spring).
+
+Two facts are *derived* from the linear model rather than read, because describe() does
+not state them (exact for the plant's chain structure, checked against the plant in
+tests/controllers/test_design.py):
+
+* body masses: K = -M A_qq is symmetric for a diagonal M, so m_i/m_j = A_qq[j,i]/A_qq[i,j]
+  along every coupling, anchored by the actuated body's B entry 1/m_act;
+* how the catenary stiffness k enters A: without a modal catenary mass the contact force
+  row of C is k_s(k_mean) e_head with k_s(k) = k k_c/(k + k_c) (so k_c follows from
+  k_s(k_mean) and k_mean), and the head feels -F_c; with a modal mass (state z_cat) k acts
+  as the ground spring of z_cat and the contact row does not depend on k.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "DesignError", "LinearPlant", "linear_plant", "state_measurement_indices", "catenary_table",
+    "lqr_gain", "riccati_periodic_gains", "ActuatorModel", "actuator_model", "augment_with_actuator",
+    "zoh", "reference_speed",
+]
+
+
+class DesignError(ValueError):
+    """The model description lacks (or contradicts) what a design needs."""
+
+
+def _field(model: dict, *path: str):
+    node = model
+    for i, key in enumerate(path):
+        if not isinstance(node, dict) or key not in node:
+            where = "welcome.model" + "".join(f"[{k!r}]" for k in path[:i + 1])
+            raise DesignError(f"the plant's model description has no {where}; this controller "
+                              "designs its gains from it (plant_server describe())")
+        node = node[key]
+    return node
+
+
+@dataclass
+class LinearPlant:
+    """The linear model of WELCOME as arrays, with what the designs derive from it."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: list[str]
+    outputs: list[str]
+    f0: float  # contact force at the operating point [N]
+    k_mean: float  # catenary stiffness at the operating point [N/m]
+    masses: dict[str, float] = field(default_factory=dict)  # by position-state name (z_head: 7.2)
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def nq(self) -> int:
+        return self.n // 2
+
+    def si(self, name: str) -> int:
+        try:
+            return self.states.index(name)
+        except ValueError:
+            raise DesignError(f"the linear model has no state {name!r}; states: {', '.join(self.states)}") from None
+
+    def output_row(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        try:
+            i = self.outputs.index(name)
+        except ValueError:
+            raise DesignError(f"the linear model has no output {name!r}; outputs: "
+                              f"{', '.join(self.outputs)}") from None
+        return self.C[i].copy(), self.D[i].copy()
+
+    @property
+    def modal(self) -> bool:
+        return "z_cat" in self.states
+
+    @property
+    def head_state(self) -> str:
+        """The position state the contact force acts on (the head)."""
+        c, _ = self.output_row("contact_force")
+        if self.modal:  # F = k_c (z_head - z_cat) + c_c (v_head - v_cat)
+            cands = [s for i, s in enumerate(self.states[:self.nq]) if c[i] > 0 and s != "z_cat"]
+        else:
+            cands = [s for i, s in enumerate(self.states[:self.nq]) if c[i] != 0]
+        if len(cands) != 1:
+            raise DesignError(f"cannot tell the head from the contact-force row {c.tolist()}")
+        return cands[0]
+
+    def rate_of(self, pos: str) -> str:
+        return self.states[self.si(pos) + self.nq]
+
+    # --- the catenary stiffness ---------------------------------------------------------
+    @property
+    def k_contact(self) -> float:
+        """The contact spring in series with the catenary (non-modal)."""
+        ks_mean = self.output_row("contact_force")[0][self.si(self.head_state)]
+        inv = 1.0 / ks_mean - 1.0 / self.k_mean
+        return 1.0 / inv if inv > 0 else float("inf")
+
+    def g(self, k) -> np.ndarray:
+        """The quantity k enters A through: k_s(k) = k k_c / (k + k_c), or k itself (modal)."""
+        k = np.asarray(k, dtype=float)
+        if self.modal:
+            return k
+        kc = self.k_contact
+        return k if np.isinf(kc) else k * kc / (k + kc)
+
+    def dA_dg(self) -> np.ndarray:
+        """A(k) = A + (g(k) - g(k_mean)) dA_dg, exactly."""
+        pos = "z_cat" if self.modal else self.head_state
+        i, j = self.si(pos), self.si(self.rate_of(pos))
+        m = self.masses.get(pos)
+        if m is None:
+            raise DesignError(f"the mass of {pos!r} could not be derived from the linear model")
+        d = np.zeros_like(self.A)
+        d[j, i] = -1.0 / m
+        return d
+
+    def dCf_dg(self) -> np.ndarray:
+        """contact_force row: C_f(k) = C_f + (g(k) - g(k_mean)) dCf_dg."""
+        d = np.zeros(self.n)
+        if not self.modal:
+            d[self.si(self.head_state)] = 1.0
+        return d
+
+    def A_at(self, k: float) -> np.ndarray:
+        return self.A + (float(self.g(k)) - float(self.g(self.k_mean))) * self.dA_dg()
+
+    def Cf_at(self, k: float) -> np.ndarray:
+        return self.output_row("contact_force")[0] + (float(self.g(k)) - float(self.g(self.k_mean))) * self.dCf_dg()
+
+
+def _derive_masses(A: np.ndarray, B: np.ndarray, states: list[str]) -> dict[str, float]:
+    """Masses of the position states from the symmetry of K = -M A_qq, anchored by B = 1/m_act."""
+    n = A.shape[0]
+    nq = n // 2
+    Aqq = A[nq:, :nq]
+    scale = np.max(np.abs(Aqq)) or 1.0
+    b = B[nq:, 0] if B.size else np.zeros(nq)
+    anchors = [i for i in range(nq) if b[i] != 0.0]
+    rel: dict[int, float] = {}
+    out: dict[str, float] = {}
+    for a in anchors:
+        if a in rel:
+            continue
+        rel = {a: 1.0 / b[a]}
+        stack = [a]
+        while stack:
+            i = stack.pop()
+            for j in range(nq):
+                if j == i or j in rel:
+                    continue
+                if abs(Aqq[i, j]) > 1e-12 * scale and abs(Aqq[j, i]) > 1e-12 * scale:
+                    rel[j] = rel[i] * Aqq[i, j] / Aqq[j, i]  # m_j A_ji = m_i A_ij
+                    stack.append(j)
+        out.update({states[i]: float(m) for i, m in rel.items()})
+    return out
+
+
+def linear_plant(model: dict) -> LinearPlant:
+    lm = _field(model, "linear_model")
+    for key in ("A", "B", "C", "D", "states", "outputs"):
+        _field(model, "linear_model", key)
+    A, B, C, D = (np.atleast_2d(np.asarray(lm[k], dtype=float)) for k in ("A", "B", "C", "D"))
+    states, outputs = list(lm["states"]), list(lm["outputs"])
+    if A.shape != (len(states), len(states)) or B.shape[0] != len(states) or C.shape != (len(outputs), len(states)):
+        raise DesignError(f"linear_model shapes disagree: A {A.shape}, B {B.shape}, C {C.shape}, "
+                          f"{len(states)} states, {len(outputs)} outputs")
+    op = lm.get("operating_point", {})
+    f0 = float(op.get("contact_force", model.get("static_contact_force", 0.0)))
+    k_mean = op.get("k_cat", model.get("catenary", {}).get("k_mean"))
+    if k_mean is None:
+        raise DesignError("the model description gives no mean catenary stiffness "
+                          "(linear_model.operating_point.k_cat or catenary.k_mean)")
+    return LinearPlant(A, B, C, D, states, outputs, f0, float(k_mean), _derive_masses(A, B, states))
+
+
+def state_measurement_indices(lp: LinearPlant, welcome, states: list[str] | None = None) -> list[int]:
+    """For each model state, the index of the measurement of the same name."""
+    names = [s.name for s in welcome.measurements]
+    missing = [s for s in (states or lp.states) if s not in names]
+    if missing:
+        raise DesignError(f"the plant measures none of the states {missing}; full-state feedback "
+                          f"needs every state measured (measurements: {', '.join(names)})")
+    return [names.index(s) for s in (states or lp.states)]
+
+
+def catenary_table(model: dict) -> tuple[float, np.ndarray, np.ndarray]:
+    """(span, x, k) over one span, x strictly increasing in [0, span)."""
+    span = float(_field(model, "catenary", "span"))
+    x = np.asarray(_field(model, "catenary", "x"), dtype=float)
+    k = np.asarray(_field(model, "catenary", "k"), dtype=float)
+    keep = x < span - 1e-9 * span  # the point at x = span repeats x = 0
+    return span, x[keep], k[keep]
+
+
+def reference_speed(model: dict) -> float:
+    """The reference train speed [m/s]."""
+    sp = model.get("speed", {})
+    if "v_kmh" in sp:
+        return float(sp["v_kmh"]) / 3.6
+    raise DesignError("the model description gives no reference speed (welcome.model['speed']['v_kmh'])")
+
+
+# --- LQ -------------------------------------------------------------------------------------
+def lqr_gain(A, B, Q, R):
+    """(K, S, E) of the infinite-horizon LQ, u = -K x: python-control with the scipy solver
+    (identical results with or without slycot)."""
+    import control as ct
+
+    K, S, E = ct.lqr(np.asarray(A), np.asarray(B), np.asarray(Q), np.atleast_2d(R), method="scipy")
+    return np.asarray(K), np.asarray(S), np.asarray(E)
+
+
+def riccati_periodic_gains(A_of_x, B, Q_of_x, R, *, span: float, speed: float, spans: int = 6,
+                           points: int = 200, S_f=None, rtol: float = 1e-8, atol: float = 1e-8):
+    """The finite-horizon LQ on x' = A(x(t)) x + B u with x(t) = speed t, t in [0, T = spans*span/speed]:
+    -P' = A'P + PA - PBR^-1B'P + Q, P(T) = S_f (default: the CARE solution at A(0)), integrated
+    backwards with LSODA. Returns (xs, K_table, sol): the gains over the *first* span (the periodic
+    part, furthest from the horizon's end) at positions xs in [0, span), and the ODE solution."""
+    from scipy.integrate import solve_ivp
+
+    B = np.asarray(B, dtype=float)
+    R = np.atleast_2d(np.asarray(R, dtype=float))
+    Rinv = np.linalg.inv(R)
+    BRB = B @ Rinv @ B.T
+    n = B.shape[0]
+    T = spans * span / speed
+    if S_f is None:
+        S_f = lqr_gain(A_of_x(0.0), B, Q_of_x(0.0), R)[1]
+
+    def rhs(t, p):
+        P = p.reshape(n, n)
+        x = speed * t
+        A = A_of_x(x)
+        AtP = A.T @ P
+        return -(AtP + AtP.T - P @ BRB @ P + Q_of_x(x)).ravel()
+
+    sol = solve_ivp(rhs, (T, 0.0), np.asarray(S_f, dtype=float).ravel(), method="LSODA",
+                    rtol=rtol, atol=atol, dense_output=True)
+    if not sol.success:
+        raise DesignError(f"Riccati sweep failed: {sol.message}")
+    xs = np.linspace(0.0, span, points, endpoint=False)
+    K = np.array([(Rinv @ B.T @ sol.sol(x / speed).reshape(n, n))[0] for x in xs])
+    return xs, K, sol
+
+
+# --- actuators ------------------------------------------------------------------------------
+@dataclass
+class ActuatorModel:
+    kind: str
+    num: list[float] | None = None
+    den: list[float] | None = None
+    lo: float | None = None
+    hi: float | None = None
+    rate: float | None = None
+    offset: float = 0.0  # the request at the operating point (air spring: the preload)
+
+    @property
+    def dynamic(self) -> bool:
+        return self.num is not None and self.den is not None
+
+
+def actuator_model(model: dict) -> ActuatorModel:
+    """The actuator from welcome.model['actuator']: a name ('frame', 'head', 'none': ideal force,
+    no dynamics) or a dict {kind, num, den, lo, hi, rate[, offset]} (num/den: requested -> delivered
+    force, s-domain coefficients, highest power first). For an air spring whose range lo..hi is an
+    absolute force, the request at the operating point is ``offset`` if given, else the preload."""
+    a = model.get("actuator", "frame")
+    if isinstance(a, str):
+        return ActuatorModel(kind=a)
+    if not isinstance(a, dict) or "kind" not in a:
+        raise DesignError(f"welcome.model['actuator'] must be a name or a dict with 'kind', got {a!r}")
+    num, den = a.get("num"), a.get("den")
+    if (num is None) != (den is None):
+        raise DesignError("welcome.model['actuator'] needs both 'num' and 'den' (or neither)")
+    offset = a.get("offset")
+    if offset is None:
+        offset = model.get("preload", 0.0) if a["kind"] == "air-spring" else 0.0
+    f = (lambda v: None if v is None else float(v))
+    return ActuatorModel(kind=str(a["kind"]), num=None if num is None else [float(v) for v in num],
+                         den=None if den is None else [float(v) for v in den],
+                         lo=f(a.get("lo")), hi=f(a.get("hi")), rate=f(a.get("rate")), offset=float(offset))
+
+
+def actuator_ss(act: ActuatorModel):
+    """(Aa, Ba, Ca, Da) of the actuator TF (scipy realisation, no slycot dependence)."""
+    import control as ct
+
+    sys = ct.tf2ss(ct.tf(act.num, act.den), method="scipy")
+    return (np.asarray(sys.A, float), np.asarray(sys.B, float), np.asarray(sys.C, float),
+            np.asarray(sys.D, float))
+
+
+def augment_with_actuator(A, B, act: ActuatorModel):
+    """Plant driven by the delivered force F = Ca xa + Da r, actuator xa' = Aa xa + Ba r:
+    state [x; xa], input r (the request). Returns (Aaug, Baug, (Aa, Ba, Ca, Da))."""
+    Aa, Ba, Ca, Da = actuator_ss(act)
+    n, na = A.shape[0], Aa.shape[0]
+    Aug = np.zeros((n + na, n + na))
+    Aug[:n, :n] = A
+    Aug[:n, n:] = B @ Ca
+    Aug[n:, n:] = Aa
+    Bug = np.vstack([B @ Da, Ba])
+    return Aug, Bug, (Aa, Ba, Ca, Da)
+
+
+def zoh(A, B, dt: float):
+    """Exact ZOH discretisation (Ad, Bd)."""
+    from scipy.linalg import expm
+
+    n, m = A.shape[0], B.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * dt)
+    return E[:n, :n], E[:n, n:]
