@@ -6,12 +6,9 @@ import math
 from dataclasses import dataclass
 
 from protocol import errors as E
-from protocol.auth import auth_tag
 from protocol.channel import Channel
-from protocol.lockstep import Side
-from protocol.messages import (
-    PROTOCOL, Activate, Bye, Deactivate, Hello, MsgType, Reject, ServerHello, State, Welcome,
-)
+from protocol.handshake import client_handshake as handshake
+from protocol.messages import Activate, Bye, Deactivate, MsgType, State, Welcome
 
 STATE = int(MsgType.STATE)
 from protocol.transports import connect
@@ -22,35 +19,6 @@ class ClientResult:
     steps_answered: int
     bye: Bye | None
     welcome: Welcome
-
-
-def handshake(conn, *, name: str, role: str, token: bytes | None, timeout: float,
-              standby=False, shadow=False, takeover=False) -> tuple[Channel, Welcome]:
-    ch = Channel(conn, Side.CLIENT)
-    try:
-        return _handshake(ch, conn, name, role, token, timeout, standby, shadow, takeover)
-    except E.Rejected:
-        raise
-    except E.PantocosimError as e:
-        ch.fail(e)  # e.g. ERROR version: the server learns why at once, not at its deadline
-        raise
-
-
-def _handshake(ch, conn, name, role, token, timeout, standby, shadow, takeover):
-    hello = ch.recv(timeout)
-    if not isinstance(hello, ServerHello):  # the table allows nothing else first
-        raise E.UnexpectedMessage(f"expected SERVER_HELLO, got {hello.type.name}", peer=ch.peer)
-    if hello.protocol != PROTOCOL:
-        raise E.VersionMismatch(f"server speaks {hello.protocol!r}, this client speaks {PROTOCOL!r}: "
-                                "upgrade one side", peer=ch.peer)
-    tag = auth_tag(token, hello.nonce) if token is not None else None
-    ch.send(Hello(PROTOCOL, role, name, tag, standby, shadow, takeover))
-    reply = ch.recv(timeout)
-    if isinstance(reply, Reject):
-        ch.close()
-        raise E.Rejected(f"rejected [{reply.code}]: {reply.reason}", peer=ch.peer)
-    ch.peer = f"plant {hello.server!r} ({conn.peer})"
-    return ch, reply
 
 
 def run_controller(controller, endpoint: str, *, name: str = "controller", token: bytes | None = None,

@@ -31,7 +31,7 @@ import numpy as np
 __all__ = [
     "DesignError", "LinearPlant", "linear_plant", "state_measurement_indices", "catenary_table",
     "lqr_gain", "riccati_periodic_gains", "ActuatorModel", "actuator_model", "augment_with_actuator",
-    "zoh", "reference_speed",
+    "zoh", "reference_speed", "closed_loop_with_delay", "control_channel", "actuator_ss",
 ]
 
 
@@ -104,6 +104,16 @@ class LinearPlant:
 
     def rate_of(self, pos: str) -> str:
         return self.states[self.si(pos) + self.nq]
+
+    @property
+    def actuated_state(self) -> str:
+        """The position state of the body the control force acts on (its B entry is 1/m)."""
+        b = self.B[self.nq:, 0]
+        idx = [i for i in range(self.nq) if b[i] != 0.0]
+        if len(idx) != 1:
+            raise DesignError(f"the control force acts on {len(idx)} bodies in the linear model "
+                              f"(B = {self.B[:, 0].tolist()}); expected exactly one")
+        return self.states[idx[0]]
 
     # --- the catenary stiffness ---------------------------------------------------------
     @property
@@ -319,6 +329,30 @@ def augment_with_actuator(A, B, act: ActuatorModel):
     Aug[n:, n:] = Aa
     Bug = np.vstack([B @ Da, Ba])
     return Aug, Bug, (Aa, Ba, Ca, Da)
+
+
+def closed_loop_with_delay(Ad, Bd, G, Cy, Dy) -> np.ndarray:
+    """Closed-loop matrix of x_k+1 = Ad x_k + Bd u_k, u_k = G y_k, y_k = Cy x_k + Dy u_k-1 (outputs
+    such as accelerations that the plant evaluates with the force held over the previous step):
+    state [x_k; u_k-1]."""
+    G = np.atleast_2d(G)
+    Cy, Dy = np.atleast_2d(Cy), np.atleast_2d(Dy)
+    n, m = Ad.shape[0], Bd.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = Ad + Bd @ G @ Cy
+    M[:n, n:] = Bd @ G @ Dy
+    M[n:, :n] = G @ Cy
+    M[n:, n:] = G @ Dy
+    return M
+
+
+def control_channel(welcome) -> tuple[float, float, float, list[float]]:
+    """(lo, hi, offset, rest) of the first control: its limits, the request at the linear model's
+    operating point (nonzero for an air spring whose range is an absolute force), and zeros for
+    any further controls."""
+    c = welcome.controls[0]
+    offset = actuator_model(welcome.model or {}).offset
+    return float(c.lo), float(c.hi), float(offset), [0.0] * (len(welcome.controls) - 1)
 
 
 def zoh(A, B, dt: float):

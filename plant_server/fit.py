@@ -181,19 +181,22 @@ def window_stats(plant, t, x, f, stop, *, skip_spans: int, filter_hz: float) -> 
 
 
 def steady_stats(case: dict) -> dict:
-    """One steady run (a picklable task): case = make_plant kwargs + spans, skip_spans, filter_hz.
+    """One steady run (a picklable task): case = make_plant kwargs + spans, skip_spans, filter_hz
+    (and optionally distance [m] or n_steps instead of the run length `spans` gives).
     Returns the window statistics (mean, std, max, min, stat_max, stat_min, loss_pct, stop_pct, ...)."""
     case = dict(case)
     spans, skip, filter_hz = case.pop("spans"), case.pop("skip_spans"), case.pop("filter_hz")
-    distance = case.pop("distance", None)
+    distance, n = case.pop("distance", None), case.pop("n_steps", None)
     plant = make_plant(**case)
     v = plant.speed.v
-    dist = distance if distance is not None else run_distance(plant.catenary.span, spans, skip)
-    n = int(math.ceil(dist / v / plant.dt))
+    if n is None:
+        dist = distance if distance is not None else run_distance(plant.catenary.span, spans, skip)
+        n = int(math.ceil(dist / v / plant.dt))
     t, x, f, stop = passive_run(plant, n)
     out = window_stats(plant, t, x, f, stop, skip_spans=skip, filter_hz=filter_hz)
     out["speed_kmh"] = v * 3.6
     out["static_force"] = float(plant.chain.f_static)
+    out["m_c"] = float(plant.chain.m_c) if plant.chain.modal else None
     return out
 
 

@@ -47,6 +47,7 @@ class ServeOptions:
     history: int = 10                 # measurement rows sent with ACTIVATE (bumpless transfer)
     on_controller_loss: str = "abort"  # abort | hold | fallback
     hold_timeout: float = 60.0
+    wait_for: tuple[str, ...] = ()    # controllers started with the run: all there before step 0
 
 
 class RunFailed(E.PantocosimError):
@@ -142,10 +143,11 @@ class PlantServer:
     def _await_active(self, k: int, timeout: float) -> None:
         """Block (deadline) until an active controller is there, applying arrivals."""
         deadline = time.monotonic() + timeout
-        while self.roster.active is None:
+        wanted = set(self.opts.wait_for) if k == 0 else set()
+        while self.roster.active is None or not wanted <= set(self.roster.peers):
             self.roster.arrived.clear()  # before draining: a later arrival sets it again
             self._boundary(k)
-            if self.roster.active is not None:
+            if self.roster.active is not None and wanted <= set(self.roster.peers):
                 return
             if self.peer_alive is not None and (why := self.peer_alive()):
                 raise RunFailed(f"no controller connected: {why}")

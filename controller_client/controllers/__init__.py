@@ -10,12 +10,22 @@ import importlib.util
 import inspect
 from pathlib import Path
 
+from .inertia import Inertia
+from .lqr import LQR
+from .lqr_actuator import LQRActuator
+from .lqr_tv import LQRTimeVarying
 from .passive import Passive
 from .pd import PD
+from .pid import PIDIdeal
 
 REGISTRY: dict[str, type] = {
     "passive": Passive,
     "pd": PD,
+    "pid-ideal": PIDIdeal,
+    "inertia": Inertia,
+    "lqr": LQR,
+    "lqr-tv": LQRTimeVarying,
+    "lqr-actuator": LQRActuator,
 }
 
 

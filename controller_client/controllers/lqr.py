@@ -7,16 +7,21 @@
 x is read from the measurements of the same names as the model's states (z_frame, z_head,
 roll, vz_frame, ...); x_ref = 0 is the static equilibrium at the mean stiffness (the
 linear model's origin). Stateless, so a live swap is bumpless up to the gain change.
+
+Defaults q_force 1 /N^2, q_head 0, r 0.03 /N^2: K = [10256, -5668, 0, 470, 166, 0] on the
+thesis 2-mass model at SYT 15/15 (states z_frame, z_head, roll, vz_frame, vz_head, roll_rate).
+For an actuator whose range is an absolute force (air spring), u is added to the request at
+the operating point (design.control_channel).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..design import linear_plant, lqr_gain, state_measurement_indices
+from ..design import control_channel, linear_plant, lqr_gain, state_measurement_indices
 
 
 class LQR:
-    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float = 1e-4):
+    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float = 0.03):
         self.q_force, self.q_head, self.r = float(q_force), float(q_head), float(r)
         if not (self.q_force >= 0 and self.q_head >= 0 and self.r > 0):
             raise ValueError("lqr: q_force, q_head >= 0 and r > 0 needed")
@@ -39,13 +44,14 @@ class LQR:
         self.design(welcome.model)
         self._idx = state_measurement_indices(self.lp, welcome)
         self._k = self.K[0].copy()
-        c = welcome.controls[0]
-        self._lo, self._hi = c.lo, c.hi
-        self._rest = [0.0] * (len(welcome.controls) - 1)
+        self._lo, self._hi, self._u0, self._rest = control_channel(welcome)
+
+    def warm_start(self, k: int, history) -> None:
+        """Stateless: u depends on the current measurement only, nothing to preset."""
 
     def state(self, y) -> np.ndarray:
         return np.fromiter((y[i] for i in self._idx), float, len(self._idx))
 
     def __call__(self, k: int, y) -> list[float]:
-        u = -float(self._k @ self.state(y))
+        u = self._u0 - float(self._k @ self.state(y))
         return [min(self._hi, max(self._lo, u)), *self._rest]

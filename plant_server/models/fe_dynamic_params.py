@@ -140,8 +140,8 @@ def fe_catenary_params(name: str, catenary_params: dict | None = None) -> dict:
                          f"{', '.join('fe:' + n for n in known_fe_catenaries())}")
     p = {**FE_SETTINGS, **p, **settings}
     spans = p["spans"]
-    if not (spans == int(spans) and 1 <= spans <= 100):
-        raise ValueError(f"spans must be a whole number 1..100, got {spans}")
+    if not (spans == int(spans) and 3 <= spans <= 100):
+        raise ValueError(f"spans must be a whole number 3..100, got {spans}")
     p["spans"] = int(spans)
     p["slack_droppers"] = bool(p["slack_droppers"])
     positive = ("span", "contact_mass", "contact_tension", "messenger_mass", "messenger_tension",

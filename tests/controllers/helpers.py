@@ -65,3 +65,58 @@ def stats(p, Y) -> dict:
     t = p.t0 + np.arange(len(Y)) * p.dt
     return contact_statistics(t, Y[:, names.index("x")], Y[:, names.index("contact_force")],
                               span=p.describe()["catenary"]["span"])
+
+
+# --- a stand-in air spring (the plant's own is another engineer's work) -------------------------
+def air_spring_tf(valve_hz: float = 6.0, bellows_hz: float = 5.0, zeta: float = 0.7):
+    """3-pole requested -> delivered force, unit DC gain: a valve pole and a 2nd-order bellows."""
+    p1, wn = 2 * np.pi * valve_hz, 2 * np.pi * bellows_hz
+    num = [p1 * wn * wn]
+    den = list(np.polymul([1.0, p1], [1.0, 2 * zeta * wn, wn * wn]))
+    return num, den
+
+
+class AirSpringPlant:
+    """The frame-actuated plant behind an air spring: the request (absolute force, N) is
+    saturated to lo..hi and rate limited, filtered by the TF (exact ZOH of its states), and the
+    mean delivered force over the step, minus the preload, drives the frame."""
+
+    def __init__(self, base, num=None, den=None, lo: float = 50.0, hi: float = 160.0, rate: float = 2000.0):
+        from scipy.signal import tf2ss
+
+        from controller_client.design import zoh
+
+        if num is None:
+            num, den = air_spring_tf()
+        self.base, self.num, self.den, self.lo, self.hi, self.rate = base, list(num), list(den), lo, hi, rate
+        self.dt, self.t0 = base.dt, base.t0
+        self.measurements = base.measurements
+        self.controls = (("force", "N", lo, hi),)
+        self.offset = float(base.describe()["preload"])
+        Aa, Ba, Ca, Da = tf2ss(num, den)
+        self.Ad, self.Bd = zoh(Aa, Ba, self.dt)
+        self.Aa, self.Ba, self.Ca, self.Da = Aa, Ba, Ca, Da
+        self.reset()
+
+    def reset(self):
+        self.r = self.offset
+        self.xa = -np.linalg.solve(self.Aa, self.Ba[:, 0]) * self.offset
+        self.delivered = []
+        return self.base.reset()
+
+    def step(self, u):
+        r = min(self.hi, max(self.lo, float(u[0])))
+        d = self.rate * self.dt
+        self.r = r = min(self.r + d, max(self.r - d, r))
+        xa1 = self.Ad @ self.xa + self.Bd[:, 0] * r
+        f = float(self.Ca[0] @ (self.xa + xa1)) / 2 + float(self.Da[0, 0]) * r
+        self.xa = xa1
+        self.delivered.append(f)
+        return self.base.step([f - self.offset])
+
+    def describe(self):
+        d = dict(self.base.describe())
+        d["actuator"] = {"kind": "air-spring", "num": self.num, "den": self.den, "lo": self.lo,
+                         "hi": self.hi, "rate": self.rate}
+        d["controls"] = [list(c) for c in self.controls]
+        return d

@@ -1,0 +1,243 @@
+"""plant-server replay: re-run a scenario and check its [expect] table (the CI job), or
+re-feed a wire recording to a fresh controller or to the plant and find where they part.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from protocol import errors as E
+from protocol.messages import Activate, Deactivate, MsgType, State
+from protocol.transports import listen
+
+from . import expect
+from .launch import _toml_value
+from .recording import Recording, read_recording
+
+EXIT_OK, EXIT_DIVERGED, EXIT_USAGE = 0, 1, 2
+CONTROL = int(MsgType.CONTROL)
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "replay", help="re-run a scenario and check its [expect], or replay a recording",
+        description="With SCENARIO: run it (controllers as separate processes, scheduled swaps "
+        "included) and check its [expect] table. With --recording: feed the recorded STATEs to a "
+        "fresh controller process (--against controller NAME) or the recorded CONTROLs to the plant "
+        "(--against plant) and report the first divergence.",
+        epilog="examples:\n  plant-server replay scenarios/ci/passive.toml\n"
+               "  plant-server replay --recording results/pd/recording.msgpack --against controller pd\n"
+               "  plant-server replay --recording results/pd/recording.msgpack --against controller pd "
+               "--set kp=2100\n  plant-server replay --recording results/pd/recording.msgpack --against plant\n"
+               "exit status: 0 everything holds / no divergence; 1 an expectation failed or the replay "
+               "diverged (a table says where); 2 a broken scenario or recording.",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO")
+    p.add_argument("--recording", type=Path, metavar="FILE")
+    p.add_argument("--against", nargs="+", metavar=("controller|plant", "NAME"),
+                   help="'controller NAME' or 'plant'")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="scenario key (with SCENARIO) or controller parameter (--against controller)")
+    p.add_argument("--out", type=Path, metavar="DIR")
+    p.add_argument("--rtol", type=float, default=0.0, help="relative tolerance of the comparison (default: exact)")
+    p.add_argument("--atol", type=float, default=0.0, help="absolute tolerance of the comparison (default: exact)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    try:
+        if args.recording is None:
+            if not args.scenario:
+                print("plant-server replay: give SCENARIO, or --recording FILE --against …", file=sys.stderr)
+                return EXIT_USAGE
+            return replay_scenario(args)
+        rec = read_recording(args.recording)
+        kind = (args.against or ["controller"])[0]
+        if kind == "plant":
+            result = against_plant(rec, rtol=args.rtol, atol=args.atol)
+        elif kind == "controller":
+            spec = args.against[1] if len(args.against) > 1 else None
+            result = against_controller(rec, spec, args.sets, rtol=args.rtol, atol=args.atol)
+        else:
+            print(f"plant-server replay: --against {kind!r}: use 'controller NAME' or 'plant'", file=sys.stderr)
+            return EXIT_USAGE
+    except (E.ScenarioError, ValueError, FileNotFoundError) as e:
+        print(f"plant-server replay: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    print(result.report())
+    return EXIT_OK if result.first is None else EXIT_DIVERGED
+
+
+# --- a scenario and its [expect] ------------------------------------------------------------
+
+
+def replay_scenario(args) -> int:
+    from .launch import run_scenario
+    from .scenario import load_scenario
+    sc = load_scenario(args.scenario, args.sets)
+    if not sc.expect:
+        print(f"plant-server replay: {sc.source} has no [expect] table: nothing to check", file=sys.stderr)
+        return EXIT_USAGE
+    out = args.out or Path(tempfile.mkdtemp(prefix=f"replay-{sc.name}-"))
+    res = run_scenario(sc, out_dir=out, plots=False)
+    if not res.ok:
+        print(f"plant-server replay: {sc.name}: the run failed: {res.error}", file=sys.stderr)
+        return EXIT_DIVERGED
+    checks = expect.check(res.summary, sc.expect)
+    failed = [c for c in checks if not c.ok]
+    print(expect.table(checks))
+    print(f"{sc.name}: {len(checks) - len(failed)}/{len(checks)} expectations hold (results in {out})")
+    return EXIT_DIVERGED if failed else EXIT_OK
+
+
+# --- comparisons ----------------------------------------------------------------------------
+
+
+@dataclass
+class Divergence:
+    step: int
+    signal: str
+    recorded: float
+    replayed: float
+
+
+@dataclass
+class ReplayResult:
+    what: str
+    compared: int
+    first: Divergence | None
+    max_abs_diff: float
+    missing: int = 0
+
+    def report(self) -> str:
+        head = f"replay against {self.what}: {self.compared} steps compared, max |diff| {self.max_abs_diff:.3g}"
+        if self.missing:
+            head += f", {self.missing} recorded steps without a counterpart"
+        if self.first is None:
+            return head + "\nno divergence"
+        d = self.first
+        return (head + f"\nfirst divergence at step {d.step}, signal {d.signal!r}: recorded {d.recorded!r}, "
+                f"replayed {d.replayed!r} (diff {d.replayed - d.recorded:.3g})")
+
+
+class _Comparer:
+    def __init__(self, names, rtol, atol):
+        self.names, self.rtol, self.atol = names, rtol, atol
+        self.first: Divergence | None = None
+        self.max_diff = 0.0
+        self.n = 0
+
+    def compare(self, k, recorded, replayed) -> None:
+        self.n += 1
+        for i, (a, b) in enumerate(zip(recorded, replayed)):
+            diff = abs(b - a)
+            self.max_diff = max(self.max_diff, diff) if math.isfinite(diff) else math.inf
+            if diff > self.atol + self.rtol * abs(a) and self.first is None:
+                self.first = Divergence(k, self.names[i] if i < len(self.names) else f"#{i}", a, b)
+        if len(recorded) != len(replayed) and self.first is None:
+            self.first = Divergence(k, "length", float(len(recorded)), float(len(replayed)))
+
+
+def against_plant(rec: Recording, *, rtol=0.0, atol=0.0) -> ReplayResult:
+    """Feed the applied CONTROLs to a fresh plant built from the recorded scenario."""
+    from .launch import build_plant
+    from .scenario import scenario_from_dict
+    run = rec.header.get("run", {})
+    if "scenario" not in run:
+        raise ValueError("the recording has no scenario in its header: it cannot rebuild the plant")
+    sc = scenario_from_dict(run["scenario"], name=run.get("scenario_name", "replay"))
+    plant = build_plant(sc)
+    states, active = rec.states(), rec.active_by_step()
+    controls = {conn: rec.controls(conn) for conn in set(active.values())}
+    names = [m[0] for m in rec.header["measurements"]]
+    cmp = _Comparer(names, rtol, atol)
+    y = plant.reset()
+    missing = 0
+    for k in sorted(states):
+        cmp.compare(k, states[k], y)
+        u = controls.get(active.get(k), {}).get(k)
+        if u is None:
+            missing += 1
+            break
+        y = plant.step(list(u))
+    return ReplayResult("plant", cmp.n, cmp.first, cmp.max_diff, missing)
+
+
+def against_controller(rec: Recording, spec: str | None, sets: list[str], *, rtol=0.0, atol=0.0,
+                       connect_timeout: float = 30.0) -> ReplayResult:
+    """Serve the recorded STATE stream of one connection to a fresh controller process."""
+    from .admission import Admission
+    conn = _first_active(rec)
+    welcome = rec.welcomes[conn]
+    spec = spec or conn
+    stream = rec.state_stream(conn)
+    recorded = rec.controls(conn)
+    start = next((m.k for m in stream if isinstance(m, State)), 0)
+    listener = listen("tcp://127.0.0.1:0")
+    got = []
+
+    def make_welcome(hello):
+        return replace(welcome, session=welcome.session + "-replay", active=True, start_step=start)
+
+    adm = Admission(listener, server_name="pantocosim replay", token=None, handshake_timeout=10.0,
+                    make_welcome=make_welcome, on_admit=got.append, on_event=lambda *a, **k: None)
+    adm.start()
+    base = [f"{k}={_toml_value(v)}" for k, v in _recorded_params(rec, conn).items()]
+    cmd = [sys.executable, "-m", "controller_client", spec, "--endpoint", listener.address, "--name", conn,
+           "--quiet"] + [x for s in base + list(sets) for x in ("--set", s)]
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    cmp = _Comparer([c.name for c in welcome.controls], rtol, atol)
+    try:
+        deadline = time.monotonic() + connect_timeout
+        while not got:
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise ValueError(f"the controller {spec!r} did not connect: {proc.stdout.read().decode()[-400:]}")
+            time.sleep(0.02)
+        ch = got[0].channel
+        for m in stream:
+            if isinstance(m, State):
+                ch.send_state(m.k, m.y)
+                answer = ch.recv_step(welcome.step_deadline, CONTROL, step=m.k)
+                if m.k in recorded:
+                    cmp.compare(m.k, recorded[m.k], answer[1])
+            elif isinstance(m, (Activate, Deactivate)) and m.k != start:
+                ch.send(m)
+        from protocol.messages import Bye
+        ch.send(Bye("replay finished"))
+        ch.close()
+    finally:
+        adm.stop()
+        listener.close()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    return ReplayResult(f"controller {spec!r} (recorded connection {conn!r})", cmp.n, cmp.first, cmp.max_diff)
+
+
+def _recorded_params(rec: Recording, conn: str) -> dict:
+    """The parameters the recorded run gave controller `conn` (its scenario says)."""
+    sc = rec.header.get("run", {}).get("scenario", {})
+    ctl = sc.get("controller", {})
+    if ctl.get("name", "passive") == conn:
+        return dict(ctl.get("params", {}))
+    for s in sc.get("standby", []):
+        if s.get("name", s.get("controller")) == conn:
+            return dict(s.get("params", {}))
+    return {}
+
+
+def _first_active(rec: Recording) -> str:
+    for conn, w in rec.welcomes.items():
+        if w.active:
+            return conn
+    if rec.welcomes:
+        return next(iter(rec.welcomes))
+    raise ValueError("the recording holds no WELCOME: nothing to replay against")

@@ -1,0 +1,63 @@
+"""plant-server swap: ask a running plant to change its active controller (an admin
+connection: HELLO role admin, SWAP, wait for SWAP_RESULT)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from protocol import errors as E
+from protocol.handshake import client_handshake
+from protocol.messages import Swap, SwapResult
+from protocol.transports import connect
+from protocol.transports.token import load_token
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "swap", help="swap the active controller of a running plant",
+        description="Connect to a running plant as an admin and make the connected controller NAME "
+        "the active one, at the next step boundary or at step K. The swap is atomic: step K-1 was "
+        "answered by the old controller, step K by the new one.",
+        epilog="examples:\n  controller-client lqr --endpoint tcp://127.0.0.1:7447 --standby   # connect it first\n"
+               "  plant-server swap --endpoint tcp://127.0.0.1:7447 --to lqr\n"
+               "  plant-server swap --endpoint tcp://127.0.0.1:7447 --to lqr --at-step 12000\n"
+               "exit status: 0 the swap took effect (the effective step is printed); 1 refused or failed;\n"
+               "2 bad usage.", formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--endpoint", required=True, help="the plant's endpoint, e.g. tcp://127.0.0.1:7447")
+    p.add_argument("--to", required=True, metavar="NAME", help="name of a connected controller")
+    p.add_argument("--at-step", type=int, metavar="K", help="the step the new controller answers first")
+    p.add_argument("--name", default="swap-cli", help="this admin's name in the plant's events")
+    p.add_argument("--timeout", type=float, default=30.0, metavar="S",
+                   help="seconds to wait for the plant to apply the swap (default 30)")
+    p.set_defaults(func=main)
+
+
+def request_swap(endpoint: str, to: str, at_step: int | None = None, *, name: str = "swap-cli",
+                 token: bytes | None = None, timeout: float = 30.0) -> SwapResult:
+    conn = connect(endpoint, min(timeout, 10.0))
+    ch, _ = client_handshake(conn, name=name, role="admin", token=token, timeout=min(timeout, 10.0))
+    try:
+        ch.send(Swap(to, at_step))
+        result = ch.recv(timeout)
+        if not isinstance(result, SwapResult):
+            raise E.UnexpectedMessage(f"expected SWAP_RESULT, got {result.type.name}", peer=ch.peer)
+        return result
+    finally:
+        ch.close()
+
+
+def main(args) -> int:
+    try:
+        r = request_swap(args.endpoint, args.to, args.at_step, name=args.name, token=load_token(),
+                         timeout=args.timeout)
+    except E.ConfigError as e:
+        print(f"plant-server swap: {e}", file=sys.stderr)
+        return 2
+    except E.PantocosimError as e:
+        print(f"plant-server swap: {e}", file=sys.stderr)
+        return 1
+    if not r.ok:
+        print(f"plant-server swap: refused: {r.reason}", file=sys.stderr)
+        return 1
+    print(f"swapped to {r.to!r} at step {r.effective_step}")
+    return 0

@@ -1,0 +1,77 @@
+"""Shared pieces of the transport tests: one endpoint per transport kind, a tiny plant,
+and a child process that holds one end of a connection (run as a script).
+
+    python tests/transports/transport_kit.py connect ENDPOINT   # send b"ready", then wait
+    python tests/transports/transport_kit.py listen KIND        # print address, accept, send b"ready", wait
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+KINDS = ("memory", "tcp", "zenoh")
+PROCESS_KINDS = ("tcp", "zenoh")  # transports that cross a process boundary
+
+
+def endpoint(kind: str) -> str:
+    return {"memory": f"memory://conformance-{uuid.uuid4().hex[:8]}", "tcp": "tcp://127.0.0.1:0",
+            "zenoh": "zenoh://127.0.0.1:0"}[kind]
+
+
+class TinyPlant:
+    """x' = -x + u, Euler: the smallest plant with a measurement and a control."""
+
+    dt = 0.001
+    measurements = (("x", "m"), ("u_seen", "N"))
+    controls = (("force", "N", -10.0, 10.0),)
+
+    def reset(self):
+        self.x = 1.0
+        return [self.x, 0.0]
+
+    def step(self, u):
+        self.x += self.dt * (-self.x + u[0])
+        return [self.x, u[0]]
+
+    def describe(self):
+        return {"model": "tiny"}
+
+
+class Gain:
+    """u = -2 x, a deterministic controller for TinyPlant."""
+
+    def reset(self, welcome):
+        self.ix = welcome.measurement_index("x")
+
+    def __call__(self, k, y):
+        return [-2.0 * y[self.ix]]
+
+
+def child(*args: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    return subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env, cwd=ROOT)
+
+
+def _main(argv: list[str]) -> int:
+    sys.path.insert(0, str(ROOT))
+    from protocol.transports import connect, listen
+    if argv[0] == "connect":
+        conn = connect(argv[1], 10.0)
+        conn.send(b"ready")
+    else:
+        lst = listen(endpoint(argv[1]))
+        print(lst.address, flush=True)
+        conn = lst.accept(10.0)
+        conn.send(b"ready")
+    time.sleep(60)  # the test kills us
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))
