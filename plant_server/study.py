@@ -125,6 +125,7 @@ class Case:
     actuator: str = "?"
     catenary: str = "?"
     added: bool = False  # a reference run the study added
+    expanded: bool = False  # named by the study's expansion (not a plain file's stem)
     invalid: str | None = None  # the scenario did not validate: reported, not run
 
 
@@ -188,7 +189,7 @@ def _finish_case(case: Case, sets: list[str]) -> Case:
         p = case.raw.get("plant") or {}
         case.controller = str((case.raw.get("controller") or {}).get("name", case.controller))
         case.model, case.actuator = str(p.get("model", case.model)), str(p.get("actuator", case.actuator))
-        case.catenary = str(p.get("catenary", case.catenary))
+        case.catenary = str(p.get("catenary", "analytic"))
         case.speed = p.get("speed", case.speed)
         return case
     case.raw = sc.raw
@@ -304,7 +305,7 @@ def load_study(paths, sets=(), only: str | None = None) -> Study:
                     labels.get("controller", "?"), labels.get("model", (sc.get("plant") or {}).get("model", "")),
                     labels.get("actuator", (sc.get("plant") or {}).get("actuator", "")),
                     _speed_text(labels.get("speed", (sc.get("plant") or {}).get("speed", "")))] if x != "")
-                cases.append(Case(case_name, sc, str(p)))
+                cases.append(Case(case_name, sc, str(p), expanded=True))
         else:
             cases.append(Case(_safe(p.stem), raw, str(p)))
             name = name or p.stem
@@ -314,9 +315,10 @@ def load_study(paths, sets=(), only: str | None = None) -> Study:
     if not baseline_set:
         baseline = "passive"
     cases = [_finish_case(c, list(sets)) for c in cases]
-    if len({c.catenary for c in cases}) > 1:
+    if len({c.catenary for c in cases if c.expanded and not c.invalid}) > 1:
         for c in cases:
-            c.name = f"{c.name}_{_safe(c.catenary)}"
+            if c.expanded:
+                c.name = f"{c.name}_{_safe(c.catenary)}"
     if baseline:
         cases += _missing_references(cases, str(baseline), list(sets))
     seen: dict[str, int] = {}
