@@ -32,6 +32,8 @@ TABLE holds one table shaped like [table_3_2] in plant_server/data/thesis_tables
 (catenary, direction, preload; arrays speed, mean, std, max, min); pick one of several
 with FILE.toml#NAME. The mean is not fitted (preload + aerodynamic table fix it): it is
 checked. The residuals are std (weight 1) and max, min (weight 0.2) per speed, in N.
+Default fit for the thesis sets: m1 4-12 kg, k1 1000-10000 N/m, c1 0-100 N s/m, c2 0-150 N s/m
+(physical ranges of pantograph heads and frame dampers; why: plant_server/fit.py).
 
 examples:
   plant-server calibrate plant_server/data/thesis_tables.toml#table_3_2 --out my-set.toml

@@ -21,6 +21,7 @@ from protocol.endpoints import parse_endpoint
 from protocol.transports import listen
 from protocol.transports.token import load_token
 
+from .checks import plant_problems
 from .record import Recorder
 from .scenario import Scenario
 from .security import check_bind
@@ -164,6 +165,9 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     if pin if pin is not None else sc.transport.pin:
         pin_to_one_cpu()
     plant = build_plant(sc)
+    problems = plant_problems(sc, plant) + _controller_problems(sc) if spawn_controller else plant_problems(sc, plant)
+    if problems:
+        raise E.ScenarioError(sc.source, problems)
     n = sc.n_steps
     out = Path(out_dir) if out_dir else sc.results_dir()
     rec = Recorder(out, measurements=plant.measurements, controls=plant.controls, dt=sc.run.dt,
@@ -214,6 +218,21 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
             c.finish()
         rec.close()
     return _finish(sc, rec, out, outcome, error, kind, plots)
+
+
+def _controller_problems(sc: Scenario) -> list[str]:
+    """Every controller the run starts must exist before anything is started."""
+    from controller_client.controllers import REGISTRY
+    problems = []
+    paths = [("controller.name", sc.controller.name)] + \
+            [(f"standby[{i}].controller", s.controller) for i, s in enumerate(sc.standby)] + \
+            [(f"swap[{i}].to", s.to) for i, s in enumerate(sc.swaps)
+             if s.to not in {x.name for x in sc.standby}]
+    for path, spec in paths:
+        if ":" not in spec and spec not in REGISTRY:
+            problems.append(f"{path}: unknown controller {spec!r}; registered: {', '.join(sorted(REGISTRY))}, "
+                            "or 'path/file.py:Class' / 'package.module:Class'")
+    return problems
 
 
 def _safe(name: str) -> str:

@@ -36,7 +36,8 @@ FILE is a plain scenario file (one case) or a study file that expands into many:
 
 Case names are controller_model_actuator_<speed> (plus the catenary when the study has
 several). --set KEY=VALUE applies to every case last. --only GLOB keeps the cases whose
-name matches (references are kept too).
+name matches (references are kept too). --reuse takes a case whose results folder holds a
+complete run of the very same scenario (same hash) from there instead of rerunning it.
 
 Outputs: OUT/table.md, OUT/table.csv, OUT/study.json, OUT/*.png (contact-force spectra
 and control force per (model, speed, actuator class), std reduction against speed);
@@ -127,6 +128,7 @@ class Case:
     added: bool = False  # a reference run the study added
     expanded: bool = False  # named by the study's expansion (not a plain file's stem)
     invalid: str | None = None  # the scenario did not validate: reported, not run
+    hash: str | None = None  # the validated scenario's hash (--reuse compares it)
 
 
 @dataclass
@@ -193,6 +195,7 @@ def _finish_case(case: Case, sets: list[str]) -> Case:
         case.speed = p.get("speed", case.speed)
         return case
     case.raw = sc.raw
+    case.hash = sc.hash
     case.controller, case.model, case.actuator = sc.controller.name, sc.plant.model, sc.plant.actuator
     case.catenary, case.speed = sc.plant.catenary, sc.plant.speed
     return case
@@ -356,7 +359,7 @@ def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> li
         raw.pop("standby", None)
         parts = c.name.split("_")
         name = "_".join([_safe(baseline)] + parts[1:]) if len(parts) > 1 else f"{_safe(baseline)}_{c.name}"
-        ref = _finish_case(Case(name, raw, c.source, added=True), sets)
+        ref = _finish_case(Case(name, raw, c.source, added=True, expanded=c.expanded), sets)
         added.append(ref)
     return added
 
@@ -390,6 +393,10 @@ def run_case(task: dict) -> dict:
         from .scenario import scenario_from_dict
         sc = scenario_from_dict(task["raw"], name=task["name"], source=task["source"])
         out = Path(task["out_dir"])
+        if task.get("reuse") and (old := _reusable(out, sc.hash)) is not None:
+            row.update(_metrics(out, old), status="ok", steps=old.get("steps"), wall_s=old.get("wall_s"),
+                       reused=True)
+            return row
         res = run_scenario(sc, out_dir=out, transport=task.get("transport"), pin=False, plots=False)
         row["results"] = str(out)
         row["steps"] = res.summary.get("steps")
@@ -411,6 +418,18 @@ def _dedupe(text: str) -> str:
     """'msg [detail]' where detail repeats what msg says already -> 'msg'."""
     m = re.fullmatch(r"(.*) \[(.*)\]", text.strip(), re.S)
     return m.group(1) if m and m.group(2) and m.group(2) in m.group(1) else text
+
+
+def _reusable(out: Path, scenario_hash: str) -> dict | None:
+    """The summary of a complete earlier run of the very same scenario in `out`, else None."""
+    try:
+        summary = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if summary.get("complete") is True and summary.get("scenario_hash") == scenario_hash \
+            and not summary.get("error") and (out / "trace.csv").exists():
+        return summary
+    return None
 
 
 def _one_line(text: str, limit: int = 400) -> str:
@@ -454,17 +473,18 @@ def _metrics(out: Path, summary: dict) -> dict:
     return m
 
 
-def _tasks(study: Study, runs_dir: Path, transport: str | None) -> list[dict]:
+def _tasks(study: Study, runs_dir: Path, transport: str | None, reuse: bool) -> list[dict]:
     return [{"name": c.name, "raw": c.raw, "source": c.source, "controller": c.controller, "model": c.model,
              "speed": c.speed, "actuator": c.actuator, "catenary": c.catenary, "added": c.added,
-             "invalid": c.invalid, "out_dir": str(runs_dir / c.name), "transport": transport}
+             "invalid": c.invalid, "out_dir": str(runs_dir / c.name), "transport": transport, "reuse": reuse}
             for c in study.cases]
 
 
 def run_study(study: Study, *, runs_dir: Path, jobs: int = 2, transport: str | None = None,
-              pin: bool = True, log=None) -> list[dict]:
-    """Rows in case order (every case has one, failed or not)."""
-    tasks = _tasks(study, Path(runs_dir), transport)
+              pin: bool = True, log=None, reuse: bool = False) -> list[dict]:
+    """Rows in case order (every case has one, failed or not). `reuse`: a case whose results
+    folder already holds a complete run of the same scenario (same hash) is not rerun."""
+    tasks = _tasks(study, Path(runs_dir), transport, reuse)
     rows: dict[str, dict] = {}
     for t in tasks:
         if t["invalid"]:
@@ -512,7 +532,7 @@ def run_study(study: Study, *, runs_dir: Path, jobs: int = 2, transport: str | N
 
 
 def _progress_line(i: int, n: int, row: dict) -> str:
-    head = f"[{i}/{n}] {row['scenario']}: {row['status']}"
+    head = f"[{i}/{n}] {row['scenario']}: {row['status']}" + (" (reused)" if row.get("reused") else "")
     if row["status"] == "ok":
         std = row.get("std")
         return head + (f"  std {std:.2f} N" if std is not None else "") + \
@@ -651,6 +671,7 @@ examples:
   plant-server study scenarios/study/thesis-study.toml --out docs/control-study --doc docs/control-study.md
   plant-server study scenarios/pd.toml scenarios/quickstart.toml --jobs 2
   plant-server study scenarios/study/thesis-study.toml --only 'lqr*_thesis-2mass_*' --list
+  plant-server study scenarios/study/thesis-study.toml --reuse ...   # rerun only what is not done
 
 exit status: 0 every case ran; 1 some case failed (the table says which and why); 2 bad
 study file or usage.
@@ -670,6 +691,8 @@ def register(sub) -> None:
     p.add_argument("--only", metavar="GLOB", help="run only the cases whose name matches (plus their references)")
     p.add_argument("--doc", type=Path, metavar="FILE", help="also put the table and figures into FILE between "
                    f"{BEGIN} and {END}")
+    p.add_argument("--reuse", action="store_true", help="do not rerun a case whose results folder holds a "
+                   "complete run of the same scenario (e.g. rerun only what failed)")
     p.add_argument("--list", action="store_true", help="print the cases and exit")
     p.add_argument("--no-pin", action="store_true", help="do not pin each worker to its own CPU")
     p.add_argument("--no-plots", action="store_true", help="no figures")
@@ -702,7 +725,8 @@ def main(args) -> int:
     if log:
         log(f"plant-server study: {len(study.cases)} cases, {jobs} at a time; runs in {runs}/")
     t0 = time.perf_counter()
-    rows = run_study(study, runs_dir=runs, jobs=jobs, transport=args.transport, pin=not args.no_pin, log=log)
+    rows = run_study(study, runs_dir=runs, jobs=jobs, transport=args.transport, pin=not args.no_pin, log=log,
+                     reuse=args.reuse)
     add_reductions(rows)
     rows = _sort_rows(rows, [c.controller for c in study.cases if c.added] + [c.controller for c in study.cases])
     command = "plant-server study " + " ".join(_quote(a) for a in getattr(args, "argv", None) or _argv(args))

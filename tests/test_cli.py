@@ -101,8 +101,22 @@ def test_set_with_a_bad_value_is_a_scenario_problem(run_cli):
 
 def test_unknown_controller_fails_clearly(run_cli, tmp_path):
     r = run_cli("plant_server", "run", QUICK, "--set", "controller.name=nosuch", "--set", "run.connect_timeout=20")
-    assert r.returncode == 1
-    assert "unknown controller 'nosuch'" in r.stderr and "registered:" in r.stderr
+    assert r.returncode == 2
+    assert "controller.name: unknown controller 'nosuch'" in r.stderr and "registered:" in r.stderr
+
+
+def test_a_controller_that_dies_before_connecting_fails_the_run_with_its_words(run_cli, tmp_path):
+    bad = tmp_path / "boom.py"
+    bad.write_text("class Boom:\n    def __init__(self):\n        raise RuntimeError('no gains for you')\n")
+    r = run_cli("plant_server", "run", QUICK, "--set", f"controller.name={bad}:Boom")
+    assert r.returncode in (1, 2) and "no gains for you" in r.stderr, r.stderr
+
+
+def test_physics_checks_refuse_an_unresolvable_dt_and_a_supersonic_train(run_cli):
+    r = run_cli("plant_server", "run", QUICK, "--set", "run.dt=0.01", "--set", "plant.overrides.k1=1e6")
+    assert r.returncode == 2 and "cannot resolve the stiffest mode" in r.stderr, r.stderr
+    r = run_cli("plant_server", "run", QUICK, "--set", 'plant.catenary="SYT 15/15"', "--set", "plant.speed=450")
+    assert r.returncode == 2 and "above the wave speed" in r.stderr, r.stderr
 
 
 @pytest.mark.parametrize("cmd", [("plant_server", "--help"), ("plant_server", "run", "--help"),

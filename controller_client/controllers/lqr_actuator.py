@@ -34,12 +34,13 @@ from ..design import (DesignError, actuator_model, augment_with_actuator, contro
 class LQRActuator:
     def __init__(self, q_force: float = 1.0, q_head: float = 0.0, q_act: float = 0.0, r: float = 0.03,
                  sigma_head: float = 50.0, sigma_act: float = 2.0, sigma_pos: float = 1e-5,
-                 sigma_vel: float = 1e-4, rate_limit: bool = True):
+                 sigma_vel: float = 1e-4, rate_limit: bool = True, window: int = 40):
         self.q_force, self.q_head, self.q_act, self.r = float(q_force), float(q_head), float(q_act), float(r)
         if not (self.q_force >= 0 and self.q_head >= 0 and self.q_act >= 0 and self.r > 0):
             raise ValueError("lqr-actuator: q_force, q_head, q_act >= 0 and r > 0 needed")
         self.sigma = dict(head=float(sigma_head), act=float(sigma_act), pos=float(sigma_pos), vel=float(sigma_vel))
         self.rate_limit = bool(rate_limit)
+        self.window = int(window)
 
     def design(self, model: dict, dt: float):
         import control as ct
@@ -113,17 +114,45 @@ class LQRActuator:
         return xa_per_r * (f / dc if dc else 0.0)
 
     def warm_start(self, k: int, history) -> None:
-        """Bumpless start from measured rows [k, y...] (oldest first): the actuator states at
-        rest delivering the force last applied (measurement control_force, a deviation from the
-        operating point), then the estimator run over the history with that request held."""
-        rows = [list(r) for r in history]
+        """Bumpless start from measured rows [k, y...] (oldest first) before step k.
+
+        The actuator states are fitted to the measured delivered force (measurement
+        control_force, a deviation from the operating point, taken as the mean force over the
+        step ending at its row): least squares over the last `window` rows for the actuator
+        state at the window's start and a request ramp r0 + r1 j, propagated to the last row.
+        Without control_force the actuator starts at rest."""
+        rows = [list(r) for r in history if r[0] < k]
         if not rows:
             return
-        f = rows[0][1 + self._i_applied] if self._i_applied is not None else 0.0
-        self.r_prev = float(f)
-        self.xhat = np.r_[self._meas(rows[0][1:]), self._steady_actuator(self.r_prev)]
-        for row in rows[1:]:
-            self._estimate(row[1:])
+        last = rows[-1][1:]
+        if self._i_applied is None or not self.na:
+            self.r_prev = 0.0
+            self.xhat = np.r_[self._meas(last), self._steady_actuator(0.0)]
+            return
+        f = np.array([r[1 + self._i_applied] for r in rows[-self.window:]])
+        m = f.size
+        Ad_a, Bd_a = self.Ad[self.n:, self.n:], self.Bd[self.n:, 0]
+        Ca = self.Ca[0]
+
+        def sim(theta):  # theta = [xa_0 (na), r0, r1] -> (f_1..f_m-1, xa_m-1, r_m-2)
+            xa, out, r = theta[:self.na].copy(), [], 0.0
+            for j in range(1, m):
+                r = theta[self.na] + theta[self.na + 1] * (j - 1)
+                xa1 = Ad_a @ xa + Bd_a * r
+                out.append(0.5 * float(Ca @ (xa + xa1)))
+                xa = xa1
+            return np.array(out), xa, r
+
+        basis = np.eye(self.na + 2)
+        if m >= self.na + 3:
+            F = np.column_stack([sim(e)[0] for e in basis])
+            scale = np.r_[np.full(self.na, 1.0), 1.0, float(m)]  # condition the ramp column
+            theta = np.linalg.lstsq(F / scale, f[1:], rcond=None)[0] / scale
+            _, xa, r = sim(theta)
+        else:
+            xa, r = self._steady_actuator(float(f[-1])), float(f[-1])
+        self.r_prev = float(r)
+        self.xhat = np.r_[self._meas(last), xa]
 
     def _meas(self, y) -> np.ndarray:
         return np.fromiter((y[i] for i in self._idx), float, len(self._idx))

@@ -13,9 +13,10 @@ F_ref: the `f_ref` parameter, else the static contact force of the model descrip
 (welcome.model['static_contact_force'], the mean static force F0), else the mean of the
 measured force over the first `ref_samples` steps (the controller holds u = 0 meanwhile).
 
-Default gains (Kp 10, Ki 100 1/s, Kd 0.02 s, N = 2 pi 100 rad/s) were chosen on the
-thesis 2-mass model with the head actuator: the discrete loop (ZOH plant, 1 ms) keeps a
-gain margin >= 6 dB and phase margin >= 45 deg; see tests/controllers/test_pid.py.
+Default gains Kp 20, Ki 200 1/s, Kd 0.3 s, N = 2 pi 100 rad/s, chosen on the thesis 2-mass
+model with the head actuator, SYT 15/15: the discrete loop (ZOH plant at 1 ms, Tustin PID)
+has a gain margin of about 20 (26 dB), a phase margin of 47 deg and max|S| = 1.31
+(tests/controllers/test_pid.py checks GM >= 6 dB, PM >= 45 deg).
 """
 from __future__ import annotations
 
@@ -37,6 +38,11 @@ class DiscretePID:
     def clear(self, u_prev: float = 0.0):
         self.I = self.D = self.e1 = self.x1 = self.aw = 0.0
         self.u1 = u_prev
+        self.primed = False  # the first step takes e1, x1 from its own sample: no derivative kick
+
+    def prime(self, r: float, y: float) -> None:
+        e = r - y
+        self.e1, self.x1, self.primed = e, (-y if self.d_on_meas else e), True
 
     def step(self, r: float, y: float) -> float:
         e = r - y
@@ -52,26 +58,29 @@ class DiscretePID:
         return u
 
     def preset(self, r: float, ys, u_prev: float) -> None:
-        """Bumpless start: settle the derivative filter on the measured history ys (oldest first)
-        and set the integrator so that the next output continues from u_prev."""
-        ys = list(ys)
+        """Bumpless start from measured history: ys = the measurements at steps j-m..j (oldest
+        first) and u_prev = the control applied over the step ending at ys[-1] (u_j-1: what the
+        plant measures as the applied force with y_j). The derivative filter is run over ys, the
+        integrator set so that step j-1 would have output u_prev, then step j is taken: the
+        state is then exactly that of this PID having run unsaturated all along (up to the
+        filter's start-up, which decays as a^m)."""
+        ys = [float(v) for v in ys]
         self.clear(u_prev)
         if not ys:
             return
         x_of = (lambda y: -y) if self.d_on_meas else (lambda y: r - y)
-        self.x1 = x_of(ys[0])
-        for y in ys[1:]:
+        self.x1, self.e1, self.primed = x_of(ys[0]), r - ys[0], True
+        for y in ys[1:-1]:
             x = x_of(y)
             self.D = self.a * self.D + self.b * (x - self.x1)
-            self.x1 = x
-        self.e1 = r - ys[-1]
-        # the next step adds Kp e + 0.5 Ki Ts (e + e1) + D change; with e ~ e1 and the filter
-        # settled, the output continues from u_prev when I = u_prev - Kp e1 - D - Ki Ts e1
-        self.I = u_prev - self.Kp * self.e1 - self.D - self.Ki * self.Ts * self.e1
+            self.x1, self.e1 = x, r - y
+        self.I = u_prev - self.Kp * self.e1 - self.D
+        if len(ys) > 1:
+            self.step(r, ys[-1])
 
 
 class PIDIdeal:
-    def __init__(self, kp: float = 10.0, ki: float = 100.0, kd: float = 0.02, n_filter: float = 2 * math.pi * 100,
+    def __init__(self, kp: float = 20.0, ki: float = 200.0, kd: float = 0.3, n_filter: float = 2 * math.pi * 100,
                  f_ref: float | None = None, ref_samples: int = 200, du_max: float | None = None,
                  kb: float | None = None, force: str = "contact_force", applied: str = "control_force"):
         self.kp, self.ki, self.kd, self.n_filter = float(kp), float(ki), float(kd), float(n_filter)
@@ -96,15 +105,17 @@ class PIDIdeal:
         self._acc: list[float] = []
 
     def warm_start(self, k: int, history) -> None:
-        """Start bumpless from measured rows [k, y...] (oldest first): the filter on the measured
-        force, the integrator continuing from the last applied control."""
+        """Start bumpless from measured rows [k, y...] (oldest first) before step k (a row for
+        step k itself is left for __call__): the derivative filter on the measured force, the
+        integrator continuing from the applied control (measurement `applied`, control_force)."""
         rows = [list(r) for r in history]
-        if not rows:
+        past = [r for r in rows if r[0] < k]
+        if not past:
             return
-        ys = [r[1 + self._i] for r in rows]
+        ys = [r[1 + self._i] for r in past]
         if self.f_ref is None:
             self.f_ref = sum(ys) / len(ys)
-        u_prev = rows[-1][1 + self._i_applied] if self._i_applied is not None else 0.0
+        u_prev = past[-1][1 + self._i_applied] if self._i_applied is not None else 0.0
         self.pid.preset(self.f_ref, ys, u_prev)
 
     def __call__(self, k: int, y) -> list[float]:
@@ -115,4 +126,6 @@ class PIDIdeal:
                 return [0.0, *self._rest]
             self.f_ref = sum(self._acc) / len(self._acc)
             self.pid.preset(self.f_ref, self._acc[-3:], 0.0)
+        if not self.pid.primed:
+            self.pid.prime(self.f_ref, f)
         return [self.pid.step(self.f_ref, f), *self._rest]

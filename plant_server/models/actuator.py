@@ -19,7 +19,7 @@ bellows 9.0 Hz with zeta = 0.7. They are chosen so that the phase lag at the
 span-passing frequency at 300 km/h on SYT 15/15, f = v/L = 83.33/65 = 1.282 Hz, is the
 thesis's ~0.6 rad:
 
-    atan(w/p) + atan2(2 zeta wn w, wn^2 - w^2) = 0.4038 + 0.2005 = 0.604 rad at w = 2 pi 1.282
+    atan(w/p) + atan2(2 zeta wn w, wn^2 - w^2) = 0.4039 + 0.2008 = 0.605 rad at w = 2 pi 1.282
 
 (|G| = 0.92 there; tests/models/test_actuator.py checks the phase to 0.05 rad.)
 

@@ -38,6 +38,7 @@ class Design:
     N0: np.ndarray            # dropper tensions, N (> 0)
     dropper_length: np.ndarray  # unstretched dropper lengths, m
     steady_arm_force: np.ndarray  # N, at the CW's interior supports (up = +)
+    anchor_force: np.ndarray  # N, on the CW at the model's two ends
     support_force: np.ndarray  # N, on the messenger at each support
 
 
@@ -72,6 +73,7 @@ def design_state(mesh: FEMesh, mats: dict, p: dict) -> Design:
     U0[up] = Uu[up]
     length = U0[mesh.dropper_upper] - U0[2 * mesh.dropper_node] - N0 / p["dropper_stiffness"]
     return Design(U0=U0, N0=N0, dropper_length=length, steady_arm_force=R[2 * mesh.support_nodes[1:-1]],
+                  anchor_force=R[2 * mesh.support_nodes[[0, -1]]],
                   support_force=Ru[mw_sup])
 
 

@@ -33,7 +33,7 @@ import numpy as np
 from ..plant import CONTROL_LIMIT, _choose_preload, measurement_names
 from .aero import DIRECTIONS
 from .catenary import stagger
-from .chain import ACTUATORS, Chain, build_chain
+from .chain import Chain, build_chain
 from .fe_dynamic_model import NEWMARK_BETA, NEWMARK_GAMMA, FEModel, fe_model
 from .fe_dynamic_params import fe_catenary_params
 from .fe_dynamic_step import CoupledStepper
@@ -42,6 +42,7 @@ from .params import PantographParams, load_params
 from .speed import make_speed
 
 INTEGRATOR = "newmark-average-acceleration"
+FE_ACTUATORS = ("none", "frame", "head")  # the air-spring's own dynamics are not integrated here
 END_TOLERANCE = 1.0  # m the contact point may run past the model's last anchor (a last step)
 
 __all__ = ["FEPlant", "make_fe_plant", "INTEGRATOR"]
@@ -171,8 +172,9 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
         raise ValueError(f"the FE plant needs catenary 'fe:<name>', got {catenary!r}")
     if direction not in DIRECTIONS:
         raise ValueError(f"unknown direction {direction!r}; allowed: {', '.join(DIRECTIONS)}")
-    if actuator not in ACTUATORS:
-        raise ValueError(f"unknown actuator {actuator!r}; the FE plant allows: {', '.join(ACTUATORS)}")
+    if actuator not in FE_ACTUATORS:
+        raise ValueError(f"actuator {actuator!r} is not supported by the FE plant; allowed: "
+                         f"{', '.join(FE_ACTUATORS)}")
     if actuator_params:
         raise ValueError("actuator_params is not supported by the FE plant (actuators none | frame | head "
                          "have no dynamics of their own)")

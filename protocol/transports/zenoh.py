@@ -452,9 +452,12 @@ class ZenohListener:
         self._conns: dict[str, ZenohConnection] = {}
         self._alive: set[str] = set()
         zs = self._s.z
+        # Callbacks run on zenoh's own thread (indirect=False): the default (indirect) starts a
+        # non-daemon Python thread per callback, and those kept the interpreter from exiting.
         self._live_sub = zs.liveliness().declare_subscriber(
-            f"{self.prefix}/*/alive/client", z.handlers.Callback(self._on_liveliness), history=True)
-        self._qbl = zs.declare_queryable(f"{self.prefix}/accept", z.handlers.Callback(self._on_query))
+            f"{self.prefix}/*/alive/client", z.handlers.Callback(self._on_liveliness, indirect=False), history=True)
+        self._qbl = zs.declare_queryable(f"{self.prefix}/accept",
+                                         z.handlers.Callback(self._on_query, indirect=False))
 
     # Both callbacks run on a zenoh thread: they only record and notify.
     def _on_liveliness(self, sample) -> None:
@@ -605,7 +608,7 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
                 conn._peer_gone("plant lost (its zenoh liveliness token disappeared: process ended, "
                                 "link down or connection closed)")
         conn._watch = session.z.liveliness().declare_subscriber(
-            f"{prefix}/{cid}/alive/plant", z.handlers.Callback(on_plant_token), history=True)
+            f"{prefix}/{cid}/alive/plant", z.handlers.Callback(on_plant_token, indirect=False), history=True)
         announce = msgpack.packb({"v": ANNOUNCE_VERSION, "cid": cid, "zid": session.zid})
         why = "no pantocosim plant answered"
         while True:

@@ -52,6 +52,14 @@ class Gain:
         return [-2.0 * y[self.ix]]
 
 
+class SlowGain(Gain):
+    """Gain, 1 ms per step: a run that lasts long enough to be killed in the middle."""
+
+    def __call__(self, k, y):
+        time.sleep(0.001)
+        return super().__call__(k, y)
+
+
 def child(*args: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     return subprocess.Popen([sys.executable, __file__, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,

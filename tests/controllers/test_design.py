@@ -1,0 +1,90 @@
+"""design.py: what it derives from the WELCOME model description, checked against the plant."""
+import numpy as np
+import pytest
+
+import control as ct
+from ctl_helpers import air_spring_tf, plant, welcome_for
+from controller_client import design
+from controller_client.design import DesignError, linear_plant
+from plant_server.models.chain import series
+from plant_server.models.linearize import state_matrix
+
+
+@pytest.mark.parametrize("model, masses", [
+    ("thesis-2mass", {"z_head": 7.2, "z_frame": 15.0}),
+    ("thesis-3mass", {"z_head": 7.2, "z_frame": 15.0}),
+    ("dsa380-3mass", {"z_head": 7.12, "z_upper": 6.0, "z_lower": 5.8}),
+])
+@pytest.mark.parametrize("actuator", ["frame", "head"])
+def test_masses_and_stiffness_dependence_match_the_plant(model, masses, actuator):
+    p = plant(actuator, model=model)
+    lp = linear_plant(p.describe())
+    for name, m in masses.items():
+        assert lp.masses[name] == pytest.approx(m, rel=1e-12)
+    assert lp.head_state == "z_head"
+    assert lp.actuated_state == ("z_head" if actuator == "head" else p.describe()["linear_model"]["states"][0])
+    for k in (1400.0, lp.k_mean, 2700.0):
+        A, B = state_matrix(p.chain, k)
+        assert np.allclose(lp.A_at(k), A, rtol=0, atol=1e-12 * np.abs(A).max())
+        assert np.allclose(lp.B, B)
+        if not lp.modal:
+            cf = np.zeros(lp.n)
+            cf[lp.si("z_head")] = series(k, p.chain.k_contact)
+            assert np.allclose(lp.Cf_at(k), cf, rtol=1e-12)
+
+
+def test_contact_stiffness_derived_from_the_contact_row():
+    p = plant("frame")
+    assert linear_plant(p.describe()).k_contact == pytest.approx(p.chain.k_contact, rel=1e-9)
+
+
+def test_missing_fields_say_what_is_missing():
+    d = plant("frame").describe()
+    with pytest.raises(DesignError, match=r"welcome.model\['linear_model'\]"):
+        linear_plant({k: v for k, v in d.items() if k != "linear_model"})
+    with pytest.raises(DesignError, match=r"\['catenary'\]\['span'\]"):
+        design.catenary_table({"catenary": {"x": [0.0], "k": [1.0]}})
+    with pytest.raises(DesignError, match="no reference speed"):
+        design.reference_speed({"speed": {"kind": "profile"}})
+
+
+def test_unmeasured_state_is_a_clear_error():
+    p = plant("frame")
+    w = welcome_for(p)
+    w = type(w)(**{**{f: getattr(w, f) for f in w.__dataclass_fields__},
+                   "measurements": tuple(s for s in w.measurements if s.name != "vz_head")})
+    with pytest.raises(DesignError, match="vz_head"):
+        design.state_measurement_indices(linear_plant(w.model), w)
+
+
+def test_catenary_table_drops_the_repeated_end_point():
+    span, x, k = design.catenary_table(plant("frame").describe())
+    assert span == 65.0 and x[0] == 0.0 and x[-1] < span and np.all(np.diff(x) > 0) and x.size == k.size
+
+
+def test_augmented_model_equals_python_control_series():
+    lp = linear_plant(plant("frame").describe())
+    num, den = air_spring_tf()
+    act = design.ActuatorModel("air-spring", num, den, 50.0, 160.0, 2000.0, 60.0)
+    A, B, _ = design.augment_with_actuator(lp.A, lp.B, act)
+    cf = lp.output_row("contact_force")[0]
+    aug = ct.ss(A, B, np.r_[cf, np.zeros(3)][None, :], 0)
+    ref = ct.series(ct.tf(num, den), ct.ss(lp.A, lp.B, cf[None, :], 0))
+    w = np.logspace(-1, 2.5, 50)
+    assert np.allclose(aug(1j * w), ref(1j * w), rtol=1e-9, atol=1e-9)
+
+
+def test_actuator_descriptions():
+    assert design.actuator_model({"actuator": "frame"}).dynamic is False
+    a = design.actuator_model({"preload": 60.0, "actuator": {"kind": "air-spring", "num": [1.0], "den": [1.0, 1.0],
+                                                            "lo": 50.0, "hi": 160.0, "rate": 1e3}})
+    assert a.dynamic and a.offset == 60.0 and (a.lo, a.hi, a.rate) == (50.0, 160.0, 1e3)
+    with pytest.raises(DesignError, match="both 'num' and 'den'"):
+        design.actuator_model({"actuator": {"kind": "air-spring", "num": [1.0]}})
+
+
+def test_zoh_equals_python_control():
+    lp = linear_plant(plant("frame").describe())
+    Ad, Bd = design.zoh(lp.A, lp.B, 1e-3)
+    ref = ct.sample_system(ct.ss(lp.A, lp.B, np.eye(lp.n), 0), 1e-3, "zoh")
+    assert np.allclose(Ad, ref.A, atol=1e-13) and np.allclose(Bd, ref.B, atol=1e-15)

@@ -1,0 +1,79 @@
+"""lqr: gains equal python-control's, stable closed loop, the law as implemented, the target."""
+import numpy as np
+import pytest
+
+import control as ct
+from ctl_helpers import plant, run, stats, welcome_for
+from controller_client.controllers import make_controller
+from controller_client.controllers.lqr import LQR
+from controller_client.design import DesignError, linear_plant, zoh
+
+
+@pytest.fixture(scope="module")
+def designed():
+    p = plant("frame")
+    c = LQR()
+    c.reset(welcome_for(p))
+    return p, c
+
+
+def test_gains_equal_python_control_lqr(designed):
+    p, c = designed
+    lp = linear_plant(p.describe())
+    cf = np.array(p.describe()["linear_model"]["C"][0])
+    Q = 1.0 * np.outer(cf, cf)
+    R = np.array([[0.03]])
+    for K in (ct.lqr(lp.A, lp.B, Q, R)[0], ct.lqr(ct.ss(lp.A, lp.B, np.eye(lp.n), 0), Q, R)[0]):
+        assert np.max(np.abs(c.K - K)) <= 1e-9 * np.max(np.abs(K))
+    # and with a head-displacement weight
+    c2 = LQR(q_force=2.0, q_head=1e6, r=0.01)
+    c2.design(p.describe())
+    Q2 = 2.0 * np.outer(cf, cf)
+    Q2[1, 1] += 1e6
+    K2 = ct.lqr(lp.A, lp.B, Q2, 0.01)[0]
+    assert np.max(np.abs(c2.K - K2)) <= 1e-9 * np.max(np.abs(K2))
+
+
+def test_closed_loop_is_stable_continuous_and_sampled(designed):
+    p, c = designed
+    lp = c.lp
+    E = np.linalg.eigvals(lp.A - lp.B @ c.K)
+    assert np.max(E.real) < 0 and np.allclose(np.sort_complex(E), np.sort_complex(c.E))
+    Ad, Bd = zoh(lp.A, lp.B, p.dt)  # u_k = -K x_k held over the step, as the co-simulation does
+    assert np.max(np.abs(np.linalg.eigvals(Ad - Bd @ c.K))) < 1.0
+
+
+def test_the_law_reads_states_from_measurements_by_name(designed):
+    p, c = designed
+    names = [n for n, _ in p.measurements]
+    y = np.random.default_rng(0).normal(size=len(names)) * 1e-3
+    x = np.array([y[names.index(s)] for s in c.lp.states])
+    assert c(0, list(y))[0] == pytest.approx(-float(c.K[0] @ x), rel=1e-12)
+    y[names.index("z_frame")] = 1.0  # far out: saturated
+    assert c(0, list(y)) == [-2000.0]
+
+
+def test_needs_the_full_state_measured():
+    p = plant("frame")
+    w = welcome_for(p)
+    w = type(w)(**{**{f: getattr(w, f) for f in w.__dataclass_fields__},
+                   "measurements": tuple(s for s in w.measurements if s.name != "roll_rate")})
+    with pytest.raises(DesignError, match="roll_rate"):
+        LQR().reset(w)
+
+
+def test_bad_weights_are_refused():
+    with pytest.raises(ValueError):
+        LQR(r=0.0)
+
+
+def test_lqr_reduces_the_contact_force_std_by_a_fifth():
+    """Target: >= 20 % std reduction vs passive, no more contact loss (2-mass, SYT 15/15,
+    250 km/h, ideal force at the frame)."""
+    p = plant("frame")
+    s0 = stats(p, run(p, make_controller("passive"))[0])
+    Y, U = run(p, make_controller("lqr"))
+    s = stats(p, Y)
+    assert s["std"] <= 0.8 * s0["std"]
+    assert s["loss_pct"] <= s0["loss_pct"]
+    assert np.max(np.abs(U)) < 2000.0  # never saturated

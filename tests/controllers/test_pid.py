@@ -1,0 +1,141 @@
+"""pid-ideal: the discrete PID against python-control's Tustin PID, anti-windup, rate limit,
+bumpless warm start, the loop margins of the default gains, and the performance target."""
+import math
+
+import numpy as np
+import pytest
+
+import control as ct
+from ctl_helpers import plant, run, stats, welcome_for
+from controller_client.controllers import make_controller
+from controller_client.controllers.pid import DiscretePID, PIDIdeal
+from controller_client.design import linear_plant
+
+TS = 1e-3
+GAINS = dict(Kp=20.0, Ki=200.0, Kd=0.3, N=2 * math.pi * 100)
+
+
+def tustin_pid():
+    s = ct.tf("s")
+    g = GAINS
+    return ct.sample_system(g["Kp"] + g["Ki"] / s + g["Kd"] * g["N"] * s / (s + g["N"]), TS, "tustin")
+
+
+def test_unsaturated_pid_equals_sample_system_tustin():
+    e = np.random.default_rng(1).normal(size=2000)
+    pid = DiscretePID(**GAINS, Ts=TS)
+    u = np.array([pid.step(ei, 0.0) for ei in e])  # r = e, y = 0
+    ref = ct.forced_response(tustin_pid(), U=e).outputs
+    assert np.max(np.abs(u - ref)) <= 1e-9 * np.max(np.abs(ref))  # the notes found 7e-12
+
+
+def test_derivative_on_the_measurement():
+    rng = np.random.default_rng(2)
+    r, y = rng.normal(size=1000), rng.normal(size=1000)
+    pid = DiscretePID(**GAINS, Ts=TS, d_on_meas=True)
+    u = np.array([pid.step(ri, yi) for ri, yi in zip(r, y)])
+    s = ct.tf("s")
+    g = GAINS
+    pi = ct.sample_system(g["Kp"] + g["Ki"] / s, TS, "tustin")
+    d = ct.sample_system(g["Kd"] * g["N"] * s / (s + g["N"]), TS, "tustin")
+    ref = ct.forced_response(pi, U=r - y).outputs - ct.forced_response(d, U=y).outputs
+    assert np.max(np.abs(u - ref)) <= 1e-9 * np.max(np.abs(ref))
+
+
+def test_back_calculation_keeps_the_integrator_bounded():
+    def drive(Kb):
+        pid = DiscretePID(**GAINS, Ts=TS, u_min=-100.0, u_max=100.0, Kb=Kb)
+        out = [pid.step(50.0, 0.0) for _ in range(3000)]  # 3 s of an error the limit cannot cure
+        integ = pid.I
+        back = [pid.step(-1.0, 0.0) for _ in range(200)]  # then the error reverses
+        return out, integ, back
+    out, integ, back = drive(None)
+    assert max(out) == 100.0 and abs(integ) < 200.0  # bounded (about u_max - Kp e)
+    assert back[5] < 0.0  # leaves saturation within a few steps
+    _, integ_wound, back_wound = drive(0.0)  # no anti-windup: winds up
+    assert integ_wound > 20_000 and back_wound[-1] == 100.0
+
+
+def test_rate_limit():
+    pid = DiscretePID(**GAINS, Ts=TS, u_min=-1e4, u_max=1e4, du_max=500.0)
+    u = [pid.step(100.0, 0.0) for _ in range(100)]
+    assert np.max(np.abs(np.diff([0.0] + u))) <= 500.0 * TS + 1e-12
+
+
+def test_default_loop_margins_on_the_head_actuated_model():
+    lp = linear_plant(plant("head").describe())
+    cf = lp.output_row("contact_force")[0]
+    G = ct.sample_system(ct.ss(lp.A, lp.B, cf[None, :], 0), TS, "zoh")
+    L = tustin_pid() * G
+    assert np.max(np.abs(ct.feedback(L, 1).poles())) < 1.0
+    gm, pm, *_ = ct.stability_margins(L)
+    assert 20 * np.log10(gm) >= 6.0 and pm >= 45.0
+    w = np.logspace(-1, np.log10(0.999 * math.pi / TS), 2000)
+    assert np.max(1 / np.abs(1 + L(np.exp(1j * w * TS)))) < 1.5  # max |S|
+
+
+def test_reference_from_model_or_first_samples():
+    p = plant("head")
+    w = welcome_for(p)
+    c = PIDIdeal()
+    c.reset(w)
+    assert c.f_ref == pytest.approx(w.model["static_contact_force"])
+    c = PIDIdeal(f_ref=110.0)
+    c.reset(w)
+    assert c.f_ref == 110.0
+    w2 = welcome_for(p, model={k: v for k, v in w.model.items() if k != "static_contact_force"})
+    c = PIDIdeal(ref_samples=50)
+    c.reset(w2)
+    y = p.reset()
+    fs = []
+    for k in range(60):
+        u = c(k, y)
+        if k < 49:
+            assert u == [0.0]
+            fs.append(y[w.measurement_index("contact_force")])
+        y = p.step(u)
+    assert c.f_ref == pytest.approx(np.mean(fs + [c._acc[-1]]))
+
+
+def test_warm_start_is_bumpless():
+    """After 1 s of pid-ideal, a fresh controller warm-started on the last 50 rows continues the
+    control without a jump (the swap engineer passes history = recent [k, y...] rows)."""
+    p = plant("head")
+    w = welcome_for(p)
+    a = PIDIdeal()
+    a.reset(w)
+    y, hist, us = p.reset(), [], []
+    for k in range(1000):
+        u = a(k, y)
+        us.append(u[0])
+        y = p.step(u)
+        hist.append([k + 1, *y])
+    b = PIDIdeal()
+    b.reset(w)
+    b.warm_start(1000, hist[-50:])
+    ub, ua = b(1000, y)[0], a(1000, y)[0]
+    u_last = hist[-1][1 + w.measurement_index("control_force")]
+    assert ub == pytest.approx(ua, abs=1e-6)  # the same PID: its state reconstructed exactly
+    assert u_last == us[-1]
+    assert abs(ub - u_last) <= np.max(np.abs(np.diff(us[-200:])))  # no bigger than a normal step
+    cold = PIDIdeal()
+    cold.reset(w)
+    assert abs(cold(1000, y)[0] - u_last) > 10.0  # what a cold start would do
+
+
+def test_saturates_to_the_control_limits():
+    p = plant("head")
+    c = make_controller("pid-ideal", {"f_ref": 1e6})
+    c.reset(welcome_for(p))
+    assert c(0, p.reset()) == [2000.0]
+
+
+def test_pid_ideal_halves_the_contact_force_std():
+    """Target: >= 50 % std reduction vs passive (2-mass, SYT 15/15, 250 km/h, force at the head)."""
+    p = plant("head")
+    s0 = stats(p, run(p, make_controller("passive"))[0])
+    Y, U = run(p, make_controller("pid-ideal"))
+    s = stats(p, Y)
+    assert s["std"] <= 0.5 * s0["std"]
+    assert s["loss_pct"] <= s0["loss_pct"]
+    assert np.all(np.isfinite(U)) and np.max(np.abs(U)) < 2000.0

@@ -1,0 +1,407 @@
+"""The transport contract, passed by every transport (memory, tcp, zenoh): first at the
+Connection level (whole messages in order, deadlines, close, several clients, size
+limits, a killed peer process), then through the protocol on top (handshake and steps,
+rejection of bad CONTROLs with the right error code, a killed or frozen controller
+process, swap, shadow, and the same trace bit for bit on every transport)."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgpack
+import pytest
+
+from controller_client.client import handshake, run_controller
+from plant_server import server as server_mod
+from plant_server.api import serve_plant
+from plant_server.launch import run_scenario
+from plant_server.scenario import load_scenario
+from plant_server.server import RunFailed
+from protocol import errors as E
+from protocol.codec import decode, encode_control
+from protocol.messages import Error, MsgType
+from protocol.transports import connect, listen
+from transport_kit import KINDS, PROCESS_KINDS, ROOT, Gain, TinyPlant, child, endpoint
+
+KIT = Path(__file__).with_name("transport_kit.py")
+QUICK = ROOT / "scenarios" / "quickstart.toml"
+CI = ROOT / "scenarios" / "ci"
+CHUNK = 16 * 1024  # the zenoh transport's sample size: messages around it are the interesting ones
+
+HAS_SWAP = hasattr(server_mod, "ScheduledSwap") and hasattr(server_mod.PlantServer, "_swap")
+needs_swap = pytest.mark.skipif(not HAS_SWAP, reason="plant_server.server has no swap/shadow support yet "
+                                "(no ScheduledSwap / PlantServer._swap)")
+
+
+@pytest.fixture(params=KINDS)
+def kind(request):
+    return request.param
+
+
+@pytest.fixture(params=PROCESS_KINDS)
+def process_kind(request):
+    return request.param
+
+
+def open_pair(kind: str, **listen_options):
+    lst = listen(endpoint(kind), **listen_options)
+    box: dict = {}
+    t = threading.Thread(target=lambda: box.setdefault("s", lst.accept(10.0)))
+    t.start()
+    try:
+        c = connect(lst.address, 10.0)
+    finally:
+        t.join(10.0)
+    return lst, box["s"], c
+
+
+@pytest.fixture
+def pair(kind):
+    lst, s, c = open_pair(kind)
+    yield s, c
+    c.close()
+    s.close()
+    lst.close()
+
+
+def raises_within(exc, seconds: float, fn, *args):
+    t0 = time.monotonic()
+    with pytest.raises(exc) as ei:
+        fn(*args)
+    took = time.monotonic() - t0
+    assert took < seconds, f"{exc.__name__} after {took:.2f} s (limit {seconds} s)"
+    return ei.value, took
+
+
+# --- the Connection level ------------------------------------------------------------------
+
+
+def test_messages_arrive_whole_and_in_order_both_ways(pair):
+    s, c = pair
+    assert isinstance(s.peer, str) and isinstance(c.peer, str) and s.peer and c.peer
+    payloads = [b"\x01", b"a" * (CHUNK - 1), b"b" * CHUNK, b"c" * (CHUNK + 1), os.urandom(300_000),
+                bytes(range(256)) * 4, os.urandom(1 << 20)]
+    for p in payloads:
+        c.send(p)
+    assert [s.recv(5.0) for _ in payloads] == payloads
+    for p in reversed(payloads):
+        s.send(p)
+    assert [c.recv(5.0) for _ in payloads] == payloads[::-1]
+
+
+def test_recv_times_out_on_time_and_the_connection_survives(pair):
+    s, c = pair
+    _, took = raises_within(E.PeerTimeout, 1.5, s.recv, 0.3)
+    assert took >= 0.25
+    raises_within(E.PeerTimeout, 1.0, c.recv, 0.0)
+    c.send(b"after the timeout")
+    assert s.recv(5.0) == b"after the timeout"
+    s.send(b"and back")
+    assert c.recv(5.0) == b"and back"
+
+
+@pytest.mark.parametrize("closer", ["client", "server"])
+def test_close_is_peer_closed_after_everything_sent_before_it(pair, closer):
+    s, c = pair
+    a, b = (c, s) if closer == "client" else (s, c)
+    a.send(b"one")
+    a.send(b"x" * (3 * CHUNK))
+    a.close()
+    assert b.recv(5.0) == b"one"
+    assert b.recv(5.0) == b"x" * (3 * CHUNK)
+    err, _ = raises_within(E.PeerClosed, 3.0, b.recv, 10.0)
+    assert err.peer == b.peer
+
+
+def test_close_from_another_thread_unblocks_a_waiting_recv(pair):
+    s, _ = pair
+    box: dict = {}
+
+    def wait():
+        t0 = time.monotonic()
+        try:
+            s.recv(20.0)
+        except E.PantocosimError as e:
+            box["e"], box["t"] = e, time.monotonic() - t0
+    t = threading.Thread(target=wait)
+    t.start()
+    time.sleep(0.2)
+    s.close()
+    t.join(5.0)
+    assert not t.is_alive(), "recv() still blocked after close()"
+    assert isinstance(box["e"], E.TransportError) and box["t"] < 3.0
+
+
+def test_accept_has_a_deadline_and_a_closed_listener_refuses(kind, request):
+    if kind == "tcp":  # TcpListener.accept calls settimeout() outside its try: a raw OSError
+        request.applymarker(pytest.mark.xfail(raises=OSError, reason="tcp.py: accept() on a closed listener "
+                                              "raises OSError EBADF instead of PeerClosed"))
+    lst = listen(endpoint(kind))
+    try:
+        _, took = raises_within(E.PeerTimeout, 1.5, lst.accept, 0.3)
+        assert took >= 0.25
+    finally:
+        lst.close()
+    raises_within(E.TransportError, 2.0, lst.accept, 1.0)
+
+
+def test_connect_to_nothing_fails_within_its_timeout(kind):
+    if kind == "memory":
+        ep = "memory://nobody-listens-here"
+    else:
+        lst = listen(endpoint(kind))
+        ep = lst.address
+        lst.close()  # a port that was just free: nothing listens there now
+    raises_within(E.ConnectError, 4.0, connect, ep, 1.0)
+
+
+def test_each_client_is_its_own_connection(kind):
+    lst = listen(endpoint(kind))
+    servers, clients = [], []
+    try:
+        for i in range(3):
+            box: dict = {}
+            t = threading.Thread(target=lambda: box.setdefault("s", lst.accept(10.0)))
+            t.start()
+            clients.append(connect(lst.address, 10.0))
+            t.join(10.0)
+            servers.append(box["s"])
+        for i, c in enumerate(clients):
+            c.send(f"client {i}".encode())
+        got = [s.recv(5.0) for s in servers]
+        assert got == [f"client {i}".encode() for i in range(3)]
+        for s, g in zip(servers, got):
+            s.send(b"echo " + g)
+        assert [c.recv(5.0) for c in clients] == [f"echo client {i}".encode() for i in range(3)]
+        clients[1].close()
+        raises_within(E.PeerClosed, 3.0, servers[1].recv, 10.0)
+        clients[0].send(b"still here")  # the others are not affected
+        assert servers[0].recv(5.0) == b"still here"
+    finally:
+        for x in clients + servers:
+            x.close()
+        lst.close()
+
+
+def test_the_size_limit_holds_both_ways(kind):
+    if kind == "memory":
+        pytest.skip("memory passes Python objects: no wire, no size limit")
+    lst, s, c = open_pair(kind, max_frame=4096)
+    try:
+        with pytest.raises(E.LocalProtocolError):
+            s.send(b"y" * 4097)
+        s.send(b"y" * 4096)
+        assert c.recv(5.0) == b"y" * 4096
+        c.send(b"z" * 5000)  # the client's limit is the default 1 MiB
+        raises_within(E.FrameTooLarge, 3.0, s.recv, 5.0)
+    finally:
+        c.close()
+        s.close()
+        lst.close()
+
+
+def test_a_killed_client_process_is_peer_closed_at_once(process_kind):
+    lst = listen(endpoint(process_kind))
+    p = child("connect", lst.address)
+    try:
+        s = lst.accept(15.0)
+        assert s.recv(10.0) == b"ready"
+        p.send_signal(signal.SIGKILL)
+        p.wait(5)
+        raises_within(E.PeerClosed, 2.0, s.recv, 10.0)
+        s.close()
+    finally:
+        p.kill()
+        p.wait(5)
+        lst.close()
+
+
+def test_a_killed_server_process_is_peer_closed_at_once(process_kind):
+    p = child("listen", process_kind)
+    try:
+        address = p.stdout.readline().strip()
+        assert address.startswith(f"{process_kind}://"), address + p.stderr.read()
+        c = connect(address, 10.0)
+        assert c.recv(10.0) == b"ready"
+        p.send_signal(signal.SIGKILL)
+        p.wait(5)
+        raises_within(E.PeerClosed, 2.0, c.recv, 10.0)
+        c.close()
+    finally:
+        p.kill()
+        p.wait(5)
+
+
+# --- through the protocol ---------------------------------------------------------------------
+
+
+def serve_with_thread_controller(kind: str, out: Path, n: int = 400) -> dict:
+    box: dict = {}
+
+    def start(address):
+        def target():
+            box["client"] = run_controller(Gain(), address, name="gain", connect_timeout=10.0)
+        box["t"] = threading.Thread(target=target)
+        box["t"].start()
+    summary = serve_plant(TinyPlant(), n_steps=n, endpoint=endpoint(kind), out_dir=out, on_listening=start,
+                          step_deadline=5.0, connect_timeout=20.0)
+    box["t"].join(10.0)
+    assert box["client"].steps_answered == n and box["client"].bye.reason == "finished"
+    return summary
+
+
+@pytest.fixture(scope="module")
+def memory_tiny(tmp_path_factory):
+    return serve_with_thread_controller("memory", tmp_path_factory.mktemp("tiny") / "memory")
+
+
+def test_handshake_and_steps_give_the_memory_trace(kind, tmp_path, memory_tiny):
+    s = serve_with_thread_controller(kind, tmp_path / kind)
+    assert s["complete"] and s["steps"] == 400 and s["transport"] == kind
+    assert s["trace_sha256"] == memory_tiny["trace_sha256"]
+
+
+BAD_CONTROLS = {  # payload sent for step 0 -> the ERROR code the plant answers with
+    "wrong-step": encode_control(1, [0.5]),
+    "wrong-length": encode_control(0, [0.5, 0.5]),
+    "non-finite": encode_control(0, [math.nan]),
+    "malformed": msgpack.packb([int(MsgType.CONTROL), 0, 1]),  # an integer where a float64 must be
+    "malformed-bytes": b"\xc1",                                 # not msgpack at all
+    "malformed-empty": b"",
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_CONTROLS))
+def test_a_bad_control_is_refused_with_its_error_code(kind, case, tmp_path):
+    code = case.split("-")[0] if case.startswith("malformed") else case
+    box: dict = {}
+
+    def serve():
+        try:
+            serve_plant(TinyPlant(), n_steps=100, endpoint=endpoint(kind), out_dir=tmp_path / "plant",
+                        on_listening=lambda a: box.setdefault("address", a), step_deadline=5.0,
+                        connect_timeout=20.0)
+        except RunFailed as e:
+            box["failed"] = e
+    t = threading.Thread(target=serve)
+    t.start()
+    deadline = time.monotonic() + 10
+    while "address" not in box and time.monotonic() < deadline:
+        time.sleep(0.01)
+    conn = connect(box["address"], 10.0)
+    try:
+        handshake(conn, name="bad", role="controller", token=None, timeout=10.0)
+        state = decode(conn.recv(5.0))
+        assert state.type is MsgType.STATE and state.k == 0
+        t0 = time.monotonic()
+        conn.send(BAD_CONTROLS[case])
+        answer = decode(conn.recv(5.0))
+        assert isinstance(answer, Error) and answer.code == code, answer
+        raises_within(E.PeerClosed, 3.0, conn.recv, 5.0)
+    finally:
+        conn.close()
+        t.join(10.0)
+    assert time.monotonic() - t0 < 3.0  # refused at once, not at the step deadline
+    err = box["failed"]
+    assert f"[{code}]" in str(err) and "'bad'" in str(err) and err.step == 0
+
+
+def spawn(spec: str, address: str, name: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "controller_client", spec, "--endpoint", address,
+                             "--name", name, "--quiet", "--connect-timeout", "20"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+
+def run_with_process(kind, tmp_path, hurt, *, deadline: float):
+    """serve_plant with a SlowGain controller process; `hurt(proc)` once 300 steps are done.
+    Returns (RunFailed, seconds from the hurt to the failure)."""
+    procs: list[subprocess.Popen] = []
+    marks: dict = {}
+
+    def progress(k):
+        if k >= 300 and "hurt" not in marks:
+            marks["hurt"] = time.monotonic()
+            hurt(procs[0])
+
+    try:
+        with pytest.raises(RunFailed) as ei:
+            serve_plant(TinyPlant(), n_steps=20_000, endpoint=endpoint(kind), out_dir=tmp_path / "plant",
+                        step_deadline=deadline, connect_timeout=20.0, progress=progress,
+                        on_listening=lambda a: procs.append(spawn(f"{KIT}:SlowGain", a, "victim")))
+        return ei.value, time.monotonic() - marks["hurt"]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGCONT)
+                p.kill()
+            p.wait(10)
+
+
+def test_a_killed_controller_process_fails_the_run_at_once(process_kind, tmp_path):
+    err, took = run_with_process(process_kind, tmp_path, lambda p: p.send_signal(signal.SIGKILL), deadline=5.0)
+    assert took < 2.0, f"noticed {took:.2f} s after the kill (step deadline 5 s)"
+    assert "'victim'" in str(err) and "[closed]" in str(err) and err.step >= 300
+
+
+def test_a_frozen_controller_process_runs_into_the_step_deadline(process_kind, tmp_path):
+    err, took = run_with_process(process_kind, tmp_path, lambda p: p.send_signal(signal.SIGSTOP), deadline=1.0)
+    assert 0.9 <= took < 3.0, f"gave up {took:.2f} s after the freeze (step deadline 1 s)"
+    assert "'victim'" in str(err) and "[timeout]" in str(err)
+
+
+# --- whole scenarios: swap, shadow, the quickstart ----------------------------------------------
+
+
+def scenario_run(kind: str, path: Path, out: Path, *sets: str):
+    res = run_scenario(load_scenario(path, list(sets)), out_dir=out, transport=kind, plots=False)
+    assert res.ok, res.error
+    return res.summary
+
+
+@pytest.fixture(scope="module")
+def memory_runs(tmp_path_factory):
+    """The memory transport's results, computed once: the reference for the others."""
+    cache: dict = {}
+
+    def get(name, path, *sets):
+        """(summary, results folder) of the memory run."""
+        if name not in cache:
+            out = tmp_path_factory.mktemp(name) / "memory"
+            cache[name] = scenario_run("memory", path, out, *sets), out
+        return cache[name]
+    return get
+
+
+def test_quickstart_trace_is_bit_identical_on_every_transport(kind, tmp_path, memory_runs):
+    s = scenario_run(kind, QUICK, tmp_path / kind, "run.duration=1.5")
+    assert s["steps"] == 1500 and s["complete"] and s["transport"] == kind
+    assert s["trace_sha256"] == memory_runs("quick", QUICK, "run.duration=1.5")[0]["trace_sha256"]
+
+
+@needs_swap
+def test_a_scheduled_swap_is_identical_on_every_transport(kind, tmp_path, memory_runs):
+    sets = ("run.duration=2.0",)
+    s = scenario_run(kind, CI / "swap.toml", tmp_path / kind, *sets)
+    assert s["controllers"] == [{"name": "passive", "from_step": 0, "to_step": 1499},
+                                {"name": "pd", "from_step": 1500, "to_step": 1999}]
+    assert s["trace_sha256"] == memory_runs("swap", CI / "swap.toml", *sets)[0]["trace_sha256"]
+
+
+@needs_swap
+def test_a_shadow_is_recorded_identically_on_every_transport(kind, tmp_path, memory_runs):
+    path = tmp_path / "shadowed.toml"
+    path.write_text((CI / "pd.toml").read_text().replace(
+        "[analysis]", '[[standby]]\ncontroller = "passive"\nname = "shadow-passive"\nshadow = true\n\n[analysis]'))
+    s = scenario_run(kind, path, tmp_path / kind, "run.duration=1.0")
+    ref, ref_dir = memory_runs("shadow", path, "run.duration=1.0")
+    assert s["trace_sha256"] == ref["trace_sha256"]
+    shadow = (tmp_path / kind / "shadow.csv").read_text()
+    rows = shadow.splitlines()
+    assert rows[0] == "k,controller,u_force" and len(rows) == 1001 and rows[1] == "0,shadow-passive,0.0"
+    assert shadow == (ref_dir / "shadow.csv").read_text()

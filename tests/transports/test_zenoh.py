@@ -1,0 +1,260 @@
+"""What only the Zenoh transport has to show: loopback only and no scouting by default,
+a usable address for port 0, the user's JSON5 config file, matched before the first
+message, clean exits, and two real processes from the command line."""
+from __future__ import annotations
+
+import gc
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from protocol import errors as E
+from protocol.endpoints import parse_endpoint
+from protocol.transports import connect, listen
+from protocol.transports import zenoh as zt
+from transport_kit import ROOT
+
+QUICK = ROOT / "scenarios" / "quickstart.toml"
+
+
+def pair(**options):
+    lst = listen("zenoh://127.0.0.1:0", **options.get("listen", {}))
+    box: dict = {}
+    t = threading.Thread(target=lambda: box.setdefault("s", lst.accept(10.0)))
+    t.start()
+    try:
+        c = connect(lst.address, 10.0, **options.get("connect", {}))
+    finally:
+        t.join(10.0)
+    return lst, box["s"], c
+
+
+def my_sockets() -> dict[str, list[tuple[str, str]]]:
+    """{proto: [(local address, state), ...]} of the sockets this process holds (Linux /proc)."""
+    inodes = set()
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            target = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    out: dict[str, list] = {}
+    for proto in ("tcp", "tcp6", "udp", "udp6"):
+        for line in Path(f"/proc/net/{proto}").read_text().splitlines()[1:]:
+            f = line.split()
+            if f[9] in inodes:
+                out.setdefault(proto, []).append((_addr(f[1], proto.endswith("6")), f[3]))
+    return out
+
+
+def _addr(hexaddr: str, v6: bool) -> str:
+    host, port = hexaddr.split(":")
+    raw = bytes.fromhex(host)
+    if v6:
+        raw = b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4))
+        return f"[{socket.inet_ntop(socket.AF_INET6, raw)}]:{int(port, 16)}"
+    return f"{socket.inet_ntop(socket.AF_INET, raw[::-1])}:{int(port, 16)}"
+
+
+LISTEN = "0A"
+
+
+def test_by_default_only_loopback_listens_and_nothing_scouts():
+    before = my_sockets()
+    lst, s, c = pair()
+    try:
+        now = my_sockets()
+        new = {p: sorted(set(now.get(p, [])) - set(before.get(p, []))) for p in now}
+        listening = [a for p in ("tcp", "tcp6") for a, st in new.get(p, []) if st == LISTEN]
+        port = parse_endpoint(lst.address).port
+        assert port != 0 and listening == [f"127.0.0.1:{port}"], new  # the client listens nowhere
+        assert not new.get("udp") and not new.get("udp6"), new        # no multicast scouting socket
+    finally:
+        c.close()
+        s.close()
+        lst.close()
+
+
+def test_port_zero_gives_the_usable_address_and_close_frees_it():
+    lst, s, c = pair()
+    ep = parse_endpoint(lst.address)
+    assert lst.address == f"zenoh://127.0.0.1:{ep.port}" and lst.prefix == f"pantocosim/{ep.port}"
+    c.close()
+    s.close()
+    lst.close()
+    with socket.socket() as probe:  # the port is released at close
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        probe.bind(("127.0.0.1", ep.port))
+
+
+def test_sessions_and_watchdog_threads_are_gone_after_close():
+    lst, s, c = pair()
+    sessions = [lst._s, c._s]
+    c.close()
+    s.close()
+    lst.close()
+    gc.collect()
+    assert all(x._stopped and x.z.is_closed() for x in sessions)
+    assert not [t for t in threading.enumerate() if t.name == "pantocosim-zenoh-watchdog" and t.is_alive()]
+
+
+def write_config(path: Path, zid: str, *, lowlatency: bool = False) -> Path:
+    low, qos = str(lowlatency).lower(), str(not lowlatency).lower()
+    path.write_text(f"""{{
+  // a user's file: its own id, Zenoh's default transport (no low latency)
+  id: "{zid}",
+  mode: "peer",
+  scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},
+  listen: {{ endpoints: {{ peer: [] }} }},
+  transport: {{ unicast: {{ lowlatency: {low}, qos: {{ enabled: {qos} }} }} }},
+}}
+""")
+    return path
+
+
+def test_a_user_config_file_is_used_on_both_sides(tmp_path):
+    a, b = write_config(tmp_path / "plant.json5", "a1a1a1a1a1a1a1a1"), write_config(tmp_path / "ctl.json5", "b2b2b2b2")
+    lst, s, c = pair(listen={"zenoh_config": str(a)}, connect={"zenoh_config": b})
+    try:
+        assert lst._s.zid == "a1a1a1a1a1a1a1a1" and c._s.zid == "b2b2b2b2"
+        payload = os.urandom(200_000)
+        c.send(payload)
+        assert s.recv(5.0) == payload
+    finally:
+        c.close()
+        s.close()
+        lst.close()
+
+
+def test_the_environment_names_the_default_config_file(tmp_path, monkeypatch):
+    monkeypatch.setenv(zt.CONFIG_ENV, str(write_config(tmp_path / "env.json5", "c3c3c3c3")))
+    lst = listen("zenoh://127.0.0.1:0")
+    try:
+        assert lst._s.zid == "c3c3c3c3"
+    finally:
+        lst.close()
+
+
+def test_a_missing_or_broken_config_file_is_a_config_error(tmp_path):
+    with pytest.raises(E.ConfigError, match="no such file"):
+        listen("zenoh://127.0.0.1:0", zenoh_config=tmp_path / "nope.json5")
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: 'peer', listen: ")
+    with pytest.raises(E.ConfigError, match="bad.json5"):
+        connect("zenoh://127.0.0.1:7447", 1.0, zenoh_config=bad)
+
+
+def test_nothing_is_lost_right_after_the_handshake():
+    """Both sides publish at once, 20 times: the handshake matched them before it returned."""
+    lst = listen("zenoh://127.0.0.1:0")
+    try:
+        for i in range(20):
+            box: dict = {}
+
+            def serve():
+                s = lst.accept(10.0)
+                s.send(b"server first %d" % i)
+                box["got"] = s.recv(5.0)
+                s.close()
+            t = threading.Thread(target=serve)
+            t.start()
+            c = connect(lst.address, 10.0)
+            c.send(b"client first %d" % i)
+            assert c.recv(5.0) == b"server first %d" % i
+            t.join(10.0)
+            assert box["got"] == b"client first %d" % i
+            c.close()
+    finally:
+        lst.close()
+
+
+def test_a_controller_started_before_its_plant_connects_when_the_plant_comes():
+    port = zt._free_port("127.0.0.1")
+    box: dict = {}
+
+    def client():
+        try:
+            box["c"] = connect(f"zenoh://127.0.0.1:{port}", 10.0)
+        except E.PantocosimError as e:
+            box["e"] = e
+    t = threading.Thread(target=client)
+    t.start()
+    time.sleep(0.7)
+    lst = listen(f"zenoh://127.0.0.1:{port}")
+    try:
+        s = lst.accept(10.0)
+        t.join(10.0)
+        assert "c" in box, box.get("e")
+        box["c"].send(b"late but fine")
+        assert s.recv(5.0) == b"late but fine"
+        box["c"].close()
+        s.close()
+    finally:
+        lst.close()
+
+
+def test_an_announce_nobody_accepts_ends_at_the_connect_deadline():
+    lst = listen("zenoh://127.0.0.1:0")  # nobody calls accept()
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(E.ConnectError, match="within 1 s"):
+            connect(lst.address, 1.0)
+        assert time.monotonic() - t0 < 4.0
+    finally:
+        lst.close()
+
+
+EXIT_WITH_BLOCKED_THREADS = """
+import threading, time
+from protocol.transports import connect, listen
+lst = listen("zenoh://127.0.0.1:0")
+box = {}
+t = threading.Thread(target=lambda: box.setdefault("s", lst.accept(10.0)))
+t.start()
+c = connect(lst.address, 10.0)
+t.join()
+threading.Thread(target=lambda: c.recv(60.0), daemon=True).start()
+threading.Thread(target=lambda: box["s"].recv(60.0), daemon=True).start()
+threading.Thread(target=lambda: lst.accept(60.0), daemon=True).start()
+time.sleep(0.3)
+print("leaving with three threads blocked and nothing closed", flush=True)
+"""
+
+
+def test_a_process_exits_cleanly_with_threads_blocked_in_recv():
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-c", EXIT_WITH_BLOCKED_THREADS], capture_output=True, text=True,
+                       timeout=30, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert "leaving" in r.stdout and "FATAL" not in r.stderr and "panicked" not in r.stderr, r.stderr
+    assert time.monotonic() - t0 < 15
+
+
+def test_two_processes_from_the_command_line(tmp_path):
+    """plant-server serve on zenoh://127.0.0.1:0 and controller-client on the printed address."""
+    serve = subprocess.Popen([sys.executable, "-m", "plant_server", "serve", str(QUICK), "--endpoint",
+                              "zenoh://127.0.0.1:0", "--out", str(tmp_path / "z"), "--no-plots", "--quiet",
+                              "--set", "run.duration=1.0"], stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        line = serve.stderr.readline()
+        assert "listening on zenoh://127.0.0.1:" in line, line + serve.stderr.read()
+        address = line.split("listening on ")[1].split()[0]
+        ctl = subprocess.run([sys.executable, "-m", "controller_client", "passive", "--endpoint", address],
+                             capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert ctl.returncode == 0, ctl.stderr
+        assert "answered 1000 steps" in ctl.stdout
+        assert serve.wait(60) == 0, serve.stderr.read()
+    finally:
+        if serve.poll() is None:
+            serve.kill()
+            serve.wait(10)
+    summary = json.loads((tmp_path / "z" / "summary.json").read_text())
+    assert summary["complete"] and summary["steps"] == 1000
