@@ -282,16 +282,23 @@ class ActuatorModel:
     rate: float | None = None
     offset: float = 0.0  # the request at the operating point (air spring: the preload)
 
+    state_space: dict | None = None  # the plant's own realisation {A, B, C, D, states}, if given
+
     @property
     def dynamic(self) -> bool:
-        return self.num is not None and self.den is not None
+        """Has states: a TF whose denominator has degree >= 1 (an ideal actuator says num [1], den [1])."""
+        if self.num is None or self.den is None:
+            return False
+        return len(np.trim_zeros(np.asarray(self.den, dtype=float), "f")) > 1
 
 
 def actuator_model(model: dict) -> ActuatorModel:
     """The actuator from welcome.model['actuator']: a name ('frame', 'head', 'none': ideal force,
-    no dynamics) or a dict {kind, num, den, lo, hi, rate[, offset]} (num/den: requested -> delivered
-    force, s-domain coefficients, highest power first). For an air spring whose range lo..hi is an
-    absolute force, the request at the operating point is ``offset`` if given, else the preload."""
+    no dynamics) or a dict {kind, num, den, lo, hi, rate[, offset, state_space]} (num/den:
+    requested -> delivered force, s-domain coefficients, highest power first; an ideal actuator
+    has num [1], den [1]). ``offset`` is the control value at the linear model's operating point:
+    the plant sends 0 (requests are deviations from the preload); when it is missing for an air
+    spring the range is taken as an absolute force and the offset as the preload."""
     a = model.get("actuator", "frame")
     if isinstance(a, str):
         return ActuatorModel(kind=a)
@@ -304,13 +311,20 @@ def actuator_model(model: dict) -> ActuatorModel:
     if offset is None:
         offset = model.get("preload", 0.0) if a["kind"] == "air-spring" else 0.0
     f = (lambda v: None if v is None else float(v))
+    ss = a.get("state_space")
     return ActuatorModel(kind=str(a["kind"]), num=None if num is None else [float(v) for v in num],
                          den=None if den is None else [float(v) for v in den],
-                         lo=f(a.get("lo")), hi=f(a.get("hi")), rate=f(a.get("rate")), offset=float(offset))
+                         lo=f(a.get("lo")), hi=f(a.get("hi")), rate=f(a.get("rate")), offset=float(offset),
+                         state_space=ss if isinstance(ss, dict) and {"A", "B", "C", "D"} <= set(ss) else None)
 
 
 def actuator_ss(act: ActuatorModel):
-    """(Aa, Ba, Ca, Da) of the actuator TF (scipy realisation, no slycot dependence)."""
+    """(Aa, Ba, Ca, Da) of the actuator: the plant's own realisation when the description gives
+    one (actuator.state_space: its states are the plant's, e.g. act_force is measured), else
+    the TF realised by scipy (no slycot dependence)."""
+    if act.state_space is not None:
+        ss = act.state_space
+        return tuple(np.atleast_2d(np.asarray(ss[k], dtype=float)) for k in ("A", "B", "C", "D"))
     import control as ct
 
     sys = ct.tf2ss(ct.tf(act.num, act.den), method="scipy")

@@ -11,9 +11,11 @@ Actuators: 'frame' / 'head' are ideal forces (the control is the force, clipped 
 models/actuator.py) makes the control the REQUESTED air-spring force as a deviation from
 the static preload; the frame gets the delivered force. Its measurements add, after
 control_force (= the delivered force): actuator_force, actuator_request (the request
-after clipping to the range), actuator_saturated (1 while the request as sent or the
-delivered force lies beyond the range), actuator_rate_limited (1 while the valve runs at
-its rate limit). describe()["actuator"] carries the transfer function and the limits.
+after clipping to the range), actuator_saturated (1 while the request as sent is at or
+beyond a range limit - the rest request 0 never counts - or the delivered force is
+clipped), actuator_rate_limited (1 while the valve runs at its rate limit).
+describe()["actuator"] carries the transfer function and the limits; describe()["linear"]
+is the plant without the actuator, describe()["linear_with_actuator"] the two in series.
 """
 
 from __future__ import annotations
@@ -72,12 +74,14 @@ def measurement_names(chain: Chain) -> tuple[tuple[str, str], ...]:
 def actuator_description(chain: Chain) -> dict:
     """model["actuator"]: kind, requested->delivered transfer function (s-domain num/den,
     descending powers), poles [Hz], limits of the control channel lo/hi [N], rate [N/s]
-    (None = no limit), the body it acts on."""
+    (None = no limit), the body it acts on, offset = the control value at the operating
+    point (0: the request is a deviation from the preload)."""
     if chain.air is not None:
         return {**chain.air.describe(), "body": chain.body_names[chain.act_body]}
     lim = 0.0 if chain.act_body < 0 else CONTROL_LIMIT
     return {"kind": chain.actuator, "num": [0.0] if chain.act_body < 0 else [1.0], "den": [1.0],
-            "poles_hz": [], "lo": -lim, "hi": lim, "rate": None, "request": "force", "control": "force",
+            "poles_hz": [], "lo": -lim, "hi": lim, "rate": None, "request": "force", "offset": 0.0,
+            "control": "force",
             "body": chain.body_names[chain.act_body] if chain.act_body >= 0 else None,
             "about": "ideal actuator: delivered force = control force, clipped to [lo, hi]"
                      if chain.act_body >= 0 else "no actuator: the control is ignored"}
@@ -164,7 +168,8 @@ class PantographPlant:
         ia = self.chain.n_plant_states
         f_act = s[ia + 1]
         delivered = air.clip(f_act)
-        saturated = not (air.lo <= self._request <= air.hi) or delivered != f_act
+        r = self._request  # as sent: a controller that clips to [lo, hi] itself sits AT the limit
+        saturated = (r != 0.0 and not (air.lo < r < air.hi)) or delivered != f_act
         out += (f_stop, aero, delivered, delivered, force, 1.0 if saturated else 0.0,
                 1.0 if air.rate_limited(s[ia], force) else 0.0)
         return out

@@ -489,7 +489,8 @@ def run_study(study: Study, *, runs_dir: Path, jobs: int = 2, transport: str | N
     for t in tasks:
         if t["invalid"]:
             rows[t["name"]] = run_case(t)
-    todo = [t for t in tasks if t["name"] not in rows]
+    # the cheap reference runs last, so the workers finish together
+    todo = sorted((t for t in tasks if t["name"] not in rows), key=lambda t: t["controller"] == "passive")
     n_all, done = len(tasks), len(rows)
     cpus = None
     try:
@@ -683,7 +684,8 @@ def register(sub) -> None:
                        description=__doc__, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+", metavar="FILE", help="study files ([study] …) and/or scenario files")
     p.add_argument("--out", type=Path, metavar="DIR", help="table and figures (default results/study/<name>)")
-    p.add_argument("--runs", type=Path, metavar="DIR", help="the runs' results folders (default results/study/<name>/runs)")
+    p.add_argument("--runs", type=Path, metavar="DIR",
+                   help="the runs' results folders (default results/study/<name>/runs)")
     p.add_argument("--jobs", type=int, metavar="N", help="runs at a time (default: the study's jobs, else 2)")
     p.add_argument("--transport", choices=("tcp", "memory"), help="override transport.kind of every case")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",

@@ -27,8 +27,8 @@ class Connection(Protocol):
 
 def _with_context(e: E.PantocosimError, peer: str, step: int | None) -> E.PantocosimError:
     """The same error, now naming the peer and the step (codec errors know neither)."""
-    if e.peer is None or (e.step is None and step is not None):
-        new = type(e)(e.message, peer=e.peer or peer, step=e.step if e.step is not None else step)
+    if e.peer != peer or (e.step is None and step is not None):
+        new = type(e)(e.message, peer=peer, step=e.step if e.step is not None else step)
         new.__cause__ = e.__cause__
         return new
     return e

@@ -14,17 +14,18 @@ import pytest
 
 from plant_server import cli
 from plant_server.calibrate import write_param_file, write_report
-from plant_server.fit import FitParam, FitSettings, fit, steady_stats
+from plant_server.fit import FitParam, FitSettings, fit
 from plant_server.launch import build_plant
 from plant_server.models.params import load_params
 from plant_server.scenario import load_scenario
 from plant_server.stat_table import TableError, load_table
+from plant_server.steady import steady_stats
 from plant_server.validation import en50367_target
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS_TABLES = ROOT / "plant_server" / "data" / "thesis_tables.toml"
 CASE = dict(catenary="SYT 7.0/9.8", direction="open", preload=50.0)
-SPEEDS = (200.0, 250.0, 300.0)
+SPEEDS = (200.0, 250.0, 275.0, 300.0)
 TRUTH = {"k1": 2500.0, "c2": 40.0}
 QUICK = dict(spans=4, skip_spans=1, dt=1e-3, substeps=1)  # short runs: the test is about the fit
 

@@ -143,7 +143,8 @@ def test_killed_plant_leaves_a_readable_partial_run_and_the_controller_says_so(t
     plant.send_signal(signal.SIGKILL)
     t0 = time.monotonic()
     assert c.wait(30) == 1 and time.monotonic() - t0 < 6
-    assert "peer closed the connection" in c.stderr.read()
+    err = c.stderr.read()
+    assert "plant 'pantocosim passive'" in err and ("connection lost" in err or "peer closed" in err), err
     time.sleep(0.5)  # the trace writer finishes what it was handed
     r = subprocess.run(py("plant_server", "report", str(out), "--no-plots"), capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -192,10 +193,10 @@ def outcome(reply) -> str:
     return f"type {reply[0]}"
 
 
-@pytest.fixture
-def running_plant(tmp_path):
+@pytest.fixture(scope="module")
+def running_plant(tmp_path_factory):
     """A plant in a long run with a real controller; bad peers must not disturb it."""
-    out = tmp_path / "victim"
+    out = tmp_path_factory.mktemp("victim") / "victim"
     plant, ep = serve(out, "--set", "run.duration=600", "--set", "run.handshake_timeout=2.0")
     c = controller("passive", ep)
     wait_for_rows(out / "trace.csv", 200, timeout=60)
@@ -217,19 +218,47 @@ def test_bad_frames_from_a_raw_socket_get_the_right_answer_and_disturb_nothing(r
     assert plant.poll() is None
 
 
+def _serve_in_process(tmp_path, attack):
+    """The quickstart plant served in this process (real TCP); `attack(endpoint)` plays the peer."""
+    import threading
+    from plant_server.api import serve_plant
+    from plant_server.launch import build_plant
+    from plant_server.scenario import load_scenario
+    plant = build_plant(load_scenario(CI / "passive.toml"))
+    return serve_plant(plant, n_steps=1000, out_dir=tmp_path,
+                       on_listening=lambda ep: threading.Thread(target=attack, args=(ep,), daemon=True).start())
+
+
 @pytest.mark.parametrize("case", [c for c in CORPUS if c["phase"] == "step"], ids=lambda c: c["name"])
 def test_bad_frames_from_the_active_controller_end_the_run_cleanly(tmp_path, case):
+    from plant_server.server import RunFailed
+    answers = []
+
+    def attack(ep):
+        raw = Raw(ep)
+        raw.hello()
+        raw.recv()  # STATE 0
+        raw.send(bytes.fromhex(case["hex"]))
+        answers.append(outcome(raw.recv()))
+
+    with pytest.raises(RunFailed) as ei:
+        _serve_in_process(tmp_path, attack)
+    time.sleep(0.1)
+    assert answers == [case["expect"]]
+    assert f"[{case['expect']}]" in str(ei.value) and "'raw'" in str(ei.value) and "step 0" in str(ei.value)
+
+
+def test_the_plant_process_never_prints_a_traceback_for_a_bad_peer(tmp_path):
     out = tmp_path / "bad"
     plant, ep = serve(out, "--set", "run.duration=10")
     raw = Raw(ep)
-    _, welcome = raw.hello()
-    assert welcome[0] == 3
-    assert raw.recv()[0] == 5  # STATE 0
-    raw.send(bytes.fromhex(case["hex"]))
-    assert outcome(raw.recv()) == case["expect"]
+    raw.hello()
+    raw.recv()
+    raw.send(bytes.fromhex(CORPUS[-1]["hex"]))
+    assert outcome(raw.recv()) == CORPUS[-1]["expect"]
     assert plant.wait(30) == 1
     err = plant.stderr.read()
-    assert "Traceback" not in err and f"[{case['expect']}]" in err and "'raw'" in err
+    assert "Traceback" not in err and "run failed" in err and "'raw'" in err
 
 
 def test_slow_loris_runs_into_the_handshake_deadline(running_plant):

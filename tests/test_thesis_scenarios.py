@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from plant_server.fit import steady_stats
 from plant_server.launch import run_scenario
 from plant_server.models.aero import make_aero
 from plant_server.models.catenary import catenary_from_name
 from plant_server.scenario import load_scenario
+from plant_server.steady import steady_stats
 from plant_server.validation import scenario_case
 
 ROOT = Path(__file__).resolve().parents[1]

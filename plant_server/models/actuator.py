@@ -126,7 +126,7 @@ class AirSpring:
             "kind": "air-spring", "num": num, "den": den, "poles_hz": self.poles_hz(),
             "lo": self.lo, "hi": self.hi, "rate": self.rate,
             "range_total": [self.range_lo, self.range_hi], "preload": self.preload,
-            "request": "deviation", "control": control, "body": None,
+            "request": "deviation", "offset": 0.0, "control": control, "body": None,
             "valve_hz": self.valve_hz, "bellows_hz": self.bellows_hz, "bellows_zeta": self.bellows_zeta,
             "phase_lag_rad_at_1_28_hz": self.phase_lag(SPAN_PASSING_HZ_300_SYT1515),
             "state_space": self.state_space(),

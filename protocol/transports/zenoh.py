@@ -62,7 +62,7 @@ WAKE, CLOSE, MORE = b"w", b"c", b"m"  # attachments of our control samples
 ANNOUNCE_VERSION = 1
 CONFIG_ENV = "PANTOCOSIM_ZENOH_CONFIG"  # default for zenoh_config=, inherited by spawned controllers
 _ACCEPT_MATCH_WAIT = 2.0   # s the listener waits for a fresh client's subscriber to be visible
-_CONNECT_RETRY = 0.02      # s between two announces that nobody answered
+_CONNECT_RETRY = 0.005     # s between two announces that nobody answered
 
 _zenoh = None
 _sessions: "weakref.WeakSet[_Session]" = weakref.WeakSet()
@@ -120,6 +120,9 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
     _set(conf, "connect/endpoints", connect or [])
     # A controller started before its plant: retry the link quickly (default: 1 s, growing).
     _set(conf, "connect/retry", {"period_init_ms": 20, "period_max_ms": 250, "period_increase_factor": 1.5})
+    # open() would wait for the peer's declarations, and stalled 0.5 s in ~1 of 5 opens doing
+    # so; the announce loop of connect() already waits for exactly what it needs.
+    _set(conf, "open/return_conditions/declares", False)
     if low_latency:
         _set(conf, "transport/unicast/lowlatency", True)
         _set(conf, "transport/unicast/qos/enabled", False)  # open() fails with both on
@@ -179,9 +182,10 @@ class _Session:
                 self._wake = []
                 for c in self._conns:
                     d = c._deadline
-                    if d is None:
+                    if d is None or d == c._woken_for:  # not waiting, or already woken for it
                         continue
                     if d <= now:
+                        c._woken_for = d
                         due.append(c)
                     elif d < nxt:
                         nxt = d
@@ -251,7 +255,8 @@ class ZenohConnection:
         self._in_key = in_key
         self.peer = peer
         self._max_frame = max_frame
-        self._deadline: float | None = None
+        self._deadline: float | None = None  # of the recv() waiting now, for the watchdog
+        self._woken_for: float | None = None  # the deadline the watchdog last woke us for
         self._gone: str | None = None   # why the peer is gone (liveliness), set from a zenoh thread
         self.closed = False
         self._rx_lock = threading.Lock()  # guards the subscriber against undeclare from another thread

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import control as ct
-from ctl_helpers import air_spring_tf, plant, welcome_for
+from ctl_helpers import plant, welcome_for
 from controller_client import design
 from controller_client.design import DesignError, linear_plant
 from plant_server.models.chain import series
@@ -62,20 +62,30 @@ def test_catenary_table_drops_the_repeated_end_point():
     assert span == 65.0 and x[0] == 0.0 and x[-1] < span and np.all(np.diff(x) > 0) and x.size == k.size
 
 
-def test_augmented_model_equals_python_control_series():
-    lp = linear_plant(plant("frame").describe())
-    num, den = air_spring_tf()
-    act = design.ActuatorModel("air-spring", num, den, 50.0, 160.0, 2000.0, 60.0)
+@pytest.mark.parametrize("realisation", ["plant", "tf2ss"])
+def test_augmented_model_equals_python_control_series_and_the_plants(realisation):
+    d = plant("air-spring").describe()
+    if realisation == "tf2ss":  # without the plant's own state space: scipy's realisation of num/den
+        d = {**d, "actuator": {k: v for k, v in d["actuator"].items() if k != "state_space"}}
+    lp = linear_plant(d)
+    act = design.actuator_model(d)
+    assert act.dynamic and act.offset == 0.0 and (act.lo, act.hi) == (-10.0, 100.0)
     A, B, _ = design.augment_with_actuator(lp.A, lp.B, act)
     cf = lp.output_row("contact_force")[0]
     aug = ct.ss(A, B, np.r_[cf, np.zeros(3)][None, :], 0)
-    ref = ct.series(ct.tf(num, den), ct.ss(lp.A, lp.B, cf[None, :], 0))
+    ref = ct.series(ct.tf(act.num, act.den), ct.ss(lp.A, lp.B, cf[None, :], 0))
+    lw = d["linear_with_actuator"]
+    plant_aug = ct.ss(lw["A"], lw["B"], np.array(lw["C"])[:1], np.array(lw["D"])[:1])
     w = np.logspace(-1, 2.5, 50)
-    assert np.allclose(aug(1j * w), ref(1j * w), rtol=1e-9, atol=1e-9)
+    for other in (ref, plant_aug):
+        assert np.allclose(aug(1j * w), other(1j * w), rtol=1e-9, atol=1e-12)
 
 
 def test_actuator_descriptions():
     assert design.actuator_model({"actuator": "frame"}).dynamic is False
+    for kind in ("frame", "head", "none"):  # the plant describes ideal ones as num [1], den [1]
+        assert design.actuator_model(plant(kind).describe()).dynamic is False
+    # an absolute-force air spring without an offset: the request at the operating point is the preload
     a = design.actuator_model({"preload": 60.0, "actuator": {"kind": "air-spring", "num": [1.0], "den": [1.0, 1.0],
                                                             "lo": 50.0, "hi": 160.0, "rate": 1e3}})
     assert a.dynamic and a.offset == 60.0 and (a.lo, a.hi, a.rate) == (50.0, 160.0, 1e3)

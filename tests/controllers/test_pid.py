@@ -62,6 +62,7 @@ def test_rate_limit():
     assert np.max(np.abs(np.diff([0.0] + u))) <= 500.0 * TS + 1e-12
 
 
+@pytest.mark.filterwarnings("ignore:stability_margins")
 def test_default_loop_margins_on_the_head_actuated_model():
     lp = linear_plant(plant("head").describe())
     cf = lp.output_row("contact_force")[0]

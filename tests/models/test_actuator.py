@@ -55,7 +55,8 @@ def test_tf_and_state_space_are_the_same_system():
     ss = act.state_space()
     num, den = signal.ss2tf(np.array(ss["A"]), np.array(ss["B"]), np.array(ss["C"]), np.array(ss["D"]))
     n_ref, d_ref = act.tf()
-    assert np.allclose(num[0, :-1] / den[0], 0.0, atol=1e-9 * n_ref[0]) and num[0, -1] / den[0] == pytest.approx(n_ref[0])
+    assert np.allclose(num[0, :-1] / den[0], 0.0, atol=1e-9 * n_ref[0])
+    assert num[0, -1] / den[0] == pytest.approx(n_ref[0])
     assert np.allclose(den / den[0], d_ref, rtol=1e-12)
 
 
@@ -90,16 +91,23 @@ def test_range_saturation_engages_only_beyond_the_range():
     plant = air_plant()
     lo, hi = plant.controls[0][2:]
     assert (lo, hi) == (-10.0, 100.0)  # 50..160 N total minus the 60 N preload
-    rows = run(plant, [hi] * 800 + [250.0] * 2000 + [-60.0] * 2000)
-    at_hi, above, below = rows[:800], rows[800:2800], rows[2800:]
-    assert not at_hi[:, 2].any() or at_hi[:, 0].max() == hi  # flagged only while clipped at hi
-    assert above[:, 2].all() and below[:, 2].all()
+    rows = run(plant, [hi] * 800 + [250.0] * 2000 + [-60.0] * 2000 + [lo] * 500)
+    at_hi, above, below, at_lo = rows[:800], rows[800:2800], rows[2800:4800], rows[4800:]
+    # flagged while the controller asks for all there is: at (a controller clipping itself) or beyond
+    assert at_hi[:, 2].all() and above[:, 2].all() and below[:, 2].all() and at_lo[:, 2].all()
     assert (above[:, 1] == hi).all() and (below[:, 1] == lo).all()  # the request as the valve sees it
     assert rows[:, 0].max() <= hi and rows[:, 0].min() >= lo
     assert above[-1, 0] == pytest.approx(hi) and below[-1, 0] == pytest.approx(lo)
-    # a request that stays inside never saturates, even close to the limits
-    rows = run(air_plant(), list(np.linspace(0.0, 95.0, 4000)) + [95.0] * 1000 + list(np.linspace(95.0, -9.0, 4000)))
+    # a request that stays inside never saturates, even close to the limits, and the delivered
+    # force is the linear response (no clipping)
+    req = list(np.linspace(0.0, 95.0, 4000)) + [95.0] * 1000 + list(np.linspace(95.0, -9.0, 4000))
+    plant = air_plant()
+    rows = run(plant, req)
     assert not rows[:, 2].any() and not rows[:, 3].any()
+    act = plant.describe()["actuator"]
+    t = plant.dt * np.arange(len(req) + 1)
+    _, y, _ = signal.lsim((act["num"], act["den"]), np.r_[req, req[-1]], t, interp=False)
+    assert np.max(np.abs(rows[:, 0] - y[1:])) < 1e-5
 
 
 def test_rate_limit_engages_only_beyond_its_limit():
@@ -174,6 +182,7 @@ def test_describe_layout_and_measurements():
     for key in ("kind", "num", "den", "poles_hz", "lo", "hi", "rate"):
         assert key in act, key
     assert act["kind"] == "air-spring" and act["body"] == "frame" and act["request"] == "deviation"
+    assert act["offset"] == 0.0  # u = 0 is the operating point: the request is a deviation from the preload
     assert (act["lo"], act["hi"]) == tuple(plant.controls[0][2:]) and act["range_total"] == [50.0, 160.0]
     assert act["preload"] == 60.0 and act["rate"] == DEFAULTS["rate"]
     assert d["linear_model"] == d["linear"]
@@ -182,6 +191,12 @@ def test_describe_layout_and_measurements():
     assert names == ref + ["actuator_force", "actuator_request", "actuator_saturated", "actuator_rate_limited"]
     y0 = plant.reset()
     assert y0[names.index("control_force")] == 0.0 and y0[names.index("actuator_saturated")] == 0.0
+    # at 50 N preload the range is 0..110 N: the rest request 0 sits on the lower limit, not saturated
+    low = make_plant(model="thesis-2mass", speed_kmh=250.0, actuator="air-spring", preload=50.0)
+    assert low.controls[0][2:] == ("force", "N", 0.0, 110.0)[2:]
+    low.reset()
+    assert low.step([0.0])[names.index("actuator_saturated")] == 0.0
+    assert low.step([-5.0])[names.index("actuator_saturated")] == 1.0
     for kind, lim in (("frame", 2000.0), ("head", 2000.0), ("none", 0.0)):
         dd = make_plant(model="thesis-2mass", speed_kmh=250.0, actuator=kind).describe()
         a = dd["actuator"]

@@ -11,7 +11,10 @@ from plant_server.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = ["plant.catenary_params.spans=3", "run.distance=90.0", "controller.name=\"lqr\"",
-         "analysis.skip_spans=0", "output.plots=false"]
+         "analysis.skip_spans=0", "output.plots=false",
+         # the controller imports python-control while it designs, before its first answer: up to
+         # ~10 s on a loaded 2-core machine, beyond the scenario's 5 s deadline
+         "run.step_deadline=60.0"]
 
 
 def test_lqr_against_the_fe_plant_over_tcp_and_in_process_give_the_same_trace(tmp_path):

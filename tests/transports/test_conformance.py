@@ -5,6 +5,7 @@ rejection of bad CONTROLs with the right error code, a killed or frozen controll
 process, swap, shadow, and the same trace bit for bit on every transport)."""
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -27,6 +28,7 @@ from protocol import errors as E
 from protocol.codec import decode, encode_control
 from protocol.messages import Error, MsgType
 from protocol.transports import connect, listen
+from conftest import wait_for_rows
 from transport_kit import KINDS, PROCESS_KINDS, ROOT, Gain, TinyPlant, child, endpoint
 
 KIT = Path(__file__).with_name("transport_kit.py")
@@ -405,3 +407,35 @@ def test_a_shadow_is_recorded_identically_on_every_transport(kind, tmp_path, mem
     rows = shadow.splitlines()
     assert rows[0] == "k,controller,u_force" and len(rows) == 1001 and rows[1] == "0,shadow-passive,0.0"
     assert shadow == (ref_dir / "shadow.csv").read_text()
+
+
+@needs_swap
+def test_a_restarted_controller_rejoins_a_holding_plant(process_kind, tmp_path):
+    """Killed mid-run and started again under the same name: the plant held and goes on."""
+    out = tmp_path / "hold"
+    serve = subprocess.Popen([sys.executable, "-m", "plant_server", "serve", str(QUICK), "--endpoint",
+                              endpoint(process_kind), "--out", str(out), "--no-plots", "--quiet",
+                              "--set", "run.duration=20.0", "--set", "run.on_controller_loss=hold",
+                              "--set", "run.hold_timeout=30.0", "--set", "output.flush_every=0.05"],
+                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    procs = []
+    try:
+        line = serve.stderr.readline()
+        assert "listening on" in line, line + serve.stderr.read()
+        address = line.split("listening on ")[1].split()[0]
+        procs.append(spawn(f"{KIT}:SlowGain", address, "ctl"))
+        wait_for_rows(out / "trace.csv", 300, timeout=60)
+        procs[0].send_signal(signal.SIGKILL)
+        procs[0].wait(10)
+        procs.append(spawn("passive", address, "ctl"))
+        assert serve.wait(120) == 0, serve.stderr.read()
+        assert procs[1].wait(30) == 0, procs[1].stderr.read()
+    finally:
+        for p in [serve, *procs]:
+            if p.poll() is None:
+                p.kill()
+            p.wait(10)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["complete"] and s["steps"] == 20000
+    tl = s["controllers"]
+    assert [c["name"] for c in tl] == ["ctl", "ctl"] and tl[1]["from_step"] == tl[0]["to_step"] + 1 > 300
