@@ -2,7 +2,8 @@
 
 The truth test makes a statistics table from a KNOWN parameter set (simulated), starts the
 fit from perturbed values and must recover the known ones: a broken objective, Jacobian,
-normalisation or optimiser fails it.
+normalisation or optimiser fails it. Four speeds, not three: with only 200/250/300 km/h a
+second set (k1 = 2035, c2 = 67.6) matches the std to 0.2 N - the table must pin the answer.
 """
 from __future__ import annotations
 
@@ -48,8 +49,9 @@ def truth_table(tmp_path_factory):
 
 
 def _settings(**kw) -> FitSettings:
-    params = (FitParam("k1", 1000.0, 6000.0, 3500.0), FitParam("c2", 0.0, 150.0, 70.0))  # perturbed start
-    base = dict(model="thesis-2mass", params=params, max_evals=40, starts=0, local_starts=1, workers=2, **QUICK)
+    # start perturbed by +28 % and +75 %; 4 Sobol points, then least squares from the best
+    params = (FitParam("k1", 1500.0, 4000.0, 3200.0), FitParam("c2", 10.0, 100.0, 70.0))
+    base = dict(model="thesis-2mass", params=params, max_evals=40, starts=4, local_starts=1, workers=2, **QUICK)
     return FitSettings(**{**base, **kw})
 
 

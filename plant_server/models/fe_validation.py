@@ -6,7 +6,8 @@ Everything in the document is computed here (nothing typed in by hand but the pr
 the EN 50318 table at 250 and 300 km/h, the mesh / time-step convergence, the wave
 speed, the static stiffness against fe_static, the thesis's chapter-8 comparison (std of
 the contact force against speed, lumped 2-mass and 3-mass against FE, SYT 15/15), cost.
---quick: fewer speeds in the chapter-8 sweep and no convergence study (for a look).
+--quick: fewer speeds in the chapter-8 sweep and no convergence study (for a look);
+--data FILE keeps the computed numbers, --render-only rewrites the text from them.
 Takes ~10 minutes on 2 cores.
 """
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import pickle
 import time
 import tomllib
 from pathlib import Path
@@ -226,9 +228,20 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=str(ROOT / "docs" / "fe-validation.md"))
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--data", help="pickle file: save the computed data there, or with --render-only read it")
+    ap.add_argument("--render-only", action="store_true", help="re-render from --data without running")
     a = ap.parse_args(argv)
     out = Path(a.out)
-    data = collect(a.quick)
+    if a.render_only:
+        if not a.data:
+            ap.error("--render-only needs --data FILE")
+        with open(a.data, "rb") as fh:
+            data = pickle.load(fh)
+    else:
+        data = collect(a.quick)
+        if a.data:
+            with open(a.data, "wb") as fh:
+                pickle.dump(data, fh)
     data["figures"] = figures(data["cases"], data["ch8"], out.parent / "img")
     out.write_text(render(data))
     print(f"wrote {out} ({data['elapsed_s']:.0f} s)")
