@@ -31,7 +31,7 @@ import numpy as np
 __all__ = [
     "DesignError", "LinearPlant", "linear_plant", "state_measurement_indices", "catenary_table",
     "lqr_gain", "riccati_periodic_gains", "ActuatorModel", "actuator_model", "augment_with_actuator",
-    "zoh", "reference_speed", "closed_loop_with_delay", "control_channel", "actuator_ss",
+    "zoh", "reference_speed", "StateReader", "closed_loop_with_delay", "control_channel", "actuator_ss",
 ]
 
 
@@ -209,6 +209,44 @@ def state_measurement_indices(lp: LinearPlant, welcome, states: list[str] | None
         raise DesignError(f"the plant measures none of the states {missing}; full-state feedback "
                           f"needs every state measured (measurements: {', '.join(names)})")
     return [names.index(s) for s in (states or lp.states)]
+
+
+class StateReader:
+    """The linear model's state from a measurement vector, by name.
+
+    One correction, for a modal catenary mass with a rolling head: the linear model has no
+    stagger, so its contact force is k_c (z_head - z_cat); the plant's is k_c (z_head + y roll
+    - z_cat) with the stagger y(x) (+-0.3 m) -- the static roll alone puts z_cat 2.4 cm below
+    z_head on the thesis 3-mass model, which the model would read as a 1200 N force error.
+    So z_cat is read relative to the contact point's roll offset, z_cat - y roll, and vz_cat
+    as vz_cat - y roll_rate - (dy/dt) roll, dy/dt from consecutive stagger samples.
+    """
+
+    def __init__(self, lp: "LinearPlant", welcome):
+        self.idx = state_measurement_indices(lp, welcome)
+        names = [s.name for s in welcome.measurements]
+        self.correct = (lp.modal and "roll" in lp.states and "stagger" in names)
+        if self.correct:
+            self.i_zc, self.i_vc = lp.si("z_cat"), lp.si("vz_cat")
+            self.m_y, self.m_roll = names.index("stagger"), names.index("roll")
+            self.m_rate = names.index("roll_rate")
+            self.dt = float(welcome.dt)
+        self.y_prev = None
+
+    def __call__(self, y) -> np.ndarray:
+        x = np.fromiter((y[i] for i in self.idx), float, len(self.idx))
+        if self.correct:
+            st, roll = y[self.m_y], y[self.m_roll]
+            dst = 0.0 if self.y_prev is None else (st - self.y_prev) / self.dt
+            self.y_prev = st
+            x[self.i_zc] -= st * roll
+            x[self.i_vc] -= st * y[self.m_rate] + dst * roll
+        return x
+
+    def prime(self, y) -> None:
+        """Take the stagger of a previous sample (a warm start), so the next rate is right."""
+        if self.correct:
+            self.y_prev = y[self.m_y]
 
 
 def catenary_table(model: dict) -> tuple[float, np.ndarray, np.ndarray]:

@@ -160,6 +160,9 @@ def settings_from(args, table) -> FitSettings:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if specs:
+        for key in ("preload", "static_uplift"):
+            if key in specs:
+                raise UsageError(f"--fit {key}: the preload is the table's ({table.preload:g} N), not a fit parameter")
         unknown = [k for k in specs if k not in base]
         if unknown:
             raise UsageError(f"--fit {unknown[0]}: not a parameter of {model!r}; its parameters: "

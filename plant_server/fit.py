@@ -257,10 +257,12 @@ def _local(ev: Evaluator, u0: np.ndarray, budget: int) -> dict:
         info["cost_start"] = 0.5 * float(np.sum(fun(u0) ** 2))
         res = least_squares(fun, u0, jac=jac, bounds=(0.0, 1.0), method="trf", x_scale=1.0,
                             ftol=1e-6, xtol=1e-5, gtol=1e-8, max_nfev=10 * ev.s.max_evals)
+        memo = ev.memo.get(np.asarray(res.x, float).tobytes())
         info.update(status=int(res.status), message=str(res.message), end=ev.values(res.x),
-                    cost_end=float(res.cost))
+                    cost_end=float(res.cost), end_std=[st["std"] for st in memo[1]] if memo else None)
     except BudgetExhausted:
-        info.update(status=None, message="stopped: evaluation budget used up", end=None, cost_end=None)
+        info.update(status=None, message="stopped: evaluation budget used up", end=None, cost_end=None,
+                    end_std=None)
     info.update(nfev=calls["f"], njev=calls["j"], evaluations=ev.count - n0)
     return info
 

@@ -82,7 +82,13 @@ def write_param_file(res: FitResult, path: Path, cmd: str) -> None:
               f"evaluations = {res.evaluations}",
               f"spans = {s.spans}", f"skip_spans = {s.skip_spans}", f"dt = {_toml(s.dt)}",
               f"substeps = {s.substeps}", f"extremes = {_toml('stat' if res.stat_extremes else 'raw')}",
-              f"weights = {_toml(s.weights)}", ""]
+              f"weights = {_toml(s.weights)}"]
+    for info in res.local:  # where each local search ended: the fit's other minima
+        end = {"cost_start": info["cost_start"], "cost_end": info["cost_end"], **(info["end"] or {})}
+        if info.get("end_std"):
+            end["std"] = info["end_std"]
+        lines += ["", "[[calibration.local_search]]"] + [f"{k} = {_toml(x)}" for k, x in end.items() if x is not None]
+    lines.append("")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines), encoding="utf-8")
 
@@ -129,11 +135,15 @@ def write_report(res: FitResult, path: Path, param_path: Path, cmd: str) -> None
         out.append(f"| {v:g} | {m:.2f} | {st['mean']:.2f} | {sd:.2f} | {s0['std']:.2f} | **{st['std']:.2f}** | "
                    f"{mx:.2f} | {st[kmax]:.2f} | {mn:.2f} | {st[kmin]:.2f} | {st['loss_pct']:.2f} | "
                    f"{st['stop_pct']:.1f} |")
-    out += ["", "## Search", "", "| local search | start cost | end cost | fun calls | Jacobians | sets | status |",
-            "|---|---:|---:|---:|---:|---:|---|"]
+    out += ["", "## Search", "", "Each local search starts from one of the best points of the global stage; "
+            "where they end apart, the table has more than one local fit.", "",
+            "| local search | start | end | start cost | end cost | std at the end, N | fun calls | Jacobians "
+            "| sets | status |", "|---|---|---|---:|---:|---|---:|---:|---:|---|"]
     for i, info in enumerate(res.local, 1):
-        out.append(f"| {i} | {_f(info['cost_start'], 4)} | {_f(info['cost_end'], 4)} | {info['nfev']} | "
-                   f"{info['njev']} | {info['evaluations']} | {info['message']} |")
+        pts = [", ".join(f"{k} {v:.4g}" for k, v in (info[key] or {}).items()) or "–" for key in ("start", "end")]
+        std = ", ".join(f"{x:.1f}" for x in info["end_std"]) if info.get("end_std") else "–"
+        out.append(f"| {i} | {pts[0]} | {pts[1]} | {_f(info['cost_start'], 4)} | {_f(info['cost_end'], 4)} | "
+                   f"{std} | {info['nfev']} | {info['njev']} | {info['evaluations']} | {info['message']} |")
     notes = []
     if res.at_bounds:
         notes.append(f"{', '.join(res.at_bounds)} ended at a bound: the table pulls beyond the physical range "

@@ -12,13 +12,15 @@ class ProgressBar:
         self.stream = stream or sys.stderr
         self.width = width
         self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._t0 = time.perf_counter()
+        self._t0: float | None = None  # set at step 0: start-up is not stepping
         self._last = 0.0
 
     def __call__(self, k: int) -> None:
         if not self.enabled:
             return
         now = time.perf_counter()
+        if self._t0 is None:
+            self._t0 = now
         if now - self._last < 0.1 and k < self.total:
             return
         self._last = now

@@ -542,9 +542,19 @@ def _progress_line(i: int, n: int, row: dict) -> str:
 
 
 # --------------------------------------------------------------------------- the table
+LOST_CONTACT_PCT = 50.0  # a run without contact over this share of the window is no control result
+
+
 def add_reductions(rows: list[dict], baseline: str = "passive") -> list[dict]:
     """std_reduction_pct = 100 (std_ref - std) / std_ref, reference = the baseline run of the
-    same (model, speed, catenary), with the same actuator when there is one."""
+    same (model, speed, catenary), with the same actuator when there is one. A run that lost
+    the wire for LOST_CONTACT_PCT % of the window or more gets the status 'lost-contact' and
+    no reduction (its std is the std of a force that is mostly zero)."""
+    for r in rows:
+        if r.get("status") == "ok" and (r.get("loss_pct") or 0.0) >= LOST_CONTACT_PCT:
+            r["status"] = "lost-contact"
+            r["error"] = (f"no contact in {r['loss_pct']:.0f} % of the evaluation window: the pantograph "
+                          "left the wire (unstable or saturated control)")
     refs = [r for r in rows if r["controller"] == baseline and r.get("status") == "ok" and r.get("std")]
     for r in rows:
         same = [q for q in refs if (q["model"], q["speed"], q["catenary"]) == (r["model"], r["speed"], r["catenary"])]
@@ -640,8 +650,9 @@ def _markdown(study: Study, rows, figures, rel_to: Path, command: str, heading: 
               "std/max/min: contact force (20 Hz low-pass) over the evaluation window; loss: % of the window "
               "without contact; head pp: largest per-span peak-to-peak of the head; u RMS: the control force "
               "on the pantograph (air spring: the delivered force deviation); sat: % of the window with the air "
-              "spring saturated; std red.: 100 (std_passive - std) / std_passive against the passive run of "
-              "the same model and speed (positive = better).", "",
+              "spring saturated (request at or beyond its range); std red.: 100 (std_passive - std) / "
+              "std_passive against the passive run of the same model and speed (positive = better; none for a "
+              f"run that lost the wire in >= {LOST_CONTACT_PCT:g} % of the window: status lost-contact).", "",
               markdown_table(rows), ""]
     if figures:
         parts += ["## Figures", ""]

@@ -16,7 +16,7 @@ import numpy as np
 from plant_server import analysis as an
 from plant_server.plots import _envelope, _figure, _save
 
-__all__ = ["study_figures", "plot_group", "plot_reductions"]
+__all__ = ["study_figures", "plot_group", "plot_reductions", "controller_colors"]
 
 IDEAL = ("none", "head", "frame")
 FMAX = 20.0
@@ -47,7 +47,13 @@ def _label(row: Mapping) -> str:
     return f"{row['controller']} ({row['actuator']})"
 
 
-def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, title: str) -> str:
+def controller_colors(rows: Sequence[Mapping]) -> dict[str, str]:
+    """One colour per controller name, the same in every figure of a study."""
+    return {c: f"C{i % 10}" for i, c in enumerate(sorted({r["controller"] for r in rows} - {"passive"}))}
+
+
+def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, title: str,
+               colors: Mapping[str, str] | None = None) -> str:
     """runs = [(row, trace, summary)], the reference (passive) first."""
     fig, axes = _figure(3, 1, height=10.5)
     ax_s, ax_f, ax_u = axes[:, 0]
@@ -55,7 +61,8 @@ def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, titl
     x_lo = x_hi = None
     for i, (row, trace, summary) in enumerate(runs):
         ref = row["controller"] == "passive"
-        style = dict(color="k", lw=1.8, zorder=5) if ref else dict(color=f"C{i % 10}", lw=1.0)
+        c = (colors or {}).get(row["controller"], f"C{i % 10}")
+        style = dict(color="k", lw=1.8, zorder=5) if ref else dict(color=c, lw=1.0)
         t = np.asarray(trace["t"], float)
         mask = _window(trace, summary)
         f_c = np.asarray(trace["contact_force"], float)
@@ -109,6 +116,7 @@ def plot_reductions(rows: Sequence[Mapping], path: Path, title: str) -> str | No
     if not classes:
         return None
     fig, axes = _figure(1, len(classes), height=4.5)
+    color = controller_colors(rows)
     for ax, cls in zip(axes[0], classes):
         lines: dict[str, list[tuple[float, float]]] = {}
         for r in rows:
@@ -116,9 +124,9 @@ def plot_reductions(rows: Sequence[Mapping], path: Path, title: str) -> str | No
                 continue
             if r.get("status") == "ok" and r.get("std_reduction_pct") is not None:
                 lines.setdefault(_label(r), []).append((float(r["speed"]), float(r["std_reduction_pct"])))
-        for i, (lab, pts) in enumerate(sorted(lines.items())):
+        for lab, pts in sorted(lines.items()):
             pts.sort()
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=f"C{i % 10}", label=lab)
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=color[lab.split(" (")[0]], label=lab)
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_xlabel("speed [km/h]")
         ax.set_ylabel("contact-force std reduction vs passive [%]")
@@ -141,6 +149,7 @@ def study_figures(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
         return cache[r["scenario"]]
 
     figures: list[tuple[str, str]] = []
+    colors = controller_colors(rows)
     groups: dict[tuple, list[Mapping]] = {}
     for r in ok:
         key = (r["model"], r["catenary"], r["speed"], _actuator_class(r["actuator"]))
@@ -174,5 +183,5 @@ def study_figures(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
         name = f"group_{_slug(model)}_{_slug(cat)}_{cls}_{speed_txt}.png"
         title = f"{model}, {cat}, {speed_txt} km/h, {'ideal actuators' if cls == 'ideal' else cls}"
         figures.append((f"{title}: spectra, contact force and control force against passive",
-                        plot_group(runs, out / name, title)))
+                        plot_group(runs, out / name, title, colors)))
     return figures

@@ -178,10 +178,19 @@ def document(data: dict, cmd: str) -> str:
           "So one table cannot separate the pantograph from the catenary: the calibrated set is *one* "
           "physically possible explanation of Table 3.2, not the thesis's confidential numbers."
           + (f" It reaches the table with {', '.join(at)} at or near the edge of the physical bounds "
-             "(see the parameter table): a softer, more damped head than the representative one — with the "
-             "representative pre-sag, the reference-like head cannot reach the thesis's std."
-             if at else ""), "",
-          "## Reproduce", "", "```",
+             "(see the parameter table): a much softer, more damped head than the representative one. Whether "
+             "the thesis's head was like that cannot be told from Table 3.2 alone."
+             if at else ""), ""]
+    others = [x for x in info.get("local_search", []) if x.get("cost_end") is not None
+              and x["cost_end"] > 2.0 * info.get("cost", 0.0) + 1.0]
+    if others:
+        L += ["The fit's other local searches ended elsewhere, worse: "
+              + "; ".join(f"cost {x['cost_end']:.3g} at " + ", ".join(f"{k} = {x[k]:.4g}" for k in fitted if k in x)
+                          + (" (std " + ", ".join(f"{y:.1f}" for y in x["std"]) + " N)" if "std" in x else "")
+                          for x in others)
+              + f" — against the thesis's {', '.join(f'{y:.1f}' for y in t.std)} N. Within the bounds, no "
+              "other kind of head was found that follows the table's steady rise of std with speed.", ""]
+    L += ["## Reproduce", "", "```",
           f"plant-server calibrate {data['table_rel']} --out {pp} --report docs/"
           f"{Path(pp).stem}.md", cmd, "```", ""]
     return "\n".join(L)

@@ -5,6 +5,10 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# The long fuzz run: python -m pytest tests/protocol/test_fuzz.py --hypothesis-profile=fuzz
+settings.register_profile("fuzz", max_examples=20_000, deadline=None, suppress_health_check=list(HealthCheck))
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "mass_spring.py"

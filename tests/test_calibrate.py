@@ -85,7 +85,7 @@ def test_fit_recovers_known_parameters(truth_table, tmp_path):
 
 def test_fit_is_deterministic(truth_table):
     table = load_table(truth_table)
-    s = _settings(max_evals=7, starts=4, local_starts=1)
+    s = _settings(max_evals=7, starts=4, local_starts=1, spans=2)
     a, b = fit(table, s), fit(table, s)
     assert a.fitted == b.fitted and a.cost == b.cost and a.history == b.history
 
@@ -191,6 +191,6 @@ def test_validation_doc_is_generated_and_current(tmp_path):
     out = tmp_path / "validation.md"
     assert cli.main(["validate", "--out", str(out), "--quiet"]) == 0
     committed = (ROOT / "docs" / "validation.md").read_text()
-    fresh = out.read_text().replace(f" --out {out.as_posix()}", "")
+    fresh = out.read_text().replace(f" --out {out.resolve().as_posix()}", "")
     assert fresh == committed
     assert (tmp_path / "img" / "validation_std.png").stat().st_size > 10_000

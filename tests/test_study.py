@@ -110,9 +110,13 @@ def test_reduction_is_against_passive_and_positive_means_less_variation(study_ru
                  status="ok", std=12.5),
             dict(scenario="c", controller="bad", model="m", speed=300.0, actuator="frame", catenary="c",
                  status="ok", std=1.0)]
+    fake.append(dict(scenario="d", controller="runaway", model="m", speed=250.0, actuator="frame", catenary="c",
+                     status="ok", std=0.0, loss_pct=100.0))
     add_reductions(fake)
     assert fake[1]["std_reduction_pct"] == pytest.approx(-25.0) and fake[1]["reference"] == "a"
     assert fake[2]["std_reduction_pct"] is None and fake[2]["reference"] is None  # no passive at 300 km/h
+    # std 0 because the head left the wire is no +100 %
+    assert fake[3]["status"] == "lost-contact" and fake[3]["std_reduction_pct"] is None
 
 
 def test_broken_and_invalid_cases_are_reported_not_fatal(study_run):

@@ -5,7 +5,8 @@
     K = control.lqr(A, B, Q, R, method='scipy'),   u = sat(-K (x - x_ref))
 
 x is read from the measurements of the same names as the model's states (z_frame, z_head,
-roll, vz_frame, ...); x_ref = 0 is the static equilibrium at the mean stiffness (the
+roll, vz_frame, ...; a modal catenary mass relative to the head's roll at the stagger, see
+design.StateReader); x_ref = 0 is the static equilibrium at the mean stiffness (the
 linear model's origin). Stateless, so a live swap is bumpless up to the gain change.
 
 Defaults q_force 1 /N^2, q_head 0, r 0.03 /N^2: K = [10256, -5668, 0, 470, 166, 0] on the
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..design import control_channel, linear_plant, lqr_gain, state_measurement_indices
+from ..design import StateReader, control_channel, linear_plant, lqr_gain
 
 
 class LQR:
@@ -42,15 +43,18 @@ class LQR:
 
     def reset(self, welcome) -> None:
         self.design(welcome.model)
-        self._idx = state_measurement_indices(self.lp, welcome)
+        self.read = StateReader(self.lp, welcome)
         self._k = self.K[0].copy()
         self._lo, self._hi, self._u0, self._rest = control_channel(welcome)
 
     def warm_start(self, k: int, history) -> None:
-        """Stateless: u depends on the current measurement only, nothing to preset."""
+        """No memory but the last stagger sample (modal catenary, see design.StateReader)."""
+        rows = [r for r in history if r[0] < k]
+        if rows:
+            self.read.prime(list(rows[-1])[1:])
 
     def state(self, y) -> np.ndarray:
-        return np.fromiter((y[i] for i in self._idx), float, len(self._idx))
+        return self.read(y)
 
     def __call__(self, k: int, y) -> list[float]:
         u = self._u0 - float(self._k @ self.state(y))

@@ -33,8 +33,8 @@ import math
 
 import numpy as np
 
-from ..design import (actuator_model, augment_with_actuator, control_channel, linear_plant, lqr_gain,
-                      state_measurement_indices, zoh)
+from ..design import (StateReader, actuator_model, augment_with_actuator, control_channel, linear_plant,
+                      lqr_gain, zoh)
 
 
 class LQRActuator:
@@ -110,11 +110,7 @@ class LQRActuator:
         self._i_delivered = names.index(self.delivered) if self.delivered in names else None
         self._i_request = names.index(self.request) if self.request in names else None
         self.design(welcome.model, welcome.dt, measure_delivered=self._i_delivered is not None)
-        self._idx = state_measurement_indices(self.lp, welcome)
-        if self.measures_delivered:
-            self._idx_est = self._idx + [self._i_delivered]
-        else:
-            self._idx_est = self._idx
+        self.read = StateReader(self.lp, welcome)
         self._lo, self._hi, self._u0, self._rest = control_channel(welcome)
         rate = self.act.rate if (self.rate_limit and self.act.rate) else math.inf
         self._du = rate * welcome.dt
@@ -150,7 +146,9 @@ class LQRActuator:
             self.r_prev = float(rows[-1][1 + self._i_request]) - self._u0
 
     def _estimate(self, y) -> np.ndarray:
-        ym = np.fromiter((y[i] for i in self._idx_est), float, len(self._idx_est))
+        ym = self.read(y)
+        if self.measures_delivered:
+            ym = np.r_[ym, y[self._i_delivered]]
         if self.xhat is None:
             f = ym[-1] if self.measures_delivered else self.r_prev
             self.xhat = np.r_[ym[:self.n], self._steady_actuator(float(f))]

@@ -19,8 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..design import (catenary_table, control_channel, linear_plant, reference_speed,
-                      riccati_periodic_gains, state_measurement_indices)
+from ..design import StateReader, catenary_table, control_channel, reference_speed, riccati_periodic_gains
 from .lqr import LQR
 
 
@@ -95,7 +94,7 @@ class LQRTimeVarying(LQR):
 
     def reset(self, welcome) -> None:
         self.design(welcome.model)
-        self._idx = state_measurement_indices(self.lp, welcome)
+        self.read = StateReader(self.lp, welcome)
         self._ix = welcome.measurement_index("x")
         self._lo, self._hi, self._u0, self._rest = control_channel(welcome)
         # the table closed periodically, for a fast per-step lookup

@@ -619,8 +619,13 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s ({why} on "
-                                   f"{prefix}/accept); is the plant server running and is the port right?")
+                z_info = session.z.info
+                if not (z_info.peers_zid() or z_info.routers_zid()):
+                    raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s: no zenoh link came up "
+                                       "(nothing listens there, or it refused this session: check the zenoh "
+                                       "config, user/password, TLS); is the plant server running?")
+                raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s: the zenoh link is up but "
+                                   f"{why} on {prefix}/accept; is the plant server running and is the port right?")
             answer = None
             for reply in session.z.get(f"{prefix}/accept", payload=announce, timeout=min(remaining, 2.0),
                                        consolidation=z.ConsolidationMode.NONE):

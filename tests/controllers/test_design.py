@@ -98,3 +98,24 @@ def test_zoh_equals_python_control():
     Ad, Bd = design.zoh(lp.A, lp.B, 1e-3)
     ref = ct.sample_system(ct.ss(lp.A, lp.B, np.eye(lp.n), 0), 1e-3, "zoh")
     assert np.allclose(Ad, ref.A, atol=1e-13) and np.allclose(Bd, ref.B, atol=1e-15)
+
+
+def test_state_reader_puts_the_catenary_mass_under_the_contact_point():
+    """Modal catenary + rolling head: with z_cat read relative to the roll offset at the
+    stagger, the linear contact-force row reproduces the measured force deviation (without
+    it, the static roll alone reads as a ~1200 N error)."""
+    p = plant("frame", model="thesis-3mass")
+    w = welcome_for(p)
+    lp = linear_plant(w.model)
+    read = design.StateReader(lp, w)
+    assert read.correct
+    cf = lp.output_row("contact_force")[0]
+    i_f = w.measurement_index("contact_force")
+    y, err = p.reset(), []
+    for _ in range(1500):
+        err.append(cf @ read(y) - (y[i_f] - lp.f0))
+        y = p.step([0.0])
+    assert np.sqrt(np.mean(np.square(err))) < 0.2  # N (measured 0.03)
+    y = p.reset()  # at x = 0: stagger 0.3 m, static roll -0.08 rad
+    raw = np.array([y[i] for i in design.state_measurement_indices(lp, w)])
+    assert abs(cf @ raw - (y[i_f] - lp.f0)) > 500.0

@@ -9,21 +9,25 @@ from controller_client.controllers import REGISTRY, ControllerLoadError, make_co
 
 ROOT = Path(__file__).resolve().parents[2]
 THESIS = ["pid-ideal", "inertia", "lqr", "lqr-tv", "lqr-actuator"]
+ACTUATOR = {"pid-ideal": "head", "lqr-actuator": "air-spring"}  # the others: an ideal force at the frame
 
 
+@pytest.mark.parametrize("model", ["thesis-2mass", "thesis-3mass"])
 @pytest.mark.parametrize("name", THESIS)
-def test_registered_and_runs_a_span(name):
+def test_registered_and_runs_a_span(name, model):
     assert name in REGISTRY
-    p = plant("head" if name == "pid-ideal" else "frame")
+    p = plant(ACTUATOR.get(name, "frame"), model=model)
     c = make_controller(name)
     Y, U = run(p, c, spans=1)
-    assert U.shape == (len(Y) - 1, 1) and np.all(np.isfinite(U)) and np.all(np.abs(U) <= 2000.0)
+    lo, hi = p.controls[0][2:]
+    assert U.shape == (len(Y) - 1, 1) and np.all(np.isfinite(U)) and U.min() >= lo and U.max() <= hi
+    assert Y[:, [n for n, _ in p.measurements].index("in_contact")].min() == 1.0  # never lost contact
 
 
 @pytest.mark.parametrize("name", THESIS)
 def test_every_stateful_controller_can_warm_start(name):
     c = make_controller(name)
-    p = plant("head" if name == "pid-ideal" else "frame")
+    p = plant(ACTUATOR.get(name, "frame"))
     c.reset(welcome_for(p))
     y = p.reset()
     c.warm_start(5, [[j, *y] for j in range(5)])

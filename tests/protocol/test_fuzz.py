@@ -7,7 +7,7 @@ A longer run of the same properties (documented in the issue notes):
 import math
 
 import msgpack
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import given, strategies as st
 
 from protocol import errors as E
 from protocol.codec import decode, encode, peek_vector
@@ -17,9 +17,6 @@ from protocol.messages import (
     PROTOCOL, Activate, Bye, Control, ControlSignal, Deactivate, Error, Hello, MsgType, ServerHello,
     Signal, State, Swap, Welcome,
 )
-
-settings.register_profile("fuzz", max_examples=20_000, deadline=None,
-                          suppress_health_check=list(HealthCheck))
 
 # msgpack values of every kind, nested a little: what a hostile peer could send.
 leaf = st.one_of(st.none(), st.booleans(), st.integers(-2**64, 2**64 - 1), st.floats(), st.text(max_size=8),

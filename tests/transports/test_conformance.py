@@ -28,6 +28,7 @@ from protocol import errors as E
 from protocol.codec import decode, encode_control
 from protocol.messages import Error, MsgType
 from protocol.transports import connect, listen
+from protocol.transports import zenoh as zt
 from conftest import wait_for_rows
 from transport_kit import KINDS, PROCESS_KINDS, ROOT, Gain, TinyPlant, child, endpoint
 
@@ -39,6 +40,16 @@ CHUNK = 16 * 1024  # the zenoh transport's sample size: messages around it are t
 HAS_SWAP = hasattr(server_mod, "ScheduledSwap") and hasattr(server_mod.PlantServer, "_swap")
 needs_swap = pytest.mark.skipif(not HAS_SWAP, reason="plant_server.server has no swap/shadow support yet "
                                 "(no ScheduledSwap / PlantServer._swap)")
+
+
+@pytest.fixture(autouse=True)
+def every_zenoh_session_is_closed():
+    """No test may leave a Zenoh session (or its watchdog thread) behind."""
+    yield
+    deadline = time.monotonic() + 2.0
+    while (left := [s for s in list(zt._sessions) if not s._stopped]) and time.monotonic() < deadline:
+        time.sleep(0.02)  # a controller thread may still be closing after BYE
+    assert not left, f"{len(left)} zenoh session(s) left open"
 
 
 @pytest.fixture(params=KINDS)

@@ -24,6 +24,16 @@ from transport_kit import ROOT
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 
 
+@pytest.fixture(autouse=True)
+def every_zenoh_session_is_closed():
+    """No test may leave a Zenoh session (or its watchdog thread) behind."""
+    yield
+    deadline = time.monotonic() + 2.0
+    while (left := [s for s in list(zt._sessions) if not s._stopped]) and time.monotonic() < deadline:
+        time.sleep(0.02)  # a controller thread may still be closing after BYE
+    assert not left, f"{len(left)} zenoh session(s) left open"
+
+
 def pair(**options):
     lst = listen("zenoh://127.0.0.1:0", **options.get("listen", {}))
     box: dict = {}
@@ -150,6 +160,76 @@ def test_a_missing_or_broken_config_file_is_a_config_error(tmp_path):
     bad.write_text("{ mode: 'peer', listen: ")
     with pytest.raises(E.ConfigError, match="bad.json5"):
         connect("zenoh://127.0.0.1:7447", 1.0, zenoh_config=bad)
+
+
+BASE = 'mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }'
+
+
+def test_user_and_password_from_the_config_files(tmp_path):
+    (tmp_path / "users.txt").write_text("ctl:secret\n")
+    plant = tmp_path / "plant.json5"
+    users = tmp_path / "users.txt"
+    plant.write_text(f'{{ {BASE}, transport: {{ auth: {{ usrpwd: {{ dictionary_file: "{users}" }} }} }} }}')
+    good, bad = tmp_path / "good.json5", tmp_path / "bad.json5"
+    for path, pw in ((good, "secret"), (bad, "wrong")):
+        path.write_text(f'{{ {BASE}, listen: {{ endpoints: [] }}, '
+                        f'transport: {{ auth: {{ usrpwd: {{ user: "ctl", password: "{pw}" }} }} }} }}')
+    lst = listen("zenoh://127.0.0.1:0", zenoh_config=plant)
+    try:
+        for cfg in (bad, None):  # a wrong password, and none at all
+            with pytest.raises(E.ConnectError, match="no zenoh link came up"):
+                connect(lst.address, 1.0, zenoh_config=cfg)
+        box: dict = {}
+        t = threading.Thread(target=lambda: box.setdefault("s", lst.accept(10.0)))
+        t.start()
+        c = connect(lst.address, 10.0, zenoh_config=good)
+        t.join(10.0)
+        c.send(b"authenticated")
+        assert box["s"].recv(5.0) == b"authenticated"
+        c.close()
+        box["s"].close()
+    finally:
+        lst.close()
+
+
+def test_through_a_zenoh_router_with_config_files(tmp_path):
+    """Plant and controller both reach a router; neither listens. (The router is a Python
+    session in router mode standing in for zenohd.)"""
+    z = zt._z()
+    port = zt._free_port("127.0.0.1")
+    rc = z.Config()
+    for key, value in (("mode", "router"), ("scouting/multicast/enabled", False),
+                       ("listen/endpoints", [f"tcp/127.0.0.1:{port}"])):
+        rc.insert_json5(key, json.dumps(value))
+    router = z.open(rc)
+    plant, ctl = tmp_path / "plant.json5", tmp_path / "ctl.json5"
+    plant.write_text(f'{{ {BASE}, listen: {{ endpoints: [] }}, connect: {{ endpoints: ["tcp/127.0.0.1:{port}"] }} }}')
+    ctl.write_text('{ mode: "client", scouting: { multicast: { enabled: false } } }')
+    before = my_sockets()
+    lst = listen(f"zenoh://127.0.0.1:{port}", zenoh_config=plant)
+    try:
+        assert lst.prefix == f"pantocosim/{port}"
+        box: dict = {}
+        t = threading.Thread(target=lambda: box.setdefault("s", lst.accept(10.0)))
+        t.start()
+        c = connect(f"zenoh://127.0.0.1:{port}", 10.0, zenoh_config=ctl)
+        t.join(10.0)
+        s = box["s"]
+        now = my_sockets()
+        new = {p: sorted(set(now.get(p, [])) - set(before.get(p, []))) for p in now}
+        assert not [a for p in ("tcp", "tcp6") for a, st in new.get(p, []) if st == LISTEN], new
+        c.send(b"via the router")
+        assert s.recv(5.0) == b"via the router"
+        s.send(b"r" * 200_000)
+        assert c.recv(5.0) == b"r" * 200_000
+        c._s.z.close()  # the controller's session dies: the plant sees it through the router
+        with pytest.raises(E.PeerClosed):
+            s.recv(5.0)
+        c.close()
+        s.close()
+    finally:
+        lst.close()
+        router.close()
 
 
 def test_nothing_is_lost_right_after_the_handshake():
