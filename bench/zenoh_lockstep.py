@@ -6,10 +6,10 @@ quickstart, every process on one pinned CPU (the controllers inherit the affinit
 Each row runs `plant_server.launch.run_scenario` in a fresh process (Zenoh reads
 ZENOH_RUNTIME once per process), repeated and interleaved; the table shows the medians.
 Rows: memory, tcp, zenoh as shipped (low-latency transport + small runtime pools), zenoh
-low-latency with the default runtime, and zenoh with Zenoh's own transport defaults
-(still peer mode, loopback only, no scouting). `--recv` adds the raw ping-pong that
-chose how ZenohConnection.recv waits (blocking recv + watchdog, polling, callback,
-reader thread). Numbers, not assertions: this is not a test.
+with every runtime task on one thread, zenoh low-latency with the default runtime, and
+zenoh with Zenoh's own transport defaults (still peer mode, loopback only, no scouting).
+`--recv` adds the raw ping-pong that chose how ZenohConnection.recv waits (blocking
+recv + watchdog, polling, callback, reader thread). Numbers, not assertions: this is not a test.
 """
 from __future__ import annotations
 
@@ -48,11 +48,14 @@ LOWLAT_FILE = """{
   transport: { unicast: { lowlatency: true, qos: { enabled: false } } },
 }
 """
+ONE_THREAD_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
+                      "acc: (handover: app), net: (handover: app))")
 # label -> (kind, env overrides); a config file (written at start) leaves ZENOH_RUNTIME alone.
 ROWS = {
     "lockstep memory": ("memory", {}),
     "lockstep tcp": ("tcp", {}),
     "lockstep zenoh (shipped defaults)": ("zenoh", {}),
+    "lockstep zenoh, one runtime thread (app)": ("zenoh", {"runtime": ONE_THREAD_RUNTIME}),
     "lockstep zenoh lowlatency, default runtime": ("zenoh", {"config": LOWLAT_FILE}),
     "lockstep zenoh, zenoh transport defaults": ("zenoh", {"config": ZENOH_DEFAULT_TRANSPORT}),
 }
@@ -77,6 +80,8 @@ def run_row(kind: str, extra: dict, path: str, steps: int, tmp: Path) -> dict:
     env = dict(os.environ)
     env.pop("ZENOH_RUNTIME", None)
     env.pop(zt.CONFIG_ENV, None)
+    if "runtime" in extra:
+        env["ZENOH_RUNTIME"] = extra["runtime"]
     if "config" in extra:
         f = tmp / f"zenoh-{abs(hash(extra['config']))}.json5"
         f.write_text(extra["config"])

@@ -8,8 +8,13 @@ What a design reads from ``welcome.model`` (plant_server/plant.py ``describe()``
   (z_frame, vz_frame, roll, z_cat, ...); output ``contact_force`` is F_c - F0.
 * ``catenary``: ``span``, ``x``/``k`` (the k(x) table over one span), ``k_mean``.
 * ``speed``: ``v_kmh`` (the reference speed, for the Riccati sweep in time).
-* ``actuator``: a string ("frame", "head", "none") or a dict
-  {"kind", "num", "den", "lo", "hi", "rate"} for an actuator with dynamics (air spring).
+* ``actuator``: {"kind", "num", "den", "lo", "hi", "rate", "offset"[, "state_space"]}: the
+  requested -> delivered force TF (num [1], den [1] for the ideal "frame"/"head"), the
+  control channel's limits, the valve rate [N/s] and the control value at the operating
+  point (0: requests are deviations from the preload); a bare name is accepted too.
+* measurements named like the states; for a modal catenary mass also ``stagger`` and
+  ``roll`` (StateReader), for lqr-tv ``x``, for lqr-actuator ``actuator_force`` /
+  ``actuator_request`` if the plant has them.
 
 Two facts are *derived* from the linear model rather than read, because describe() does
 not state them (exact for the plant's chain structure, checked against the plant in

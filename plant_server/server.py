@@ -212,7 +212,7 @@ class PlantServer:
         first = self._pending[0]
         return first.at_step is None or first.at_step <= k
 
-    def _boundary(self, k: int) -> None:
+    def _drain(self, k: int) -> None:
         inbox = self.roster.inbox
         while inbox:
             item = inbox.popleft()
@@ -220,6 +220,9 @@ class PlantServer:
                 self._arrive(item[1], item[2], k)
             else:
                 self._queue_swap(item[1], k)
+
+    def _boundary(self, k: int) -> None:
+        self._drain(k)
         while self._pending and self._due(k):
             req = self._pending[0]
             if req.to not in self.roster.peers and req.scheduled:
@@ -260,13 +263,7 @@ class PlantServer:
                                 f"connected within {self.opts.connect_timeout:g} s")
             self.roster.arrived.wait(0.02)
             self.roster.arrived.clear()
-            inbox = self.roster.inbox
-            while inbox:
-                item = inbox.popleft()
-                if item[0] == "peer":
-                    self._arrive(item[1], item[2], k)
-                else:
-                    self._queue_swap(item[1], k)
+            self._drain(k)
 
     def _swap(self, req: SwapRequest, k: int) -> None:
         new, old = self.roster.peers.get(req.to), self.roster.active

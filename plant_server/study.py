@@ -139,6 +139,7 @@ class Study:
     jobs: int | None = None
     description: str = ""
     sources: list[str] = field(default_factory=list)
+    baseline: str | None = "passive"
 
 
 # --------------------------------------------------------------------------- loading
@@ -336,7 +337,8 @@ def load_study(paths, sets=(), only: str | None = None) -> Study:
         cases = [c for c in cases if c.name in keep or
                  (c.controller == (baseline or "passive") and _reference_key(c) in refs)]
     return Study(name=name or "study", title=title or f"Control study: {name or 'study'}", cases=cases,
-                 jobs=jobs, description=description or "", sources=sources)
+                 jobs=jobs, description=description or "", sources=sources,
+                 baseline=str(baseline) if baseline else None)
 
 
 def _reference_key(c) -> tuple:
@@ -357,8 +359,12 @@ def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> li
         raw["controller"] = {"name": baseline, "params": {}}
         raw.pop("swap", None)
         raw.pop("standby", None)
-        parts = c.name.split("_")
-        name = "_".join([_safe(baseline)] + parts[1:]) if len(parts) > 1 else f"{_safe(baseline)}_{c.name}"
+        if c.expanded:
+            name = "_".join(_safe(x) for x in (baseline, c.model, c.actuator, _speed_text(c.speed)))
+            if c.name.endswith("_" + _safe(c.catenary)):  # the study runs several catenaries
+                name += "_" + _safe(c.catenary)
+        else:
+            name = f"{_safe(baseline)}_{c.name}"
         ref = _finish_case(Case(name, raw, c.source, added=True, expanded=c.expanded), sets)
         added.append(ref)
     return added
@@ -624,7 +630,7 @@ def write_outputs(study: Study, rows: list[dict], out: Path, *, plots: bool = Tr
     if plots:
         try:
             from .study_plots import study_figures
-            figures = study_figures(rows, out)
+            figures = study_figures(rows, out, baseline=study.baseline or "passive")
         except Exception as e:  # noqa: BLE001 - the table matters more than the figures
             print(f"plant-server study: figures failed: {type(e).__name__}: {e}", file=sys.stderr)
     (out / "table.csv").write_text(csv_text(rows))
@@ -740,7 +746,7 @@ def main(args) -> int:
     t0 = time.perf_counter()
     rows = run_study(study, runs_dir=runs, jobs=jobs, transport=args.transport, pin=not args.no_pin, log=log,
                      reuse=args.reuse)
-    add_reductions(rows)
+    add_reductions(rows, study.baseline or "passive")
     rows = _sort_rows(rows, [c.controller for c in study.cases if c.added] + [c.controller for c in study.cases])
     command = "plant-server study " + " ".join(_quote(a) for a in getattr(args, "argv", None) or _argv(args))
     paths = write_outputs(study, rows, out, plots=not args.no_plots, command=command, doc=args.doc)

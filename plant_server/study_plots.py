@@ -47,20 +47,20 @@ def _label(row: Mapping) -> str:
     return f"{row['controller']} ({row['actuator']})"
 
 
-def controller_colors(rows: Sequence[Mapping]) -> dict[str, str]:
+def controller_colors(rows: Sequence[Mapping], baseline: str = "passive") -> dict[str, str]:
     """One colour per controller name, the same in every figure of a study."""
-    return {c: f"C{i % 10}" for i, c in enumerate(sorted({r["controller"] for r in rows} - {"passive"}))}
+    return {c: f"C{i % 10}" for i, c in enumerate(sorted({r["controller"] for r in rows} - {baseline}))}
 
 
 def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, title: str,
-               colors: Mapping[str, str] | None = None) -> str:
-    """runs = [(row, trace, summary)], the reference (passive) first."""
+               colors: Mapping[str, str] | None = None, baseline: str = "passive") -> str:
+    """runs = [(row, trace, summary)], the reference (the baseline controller) first."""
     fig, axes = _figure(3, 1, height=10.5)
     ax_s, ax_f, ax_u = axes[:, 0]
     span = None
     x_lo = x_hi = None
     for i, (row, trace, summary) in enumerate(runs):
-        ref = row["controller"] == "passive"
+        ref = row["controller"] == baseline
         c = (colors or {}).get(row["controller"], f"C{i % 10}")
         style = dict(color="k", lw=1.8, zorder=5) if ref else dict(color=c, lw=1.0)
         t = np.asarray(trace["t"], float)
@@ -109,18 +109,18 @@ def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, titl
     return _save(fig, Path(path))
 
 
-def plot_reductions(rows: Sequence[Mapping], path: Path, title: str) -> str | None:
+def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: str = "passive") -> str | None:
     """Std reduction [%] against speed, a line per (controller, actuator), a panel per
     actuator class (ideal | air-spring)."""
     classes = [c for c in ("ideal", "air-spring") if any(_actuator_class(r["actuator"]) == c for r in rows)]
     if not classes:
         return None
     fig, axes = _figure(1, len(classes), height=4.5)
-    color = controller_colors(rows)
+    color = controller_colors(rows, baseline)
     for ax, cls in zip(axes[0], classes):
         lines: dict[str, list[tuple[float, float]]] = {}
         for r in rows:
-            if _actuator_class(r["actuator"]) != cls or r["controller"] == "passive":
+            if _actuator_class(r["actuator"]) != cls or r["controller"] == baseline:
                 continue
             if r.get("status") == "ok" and r.get("std_reduction_pct") is not None:
                 lines.setdefault(_label(r), []).append((float(r["speed"]), float(r["std_reduction_pct"])))
@@ -136,7 +136,7 @@ def plot_reductions(rows: Sequence[Mapping], path: Path, title: str) -> str | No
     return _save(fig, Path(path))
 
 
-def study_figures(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
+def study_figures(rows: Sequence[Mapping], out: Path, baseline: str = "passive") -> list[tuple[str, str]]:
     """Write the figures of a study into `out`; [(caption, path)]."""
     out = Path(out)
     by_name = {r["scenario"]: r for r in rows}
@@ -149,7 +149,7 @@ def study_figures(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
         return cache[r["scenario"]]
 
     figures: list[tuple[str, str]] = []
-    colors = controller_colors(rows)
+    colors = controller_colors(rows, baseline)
     groups: dict[tuple, list[Mapping]] = {}
     for r in ok:
         key = (r["model"], r["catenary"], r["speed"], _actuator_class(r["actuator"]))
@@ -158,11 +158,11 @@ def study_figures(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
     for r in rows:
         by_model.setdefault((r["model"], r["catenary"]), []).append(r)
     for (model, cat), rs in sorted(by_model.items()):
-        p = plot_reductions(rs, out / f"reduction_{_slug(model)}_{_slug(cat)}.png", f"{model}, {cat}")
+        p = plot_reductions(rs, out / f"reduction_{_slug(model)}_{_slug(cat)}.png", f"{model}, {cat}", baseline)
         if p:
             figures.append((f"Contact-force std reduction against passive, {model} on {cat}", p))
     for (model, cat, speed, cls), rs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
-        active = [r for r in rs if r["controller"] != "passive"]
+        active = [r for r in rs if r["controller"] != baseline]
         if not active:
             continue
         refs = []
@@ -183,5 +183,5 @@ def study_figures(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
         name = f"group_{_slug(model)}_{_slug(cat)}_{cls}_{speed_txt}.png"
         title = f"{model}, {cat}, {speed_txt} km/h, {'ideal actuators' if cls == 'ideal' else cls}"
         figures.append((f"{title}: spectra, contact force and control force against passive",
-                        plot_group(runs, out / name, title, colors)))
+                        plot_group(runs, out / name, title, colors, baseline)))
     return figures

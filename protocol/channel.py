@@ -53,23 +53,19 @@ class Channel:
 
     def send(self, m: Message) -> None:
         self.machine.send(m)
-        payload = encode(m)
-        if self.tap:
-            self.tap("tx", payload, getattr(m, "k", None))
-        self.conn.send(payload)
+        self._send_payload(encode(m), getattr(m, "k", None))
 
     def send_state(self, k: int, y) -> None:
         """Hot path for the plant: one STATE."""
         self.machine.send_state(k, y)
-        payload = encode_state(k, y)
-        if self.tap:
-            self.tap("tx", payload, k)
-        self.conn.send(payload)
+        self._send_payload(encode_state(k, y), k)
 
     def send_control(self, k: int, u) -> None:
         """Hot path for the controller: one CONTROL."""
         self.machine.send_control(k, u)
-        payload = encode_control(k, u)
+        self._send_payload(encode_control(k, u), k)
+
+    def _send_payload(self, payload: bytes, k) -> None:
         if self.tap:
             self.tap("tx", payload, k)
         self.conn.send(payload)

@@ -26,6 +26,13 @@ is not reached: a first-order stage fed a rate-limited request moves no faster) 
 saturated to the control's limits; the estimator is fed the request actually sent.
 
 For an ideal actuator (no TF dynamics) this is `lqr` with the same weights.
+
+Params: q_force (1 /N^2), q_head (0 /m^2), q_act (0 /N^2, on the delivered force), r (0.03 /N^2);
+sigma_head (50 N), sigma_act (2 N), sigma_pos (1e-5 m), sigma_vel (1e-4 m/s), sigma_force
+(0.1 N); rate_limit (True); delivered / request: the measurement names of the delivered force
+and of the request the plant applied (warm start and estimator), used when present.
+On the thesis 3-mass model with the air spring r = 0.3 is the better choice (the -10 N of
+downward range saturates the default design; see the controllers' report).
 """
 from __future__ import annotations
 

@@ -14,6 +14,13 @@ from the horizon's end, is the periodic part: its gains K(x) = R^-1 B' P(x/V) ar
 table against x mod L and looked up (linear, periodic interpolation) from the measured x:
 
     u = sat(-K(x mod L) (x_state - x_ref)),  x_ref = 0.
+
+Params: q_force, q_head, r as `lqr`; spans (4) integrated, points (400) in the table,
+terminal "care" | "zero", speed_kmh (default: the model's reference speed), rtol (1e-7) and
+atol_rel (1e-9, times max|S_inf|) of LSODA. With a constant k(x) the table equals the `lqr`
+gains (to 2e-10 with S_f = 0, tests/controllers/test_lqr_tv.py). The k(x) table is
+interpolated by a periodic cubic spline for the sweep (a C2 right-hand side: LSODA needs
+~7000 evaluations, ~0.5 s, instead of ~50000 at the kinks of a piecewise-linear table).
 """
 from __future__ import annotations
 
@@ -36,13 +43,6 @@ class LQRTimeVarying(LQR):
         self.speed_kmh = None if speed_kmh is None else float(speed_kmh)
         self.rtol, self.atol_rel = float(rtol), float(atol_rel)
 
-    def weights_at(self, lp, k: float):
-        cf = lp.Cf_at(k)
-        Q = self.q_force * np.outer(cf, cf)
-        ih = lp.si(lp.head_state)
-        Q[ih, ih] += self.q_head
-        return Q
-
     def design(self, model: dict):
         from scipy.interpolate import CubicSpline
 
@@ -53,9 +53,9 @@ class LQRTimeVarying(LQR):
         # g(k(x)) - g(k_mean) as a periodic cubic spline through the table: C2, so the ODE solver
         # is not stopped at every kink of a piecewise-linear k(x); evaluated by hand (Horner on
         # the spline's pieces), the right-hand side runs thousands of times
-        kc_g = lp.g(np.r_[kt, kt[0]])
+        g_tab = lp.g(np.r_[kt, kt[0]])
         g0 = float(lp.g(lp.k_mean))
-        spline = CubicSpline(np.r_[xt, span], kc_g - g0, bc_type="periodic")
+        spline = CubicSpline(np.r_[xt, span], g_tab - g0, bc_type="periodic")
         brk, coef = spline.x, spline.c
         A0, dA, cf0, dcf = lp.A, lp.dA_dg(), lp.output_row("contact_force")[0], lp.dCf_dg()
         ih = lp.si(lp.head_state)

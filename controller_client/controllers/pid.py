@@ -17,6 +17,12 @@ Default gains Kp 20, Ki 200 1/s, Kd 0.3 s, N = 2 pi 100 rad/s, chosen on the the
 model with the head actuator, SYT 15/15: the discrete loop (ZOH plant at 1 ms, Tustin PID)
 has a gain margin of about 20 (26 dB), a phase margin of 47 deg and max|S| = 1.31
 (tests/controllers/test_pid.py checks GM >= 6 dB, PM >= 45 deg).
+
+Params: kp, ki [1/s], kd [s], n_filter [rad/s]; f_ref [N] (None: the model's F0); ref_samples
+(200, used only without F0); du_max [N/s] (None: no rate limit); kb (back-calculation gain,
+None: Ki/Kp); force ("contact_force") and applied ("control_force"): the measurements read.
+warm_start(k, history) reconstructs the filter and the integrator from the measured force
+and the applied control, so a live swap continues the control without a bump.
 """
 from __future__ import annotations
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import fe_static
-from .fe_dynamic_model import fe_model
+from .fe_dynamic_model import _cached, fe_model
 from .fe_dynamic_params import EN50318_FILE, fe_catenary_params
 from .fe_dynamic_runs import en50318_case, fe_std, lumped_std
 from .fe_dynamic_wave import pulse_speed
@@ -206,7 +206,8 @@ def collect(quick: bool = False) -> dict:
     t0 = time.perf_counter()
     data: dict = {"ranges": ranges()}
     print("EN 50318 cases ...", flush=True)
-    data["cases"] = {v: en50318_case(v, keep_trace=True) for v in (250.0, 300.0)}
+    _cached.cache_clear()  # so that the 300 km/h case's build time is a real one (the Cost section)
+    data["cases"] = {v: en50318_case(v, keep_trace=True) for v in (300.0, 250.0)}
     data["windows"] = {v: windows(c) for v, c in data["cases"].items()}
     print("static stiffness, wave speed ...", flush=True)
     data["static"] = static_rows()

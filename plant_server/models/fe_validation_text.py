@@ -204,7 +204,11 @@ def _convergence(data) -> str:
     for r in data["convergence"]:
         lines.append(f"| {r['case']} | {_f(r['mean'], 2)} | {_f(r['std'], 2)} | {_f(r['max'], 1)} | {_f(r['min'], 1)} | "
                      f"{_f(r['uplift_at_support_mm'], 2)} | {_f(r['wall_s'], 1)} |")
-    return "\n".join(lines) + "\n\nHalving the element or the step moves no statistic by more than a few tenths of a newton.\n\n"
+    ref = data["convergence"][1]
+    worst = max(abs(r[k] - ref[k]) for r in data["convergence"] for k in ("mean", "std", "max", "min"))
+    worst_up = max(abs(r["uplift_at_support_mm"] - ref["uplift_at_support_mm"]) for r in data["convergence"])
+    return "\n".join(lines) + (f"\n\nAgainst the default (0.25 m, 1 ms), no statistic of the force moves by more than "
+                               f"{worst:.1f} N and the uplift by more than {worst_up:.2f} mm.\n\n")
 
 
 def _wave(data) -> str:
@@ -247,11 +251,11 @@ def _ch8(data) -> str:
              f"3-mass model (`thesis-3mass`, modal mass at 0.80 Hz) and the FE plant (`fe:SYT 15/15`). Wave "
              f"speed of the SYT 15/15 contact wire: sqrt(15000 / 1.08) = {ch8['c_kmh'] / 3.6:.1f} m/s = {ch8['c_kmh']:.0f} km/h.", "",
              f"![std against speed]({data['figures'].get('ch8', 'img/fe_ch8_std_vs_speed.png')})", "",
-             "| speed [km/h] | v / c | FE [N] | 2-mass [N] | 3-mass [N] | 2-mass / FE | 3-mass / FE |",
-             "|---:|---:|---:|---:|---:|---:|---:|"]
+             "| speed [km/h] | v / c | FE [N] | 2-mass [N] | 3-mass [N] | 2-mass / FE | 3-mass / FE | FE loss [%] |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['speed']:g} | {r['frac']:.2f} | {r['fe']:.1f} | {r['l2']:.1f} | {r['l3']:.1f} | "
-                     f"{r['l2'] / r['fe']:.2f} | {r['l3'] / r['fe']:.2f} |")
+                     f"{r['l2'] / r['fe']:.2f} | {r['l3'] / r['fe']:.2f} | {r['fe_loss']:.2f} |")
     lines.append("")
     rel = ch8["parting_rel"]
     for key, label in (("l2", "2-mass"), ("l3", "3-mass")):
@@ -266,7 +270,11 @@ def _ch8(data) -> str:
                          f"{100 * rel:.0f} %, and keep differing, from there on) at **{p['speed']:.0f} km/h = "
                          f"{p['frac']:.2f} of the wave speed** (linear interpolation between the sampled speeds).")
     lines.append("")
-    lines.append("The thesis found the lumped model good to about 60 % of the wave speed. The criterion here "
+    lines.append("The thesis found the lumped model good to about 60 % of the wave speed; here both lumped "
+                 "models part earlier, and above that speed they under-estimate the FE plant's std (the catenary's "
+                 "wave dynamics, dropper and support passages, add variation a k(x) spring cannot carry). The FE "
+                 "catenary's SYT data are partly representative (bending stiffness, stitch mass, damping; "
+                 "last section), which bears on where exactly the curves part. The criterion "
                  f"(a {100 * rel:.0f} % difference in std) is ours, fixed before the sweep was run.\n\n")
     return "\n".join(lines)
 

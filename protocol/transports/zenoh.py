@@ -258,6 +258,7 @@ class ZenohConnection:
         self._deadline: float | None = None  # of the recv() waiting now, for the watchdog
         self._woken_for: float | None = None  # the deadline the watchdog last woke us for
         self._gone: str | None = None   # why the peer is gone (liveliness), set from a zenoh thread
+        self._parts: list[bytes] | None = None  # pieces of a message above CHUNK, until its last
         self.closed = False
         self._rx_lock = threading.Lock()  # guards the subscriber against undeclare from another thread
         self._tx_lock = threading.Lock()
@@ -318,8 +319,6 @@ class ZenohConnection:
 
     def _recv(self, sub, timeout: float) -> bytes:
         deadline = None
-        parts: list[bytes] | None = None
-        size = 0
         while True:
             s = sub.try_recv()
             if s is None:
@@ -331,7 +330,7 @@ class ZenohConnection:
                 if deadline is None:
                     deadline = now + timeout
                 if now >= deadline:
-                    raise PeerTimeout(self._timeout_message(timeout, size), peer=self.peer)
+                    raise PeerTimeout(self._timeout_message(timeout), peer=self.peer)
                 self._deadline = deadline
                 if deadline < self._s.next_check:
                     self._s.poke()
@@ -342,8 +341,9 @@ class ZenohConnection:
                 finally:
                     self._deadline = None
             att = s.attachment
-            if att is None:
+            if att is None:  # a whole message, or the last piece of one
                 data = s.payload.to_bytes()
+                parts = self._parts
                 if parts is None:
                     if not data:
                         raise MalformedMessage("empty message: every sample carries one message")
@@ -351,27 +351,35 @@ class ZenohConnection:
                         raise FrameTooLarge(f"peer sent a {len(data)}-byte message; the limit is "
                                             f"{self._max_frame} bytes")
                     return data
-                size += len(data)
-                if size > self._max_frame:
-                    raise FrameTooLarge(f"peer sent a message of more than {self._max_frame} bytes (the limit)")
+                self._add_piece(data)
+                self._parts = None
                 parts.append(data)
                 return b"".join(parts)
             tag = att.to_bytes()
             if tag == MORE:
                 data = s.payload.to_bytes()
-                size += len(data)
-                if size > self._max_frame:
-                    raise FrameTooLarge(f"peer sent a message of more than {self._max_frame} bytes (the limit)")
-                if parts is None:
-                    parts = []
-                parts.append(data)
+                self._add_piece(data)
+                if self._parts is None:
+                    self._parts = []
+                self._parts.append(data)
             elif tag == CLOSE:
+                pending = self._pending()
                 self._gone = "peer closed the connection" + (
-                    f" in the middle of a message ({size} bytes pending)" if size else "")
+                    f" in the middle of a message ({pending} bytes pending)" if pending else "")
                 raise PeerClosed(self._gone, peer=self.peer)
             # WAKE (or anything unknown): loop; the checks above decide whether to raise
 
-    def _timeout_message(self, timeout: float, pending: int) -> str:
+    def _pending(self) -> int:
+        return sum(map(len, self._parts)) if self._parts else 0
+
+    def _add_piece(self, data: bytes) -> None:
+        """Check a piece of a multi-sample message against the size limit before keeping it."""
+        if self._pending() + len(data) > self._max_frame:
+            self._parts = None
+            raise FrameTooLarge(f"peer sent a message of more than {self._max_frame} bytes (the limit)")
+
+    def _timeout_message(self, timeout: float) -> str:
+        pending = self._pending()
         tail = f"; {pending} bytes of an unfinished message are pending (slow or stuck peer)" if pending else ""
         return f"no complete message within {timeout:g} s{tail}"
 

@@ -239,12 +239,18 @@ def test_the_control_force_acts_on_the_frame_within_the_limits():
     lo, hi = plant.controls[0][2:]
     y = dict(zip(names, plant.step([1e9])))
     assert y["control_force"] == hi
-    for _ in range(3000):  # settle on the (lightly damped) catenary
-        y = dict(zip(names, plant.step([20.0])))
-    assert y["contact_force"] - 120.0 == pytest.approx(20.0, abs=2.0)
+    # statically, 20 N more at the frame is 20 N more at the contact (less the roof spring's share)
+    st = plant.stepper
+    st.static(150.0, 0.0, plant._forces(0.0, 20.0))
+    assert st.F == pytest.approx(140.0 - plant.chain.stiffness[0] * st.q[0], rel=1e-9)
+    assert st.F == pytest.approx(140.0, abs=1.5)  # the roof spring (50 N/m) takes under a newton
+    plant.reset()
+    forces = [dict(zip(names, plant.step([20.0])))["contact_force"] for _ in range(400)]
+    assert forces[0] > 120.0 and max(forces) > 135.0  # the head is pushed into the wire at once
     none = make_fe_plant(model="en50318-2mass", catenary="fe:en50318", catenary_params=SHORT,
                          speed_kmh=0.0, x0=150.0, actuator="none")
     assert none.controls[0][2:] == (0.0, 0.0)
+    assert dict(zip(names, none.step([50.0])))["control_force"] == 0.0
 
 
 @pytest.mark.parametrize("kwargs, words", [

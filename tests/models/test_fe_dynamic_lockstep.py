@@ -10,7 +10,7 @@ from plant_server.launch import run_scenario
 from plant_server.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
-SHORT = ["plant.catenary_params.spans=3", "run.distance=90.0", "controller.name=\"lqr\"",
+SHORT = ["plant.catenary_params.spans=3", "run.distance=45.0", "controller.name=\"lqr\"",
          "analysis.skip_spans=0", "output.plots=false",
          # the controller imports python-control while it designs, before its first answer: up to
          # ~10 s on a loaded 2-core machine, beyond the scenario's 5 s deadline

@@ -232,6 +232,23 @@ def test_through_a_zenoh_router_with_config_files(tmp_path):
         router.close()
 
 
+def test_a_message_in_pieces_survives_a_timeout_in_its_middle():
+    lst, s, c = pair()
+    try:
+        first, last = b"a" * zt.CHUNK, b"b" * 100
+        c._pub.put(first, attachment=zt.MORE)  # as send() does, but stopping after one piece
+        with pytest.raises(E.PeerTimeout, match=f"{zt.CHUNK} bytes of an unfinished message"):
+            s.recv(0.2)
+        c._pub.put(last)
+        assert s.recv(5.0) == first + last
+        c.send(b"next")
+        assert s.recv(5.0) == b"next"
+    finally:
+        c.close()
+        s.close()
+        lst.close()
+
+
 def test_nothing_is_lost_right_after_the_handshake():
     """Both sides publish at once, 20 times: the handshake matched them before it returned."""
     lst = listen("zenoh://127.0.0.1:0")
