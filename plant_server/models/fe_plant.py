@@ -133,15 +133,16 @@ class FEPlant:
     def describe(self) -> dict:
         chain, model, p = self.chain, self.model, self.model.p
         mesh = model.mesh
+        nd = len(p["dropper_positions"])
+        central = slice((mesh.spans // 2) * nd, (mesh.spans // 2 + 1) * nd)
         catenary = {
             "name": self.catenary_name, "kind": "fe", "span": float(mesh.span), "spans": int(mesh.spans),
             "k_mean": model.k_mean, "k_min": float(model.k_tab.min()), "k_max": float(model.k_tab.max()),
             "zigzag": float(p["zigzag"]), "droppers": [float(d) for d in p["dropper_positions"]],
-            "dropper_lengths": [float(v) for v in model.design.dropper_length[:len(p["dropper_positions"])]],
-            "dropper_tensions": [float(v) for v in model.N0[:len(p["dropper_positions"])]],
+            "dropper_lengths": [float(v) for v in model.design.dropper_length[central]],  # central span
+            "dropper_tensions": [float(v) for v in model.N0[central]],
             "presag_m": float(p["presag_m"]), **model.table(),
-            "parameters": {k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
-                           for k, v in p.items() if k != "dropper_positions"},
+            "parameters": {k: _plain(v) for k, v in p.items() if k != "dropper_positions"},
             "fe": {"elements": "Hermite tensioned Euler-Bernoulli beams (CW, MW), string (stitch), bars "
                                "(droppers" + (", slack in compression)" if p["slack_droppers"] else ")"),
                    "nodes": int(mesh.n_nodes), "dofs": int(model.n), "element_size": float(p["element_size"]),
@@ -160,6 +161,13 @@ class FEPlant:
             "controls": [list(c) for c in self.controls],
             "linear_model": linear_model(chain),
         }
+
+
+def _plain(v):
+    """A parameter value for describe(): plain float (inf as the string 'inf': JSON has none)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return v
+    return float(v) if math.isfinite(v) else str(v)
 
 
 def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: dict | None = None,

@@ -77,6 +77,7 @@ Per support (x = 240, 300, 360 m), uplift in mm: 250 km/h {', '.join(_f(u) for u
     else:
         parts.append("Every quantity lies inside its range.\n\n")
     parts.append(_discussion(data, outside))
+    parts.append(_sensitivity(data))
     parts.append(_windows(data))
     parts.append(f"""![EN 50318 runs](img/fe_en50318_force.png)
 
@@ -182,6 +183,23 @@ def _discussion(data, outside) -> str:
             f"{lin['std']:.1f} N and contact is lost {lin['loss_pct']:.1f} % of the time, so the slack droppers are essential "
             "and are on.")
     return "".join(txt) + "\n\n"
+
+
+def _sensitivity(data) -> str:
+    rows = data.get("sensitivity") or []
+    if not rows:
+        return ""
+    c = data["cases"][300.0]
+    lines = ["Sensitivity at 300 km/h (one input changed at a time; NOT used for the table above, which keeps "
+             "the reference data):", "",
+             "| change | mean [N] | std [N] | max [N] | min [N] | loss [%] | uplift [mm] |",
+             "|---|---:|---:|---:|---:|---:|---:|",
+             f"| none (the table) | {_f(c['mean'])} | {_f(c['std'])} | {_f(c['max'])} | {_f(c['min'])} | "
+             f"{_f(c['loss_pct'], 2)} | {_f(c['uplift_at_support_mm'])} |"]
+    for r in rows:
+        lines.append(f"| {r['case']} | {_f(r['mean'])} | {_f(r['std'])} | {_f(r['max'])} | {_f(r['min'])} | "
+                     f"{_f(r['loss_pct'], 2)} | {_f(r['uplift_at_support_mm'])} |")
+    return "\n".join(lines) + "\n\n"
 
 
 def _windows(data) -> str:

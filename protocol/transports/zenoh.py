@@ -458,6 +458,10 @@ class ZenohListener:
                     raise
         self.endpoint = Endpoint("zenoh", endpoint.host, port)
         self.address = str(self.endpoint)
+        # What the session really listens on (a config file may name other interfaces than
+        # the endpoint's HOST): for a bind check that cannot be fooled by the file.
+        listening = _get(conf, "listen/endpoints")
+        self.locators: list[str] = listening if isinstance(listening, list) else [_locator(endpoint.host, port)]
         self.prefix = zenoh_prefix or f"pantocosim/{port}"
         self._cond = threading.Condition()
         self._pending: list = []

@@ -246,7 +246,7 @@ def test_the_control_force_acts_on_the_frame_within_the_limits():
     assert st.F == pytest.approx(140.0, abs=1.5)  # the roof spring (50 N/m) takes under a newton
     plant.reset()
     forces = [dict(zip(names, plant.step([20.0])))["contact_force"] for _ in range(400)]
-    assert forces[0] > 120.0 and max(forces) > 135.0  # the head is pushed into the wire at once
+    assert max(forces) > 135.0 and np.mean(forces) > 125.0  # the frame pushes the head into the wire
     none = make_fe_plant(model="en50318-2mass", catenary="fe:en50318", catenary_params=SHORT,
                          speed_kmh=0.0, x0=150.0, actuator="none")
     assert none.controls[0][2:] == (0.0, 0.0)
@@ -293,3 +293,15 @@ def test_a_scenario_with_an_fe_catenary_builds_the_fe_plant():
 def test_newmark_constants_are_the_average_acceleration_rule():
     a0, a1, a2, a3, a4, a5 = newmark_constants(1e-3)
     assert (a0, a1, a2, a3, a4, a5) == (4e6, 2e3, 4e3, 1.0, 1.0, 0.0)
+
+
+def test_a_speed_profile_is_followed_and_its_aero_force_reported():
+    plant = make_fe_plant(model="thesis-2mass", catenary="fe:SYT 15/15", catenary_params=SHORT,
+                          speed_profile=[[0.0, 100.0], [1.0, 200.0]], x0=10.0)
+    names = [n for n, _ in plant.measurements]
+    for _ in range(200):
+        y = dict(zip(names, plant.step([0.0])))
+    assert y["x"] == pytest.approx(plant.speed.position(0.2))
+    assert y["v"] == pytest.approx(120.0 / 3.6)
+    assert y["aero_force"] == pytest.approx(plant.chain.aero(120.0 / 3.6))
+    assert 0.0 < y["contact_force"] < 300.0

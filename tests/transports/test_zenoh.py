@@ -97,6 +97,7 @@ def test_port_zero_gives_the_usable_address_and_close_frees_it():
     lst, s, c = pair()
     ep = parse_endpoint(lst.address)
     assert lst.address == f"zenoh://127.0.0.1:{ep.port}" and lst.prefix == f"pantocosim/{ep.port}"
+    assert lst.locators == [f"tcp/127.0.0.1:{ep.port}"]
     c.close()
     s.close()
     lst.close()
@@ -208,7 +209,7 @@ def test_through_a_zenoh_router_with_config_files(tmp_path):
     before = my_sockets()
     lst = listen(f"zenoh://127.0.0.1:{port}", zenoh_config=plant)
     try:
-        assert lst.prefix == f"pantocosim/{port}"
+        assert lst.prefix == f"pantocosim/{port}" and lst.locators == []  # the plant listens nowhere
         box: dict = {}
         t = threading.Thread(target=lambda: box.setdefault("s", lst.accept(10.0)))
         t.start()
