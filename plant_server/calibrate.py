@@ -73,7 +73,7 @@ def register(sub) -> None:
                              ("spans", int, "evaluated spans per speed (8)"),
                              ("skip-spans", int, "spans skipped at each end (2)"),
                              ("dt", float, "exchange step, s (0.001)"), ("substeps", int, "RK4 substeps (1)"),
-                             ("workers", int, "processes (default: all cores)"), ("seed", int, "Sobol seed")):
+                             ("workers", int, "processes (default 2, fewer on a 1-core machine)"), ("seed", int, "Sobol seed")):
         p.add_argument(f"--{name}", type=kind, help=what)
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=main)

@@ -41,11 +41,11 @@ EXTREMES = ("auto", "stat", "raw")
 FD_STEP = 1e-3  # forward-difference step in the normalised coordinates (fraction of the range)
 
 # Physical default bounds for the thesis structure (the set the thesis kept confidential):
-# head mass m1: 4..12 kg spans collector heads with their strips (the EN 50318 reference head is
-#   7.2 kg, heads of high-speed pantographs 6-10 kg);
-# head suspension k1: 1..10 kN/m (reference 4.2 kN/m; DSA380 9.4 kN/m); below ~1 kN/m the head
-#   would sit on its stroke stops under the span-to-span uplift variation;
-# head damping c1: 0..100 N s/m (reference 10; lumped heads use 0-70);
+# head mass m1: 4..12 kg, collector heads with their strips (the EN 50318 reference head is
+#   7.2 kg, the DSA380 head 7.12 kg; the range allows lighter and heavier heads than those);
+# head suspension k1: 1..10 kN/m (reference 4.2 kN/m; DSA380 9.43 kN/m); below ~1 kN/m a force
+#   variation of ~+-50 N would take the head through its +-4 cm free stroke onto the stop;
+# head damping c1: 0..100 N s/m (reference 10; the public sets have 0-10, the range allows a damped head);
 # frame damping c2: 0..150 N s/m (reference 90: the frame damper that sets the low mode's damping).
 # The frame mass m2 and roof stiffness k2 are left alone by default: m2 moves with the low
 # mode whose frequency the catenary's mean stiffness dominates, and k2 (50 N/m) is the
