@@ -119,6 +119,9 @@ def _find_bad_line(path: str, lines: list[str], first_line_no: int, header: list
     return f"{path}: could not parse the rows"
 
 
+TEXT_COLUMNS = {"controller"}  # trace columns that hold names, not numbers
+
+
 def read_trace(path: str | os.PathLike, columns: Iterable[str] | None = None) -> Trace:
     """Read ``trace.csv`` (complete rows only).
 
@@ -170,12 +173,13 @@ def read_trace(path: str | os.PathLike, columns: Iterable[str] | None = None) ->
     truncated = bool(tail.strip()) or nul_tail
     complete_nbytes = bom + last_nl + 1
 
-    if columns is None:
+    wanted = set(names) if columns is None else set(columns) | {"k", "t"}
+    text_cols = [i for i, n in enumerate(names) if n in TEXT_COLUMNS and n in wanted]
+    if columns is None and not text_cols:
         usecols = None
         keep = names
     else:
-        wanted = set(columns) | {"k", "t"}
-        usecols = [i for i, n in enumerate(names) if n in wanted]
+        usecols = [i for i, n in enumerate(names) if n in wanted and n not in TEXT_COLUMNS]
         keep = [names[i] for i in usecols]
 
     try:
@@ -201,6 +205,10 @@ def read_trace(path: str | os.PathLike, columns: Iterable[str] | None = None) ->
         arr = np.empty((0, len(keep)), dtype=np.float64)
 
     cols = {name: np.ascontiguousarray(arr[:, j]) for j, name in enumerate(keep)}
+    for i in text_cols:  # e.g. the active controller's name: kept as strings
+        cols[names[i]] = np.array([line.split(",")[i] for line in text.split("\n") if line.strip()])
+        keep = keep + [names[i]]
+        usecols = (usecols or []) + [i]
     n_rows = int(arr.shape[0])
     last_k: int | None = None
     if n_rows and "k" in cols:

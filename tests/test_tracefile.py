@@ -146,3 +146,11 @@ def test_reading_is_fast(tmp_path):
     elapsed = time.perf_counter() - t0
     assert tr.n_rows == n and np.array_equal(tr["c3"], data[:, 5])
     assert elapsed < 3.0, f"read_trace took {elapsed:.2f} s for {n} rows"
+
+
+def test_the_controller_column_reads_as_names(tmp_path):
+    p = tmp_path / "trace.csv"
+    p.write_text("k,t [s],x [m],u_force [N],controller\n0,0.0,1.5,0.0,passive\n1,0.001,1.6,2.0,pd\n")
+    tr = read_trace(p)
+    assert list(tr["controller"]) == ["passive", "pd"] and list(tr["x"]) == [1.5, 1.6]
+    assert "controller" not in read_trace(p, columns=["x"]).names
