@@ -5,11 +5,12 @@ quickstart, every process on one pinned CPU (the controllers inherit the affinit
 
 Each row runs `plant_server.launch.run_scenario` in a fresh process (Zenoh reads
 ZENOH_RUNTIME once per process), repeated and interleaved; the table shows the medians.
-Rows: memory, tcp, zenoh as shipped (low-latency transport + small runtime pools), zenoh
-with every runtime task on one thread, zenoh low-latency with the default runtime, and
-zenoh with Zenoh's own transport defaults (still peer mode, loopback only, no scouting).
-`--recv` adds the raw ping-pong that chose how ZenohConnection.recv waits (blocking
-recv + watchdog, polling, callback, reader thread). Numbers, not assertions: this is not a test.
+Rows: memory, tcp, zenoh as shipped (low-latency transport, every runtime task on one
+thread), zenoh with the notes' runtime pools (one rx worker), zenoh low-latency with the
+default runtime, and zenoh with Zenoh's own transport defaults (still peer mode, loopback
+only, no scouting). `--recv` adds the raw ping-pong that chose how ZenohConnection.recv
+waits (blocking recv + watchdog, polling, callback, reader thread). Numbers, not
+assertions: this is not a test.
 """
 from __future__ import annotations
 
@@ -48,14 +49,12 @@ LOWLAT_FILE = """{
   transport: { unicast: { lowlatency: true, qos: { enabled: false } } },
 }
 """
-ONE_THREAD_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
-                      "acc: (handover: app), net: (handover: app))")
 # label -> (kind, env overrides); a config file (written at start) leaves ZENOH_RUNTIME alone.
 ROWS = {
     "lockstep memory": ("memory", {}),
     "lockstep tcp": ("tcp", {}),
     "lockstep zenoh (shipped defaults)": ("zenoh", {}),
-    "lockstep zenoh, one runtime thread (app)": ("zenoh", {"runtime": ONE_THREAD_RUNTIME}),
+    "lockstep zenoh, runtime of the notes (rx1)": ("zenoh", {"runtime": zt.NOTES_RUNTIME}),
     "lockstep zenoh lowlatency, default runtime": ("zenoh", {"config": LOWLAT_FILE}),
     "lockstep zenoh, zenoh transport defaults": ("zenoh", {"config": ZENOH_DEFAULT_TRANSPORT}),
 }

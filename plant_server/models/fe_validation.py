@@ -123,18 +123,24 @@ def convergence() -> list[dict]:
 
 
 def sensitivity() -> list[dict]:
-    """Not used for the table: how much the result moves with the modelling options."""
+    """Not used for the table: how much the result moves with the modelling options and
+    with the inputs the data marks as secondary."""
     rows = []
     zeta = fe_catenary_params("en50318")["damping_ratio"]
     lift = 0.5 * (1.0 + 20.0) / math.sqrt(20.0)  # raises the Rayleigh curve's minimum (4.5 Hz) to zeta
-    for label, cp in (("droppers linear (no slack)", {"slack_droppers": 0}),
-                      (f"damping ratio >= {zeta:g} over 1-20 Hz (Rayleigh x {lift:.2f})",
-                       {"damping_ratio": zeta * lift}),
-                      ("no pre-sag", {"presag": 0.0})):
-        r = en50318_case(300.0, cp)
-        rows.append({"case": label, **{k: r[k] for k in ("mean", "std", "max", "min", "loss_pct",
-                                                          "uplift_at_support_mm")}})
+    for speed, label, cp in ((300.0, "droppers linear (no slack)", {"slack_droppers": 0}),
+                             (300.0, f"damping ratio >= {zeta:g} over 1-20 Hz (Rayleigh x {lift:.2f})",
+                              {"damping_ratio": zeta * lift}),
+                             (300.0, "no pre-sag", {"presag": 0.0}),
+                             (250.0, "no pre-sag", {"presag": 0.0})):
+        rows.append(sensitivity_row(speed, label, cp))
     return rows
+
+
+def sensitivity_row(speed: float, label: str, cp: dict) -> dict:
+    r = en50318_case(speed, cp)
+    return {"speed": speed, "case": label, **{k: r[k] for k in ("mean", "std", "max", "min", "stat_max", "stat_min",
+                                                                "loss_pct", "uplift_at_support_mm")}}
 
 
 def windows(case: dict) -> list[dict]:

@@ -150,38 +150,45 @@ Per support (x = 240, 300, 360 m), uplift in mm: 250 km/h {', '.join(_f(u) for u
     return "".join(parts)
 
 
+def _n_inside(row: dict, rng: dict) -> int:
+    return sum(inside(row[k], *rng[k]) for k, _, _ in QUANTITIES)
+
+
 def _discussion(data, outside) -> str:
-    c250, c300 = data["cases"][250.0], data["cases"][300.0]
-    sens = {r["case"]: r for r in data.get("sensitivity", [])}
-    lin = sens.get("droppers linear (no slack)")
-    txt = ["### Why some values fall outside (what we believe)\n\n"]
     if not outside:
         return ""
+    c250, c300 = data["cases"][250.0], data["cases"][300.0]
+    sens = data.get("sensitivity") or []
+    by = {(r["speed"], r["case"]): r for r in sens}
+    txt = ["### Why some values fall outside (what we believe)\n\n"]
     txt.append(
         "The model is numerically converged (mesh and step, below) and passes its physics checks "
-        "(wave speed, static stiffness, designed shape, monolithic step); so the differences come "
-        "from what the model is given, not from how it is solved. The pattern is one thing: "
-        f"the contact force varies more than the standard's reference results (std {c250['std']:.1f} N at "
-        f"250 km/h, {c300['std']:.1f} N at 300 km/h) and the contact wire lifts less at the supports "
-        f"({c250['uplift_at_support_mm']:.1f} and {c300['uplift_at_support_mm']:.1f} mm). The force peaks where the "
-        "pantograph passes a support (figure), i.e. the supports are 'harder' here than in the "
-        "reference: a stiffer or lighter support region gives less uplift and higher force peaks. "
-        "The inputs that set it are the ones `data/en50318.toml` itself marks as unverified: "
-        "steady-arm stiffness and messenger-support stiffness (\"secondary, unverified\"), the "
-        "pre-sag and damping ratio (\"secondary\"). The data also has no point masses (dropper clamps, "
-        "steady-arm masses), which detailed catenary models usually carry; we could not verify the "
-        "reference model's values, so none are added (they would go on the nodes as lumped masses). "
-        "The damping ratio is applied as Rayleigh damping matched at 1 and 20 Hz, so between "
-        "those frequencies the modes carry less than the ratio (down to "
-        f"{2 * data['params']['damping_ratio'] * math.sqrt(data['params']['damping_f1_hz'] * data['params']['damping_f2_hz']) / (data['params']['damping_f1_hz'] + data['params']['damping_f2_hz']):.4f} at "
-        f"{math.sqrt(data['params']['damping_f1_hz'] * data['params']['damping_f2_hz']):.1f} Hz); if the standard means that ratio for every mode, this "
-        "model is under-damped in the band, which raises the std. We did not change any input to "
-        "meet the ranges.")
-    if lin:
+        "(wave speed, static stiffness, designed shape, monolithic step), so the differences come "
+        "from what the model is given, not from how it is solved. The pattern is one: the force "
+        f"varies more than in the standard's reference results (std {c250['std']:.1f} N at 250 km/h, "
+        f"{c300['std']:.1f} N at 300 km/h), with a peak each time the pantograph passes a support "
+        f"(figure), and the contact wire lifts less at the supports ({c250['uplift_at_support_mm']:.1f} and "
+        f"{c300['uplift_at_support_mm']:.1f} mm). ")
+    flat = [by.get((v, "no pre-sag")) for v in (250.0, 300.0)]
+    if all(flat):
+        n = [_n_inside(r, data["ranges"][str(int(v))]) for r, v in zip(flat, (250.0, 300.0))]
         txt.append(
-            f" How much the dropper model matters: with linear droppers (no slack) the std at 300 km/h is "
-            f"{lin['std']:.1f} N and contact is lost {lin['loss_pct']:.1f} % of the time, so the slack droppers are essential "
-            "and are on.")
+            "The sensitivity runs below (one input changed at a time, not used for the table) point at one "
+            "input: **the pre-sag**. Without it (the contact wire level between supports) "
+            f"{n[0]} of {len(QUANTITIES)} quantities at 250 km/h and {n[1]} of {len(QUANTITIES)} at 300 km/h fall "
+            "inside their ranges; damping changes next to nothing, and the droppers' slack is essential "
+            "(linear droppers lose contact). With "
+            f"{data['params']['presag_m'] * 1e3:g} mm of sag in a 60 m span the pantograph follows a dip once a span "
+            "(1.2 Hz at 250 km/h, 1.4 Hz at 300 km/h) and meets a crest at every support, which is where its "
+            "force peaks here. We believe the standard's reference model has no pre-sag: that was our "
+            "(uncertain) recollection of EN 50318's reference data before these runs were made, "
+            "and `data/en50318.toml` itself marks its 0.055 m as \"secondary\" (read in public code, not in the "
+            "standard). We have not verified it, and the table keeps the data as shipped: nothing was changed "
+            "to meet the ranges. If the standard's value is confirmed to be 0, the data file should say so "
+            "and this document be regenerated (the strict xfails in tests/models/test_fe_dynamic_en50318.py "
+            "then fail and are removed).")
+    else:
+        txt.append("See the sensitivity runs below.")
     return "".join(txt) + "\n\n"
 
 
@@ -189,16 +196,16 @@ def _sensitivity(data) -> str:
     rows = data.get("sensitivity") or []
     if not rows:
         return ""
-    c = data["cases"][300.0]
-    lines = ["Sensitivity at 300 km/h (one input changed at a time; NOT used for the table above, which keeps "
-             "the reference data):", "",
-             "| change | mean [N] | std [N] | max [N] | min [N] | loss [%] | uplift [mm] |",
-             "|---|---:|---:|---:|---:|---:|---:|",
-             f"| none (the table) | {_f(c['mean'])} | {_f(c['std'])} | {_f(c['max'])} | {_f(c['min'])} | "
-             f"{_f(c['loss_pct'], 2)} | {_f(c['uplift_at_support_mm'])} |"]
-    for r in rows:
-        lines.append(f"| {r['case']} | {_f(r['mean'])} | {_f(r['std'])} | {_f(r['max'])} | {_f(r['min'])} | "
-                     f"{_f(r['loss_pct'], 2)} | {_f(r['uplift_at_support_mm'])} |")
+    lines = ["Sensitivity (one input changed at a time; NOT used for the table above, which keeps the "
+             "reference data):", "",
+             "| speed | change | mean | std | stat_max | stat_min | max | min | loss [%] | uplift [mm] | in range |",
+             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    base = [(v, "none (the table)", data["cases"][v]) for v in (250.0, 300.0)]
+    for v, label, r in base + [(r["speed"], r["case"], r) for r in rows]:
+        n = _n_inside(r, data["ranges"][str(int(v))])
+        lines.append(f"| {v:g} | {label} | {_f(r['mean'])} | {_f(r['std'])} | {_f(r['stat_max'])} | "
+                     f"{_f(r['stat_min'])} | {_f(r['max'])} | {_f(r['min'])} | {_f(r['loss_pct'], 2)} | "
+                     f"{_f(r['uplift_at_support_mm'])} | {n} of {len(QUANTITIES)} |")
     return "\n".join(lines) + "\n\n"
 
 

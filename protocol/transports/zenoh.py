@@ -52,10 +52,14 @@ from ..errors import (
 )
 from ..framing import DEFAULT_MAX_FRAME
 
-# Small runtime thread pools (one rx worker, accept and net tasks handed over to the app
-# pool): measured -14 % mean and a shorter tail per lockstep step on one CPU. Read by
-# zenoh once per process, when the first session opens; an explicit setting wins.
-LOW_LATENCY_RUNTIME = "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app))"
+# Every runtime task on one app worker thread: fewer threads to hand a message between on
+# one CPU. Measured (docs/zenoh.md) against the notes' "(rx: (worker_threads: 1), acc:
+# (handover: app), net: (handover: app))": raw ping-pong p50 39 vs 50 µs, lockstep p50 102
+# vs 111 µs and +11 % steps/s. Read by zenoh once per process, when the first session
+# opens; an explicit ZENOH_RUNTIME wins.
+LOW_LATENCY_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
+                       "acc: (handover: app), net: (handover: app))")
+NOTES_RUNTIME = "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app))"
 
 CHUNK = 16 * 1024       # largest sample we publish; larger payloads go in pieces
 WAKE, CLOSE, MORE = b"w", b"c", b"m"  # attachments of our control samples
