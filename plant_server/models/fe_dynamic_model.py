@@ -118,7 +118,8 @@ class FEModel:
         xs = self._x
         e = int(np.searchsorted(xs, x, side="right")) - 1
         e = 0 if e < 0 else (xs.size - 2 if e > xs.size - 2 else e)
-        return e, (x - xs[e]) / self._le[e]
+        s = (x - xs[e]) / self._le[e]
+        return e, (0.0 if s < 0.0 else (1.0 if s > 1.0 else s))  # past an end: at the anchor
 
     def contact_vector(self, x: float) -> tuple[np.ndarray, np.ndarray, float]:
         """(reduced dofs, Hermite weights, static height U0 at x) of the contact wire at x."""

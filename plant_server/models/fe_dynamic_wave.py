@@ -72,3 +72,45 @@ def _solve_mass(M: sp.spmatrix, f: np.ndarray) -> np.ndarray:
     import scipy.sparse.linalg as spla
 
     return spla.spsolve(sp.csc_matrix(M), f)
+
+
+def pulse_speed_in_model(model, x0: float, *, sigma: float = 2.0, duration: float = 0.15) -> dict:
+    """The same pulse on the contact wire of an assembled FE catenary (``model``: FEModel,
+    built with the droppers made negligible so that the CW runs free between its anchors),
+    integrated with the model's own M, K, Rayleigh C and factorised Newmark matrix."""
+    h = 1e-3
+    a0, a1, a2, a3, a4, a5 = newmark_constants(h)
+    side = model.newmark_side(h)
+    mesh, red = model.mesh, model.red
+    x = mesh.x
+    w = np.exp(-0.5 * ((x - x0) / sigma) ** 2)
+    th = -(x - x0) / sigma ** 2 * w
+    u = np.zeros(model.n)
+    for full, val in ((2 * np.arange(x.size), w), (2 * np.arange(x.size) + 1, th)):
+        r = red[full]
+        u[r[r >= 0]] = val[r >= 0]
+    v, a = np.zeros_like(u), np.zeros_like(u)
+    a = -_solve_mass(model.M, model.K @ u + model.beta * (model.K @ v))
+    cw = red[2 * np.arange(x.size)]
+    ok = cw >= 0
+    xw, cw = x[ok], cw[ok]
+    al, be = model.alpha, model.beta
+    times, peaks = [], []
+    c_guess = float(np.sqrt(model.p["contact_tension"] / model.p["contact_mass"]))
+    for k in range(1, int(duration / h) + 1):
+        b = model.M @ ((a0 + al * a1) * u + (a2 + al * a4) * v + (a3 + al * a5) * a)
+        b += model.K @ (be * (a1 * u + a4 * v + a5 * a))
+        u1 = side.solve(b)
+        a_new = a0 * (u1 - u) - a2 * v - a3 * a
+        v = v + h * ((1.0 - NEWMARK_GAMMA) * a + NEWMARK_GAMMA * a_new)
+        u, a = u1, a_new
+        t = k * h
+        if c_guess * t > 3.0 * sigma:
+            wv = np.where(xw > x0, u[cw], -np.inf)
+            i = int(np.argmax(wv))
+            y0, y1, y2 = u[cw[i - 1]], u[cw[i]], u[cw[i + 1]]
+            shift = 0.5 * (y0 - y2) / (y0 - 2.0 * y1 + y2) * (xw[i + 1] - xw[i])
+            times.append(t)
+            peaks.append(xw[i] + shift)
+    slope = float(np.polyfit(np.asarray(times), np.asarray(peaks), 1)[0])
+    return {"c_fe": slope, "c_theory": c_guess, "rel_error": slope / c_guess - 1.0, "samples": len(times)}

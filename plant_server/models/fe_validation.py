@@ -26,7 +26,7 @@ from . import fe_static
 from .fe_dynamic_model import _cached, fe_model
 from .fe_dynamic_params import EN50318_FILE, fe_catenary_params
 from .fe_dynamic_runs import en50318_case, fe_std, lumped_std
-from .fe_dynamic_wave import pulse_speed
+from .fe_dynamic_wave import pulse_speed, pulse_speed_in_model
 from .fe_validation_text import render
 from .params import load_params
 
@@ -69,6 +69,8 @@ def wave_rows() -> list[dict]:
     for name in ("en50318", "SYT 15/15", "SYT 7.0/9.8"):
         p = fe_catenary_params(name)
         r = pulse_speed(p["contact_tension"], p["contact_mass"], p["contact_EI"])
+        free = fe_model(fe_catenary_params(name, {"spans": 3, "dropper_stiffness": 1e-3, "steady_arm_stiffness": 0.0}))
+        r["in_model"] = pulse_speed_in_model(free, 1.5 * free.mesh.span)["c_fe"]
         rows.append({"name": name, **r})
     return rows
 

@@ -68,7 +68,9 @@ static position at the supports bounding or inside that window (x = 240, 300, 36
 
 {table}
 
-Per support (x = 240, 300, 360 m), uplift in mm: 250 km/h {', '.join(_f(u) for u in c250['uplift_each_mm'])};
+The same statistics come out of `plant-server run scenarios/en50318_300.toml` (plant and the
+passive controller as two processes over TCP; summary.json `contact_force`; the trace has the
+`uplift_support` column). Per support (x = 240, 300, 360 m), uplift in mm: 250 km/h {', '.join(_f(u) for u in c250['uplift_each_mm'])};
 300 km/h {', '.join(_f(u) for u in c300['uplift_each_mm'])}.
 
 """)
@@ -241,11 +243,13 @@ def _wave(data) -> str:
              "A Gaussian pulse (sigma = 2 m, 200 m beam pinned at both ends, the plant's elements, Newmark "
              "rule and factorisation, 0.25 m, 1 ms) splits into two halves; the speed is the slope of the "
              "right-hand peak's position against time (`fe_dynamic_wave.pulse_speed`; test: within 2 %).", "",
-             "| contact wire | T [N] | rho [kg/m] | EI [N m^2] | sqrt(T/rho) [m/s] | FE [m/s] | error |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+             "Last column: the same pulse on the contact wire of the assembled catenary (the plant's own M, K, "
+             "Rayleigh C; droppers made negligible so the wire runs free; `pulse_speed_in_model`).", "",
+             "| contact wire | T [N] | rho [kg/m] | EI [N m^2] | sqrt(T/rho) [m/s] | FE [m/s] | error | in the catenary [m/s] |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in data["wave"]:
         lines.append(f"| {r['name']} | {r['T']:g} | {r['rho']:g} | {r['EI']:.0f} | {r['c_theory']:.2f} | {r['c_fe']:.2f} | "
-                     f"{100 * r['rel_error']:+.2f} % |")
+                     f"{100 * r['rel_error']:+.2f} % | {_f(r.get('in_model'), 2)} |")
     return "\n".join(lines) + ("\n\nThe small excess is the bending stiffness's dispersion "
                                "(phase speed^2 = T/rho + EI k^2/rho), not a numerical error (EI = 0 gives -0.09 %).\n\n")
 

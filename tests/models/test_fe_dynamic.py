@@ -17,7 +17,7 @@ from plant_server.models.fe_dynamic_mesh import assemble, build_mesh
 from plant_server.models.fe_dynamic_model import fe_model, newmark_constants
 from plant_server.models.fe_dynamic_params import fe_catenary_params
 from plant_server.models.fe_dynamic_step import CoupledStepper
-from plant_server.models.fe_dynamic_wave import pulse_speed
+from plant_server.models.fe_dynamic_wave import pulse_speed, pulse_speed_in_model
 from plant_server.models.fe_plant import FEPlant, make_fe_plant
 from plant_server.plant import make_plant
 
@@ -48,6 +48,15 @@ def test_a_pulse_travels_along_the_contact_wire_at_sqrt_T_over_rho(T, rho, EI):
     assert r["samples"] > 100
     assert abs(r["rel_error"]) < 0.02, r
     assert abs(r["rel_error"]) < 0.005, r  # what it actually does (bending adds ~0.1-0.2 %)
+
+
+@pytest.mark.parametrize("name", ["en50318", "SYT 15/15"])
+def test_a_pulse_on_the_assembled_catenarys_contact_wire_travels_at_sqrt_T_over_rho(name):
+    """The plant's own assembled M, K, C and factorisation (droppers made negligible, so the
+    contact wire runs free): catches a wrong mass or tension in the assembly."""
+    m = fe_model(fe_catenary_params(name, {"spans": 3, "dropper_stiffness": 1e-3, "steady_arm_stiffness": 0.0}))
+    r = pulse_speed_in_model(m, 1.5 * m.mesh.span)
+    assert abs(r["rel_error"]) < 0.02, r
 
 
 # ---- statics ---------------------------------------------------------------------------

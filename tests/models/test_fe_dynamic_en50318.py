@@ -28,7 +28,8 @@ OUTSIDE = {
     (300, "std"), (300, "stat_max"), (300, "stat_min"), (300, "max"), (300, "uplift_at_support_mm"),
 }
 REASON = ("outside the EN 50318 range with the reference data as shipped (force varies more, wire lifts less "
-          "at the supports than the reference results): docs/fe-validation.md")
+          "at the supports than the reference results; the 0.055 m pre-sag, marked 'secondary' in the data, is "
+          "what we believe differs from the standard): docs/fe-validation.md")
 
 
 @pytest.fixture(scope="module")
@@ -64,3 +65,12 @@ def test_the_300_kmh_case_costs_well_under_a_few_minutes(cases):
     # bench/fe_plant.py measures the budget (< 60 s); here only a guard against a gross regression
     c = cases[300]
     assert c["build_s"] + c["wall_s"] < 180.0
+
+
+@pytest.mark.parametrize("speed", [250, 300])
+def test_without_the_pre_sag_every_quantity_is_inside_its_range(speed):
+    """The sensitivity run docs/fe-validation.md rests its explanation on (not the table):
+    the same case with the contact wire level between supports."""
+    case = en50318_case(float(speed), {"presag": 0.0})
+    outside = {q: case[q] for q in QUANTITIES if not RANGES[str(speed)][q][0] <= case[q] <= RANGES[str(speed)][q][1]}
+    assert not outside

@@ -193,22 +193,33 @@ def test_user_and_password_from_the_config_files(tmp_path):
         lst.close()
 
 
+ROUTER = """
+import json, sys, time, zenoh
+c = zenoh.Config()
+for key, value in (("mode", "router"), ("scouting/multicast/enabled", False),
+                   ("listen/endpoints", [f"tcp/127.0.0.1:{sys.argv[1]}"])):
+    c.insert_json5(key, json.dumps(value))
+with zenoh.open(c):
+    print("router up", flush=True)
+    sys.stdin.read()  # until the test closes our stdin
+"""
+
+
 def test_through_a_zenoh_router_with_config_files(tmp_path):
     """Plant and controller both reach a router; neither listens. (The router is a Python
-    session in router mode standing in for zenohd.)"""
-    z = zt._z()
+    process in router mode standing in for zenohd, with Zenoh's default runtime.)"""
     port = zt._free_port("127.0.0.1")
-    rc = z.Config()
-    for key, value in (("mode", "router"), ("scouting/multicast/enabled", False),
-                       ("listen/endpoints", [f"tcp/127.0.0.1:{port}"])):
-        rc.insert_json5(key, json.dumps(value))
-    router = z.open(rc)
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
+    router = subprocess.Popen([sys.executable, "-c", ROUTER, str(port)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True, env=env)
     plant, ctl = tmp_path / "plant.json5", tmp_path / "ctl.json5"
     plant.write_text(f'{{ {BASE}, listen: {{ endpoints: [] }}, connect: {{ endpoints: ["tcp/127.0.0.1:{port}"] }} }}')
     ctl.write_text('{ mode: "client", scouting: { multicast: { enabled: false } } }')
-    before = my_sockets()
-    lst = listen(f"zenoh://127.0.0.1:{port}", zenoh_config=plant)
+    lst = None
     try:
+        assert router.stdout.readline().strip() == "router up"
+        before = my_sockets()
+        lst = listen(f"zenoh://127.0.0.1:{port}", zenoh_config=plant)
         assert lst.prefix == f"pantocosim/{port}" and lst.locators == []  # the plant listens nowhere
         box: dict = {}
         t = threading.Thread(target=lambda: box.setdefault("s", lst.accept(10.0)))
@@ -229,8 +240,10 @@ def test_through_a_zenoh_router_with_config_files(tmp_path):
         c.close()
         s.close()
     finally:
-        lst.close()
-        router.close()
+        if lst is not None:
+            lst.close()
+        router.stdin.close()
+        router.wait(10)
 
 
 def test_a_message_in_pieces_survives_a_timeout_in_its_middle():
@@ -271,6 +284,28 @@ def test_nothing_is_lost_right_after_the_handshake():
             assert box["got"] == b"client first %d" % i
             c.close()
     finally:
+        lst.close()
+
+
+def test_a_repeated_announce_gets_the_same_answer_and_no_second_connection():
+    import msgpack
+    lst, s, c = pair()
+    try:
+        cid = c._in_key.split("/")[-2]
+        announce = msgpack.packb({"v": 1, "cid": cid, "zid": c._s.zid})
+        box: dict = {}
+        t = threading.Thread(target=lambda: box.setdefault("e", pytest.raises(E.PeerTimeout, lst.accept, 1.0)))
+        t.start()
+        replies = list(c._s.z.get(f"{lst.prefix}/accept", payload=announce, timeout=5.0,
+                                  consolidation=zt._z().ConsolidationMode.NONE))
+        t.join(5.0)
+        assert [msgpack.unpackb(r.ok.payload.to_bytes())["cid"] for r in replies] == [cid]
+        assert box["e"]  # accept() saw no new connection
+        c.send(b"same connection")
+        assert s.recv(5.0) == b"same connection"
+    finally:
+        c.close()
+        s.close()
         lst.close()
 
 
