@@ -39,6 +39,7 @@ class RunCfg:
     hold_timeout: float
     fallback: str
     swap_history: int
+    start_deadline: float
 
 
 @dataclass(frozen=True)
@@ -200,7 +201,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
                      "expect")
     r = c.section("run", ("duration", "distance", "dt", "substeps", "seed", "step_deadline",
                           "handshake_timeout", "connect_timeout", "on_controller_loss", "t0", "x0",
-                          "hold_timeout", "fallback", "swap_history"))
+                          "hold_timeout", "fallback", "swap_history", "start_deadline"))
     duration = r.number("duration", None, lo=0.0, lo_open=True, unit="s")
     distance = r.number("distance", None, lo=0.0, lo_open=True, unit="m")
     if duration is not None and distance is not None:
@@ -218,7 +219,8 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         on_controller_loss=r.choice("on_controller_loss", "abort", LOSS_POLICIES),
         t0=r.number("t0", 0.0, unit="s"), x0=r.number("x0", 0.0, unit="m"),
         hold_timeout=r.number("hold_timeout", 60.0, lo=0.0, lo_open=True, unit="s"),
-        fallback=r.string("fallback", "passive"), swap_history=r.integer("swap_history", 10, lo=1, hi=100000))
+        fallback=r.string("fallback", "passive"), swap_history=r.integer("swap_history", 10, lo=1, hi=100000),
+        start_deadline=r.number("start_deadline", 60.0, lo=0.0, lo_open=True, unit="s"))
 
     p = c.section("plant", ("model", "catenary", "catenary_params", "direction", "preload", "speed",
                             "speed_profile", "actuator", "actuator_params", "overrides"))

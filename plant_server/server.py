@@ -48,6 +48,7 @@ class ServeOptions:
     on_controller_loss: str = "abort"  # abort | hold | fallback
     hold_timeout: float = 60.0
     wait_for: tuple[str, ...] = ()    # controllers started with the run: all there before step 0
+    start_deadline: float = 60.0      # s for the first CONTROL of a newly active controller (gain design)
 
 
 class RunFailed(E.PantocosimError):
@@ -168,6 +169,7 @@ class PlantServer:
         wall0 = clock()
         y = plant.reset()
         k = 0
+        warm = None  # the active peer that has answered at least once
         while k < n:
             self._k = k
             if roster.inbox or (self._pending and self._due(k)):
@@ -178,7 +180,11 @@ class PlantServer:
                 active.channel.send_state(k, y)
                 if self._shadows:
                     self._shadow_send(k, y)
-                got = active.channel.recv_step(deadline, CONTROL, step=k)
+                # A controller's first answer may include its gain design (python-control, a
+                # Riccati sweep): it gets the start deadline, every later step the step deadline.
+                got = active.channel.recv_step(deadline if active is warm else self._first_deadline(),
+                                               CONTROL, step=k)
+                warm = active
                 if type(got) is not tuple:  # the table allows nothing else here
                     raise E.UnexpectedMessage(f"{got.type.name} instead of CONTROL", peer=active.channel.peer,
                                               step=k)
@@ -205,6 +211,9 @@ class PlantServer:
         if self.progress is not None:
             self.progress(n)
         return RunOutcome(steps=n, wall_s=wall, controllers=self._timeline, step_times=times)
+
+    def _first_deadline(self) -> float:
+        return max(self.opts.step_deadline, self.opts.start_deadline)
 
     # --- step boundaries: arrivals and swaps ----------------------------------------------
 

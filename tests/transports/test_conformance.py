@@ -211,7 +211,7 @@ def test_the_size_limit_holds_both_ways(kind):
             s.send(b"y" * 4097)
         s.send(b"y" * 4096)
         assert c.recv(5.0) == b"y" * 4096
-        c.send(b"z" * 5000)  # the client's limit is the default 1 MiB
+        c.send(b"z" * (3 * CHUNK + 5))  # the client's limit is the default 1 MiB
         raises_within(E.FrameTooLarge, 3.0, s.recv, 5.0)
     finally:
         c.close()

@@ -263,6 +263,18 @@ def test_a_message_in_pieces_survives_a_timeout_in_its_middle():
         lst.close()
 
 
+def test_one_sample_over_the_limit_is_frame_too_large():
+    lst, s, c = pair(listen={"max_frame": 4096})
+    try:
+        c.send(b"q" * 5000)  # below CHUNK: one sample, refused whole
+        with pytest.raises(E.FrameTooLarge, match="5000-byte message"):
+            s.recv(5.0)
+    finally:
+        c.close()
+        s.close()
+        lst.close()
+
+
 def test_nothing_is_lost_right_after_the_handshake():
     """Both sides publish at once, 20 times: the handshake matched them before it returned."""
     lst = listen("zenoh://127.0.0.1:0")
