@@ -69,6 +69,7 @@ class Recorder:
         self._writer = subprocess.Popen(
             [sys.executable, "-m", "plant_server.trace_writer"], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, cwd=os.getcwd(), env=_child_env())
+        _widen_pipe(self._writer.stdin.fileno())
         rec_header = {"kind": "pantocosim-recording", "version": 1, "dt": dt, "t0": t0,
                       "measurements": [list(m) for m in measurements], "controls": [list(c) for c in controls],
                       "run": run_meta or {}}
@@ -161,6 +162,16 @@ class Recorder:
 
     def write_summary(self, summary: dict) -> None:
         write_json_atomic(self.dir / "summary.json", summary)
+
+
+def _widen_pipe(fd: int) -> None:
+    """A 1 MiB pipe holds several chunks: the stepping loop hands one over and goes on,
+    instead of waiting while the writer formats the previous one (64 KiB by default)."""
+    try:
+        import fcntl
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+    except (ImportError, OSError):
+        pass  # a smaller pipe only costs speed
 
 
 def _other_cpus() -> list[int]:

@@ -530,6 +530,7 @@ class ZenohListener:
             if known is not None:  # the client repeated its announce: same answer again
                 _reply(query, self.prefix, cid, self._s.zid)
                 return None
+
             def forget() -> None:
                 with self._cond:
                     self._conns.pop(cid, None)
@@ -549,7 +550,8 @@ class ZenohListener:
                     self._conns[cid] = conn
             matched = alive and _wait_matched(conn._pub, end)
             if not matched:
-                conn.close()
+                conn._gone = "refused"  # closes without the in-band close sample: the client
+                conn.close()            # may announce again, and its s2c must stay clean
                 _reply_err(query, "the client's subscriber or liveliness token is not visible to the plant")
                 return None
             _reply(query, self.prefix, cid, self._s.zid)
@@ -621,13 +623,16 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
                                token_key=f"{prefix}/{cid}/alive/client", peer=f"server {endpoint}",
                                max_frame=max_frame, owns_session=True)
         seen = threading.Event()
+        up = []  # non-empty once connect() returns
 
         def on_plant_token(sample) -> None:
             if sample.kind == z.SampleKind.PUT:
                 seen.set()
-            else:
+            elif up:
                 conn._peer_gone("plant lost (its zenoh liveliness token disappeared: process ended, "
                                 "link down or connection closed)")
+            else:  # the plant dropped a half-made connection: announce again
+                seen.clear()
         conn._watch = session.z.liveliness().declare_subscriber(
             f"{prefix}/{cid}/alive/plant", z.handlers.Callback(on_plant_token, indirect=False), history=True)
         announce = msgpack.packb({"v": ANNOUNCE_VERSION, "cid": cid, "zid": session.zid})
@@ -646,16 +651,23 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
             for reply in session.z.get(f"{prefix}/accept", payload=announce, timeout=min(remaining, 2.0),
                                        consolidation=z.ConsolidationMode.NONE):
                 if reply.ok is not None:
-                    answer = msgpack.unpackb(reply.ok.payload.to_bytes())
-                    break
-                why = f"the plant refused: {reply.err.payload.to_bytes().decode(errors='replace')}"
-            if answer is not None and answer.get("cid") == cid:
+                    try:
+                        answer = msgpack.unpackb(reply.ok.payload.to_bytes())
+                    except Exception:
+                        answer = None
+                    if isinstance(answer, dict) and answer.get("cid") == cid:
+                        break
+                    answer = None
+                elif reply.err is not None and reply.err.payload is not None:
+                    why = f"the plant refused: {reply.err.payload.to_bytes().decode(errors='replace')}"
+            if answer is not None:
                 break
             time.sleep(min(_CONNECT_RETRY, max(0.0, deadline - time.monotonic())))
         if not (_wait_matched(conn._pub, deadline) and seen.wait(max(0.0, deadline - time.monotonic()))):
             raise ConnectError(f"{endpoint}: the plant answered, but its subscriber or liveliness token "
                                f"did not become visible within {timeout:g} s")
         conn.peer = f"server {endpoint} (zenoh {str(answer.get('zid', '?'))[:8]})"
+        up.append(True)
         return conn
     except BaseException:
         if conn is not None:
