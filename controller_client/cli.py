@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
                    help="seconds to keep trying to reach the plant (default 10)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config for zenoh:// endpoints")
     return p
 
 
@@ -73,7 +74,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = run_controller(controller, args.endpoint, name=name, token=token,
                                 connect_timeout=args.connect_timeout, standby=args.standby,
-                                shadow=args.shadow, takeover=args.takeover)
+                                shadow=args.shadow, takeover=args.takeover,
+                                transport_options={"zenoh_config": args.zenoh_config}
+                                if args.zenoh_config and args.endpoint.startswith("zenoh://") else None)
     except E.PantocosimError as e:
         print(f"controller-client [{name}]: {e}", file=sys.stderr)
         return EXIT_FAILED

@@ -16,7 +16,7 @@ from protocol.endpoints import parse_endpoint
 from protocol.transports import listen
 
 from .record import Recorder
-from .security import check_bind
+from .security import check_bind, check_listening
 from .server import PlantServer, RunFailed, ServeOptions
 
 
@@ -36,6 +36,7 @@ def serve_plant(plant, *, n_steps: int, endpoint: str = "tcp://127.0.0.1:0",
                              "measurements": [list(m) for m in plant.measurements],
                              "controls": [list(c) for c in plant.controls]})
     listener = listen(ep)
+    check_listening(listener, token)
     opts = ServeOptions(n_steps=n_steps, dt=plant.dt, t0=t0, step_deadline=step_deadline,
                         connect_timeout=connect_timeout, token=token, transport=ep.kind,
                         controller_params=controller_params or {})

@@ -56,6 +56,9 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
                    help="do not pin plant and controller to one CPU (pinning is the default for local runs)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--zenoh-config", type=Path, metavar="FILE",
+                   help="a Zenoh JSON5 config (routers, other hosts, TLS, user/password) for zenoh:// "
+                        "endpoints; the controllers the run starts use it too")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
                   "  plant-server run scenarios/quickstart.toml --transport memory   # one process, reference trace")
     run.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(run)
-    run.add_argument("--transport", choices=("tcp", "memory"), help="override transport.kind")
+    run.add_argument("--transport", choices=("tcp", "zenoh", "memory"), help="override transport.kind")
 
     serve = sub.add_parser("serve", help="serve a scenario's plant and wait for a controller to connect",
                            description="Listen on ENDPOINT and run the scenario with the controller that "
@@ -82,7 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
     serve.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(serve)
     serve.add_argument("--endpoint", required=True, metavar="ENDPOINT",
-                       help="tcp://HOST:PORT (port 0 picks a free one; a non-loopback HOST needs a token)")
+                       help="tcp://HOST:PORT or zenoh://HOST:PORT (port 0 picks a free one; a "
+                            "non-loopback HOST needs a token)")
 
     for module in PLUGGED_COMMANDS:  # each module adds its own subcommand (register) and runs it (main)
         _plug(module).register(sub)
@@ -111,7 +115,10 @@ def _print_summary(res, label: str) -> None:
 
 
 def _run(args, serve: bool) -> int:
+    import os
     from .launch import run_scenario
+    if args.zenoh_config is not None:  # read by the zenoh transport here and in spawned controllers
+        os.environ["PANTOCOSIM_ZENOH_CONFIG"] = str(args.zenoh_config.resolve())
     from .progress import ProgressBar
     from .scenario import load_scenario
     sc = load_scenario(args.scenario, args.sets)

@@ -24,7 +24,7 @@ from protocol.transports.token import load_token
 from .checks import plant_problems
 from .record import Recorder
 from .scenario import Scenario
-from .security import check_bind
+from .security import check_bind, check_listening
 from .server import PlantServer, RunFailed, ScheduledSwap, ServeOptions
 
 
@@ -154,7 +154,7 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                  pin: bool | None = None, progress=None, plots: bool | None = None,
                  endpoint: str | None = None, spawn_controller: bool = True) -> RunResult:
     """The main job. `spawn_controller=False` is `serve`: wait for controllers from outside."""
-    kind = transport or sc.transport.kind
+    kind = parse_endpoint(endpoint).kind if endpoint else (transport or sc.transport.kind)
     ep_text = endpoint or (sc.transport.endpoint if kind == sc.transport.kind else
                            {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0"}.get(kind, ""))
     if kind == "memory":
@@ -174,6 +174,7 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                    t0=sc.run.t0, flush_every=max(1, round(sc.output.flush_every / sc.run.dt)),
                    run_meta=run_meta(sc, plant, n))
     listener = listen(ep, max_frame=sc.transport.max_frame)
+    check_listening(listener, token)
     swaps = tuple(ScheduledSwap(sw.step if sw.step is not None else int(round(sw.at / sc.run.dt)), sw.to)
                   for sw in sc.swaps)
     opts = ServeOptions(n_steps=n, dt=sc.run.dt, t0=sc.run.t0, step_deadline=sc.run.step_deadline,

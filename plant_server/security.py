@@ -23,3 +23,19 @@ def check_bind(endpoint: Endpoint, token: bytes | None) -> None:
         f"refusing to listen on {endpoint} without a token: anyone who can reach it could drive "
         "the plant. Set PANTOCOSIM_TOKEN=<secret> (or PANTOCOSIM_TOKEN_FILE=<file>) here and on "
         "every controller, or listen on 127.0.0.1")
+
+
+def check_listening(listener, token: bytes | None) -> None:
+    """What the listener really listens on (a Zenoh config file may add endpoints the
+    endpoint string does not show) must be loopback too, unless there is a token."""
+    if token is not None:
+        return
+    for loc in getattr(listener, "locators", ()):
+        proto, _, rest = loc.partition("/")
+        host = rest.rsplit(":", 1)[0].strip("[]") if rest else ""
+        if host and not is_loopback(host):
+            listener.close()
+            raise ConfigError(
+                f"refusing to listen on {loc} (from the Zenoh configuration) without a token: set "
+                "PANTOCOSIM_TOKEN=<secret> (or PANTOCOSIM_TOKEN_FILE=<file>) here and on every controller, "
+                "or listen on 127.0.0.1 only")

@@ -29,12 +29,14 @@ def register(sub) -> None:
     p.add_argument("--name", default="swap-cli", help="this admin's name in the plant's events")
     p.add_argument("--timeout", type=float, default=30.0, metavar="S",
                    help="seconds to wait for the plant to apply the swap (default 30)")
+    p.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config for zenoh:// endpoints")
     p.set_defaults(func=main)
 
 
 def request_swap(endpoint: str, to: str, at_step: int | None = None, *, name: str = "swap-cli",
-                 token: bytes | None = None, timeout: float = 30.0) -> SwapResult:
-    conn = connect(endpoint, min(timeout, 10.0))
+                 token: bytes | None = None, timeout: float = 30.0, zenoh_config: str | None = None) -> SwapResult:
+    options = {"zenoh_config": zenoh_config} if zenoh_config and endpoint.startswith("zenoh://") else {}
+    conn = connect(endpoint, min(timeout, 10.0), **options)
     ch, _ = client_handshake(conn, name=name, role="admin", token=token, timeout=min(timeout, 10.0))
     try:
         ch.send(Swap(to, at_step))
@@ -49,7 +51,7 @@ def request_swap(endpoint: str, to: str, at_step: int | None = None, *, name: st
 def main(args) -> int:
     try:
         r = request_swap(args.endpoint, args.to, args.at_step, name=args.name, token=load_token(),
-                         timeout=args.timeout)
+                         timeout=args.timeout, zenoh_config=args.zenoh_config)
     except E.ConfigError as e:
         print(f"plant-server swap: {e}", file=sys.stderr)
         return 2

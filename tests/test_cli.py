@@ -129,3 +129,19 @@ def test_help_teaches(run_cli, cmd):
 def test_public_bind_without_token_refuses_to_start(run_cli):
     r = run_cli("plant_server", "serve", QUICK, "--endpoint", "tcp://0.0.0.0:0")
     assert r.returncode == 2 and "without a token" in r.stderr and "PANTOCOSIM_TOKEN" in r.stderr
+
+
+def test_run_over_zenoh_equals_tcp(run_cli, tmp_path):
+    z = run_cli("plant_server", "run", QUICK, "--out", "z", "--transport", "zenoh", *SHORT)
+    assert z.returncode == 0, z.stderr
+    t = run_cli("plant_server", "run", QUICK, "--out", "t", *SHORT)
+    assert summary(tmp_path / "z")["transport"] == "zenoh"
+    assert summary(tmp_path / "z")["trace_sha256"] == summary(tmp_path / "t")["trace_sha256"]
+
+
+def test_a_zenoh_config_that_listens_publicly_needs_a_token(run_cli, tmp_path):
+    cfg = tmp_path / "public.json5"
+    cfg.write_text('{ mode: "peer", listen: { endpoints: ["tcp/0.0.0.0:0"] }, '
+                   'scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }')
+    r = run_cli("plant_server", "serve", QUICK, "--endpoint", "zenoh://127.0.0.1:0", "--zenoh-config", str(cfg))
+    assert r.returncode == 2 and "from the Zenoh configuration" in r.stderr and "PANTOCOSIM_TOKEN" in r.stderr

@@ -122,8 +122,8 @@ class TcpListener:
         self.address = str(self.endpoint)
 
     def accept(self, timeout: float) -> TcpConnection:
-        self._sock.settimeout(timeout)
         try:
+            self._sock.settimeout(timeout)
             sock, _ = self._sock.accept()
         except socket.timeout:
             raise PeerTimeout(f"no connection within {timeout:g} s", peer=self.address) from None

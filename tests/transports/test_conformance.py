@@ -152,9 +152,6 @@ def test_close_from_another_thread_unblocks_a_waiting_recv(pair):
 
 
 def test_accept_has_a_deadline_and_a_closed_listener_refuses(kind, request):
-    if kind == "tcp":  # TcpListener.accept calls settimeout() outside its try: a raw OSError
-        request.applymarker(pytest.mark.xfail(raises=OSError, reason="tcp.py: accept() on a closed listener "
-                                              "raises OSError EBADF instead of PeerClosed"))
     lst = listen(endpoint(kind))
     try:
         _, took = raises_within(E.PeerTimeout, 1.5, lst.accept, 0.3)
