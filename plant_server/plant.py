@@ -220,18 +220,10 @@ def _choose_preload(params: PantographParams, preload, catenary: str) -> Pantogr
     return params.with_preload(params.preload_choices[0] if soft else params.preload_choices[-1])
 
 
-def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict | None = None,
-               direction: str = "closed", preload: float | None = None, speed_kmh: float | None = None,
-               speed_profile=None, actuator: str = "frame", actuator_params: dict | None = None,
-               overrides: dict | None = None, dt: float = 1e-3, substeps: int = 1, t0: float = 0.0,
-               x0: float = 0.0) -> PantographPlant:
-    """Build a plant; every bad argument raises ValueError saying what is allowed.
-    `actuator_params` ([plant.actuator_params]): the air spring's valve_hz, bellows_hz,
-    bellows_zeta, rate [N/s], lo/hi [N, total force] (models/actuator.py)."""
+def check_run_args(*, direction, dt, substeps, t0, x0, overrides, preload) -> dict:
+    """The factory arguments every plant shares (lumped and FE); returns the overrides."""
     if direction not in DIRECTIONS:
         raise ValueError(f"unknown direction {direction!r}; allowed: {', '.join(DIRECTIONS)}")
-    if actuator not in ACTUATORS:
-        raise ValueError(f"unknown actuator {actuator!r}; allowed: {', '.join(ACTUATORS)}")
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -241,6 +233,21 @@ def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict 
     overrides = dict(overrides or {})
     if preload is not None and ({"preload", "static_uplift"} & set(overrides)):
         raise ValueError("preload given both as an argument and in overrides; give it once")
+    return overrides
+
+
+def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict | None = None,
+               direction: str = "closed", preload: float | None = None, speed_kmh: float | None = None,
+               speed_profile=None, actuator: str = "frame", actuator_params: dict | None = None,
+               overrides: dict | None = None, dt: float = 1e-3, substeps: int = 1, t0: float = 0.0,
+               x0: float = 0.0) -> PantographPlant:
+    """Build a plant; every bad argument raises ValueError saying what is allowed.
+    `actuator_params` ([plant.actuator_params]): the air spring's valve_hz, bellows_hz,
+    bellows_zeta, rate [N/s], lo/hi [N, total force] (models/actuator.py)."""
+    if actuator not in ACTUATORS:
+        raise ValueError(f"unknown actuator {actuator!r}; allowed: {', '.join(ACTUATORS)}")
+    overrides = check_run_args(direction=direction, dt=dt, substeps=substeps, t0=t0, x0=x0,
+                               overrides=overrides, preload=preload)
     params = _choose_preload(load_params(model, overrides), preload, catenary)
     cat = catenary_from_name(catenary, catenary_params)
     speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))

@@ -39,7 +39,7 @@ def _load(row: Mapping):
 
 
 def _window(trace, summary):
-    from .study import window_mask
+    from .study_runner import window_mask
     return window_mask(trace, summary)
 
 

@@ -30,8 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..plant import CONTROL_LIMIT, _choose_preload, measurement_names
-from .aero import DIRECTIONS
+from ..plant import CONTROL_LIMIT, _choose_preload, check_run_args, measurement_names
 from .catenary import stagger
 from .chain import Chain, build_chain
 from .fe_dynamic_model import NEWMARK_BETA, NEWMARK_GAMMA, FEModel, fe_model
@@ -178,23 +177,14 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
     """make_plant's keywords for an 'fe:<name>' catenary; ValueError says what is not allowed."""
     if not isinstance(catenary, str) or not catenary.startswith("fe:"):
         raise ValueError(f"the FE plant needs catenary 'fe:<name>', got {catenary!r}")
-    if direction not in DIRECTIONS:
-        raise ValueError(f"unknown direction {direction!r}; allowed: {', '.join(DIRECTIONS)}")
     if actuator not in FE_ACTUATORS:
         raise ValueError(f"actuator {actuator!r} is not supported by the FE plant; allowed: "
                          f"{', '.join(FE_ACTUATORS)}")
     if actuator_params:
         raise ValueError("actuator_params is not supported by the FE plant (actuators none | frame | head "
                          "have no dynamics of their own)")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
-        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-    if not (math.isfinite(t0) and math.isfinite(x0)):
-        raise ValueError("t0 and x0 must be finite")
-    overrides = dict(overrides or {})
-    if preload is not None and ({"preload", "static_uplift"} & set(overrides)):
-        raise ValueError("preload given both as an argument and in overrides; give it once")
+    overrides = check_run_args(direction=direction, dt=dt, substeps=substeps, t0=t0, x0=x0,
+                               overrides=overrides, preload=preload)
     p = fe_catenary_params(catenary, catenary_params)
     params = _choose_preload(load_params(model, overrides), preload, catenary)
     if params.modal:

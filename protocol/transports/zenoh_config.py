@@ -1,0 +1,102 @@
+"""The Zenoh config of one side (defaults, or a JSON5 file), the process-wide runtime
+settings, and the small helpers around them. Part of the zenoh transport (zenoh.py)."""
+from __future__ import annotations
+
+import os
+import re
+import socket
+from pathlib import Path
+
+from ..errors import ConfigError
+
+# Every runtime task on one app worker thread: fewer threads to hand a message between on
+# one CPU. Measured (docs/zenoh.md) against the notes' "(rx: (worker_threads: 1), acc:
+# (handover: app), net: (handover: app))": raw ping-pong p50 39 vs 50 µs, lockstep p50 102
+# vs 111 µs and +11 % steps/s. Read by zenoh once per process, when the first session
+# opens; an explicit ZENOH_RUNTIME wins.
+LOW_LATENCY_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
+                       "acc: (handover: app), net: (handover: app))")
+NOTES_RUNTIME = "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app))"
+
+CONFIG_ENV = "PANTOCOSIM_ZENOH_CONFIG"  # default for zenoh_config=, inherited by spawned controllers
+
+_zenoh = None
+
+
+def _z():
+    """Import zenoh lazily (tcp and memory runs never pay for it)."""
+    global _zenoh
+    if _zenoh is None:
+        try:
+            import zenoh
+        except ImportError as e:  # pragma: no cover - it is a hard dependency
+            raise ConfigError(f"the zenoh transport needs eclipse-zenoh 1.x: pip install eclipse-zenoh ({e})") from None
+        _zenoh = zenoh
+    return _zenoh
+
+
+def _locator(host: str, port: int) -> str:
+    return f"tcp/[{host}]:{port}" if ":" in host else f"tcp/{host}:{port}"
+
+
+def _free_port(host: str) -> int:
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def make_config(*, listen: list[str] | None = None, connect: list[str] | None = None,
+                config_file: str | Path | None = None, low_latency: bool = True):
+    """The Zenoh config of one side. Without a file: peer mode, no scouting, exactly the
+    given listen/connect locators, the low-latency transport. With a file: the file as
+    written, plus our locator where the file names none for that side."""
+    z = _z()
+    if config_file is not None:
+        path = Path(config_file)
+        if not path.is_file():
+            raise ConfigError(f"zenoh config {path}: no such file")
+        try:
+            conf = z.Config.from_file(str(path))
+        except Exception as e:  # zenoh.ZError with the parser's message
+            raise ConfigError(f"zenoh config {path}: {e}") from None
+        if listen is not None and isinstance(_get(conf, "listen/endpoints"), dict):  # unset: per-mode defaults
+            _set(conf, "listen/endpoints", listen)
+        if connect is not None and not _get(conf, "connect/endpoints"):
+            _set(conf, "connect/endpoints", connect)
+        return conf
+    if "ZENOH_RUNTIME" not in os.environ:
+        os.environ["ZENOH_RUNTIME"] = LOW_LATENCY_RUNTIME
+    conf = z.Config()
+    _set(conf, "mode", "peer")
+    _set(conf, "scouting/multicast/enabled", False)  # default on: UDP 224.0.0.224:7446
+    _set(conf, "scouting/gossip/enabled", False)
+    _set(conf, "listen/endpoints", listen or [])     # default for a peer: tcp/[::]:0, every interface
+    _set(conf, "connect/endpoints", connect or [])
+    # A controller started before its plant: retry the link quickly (default: 1 s, growing).
+    _set(conf, "connect/retry", {"period_init_ms": 20, "period_max_ms": 250, "period_increase_factor": 1.5})
+    # open() would wait for the peer's declarations, and stalled 0.5 s in ~1 of 5 opens doing
+    # so; the announce loop of connect() already waits for exactly what it needs.
+    _set(conf, "open/return_conditions/declares", False)
+    if low_latency:
+        _set(conf, "transport/unicast/lowlatency", True)
+        _set(conf, "transport/unicast/qos/enabled", False)  # open() fails with both on
+    return conf
+
+
+def _tidy(e: Exception) -> str:
+    """A zenoh error without the Rust source locations it carries."""
+    return re.sub(r"\s+at /\S+?\.rs:\d+\.?", "", str(e)).strip()
+
+
+def _get(conf, key):
+    import json
+    try:
+        return json.loads(conf.get_json(key))
+    except Exception:
+        return None
+
+
+def _set(conf, key, value) -> None:
+    import json
+    conf.insert_json5(key, json.dumps(value))

@@ -1,0 +1,106 @@
+"""One Zenoh session and its watchdog thread (recv deadlines, liveliness wake-ups), and
+the exit hook that closes sessions left open. Part of the zenoh transport (zenoh.py)."""
+from __future__ import annotations
+
+import atexit
+import threading
+import time
+import weakref
+from typing import TYPE_CHECKING
+
+from ..errors import ConnectError
+from .zenoh_config import _tidy, _z
+
+if TYPE_CHECKING:
+    from .zenoh_link import ZenohConnection
+
+_sessions: "weakref.WeakSet[_Session]" = weakref.WeakSet()
+
+
+class _Session:
+    """A zenoh.Session plus the watchdog thread that enforces recv deadlines and turns
+    liveliness losses into wake-ups. Shared by a listener's connections; a client has one
+    per connection."""
+
+    def __init__(self, conf, what: str):
+        try:
+            self.z = _z().open(conf)
+        except Exception as e:
+            raise ConnectError(f"{what}: {_tidy(e)}") from None
+        self.zid = str(self.z.zid())
+        self._cond = threading.Condition(threading.Lock())
+        self._conns: set[ZenohConnection] = set()
+        self._wake: list[ZenohConnection] = []
+        self._stopped = False
+        self.next_check = float("inf")  # when the watchdog will look next (read lock-free)
+        self._thread = threading.Thread(target=self._watch, name="pantocosim-zenoh-watchdog", daemon=True)
+        self._thread.start()
+        _sessions.add(self)
+
+    # The watchdog only waits on a Python condition and publishes session-local samples:
+    # it is never inside a blocking zenoh call, so it cannot hang the interpreter's exit.
+    def _watch(self) -> None:
+        cond = self._cond
+        with cond:
+            while not self._stopped:
+                self.next_check = float("inf")  # registrations made during the scan poke us
+                now = time.monotonic()
+                due, nxt = self._wake, float("inf")
+                self._wake = []
+                for c in self._conns:
+                    d = c._deadline
+                    if d is None or d == c._woken_for:  # not waiting, or already woken for it
+                        continue
+                    if d <= now:
+                        c._woken_for = d
+                        due.append(c)
+                    elif d < nxt:
+                        nxt = d
+                if due:
+                    cond.release()
+                    try:
+                        for c in due:
+                            c._wake()
+                    finally:
+                        cond.acquire()
+                    continue  # rescan: time has passed
+                self.next_check = nxt
+                cond.wait(None if nxt == float("inf") else nxt - now)
+
+    def poke(self, conn: "ZenohConnection | None" = None) -> None:
+        with self._cond:
+            if conn is not None:
+                self._wake.append(conn)
+            self._cond.notify()
+
+    def track(self, conn: "ZenohConnection") -> None:
+        with self._cond:
+            self._conns.add(conn)
+
+    def untrack(self, conn: "ZenohConnection") -> None:
+        with self._cond:
+            self._conns.discard(conn)
+
+    def close(self) -> None:
+        with self._cond:
+            if self._stopped:
+                return
+            self._stopped = True
+            conns = list(self._conns)
+            self._cond.notify()
+        for c in conns:
+            c.close()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        try:
+            self.z.close()  # also unblocks any recv() still waiting in this session
+        except Exception:
+            pass
+
+
+@atexit.register
+def _close_all() -> None:
+    """Sessions left open at exit: close them while the interpreter is still whole, so no
+    thread is left inside a zenoh call during finalisation."""
+    for s in list(_sessions):
+        s.close()
