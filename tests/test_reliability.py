@@ -330,3 +330,37 @@ def test_the_right_token_from_a_file_gets_in_and_swaps_need_it(token_plant, tmp_
                        text=True, timeout=60, env=no_env)
     assert r.returncode == 1 and "rejected [auth]" in r.stderr
     c.kill()
+
+
+@pytest.mark.parametrize("transport", ["tcp", "zenoh"])
+def test_the_corpus_of_bad_controls_gets_the_same_answers_over_every_transport(tmp_path, transport):
+    """The step-phase corpus through a raw Connection of each transport (Zenoh carries the
+    payload without the length prefix): each bad CONTROL ends the run with its own code."""
+    import threading
+    from plant_server.api import serve_plant
+    from plant_server.launch import build_plant
+    from plant_server.scenario import load_scenario
+    from plant_server.server import RunFailed
+    from protocol.handshake import client_handshake
+    from protocol.transports import connect
+    plant = build_plant(load_scenario(CI / "passive.toml"))
+    for i, case in enumerate(c for c in CORPUS if c["phase"] == "step"):
+        answers = []
+
+        def attack(ep, case=case):
+            conn = connect(ep, 10.0)
+            ch, _ = client_handshake(conn, name="raw", role="controller", token=None, timeout=10.0)
+            conn.recv(10.0)  # STATE 0, below the channel: what follows is not ours to check
+            conn.send(bytes.fromhex(case["hex"])[4:])
+            try:
+                answers.append(msgpack.unpackb(conn.recv(10.0), raw=False)[1]["code"])
+            except Exception as e:  # noqa: BLE001 - the assertion below says what was expected
+                answers.append(repr(e))
+            conn.close()
+
+        with pytest.raises(RunFailed) as ei:
+            serve_plant(plant, n_steps=100, endpoint=f"{transport}://127.0.0.1:0", out_dir=tmp_path / str(i),
+                        on_listening=lambda ep: threading.Thread(target=attack, args=(ep,), daemon=True).start())
+        time.sleep(0.05)
+        assert answers == [case["expect"]], case["name"]
+        assert f"[{case['expect']}]" in str(ei.value)
