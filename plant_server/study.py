@@ -64,11 +64,13 @@ from pathlib import Path
 
 from protocol.errors import ScenarioError
 
-# the study's parts, one idea a file; their public names are importable from here too
-from .study_cases import Case, Study, _safe, load_study
-from .study_runner import run_case, run_study, window_mask
-from .study_table import (BEGIN, COLUMNS, END, add_reductions, csv_text, markdown_table, update_doc,
-                          write_outputs, _sort_rows)
+# The study, one idea a file: study_cases (the file format and its expansion into cases),
+# study_runner (running the cases), study_table (the table, the outputs and the doc block);
+# this module is the CLI. Their public names stay importable from here (re-exported).
+from .study_cases import Case, Study, _safe, load_study  # noqa: F401
+from .study_runner import run_case, run_study, window_mask  # noqa: F401
+from .study_table import (BEGIN, COLUMNS, END, _sort_rows, add_reductions, csv_text,  # noqa: F401
+                          markdown_table, update_doc, write_outputs)
 
 __all__ = ["Case", "load_study", "run_study", "run_case", "add_reductions", "markdown_table",
            "write_outputs", "register", "main", "COLUMNS"]

@@ -277,10 +277,3 @@ def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> li
         ref = _finish_case(Case(name, raw, c.source, added=True, expanded=c.expanded), sets)
         added.append(ref)
     return added
-
-
-# --------------------------------------------------------------------------- running
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker(cpus: list[int] | None, counter) -> None:

@@ -180,4 +180,3 @@ def update_doc(doc: Path, block: str) -> None:
     tmp = doc.with_name(doc.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, doc)
-
