@@ -19,7 +19,6 @@ import msgpack
 import pytest
 
 from controller_client.client import handshake, run_controller
-from plant_server import server as server_mod
 from plant_server.api import serve_plant
 from plant_server.launch import run_scenario
 from plant_server.scenario import load_scenario
@@ -37,9 +36,6 @@ QUICK = ROOT / "scenarios" / "quickstart.toml"
 CI = ROOT / "scenarios" / "ci"
 CHUNK = 16 * 1024  # the zenoh transport's sample size: messages around it are the interesting ones
 
-HAS_SWAP = hasattr(server_mod, "ScheduledSwap") and hasattr(server_mod.PlantServer, "_swap")
-needs_swap = pytest.mark.skipif(not HAS_SWAP, reason="plant_server.server has no swap/shadow support yet "
-                                "(no ScheduledSwap / PlantServer._swap)")
 
 
 @pytest.fixture(autouse=True)
@@ -394,7 +390,6 @@ def test_quickstart_trace_is_bit_identical_on_every_transport(kind, tmp_path, me
     assert s["trace_sha256"] == memory_runs("quick", QUICK, "run.duration=1.5")[0]["trace_sha256"]
 
 
-@needs_swap
 def test_a_scheduled_swap_is_identical_on_every_transport(kind, tmp_path, memory_runs):
     sets = ("run.duration=2.0",)
     s = scenario_run(kind, CI / "swap.toml", tmp_path / kind, *sets)
@@ -403,7 +398,6 @@ def test_a_scheduled_swap_is_identical_on_every_transport(kind, tmp_path, memory
     assert s["trace_sha256"] == memory_runs("swap", CI / "swap.toml", *sets)[0]["trace_sha256"]
 
 
-@needs_swap
 def test_a_shadow_is_recorded_identically_on_every_transport(kind, tmp_path, memory_runs):
     path = tmp_path / "shadowed.toml"
     path.write_text((CI / "pd.toml").read_text().replace(
@@ -417,7 +411,6 @@ def test_a_shadow_is_recorded_identically_on_every_transport(kind, tmp_path, mem
     assert shadow == (ref_dir / "shadow.csv").read_text()
 
 
-@needs_swap
 def test_a_restarted_controller_rejoins_a_holding_plant(process_kind, tmp_path):
     """Killed mid-run and started again under the same name: the plant held and goes on."""
     out = tmp_path / "hold"
