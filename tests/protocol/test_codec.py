@@ -28,7 +28,23 @@ GOLDEN = [
     (Deactivate(3, False), "920a" "82" "a1" + b"k".hex() + "03" "a5" + b"leave".hex() + "c2"),
     (Bye("done", {}), "920b" "82" "a6" + b"reason".hex() + "a4" + b"done".hex() + "a7" + b"summary".hex() + "80"),
     (Error("wrong-step", "x"), "920c" "82" "a4" + b"code".hex() + "aa" + b"wrong-step".hex() + "a7" + b"message".hex() + "a178"),
+    # Frozen from the codec when protocol v1 was fixed (SPEC.md §9 annotates HELLO and WELCOME).
+    (Hello("pantocosim/1", "controller", "pd"),
+     "920287a870726f746f636f6cac70616e746f636f73696d2f31a4726f6c65aa636f6e74726f6c6c6572a46e616d65a27064"
+     "a461757468c0a77374616e646279c2a6736861646f77c2a874616b656f766572c2"),
+    (SwapResult(True, "pd", 5, 5, ""),
+     "920885a26f6bc3a2746fa27064ae7265717565737465645f7374657005ae6566666563746976655f7374657005a6726561736f6ea0"),
+    (Activate(3, ((3.0, 0.5),)), "920982a16b03a7686973746f72799192cb4008000000000000cb3fe0000000000000"),
+    (Welcome("s", 0.001, 0.0, 2, (Signal("x", "m"),), (ControlSignal("f", "N", -1.0, 1.0),), {}, "h", True, 0, 5.0, {}),
+     "92038ca773657373696f6ea173a26474cb3f50624dd2f1a9fca27430cb0000000000000000a76e5f737465707302ac6d6561737572"
+     "656d656e74739192a178a16da8636f6e74726f6c739194a166a14ecbbff0000000000000cb3ff0000000000000a56d6f64656c80"
+     "ad7363656e6172696f5f68617368a168a6616374697665c3aa73746172745f7374657000ad737465705f646561646c696e65cb40"
+     "14000000000000a6706172616d7380"),
 ]
+
+
+def test_golden_bytes_cover_every_message_type():
+    assert {m.type for m, _ in GOLDEN} == set(MsgType)
 
 
 @pytest.mark.parametrize("msg,hexbytes", GOLDEN, ids=lambda v: type(v).__name__ if not isinstance(v, str) else "")
