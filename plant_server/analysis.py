@@ -1,51 +1,34 @@
 """EN 50317 / EN 50318 processing of a run: pure functions on numpy arrays.
 
-Conventions (the numbers in summary.json mean exactly this):
+:func:`analyse` builds the summary block of a run (summary.json). The exact meaning of
+each number is documented with the code that computes it:
 
-* **Evaluation window** - supports sit at x = i*span (x = 0 is a support). The run
-  covers the whole spans lying inside [min x, max x]; ``skip_spans`` whole spans are
-  dropped at each end (partial spans at the ends are never in the window). With too
-  few spans for that (fewer than 2*skip_spans + 1 whole spans) the whole run is used
-  and the window info says ``reduced: True``.
-* **Contact-force statistics** - the force is low-pass filtered at ``filter_hz``
-  (default 20 Hz, EN 50317) with a 4th-order Butterworth applied forwards and
-  backwards (``scipy.signal.sosfiltfilt``: zero phase, magnitude |H|^2) over the
-  whole record, *then* windowed. mean, std (population, ddof = 0), max, min,
-  stat_max = mean + 3 std, stat_min = mean - 3 std over the window samples.
-  ``loss_pct`` = 100 * (window samples with the *unfiltered* force <= 0) / n.
-* **Spectrum** - single-sided amplitude spectrum of the windowed samples, mean
-  removed, periodic Hann window, amplitude-corrected: a sine of amplitude A centred
-  on a bin reads A at that bin. ``amp[k] = c_k |X_k| / sum(w)`` with c = 1 at DC
-  (and at Nyquist for even n), c = 2 elsewhere.
-* **Band RMS** (Parseval on the one-sided spectrum) - the power in bin k is
-  ``p_k = amp_k^2 / 2`` (``amp_k^2`` at DC and Nyquist); the band RMS is
-  ``sqrt(sum_{lo <= f_k <= hi} p_k / ENBW)`` with ENBW = n sum(w^2) / (sum w)^2
-  (= 1.5 bins for the periodic Hann window). Summed over all bins this is exactly
-  ``sqrt(sum((w s)^2) / sum(w^2))`` - the RMS of the de-meaned signal, weighted by
-  the window - which equals the std for a stationary signal; a tone of amplitude A
-  whose leakage falls inside the band gives A / sqrt(2).
-* **Bands** - span-passing harmonics n*f1 (f1 = v / span, n = 1..5) each
-  +/- max(0.25 f1, 2 bins); the dropper band f_d +/- max(0.5 f1, 2 bins) with
-  f_d = v / (mean spacing of the droppers within a span); ``total`` = (0, filter_hz].
-  Bands are computed on the unfiltered force in the window.
+* evaluation window and contact-force statistics - :mod:`plant_server.contact_stats`;
+* spectrum, band RMS and the passing-frequency bands - :mod:`plant_server.spectra`;
+* steady-speed periods - :mod:`plant_server.periods`;
+* per-span peak-to-peak - :func:`per_span` below.
+
+Every public name of those modules is importable from here.
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
-from scipy import signal as sps
+from scipy import signal as sps  # noqa: F401  (tests use ``analysis.sps``)
+
+from .contact_stats import (FILTER_ORDER, STAT_KEYS, _sample_rate, contact_statistics,  # noqa: F401
+                            evaluation_window, force_statistics, lowpass)
+from .periods import steady_periods
+from .spectra import (HANN_ENBW, band_rms, passing_bands, passing_frequencies,
+                      signal_band_rms, spectrum, window_enbw)
 
 __all__ = [
     "HANN_ENBW", "evaluation_window", "lowpass", "contact_statistics", "force_statistics",
     "spectrum", "window_enbw", "passing_frequencies", "passing_bands", "band_rms",
     "signal_band_rms", "per_span", "steady_periods", "analyse", "jsonable",
 ]
-
-HANN_ENBW = 1.5
-FILTER_ORDER = 4
-STAT_KEYS = ("mean", "std", "max", "min", "stat_max", "stat_min", "loss_pct")
 
 
 def jsonable(obj: Any) -> Any:
@@ -65,189 +48,6 @@ def jsonable(obj: Any) -> Any:
         return v if math.isfinite(v) else None
     return obj
 
-
-def _sample_rate(t: np.ndarray) -> float:
-    t = np.asarray(t, dtype=float)
-    if t.size < 2:
-        raise ValueError(f"need at least 2 samples to know the sample rate, got {t.size}")
-    dt = float(np.median(np.diff(t)))
-    if not dt > 0:
-        raise ValueError("time must increase (median time step is not positive)")
-    return 1.0 / dt
-
-
-# ----------------------------------------------------------------------------- window
-def evaluation_window(x, span: float, skip_spans: int = 2) -> tuple[np.ndarray, dict]:
-    """(mask, info): samples in the whole spans left after skipping ``skip_spans``
-    whole spans at each end. info = {spans, reduced, skip_spans, span_m, x_start,
-    x_end, first_span, n[, reason]}."""
-    x = np.asarray(x, dtype=float)
-    if not (span and span > 0):
-        raise ValueError(f"span must be a positive length in m, got {span!r}")
-    skip = int(skip_spans or 0)
-    if skip < 0:
-        raise ValueError(f"skip_spans must be >= 0, got {skip_spans!r}")
-    finite = np.isfinite(x)
-    info: dict[str, Any] = {"skip_spans": skip, "span_m": float(span)}
-    if not finite.any():
-        info.update(spans=0, reduced=True, x_start=None, x_end=None, first_span=None, n=0,
-                    reason="no finite positions")
-        return finite, info
-    x0, x1 = float(x[finite].min()), float(x[finite].max())
-    eps = 1e-9 * span
-    first = math.ceil((x0 - eps) / span)
-    last = math.floor((x1 + eps) / span)
-    n_whole = max(0, last - first)
-    n_win = n_whole - 2 * skip
-    if n_win >= 1:
-        a, b = (first + skip) * span, (last - skip) * span
-        mask = finite & (x >= a - eps) & (x <= b + eps)
-        info.update(spans=n_win, reduced=False, x_start=a, x_end=b, first_span=first + skip)
-    else:
-        mask = finite
-        info.update(spans=n_whole, reduced=True, x_start=x0, x_end=x1,
-                    first_span=first if n_whole else None,
-                    reason=(f"the run covers {n_whole} whole span(s), fewer than "
-                            f"2*skip_spans+1 = {2 * skip + 1}: whole run used"))
-    info["n"] = int(mask.sum())
-    return mask, info
-
-
-# ---------------------------------------------------------------------- statistics
-def lowpass(t, y, filter_hz: float | None, order: int = FILTER_ORDER) -> np.ndarray:
-    """Zero-phase Butterworth low-pass (sosfiltfilt) of the whole record.
-    ``filter_hz`` None or 0: a copy of ``y``."""
-    y = np.asarray(y, dtype=float)
-    if not filter_hz:
-        return y.copy()
-    fs = _sample_rate(t)
-    if not 0 < filter_hz < fs / 2:
-        raise ValueError(f"filter_hz = {filter_hz} Hz must lie below the Nyquist frequency "
-                         f"{fs / 2:g} Hz of the trace (sample rate {fs:g} Hz)")
-    if not np.all(np.isfinite(y)):
-        raise ValueError("cannot filter a signal with NaN/inf values")
-    sos = sps.butter(order, filter_hz, btype="low", fs=fs, output="sos")
-    padlen = 3 * (2 * len(sos) + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum())))
-    if y.size <= padlen:
-        raise ValueError(f"record too short for the {filter_hz:g} Hz zero-phase filter: "
-                         f"{y.size} samples, sosfiltfilt needs more than {padlen}")
-    return sps.sosfiltfilt(sos, y)
-
-
-def force_statistics(stat_force, raw_force, mask=None) -> dict:
-    """mean/std/max/min/stat_max/stat_min of ``stat_force`` and loss_pct of
-    ``raw_force`` (<= 0) over ``mask``; None values for an empty window."""
-    f = np.asarray(stat_force, dtype=float)
-    r = np.asarray(raw_force, dtype=float)
-    m = np.ones(f.shape, bool) if mask is None else np.asarray(mask, bool)
-    fw, rw = f[m], r[m]
-    n = int(fw.size)
-    if n == 0:
-        return {**{k: None for k in STAT_KEYS}, "n": 0}
-    mean, std = float(np.mean(fw)), float(np.std(fw))
-    return {"mean": mean, "std": std, "max": float(np.max(fw)), "min": float(np.min(fw)),
-            "stat_max": mean + 3 * std, "stat_min": mean - 3 * std,
-            "loss_pct": 100.0 * float(np.count_nonzero(rw <= 0)) / n, "n": n}
-
-
-def contact_statistics(t, x, force, *, span: float, skip_spans: int = 2,
-                       filter_hz: float | None = 20.0) -> dict:
-    """EN 50317 statistics of the contact force over the evaluation window."""
-    force = np.asarray(force, dtype=float)
-    mask, info = evaluation_window(x, span, skip_spans)
-    filtered = lowpass(t, force, filter_hz)
-    out = force_statistics(filtered, force, mask)
-    out["filter_hz"] = float(filter_hz) if filter_hz else None
-    out["window"] = info
-    return out
-
-
-# ------------------------------------------------------------------------ spectra
-def window_enbw(window: str, n: int) -> float:
-    """Equivalent noise bandwidth in bins: n sum(w^2) / (sum w)^2."""
-    w = sps.get_window(window, n)
-    return float(n * np.sum(w * w) / np.sum(w) ** 2)
-
-
-def spectrum(t, sig, mask=None, *, window: str = "hann") -> tuple[np.ndarray, np.ndarray]:
-    """(f [Hz], amplitude [unit of sig]) one-sided, amplitude-corrected, mean removed.
-    ``mask`` must select one contiguous stretch (the evaluation window)."""
-    t = np.asarray(t, dtype=float)
-    s = np.asarray(sig, dtype=float)
-    if mask is not None:
-        m = np.asarray(mask, bool)
-        idx = np.flatnonzero(m)
-        if idx.size and idx[-1] - idx[0] + 1 != idx.size:
-            raise ValueError("spectrum: the mask must select one contiguous stretch of samples")
-        t, s = t[m], s[m]
-    n = s.size
-    if n < 4:
-        raise ValueError(f"spectrum needs at least 4 samples, got {n}")
-    if not np.all(np.isfinite(s)):
-        raise ValueError("spectrum: signal has NaN/inf values")
-    fs = _sample_rate(t)
-    w = sps.get_window(window, n)
-    amp = np.abs(np.fft.rfft((s - s.mean()) * w)) / np.sum(w)
-    amp[1:] *= 2.0
-    if n % 2 == 0:
-        amp[-1] /= 2.0
-    return np.fft.rfftfreq(n, 1.0 / fs), amp
-
-
-def band_rms(f, amplitude, bands: Mapping[str, Sequence[float]], *,
-             enbw: float = HANN_ENBW, nyquist_bin: bool = False) -> dict:
-    """RMS in each band {name: (lo_hz, hi_hz)} from a :func:`spectrum` result
-    (Parseval, see the module docstring). ``nyquist_bin``: the last bin is the
-    Nyquist bin (even n). A band holding no bin gives None."""
-    f = np.asarray(f, dtype=float)
-    a = np.asarray(amplitude, dtype=float)
-    p = a * a / 2.0
-    p[f == 0] = a[f == 0] ** 2
-    if nyquist_bin and p.size:
-        p[-1] = a[-1] ** 2
-    out = {}
-    for name, (lo, hi) in bands.items():
-        sel = (f >= lo) & (f <= hi)
-        out[name] = float(np.sqrt(p[sel].sum() / enbw)) if sel.any() else None
-    return out
-
-
-def signal_band_rms(t, sig, bands, mask=None, *, window: str = "hann") -> dict:
-    """:func:`band_rms` straight from a time signal."""
-    f, a = spectrum(t, sig, mask, window=window)
-    n = int(np.count_nonzero(mask)) if mask is not None else np.asarray(sig).size
-    return band_rms(f, a, bands, enbw=window_enbw(window, n), nyquist_bin=(n % 2 == 0))
-
-
-def passing_frequencies(speed_m_s: float, span: float, droppers=None, n_harmonics: int = 5) -> dict:
-    """Span-passing f1 = v / span with harmonics n*f1 and the dropper-passing
-    frequency v / (mean spacing of the dropper positions within a span)."""
-    v, L = float(speed_m_s), float(span)
-    f1 = v / L
-    spacing = None
-    d = sorted(float(p) for p in (droppers or []))
-    if len(d) >= 2:
-        spacing = float(np.mean(np.diff(d)))
-    elif len(d) == 1:
-        spacing = L
-    return {"speed_m_s": v, "speed_kmh": v * 3.6, "span_m": L, "span_hz": f1,
-            "harmonics_hz": [n * f1 for n in range(1, n_harmonics + 1)],
-            "n_droppers": len(d), "dropper_spacing_m": spacing,
-            "dropper_hz": (v / spacing) if spacing else None}
-
-
-def passing_bands(passing: Mapping, *, df: float = 0.0, halfwidth_rel: float = 0.25,
-                  dropper_halfwidth_rel: float = 0.5, filter_hz: float | None = 20.0) -> dict:
-    """{name: (lo, hi)}: span_1..span_N, dropper, total (see the module docstring)."""
-    f1 = passing["span_hz"]
-    hw = max(halfwidth_rel * f1, 2.0 * df)
-    bands = {f"span_{n}": (fn - hw, fn + hw) for n, fn in enumerate(passing["harmonics_hz"], 1)}
-    if passing.get("dropper_hz"):
-        fd = passing["dropper_hz"]
-        hwd = max(dropper_halfwidth_rel * f1, 2.0 * df)
-        bands["dropper"] = (fd - hwd, fd + hwd)
-    bands["total"] = (df / 2.0 if df else 1e-12, float(filter_hz) if filter_hz else math.inf)
-    return bands
 
 
 # ---------------------------------------------------------------------- per span
@@ -275,46 +75,6 @@ def per_span(x, z, span: float) -> tuple[np.ndarray, np.ndarray]:
         if seg.size:
             pp[j] = float(seg.max() - seg.min())
     return idx, pp
-
-
-# --------------------------------------------------------------- steady periods
-def steady_periods(t, v, force=None, *, x=None, accel_tol: float = 0.05,
-                   min_duration: float = 5.0, settle_s: float = 0.0,
-                   filter_hz: float | None = 20.0) -> list[dict]:
-    """Split a speed-profile run into steady-speed periods (|dv/dt| <= accel_tol
-    m/s^2 for at least ``min_duration`` s after ``settle_s`` s of settling) and give
-    the contact-force statistics of each (filtered over the whole record first)."""
-    t = np.asarray(t, dtype=float)
-    v = np.asarray(v, dtype=float)
-    if t.size < 3:
-        return []
-    acc = np.gradient(v, t)
-    steady = np.abs(acc) <= accel_tol
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], steady.view(np.int8), [0]))))
-    raw = filt = None
-    if force is not None:
-        raw = np.asarray(force, dtype=float)
-        filt = lowpass(t, raw, filter_hz)
-    out = []
-    for s, e in zip(edges[0::2], edges[1::2]):  # samples s .. e-1 are steady
-        t_start = t[s] + settle_s
-        s2 = int(np.searchsorted(t, t_start - 1e-12, "left"))
-        if s2 >= e or t[e - 1] - t[s2] < min_duration:
-            continue
-        sl = slice(s2, e)
-        item = {"t_start": float(t[s2]), "t_end": float(t[e - 1]),
-                "duration_s": float(t[e - 1] - t[s2]),
-                "speed_m_s": float(np.mean(v[sl])), "speed_kmh": float(np.mean(v[sl]) * 3.6),
-                "n": int(e - s2)}
-        if x is not None:
-            xx = np.asarray(x, dtype=float)
-            item["x_start"], item["x_end"] = float(xx[s2]), float(xx[e - 1])
-        if raw is not None:
-            st = force_statistics(filt[sl], raw[sl])
-            st.pop("n")
-            item.update(st)
-        out.append(item)
-    return out
 
 
 # ---------------------------------------------------------------------- analyse
