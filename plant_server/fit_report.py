@@ -8,20 +8,9 @@ from pathlib import Path
 
 from .fit import WEIGHTS, FitResult, FitSettings
 from .models.params import load_params
+from .scenario import toml_value
 
 __all__ = ["command_line", "write_param_file", "write_report"]
-
-
-def _toml(v) -> str:
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + " }"
-    return repr(float(v)) if isinstance(v, float) else repr(v)
 
 
 def command_line(table_spec: str, out: Path, s: FitSettings, report: Path | None = None) -> str:
@@ -54,40 +43,40 @@ def write_param_file(res: FitResult, path: Path, cmd: str) -> None:
     if p.modal:
         lines.append(f"# NOTE: {s.model!r} adds a modal catenary mass that a parameter file cannot ask for: "
                      f'use plant.model = "{s.model}" with these values in [plant.overrides].')
-    lines += ["", f"description = {_toml(f'{s.model} fitted to {res.table.name} ({res.table.catenary})')}",
+    lines += ["", f"description = {toml_value(f'{s.model} fitted to {res.table.name} ({res.table.catenary})')}",
               'status = "calibrated"']
     n = p.n_bodies
     if n == 2:
         keys = ["m1", "k1", "c1", "m2", "k2", "c2"]
-        lines += [f"{k} = {_toml(v[k])}" for k in keys]
+        lines += [f"{k} = {toml_value(v[k])}" for k in keys]
     else:
         for letter in "mkc":
-            lines.append(f"{letter} = {_toml([v[f'{letter}{i}'] for i in range(1, n + 1)])}   # head first")
+            lines.append(f"{letter} = {toml_value([v[f'{letter}{i}'] for i in range(1, n + 1)])}   # head first")
     extra = [k for k in ("j1", "b", "l", "ks", "ds", "contact_stiffness") if k in v]
-    lines += [f"{k} = {_toml(v[k])}" for k in extra]
+    lines += [f"{k} = {toml_value(v[k])}" for k in extra]
     if p.preload_choices and "preload" not in s.overrides:
-        lines.append(f"preload = {_toml(list(p.preload_choices))}   # N, chosen per catenary as in {s.model!r}")
+        lines.append(f"preload = {toml_value(list(p.preload_choices))}   # N, chosen per catenary as in {s.model!r}")
     elif p.preload is not None:
-        lines.append(f"preload = {_toml(p.preload)}")
-    lines.append(f"aero = {_toml(p.aero_formula if p.aero_kind == 'polynomial' else p.aero_kind)}")
-    lines.append(f"aero_body = {_toml(p.aero_body)}")
+        lines.append(f"preload = {toml_value(p.preload)}")
+    lines.append(f"aero = {toml_value(p.aero_formula if p.aero_kind == 'polynomial' else p.aero_kind)}")
+    lines.append(f"aero_body = {toml_value(p.aero_body)}")
     if p.air_spring_range is not None:
-        lines.append(f"air_spring_range = {_toml(list(p.air_spring_range))}")
+        lines.append(f"air_spring_range = {toml_value(list(p.air_spring_range))}")
     lines += ["", "[calibration]   # provenance (ignored by the loader)",
-              f"table = {_toml(res.table.source)}", f"base_model = {_toml(s.model)}",
-              f"fitted = {_toml(list(res.fitted))}",
-              f"bounds = {_toml({q.name: [q.lo, q.hi] for q in s.params})}",
-              f"start = {_toml(res.start)}",
-              f"cost = {_toml(res.cost)}", f"cost_start = {_toml(res.cost_start)}",
+              f"table = {toml_value(res.table.source)}", f"base_model = {toml_value(s.model)}",
+              f"fitted = {toml_value(list(res.fitted))}",
+              f"bounds = {toml_value({q.name: [q.lo, q.hi] for q in s.params})}",
+              f"start = {toml_value(res.start)}",
+              f"cost = {toml_value(res.cost)}", f"cost_start = {toml_value(res.cost_start)}",
               f"evaluations = {res.evaluations}",
-              f"spans = {s.spans}", f"skip_spans = {s.skip_spans}", f"dt = {_toml(s.dt)}",
-              f"substeps = {s.substeps}", f"extremes = {_toml('stat' if res.stat_extremes else 'raw')}",
-              f"weights = {_toml(s.weights)}"]
+              f"spans = {s.spans}", f"skip_spans = {s.skip_spans}", f"dt = {toml_value(s.dt)}",
+              f"substeps = {s.substeps}", f"extremes = {toml_value('stat' if res.stat_extremes else 'raw')}",
+              f"weights = {toml_value(s.weights)}"]
     for info in res.local:  # where each local search ended: the fit's other minima
         end = {"cost_start": info["cost_start"], "cost_end": info["cost_end"], **(info["end"] or {})}
         if info.get("end_std"):
             end["std"] = info["end_std"]
-        lines += ["", "[[calibration.local_search]]"] + [f"{k} = {_toml(x)}" for k, x in end.items() if x is not None]
+        lines += ["", "[[calibration.local_search]]"] + [f"{k} = {toml_value(x)}" for k, x in end.items() if x is not None]
     lines.append("")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines), encoding="utf-8")

@@ -23,7 +23,7 @@ from protocol.transports.token import load_token
 
 from .checks import plant_problems
 from .record import Recorder
-from .scenario import Scenario
+from .scenario import Scenario, toml_value
 from .security import check_bind, check_listening
 from .server import PlantServer, RunFailed, ScheduledSwap, ServeOptions
 
@@ -110,7 +110,7 @@ class _ControllerProcess:
                "--quiet", "--connect-timeout", str(connect_timeout)]
         cmd += ["--standby"] * c.standby + ["--shadow"] * c.shadow
         for key, value in c.params.items():
-            cmd += ["--set", f"{key}={_toml_value(value)}"]
+            cmd += ["--set", f"{key}={toml_value(value)}"]
         self.name = c.name
         self.log_path = log_path
         self._log = open(log_path, "w")
@@ -138,16 +138,6 @@ class _ControllerProcess:
             return self.proc.wait(1.0)
         finally:
             self._log.close()
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(v)
 
 
 def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | None = None,

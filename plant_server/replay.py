@@ -18,7 +18,7 @@ from protocol.messages import Activate, Deactivate, MsgType, State
 from protocol.transports import listen
 
 from . import expect
-from .launch import _toml_value
+from .scenario import toml_value
 from .recording import Recording, read_recording
 
 EXIT_OK, EXIT_DIVERGED, EXIT_USAGE = 0, 1, 2
@@ -189,7 +189,7 @@ def against_controller(rec: Recording, spec: str | None, sets: list[str], *, rto
     adm = Admission(listener, server_name="pantocosim replay", token=None, handshake_timeout=10.0,
                     make_welcome=make_welcome, on_admit=got.append, on_event=lambda *a, **k: None)
     adm.start()
-    base = [f"{k}={_toml_value(v)}" for k, v in _recorded_params(rec, conn).items()]
+    base = [f"{k}={toml_value(v)}" for k, v in _recorded_params(rec, conn).items()]
     cmd = [sys.executable, "-m", "controller_client", spec, "--endpoint", listener.address, "--name", conn,
            "--quiet"] + [x for s in base + list(sets) for x in ("--set", s)]
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)

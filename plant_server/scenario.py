@@ -148,6 +148,19 @@ def parse_value(text: str) -> Any:
         return text
 
 
+def toml_value(v) -> str:
+    """The inverse of parse_value: a Python value as TOML value text (for --set and files)."""
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    return repr(float(v)) if isinstance(v, float) else repr(v)
+
+
 def apply_sets(raw: dict, sets: list[str]) -> list[str]:
     """Apply KEY=VALUE overrides by dotted path; returns problems instead of raising."""
     problems = []
