@@ -364,3 +364,24 @@ def test_the_corpus_of_bad_controls_gets_the_same_answers_over_every_transport(t
         time.sleep(0.05)
         assert answers == [case["expect"]], case["name"]
         assert f"[{case['expect']}]" in str(ei.value)
+
+
+def test_a_bad_shadow_and_a_bad_admin_do_not_disturb_the_active_run(running_plant):
+    plant, ep, out = running_plant
+    shadow = Raw(ep)
+    _, welcome = shadow.hello(name="bad-shadow", shadow=True)
+    assert welcome[0] == 3 and welcome[1]["active"] is False
+    state = shadow.recv()
+    assert state[0] == 5  # a shadow gets every STATE…
+    shadow.send(frame(msgpack.packb([6, state[1], float("nan")])))
+    assert outcome(shadow.recv()) == "non-finite"  # …and is dropped for a bad answer
+    admin = Raw(ep)
+    _, welcome = admin.hello(name="bad-admin", role="admin")
+    assert welcome[0] == 3
+    admin.send(frame(msgpack.packb([6, 0, 0.0])))  # an admin never sends CONTROL
+    assert outcome(admin.recv()) == "unexpected"
+    n = len(trace_steps(out))
+    wait_for_rows(out / "trace.csv", n + 200, timeout=30)
+    assert plant.poll() is None
+    kinds = {e["event"] for e in events(out)}
+    assert "controller_dropped" in kinds and "admin_error" in kinds and "controller_lost" not in kinds
