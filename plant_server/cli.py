@@ -111,6 +111,9 @@ def _print_summary(res, label: str) -> None:
         print("contact force: mean {mean:.1f} N  std {std:.1f} N  max {max:.1f} N  min {min:.1f} N  "
               "loss {loss_pct:.2f} %".format(**{k: (v if v is not None else float('nan'))
                                                for k, v in cf.items() if isinstance(v, (int, float, type(None)))}))
+    for p in s.get("periods") or []:  # a speed-profile run: statistics per steady-speed period
+        print(f"  steady {p.get('speed_kmh', 0):5.0f} km/h, t {p.get('t_start', 0):6.1f}–{p.get('t_end', 0):6.1f} s: "
+              f"mean {p.get('mean') or float('nan'):.1f} N  std {p.get('std') or float('nan'):.1f} N")
     print(f"results: {res.out_dir}/  (trace.csv, summary.json, events.jsonl, plots/)")
 
 
