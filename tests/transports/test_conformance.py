@@ -5,12 +5,10 @@ rejection of bad CONTROLs with the right error code, a killed or frozen controll
 process, swap, shadow, and the same trace bit for bit on every transport)."""
 from __future__ import annotations
 
-import json
 import math
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -20,42 +18,18 @@ import pytest
 
 from controller_client.client import handshake, run_controller
 from plant_server.api import serve_plant
-from plant_server.launch import run_scenario
-from plant_server.scenario import load_scenario
 from plant_server.server import RunFailed
 from protocol import errors as E
 from protocol.codec import decode, encode_control
 from protocol.messages import Error, MsgType
 from protocol.transports import connect, listen
-from protocol.transports import zenoh as zt
-from conftest import wait_for_rows
-from transport_kit import KINDS, PROCESS_KINDS, ROOT, Gain, TinyPlant, child, endpoint
+from transport_kit import (KIT, ROOT, Gain, TinyPlant, child, endpoint, every_zenoh_session_is_closed,  # noqa: F401
+                           kind, process_kind, spawn)
 
-KIT = Path(__file__).with_name("transport_kit.py")
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 CI = ROOT / "scenarios" / "ci"
 CHUNK = 16 * 1024  # the zenoh transport's sample size: messages around it are the interesting ones
 
-
-
-@pytest.fixture(autouse=True)
-def every_zenoh_session_is_closed():
-    """No test may leave a Zenoh session (or its watchdog thread) behind."""
-    yield
-    deadline = time.monotonic() + 2.0
-    while (left := [s for s in list(zt._sessions) if not s._stopped]) and time.monotonic() < deadline:
-        time.sleep(0.02)  # a controller thread may still be closing after BYE
-    assert not left, f"{len(left)} zenoh session(s) left open"
-
-
-@pytest.fixture(params=KINDS)
-def kind(request):
-    return request.param
-
-
-@pytest.fixture(params=PROCESS_KINDS)
-def process_kind(request):
-    return request.param
 
 
 def open_pair(kind: str, **listen_options):
@@ -318,12 +292,6 @@ def test_a_bad_control_is_refused_with_its_error_code(kind, case, tmp_path):
     assert f"[{code}]" in str(err) and "'bad'" in str(err) and err.step == 0
 
 
-def spawn(spec: str, address: str, name: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "controller_client", spec, "--endpoint", address,
-                             "--name", name, "--quiet", "--connect-timeout", "20"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
-
-
 def run_with_process(kind, tmp_path, hurt, *, deadline: float):
     """serve_plant with a SlowGain controller process; `hurt(proc)` once 300 steps are done.
     Returns (RunFailed, seconds from the hurt to the failure)."""
@@ -359,84 +327,3 @@ def test_a_frozen_controller_process_runs_into_the_step_deadline(process_kind, t
     err, took = run_with_process(process_kind, tmp_path, lambda p: p.send_signal(signal.SIGSTOP), deadline=1.0)
     assert 0.9 <= took < 3.0, f"gave up {took:.2f} s after the freeze (step deadline 1 s)"
     assert "'victim'" in str(err) and "[timeout]" in str(err)
-
-
-# --- whole scenarios: swap, shadow, the quickstart ----------------------------------------------
-
-
-def scenario_run(kind: str, path: Path, out: Path, *sets: str):
-    res = run_scenario(load_scenario(path, list(sets)), out_dir=out, transport=kind, plots=False)
-    assert res.ok, res.error
-    return res.summary
-
-
-@pytest.fixture(scope="module")
-def memory_runs(tmp_path_factory):
-    """The memory transport's results, computed once: the reference for the others."""
-    cache: dict = {}
-
-    def get(name, path, *sets):
-        """(summary, results folder) of the memory run."""
-        if name not in cache:
-            out = tmp_path_factory.mktemp(name) / "memory"
-            cache[name] = scenario_run("memory", path, out, *sets), out
-        return cache[name]
-    return get
-
-
-def test_quickstart_trace_is_bit_identical_on_every_transport(kind, tmp_path, memory_runs):
-    s = scenario_run(kind, QUICK, tmp_path / kind, "run.duration=1.5")
-    assert s["steps"] == 1500 and s["complete"] and s["transport"] == kind
-    assert s["trace_sha256"] == memory_runs("quick", QUICK, "run.duration=1.5")[0]["trace_sha256"]
-
-
-def test_a_scheduled_swap_is_identical_on_every_transport(kind, tmp_path, memory_runs):
-    sets = ("run.duration=2.0",)
-    s = scenario_run(kind, CI / "swap.toml", tmp_path / kind, *sets)
-    assert s["controllers"] == [{"name": "passive", "from_step": 0, "to_step": 1499},
-                                {"name": "pd", "from_step": 1500, "to_step": 1999}]
-    assert s["trace_sha256"] == memory_runs("swap", CI / "swap.toml", *sets)[0]["trace_sha256"]
-
-
-def test_a_shadow_is_recorded_identically_on_every_transport(kind, tmp_path, memory_runs):
-    path = tmp_path / "shadowed.toml"
-    path.write_text((CI / "pd.toml").read_text().replace(
-        "[analysis]", '[[standby]]\ncontroller = "passive"\nname = "shadow-passive"\nshadow = true\n\n[analysis]'))
-    s = scenario_run(kind, path, tmp_path / kind, "run.duration=1.0")
-    ref, ref_dir = memory_runs("shadow", path, "run.duration=1.0")
-    assert s["trace_sha256"] == ref["trace_sha256"]
-    shadow = (tmp_path / kind / "shadow.csv").read_text()
-    rows = shadow.splitlines()
-    assert rows[0] == "k,controller,u_force" and len(rows) == 1001 and rows[1] == "0,shadow-passive,0.0"
-    assert shadow == (ref_dir / "shadow.csv").read_text()
-
-
-def test_a_restarted_controller_rejoins_a_holding_plant(process_kind, tmp_path):
-    """Killed mid-run and started again under the same name: the plant held and goes on."""
-    out = tmp_path / "hold"
-    serve = subprocess.Popen([sys.executable, "-m", "plant_server", "serve", str(QUICK), "--endpoint",
-                              endpoint(process_kind), "--out", str(out), "--no-plots", "--quiet",
-                              "--set", "run.duration=20.0", "--set", "run.on_controller_loss=hold",
-                              "--set", "run.hold_timeout=30.0", "--set", "output.flush_every=0.05"],
-                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    procs = []
-    try:
-        line = serve.stderr.readline()
-        assert "listening on" in line, line + serve.stderr.read()
-        address = line.split("listening on ")[1].split()[0]
-        procs.append(spawn(f"{KIT}:SlowGain", address, "ctl"))
-        wait_for_rows(out / "trace.csv", 300, timeout=60)
-        procs[0].send_signal(signal.SIGKILL)
-        procs[0].wait(10)
-        procs.append(spawn("passive", address, "ctl"))
-        assert serve.wait(120) == 0, serve.stderr.read()
-        assert procs[1].wait(30) == 0, procs[1].stderr.read()
-    finally:
-        for p in [serve, *procs]:
-            if p.poll() is None:
-                p.kill()
-            p.wait(10)
-    s = json.loads((out / "summary.json").read_text())
-    assert s["complete"] and s["steps"] == 20000
-    tl = s["controllers"]
-    assert [c["name"] for c in tl] == ["ctl", "ctl"] and tl[1]["from_step"] == tl[0]["to_step"] + 1 > 300

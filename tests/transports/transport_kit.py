@@ -14,6 +14,14 @@ import uuid
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+KIT = Path(__file__).resolve()  # this file, as a controller spec: f"{KIT}:SlowGain"
+
+
+def spawn(spec: str, address: str, name: str) -> subprocess.Popen:
+    """A controller-client process for `spec`, connecting to `address` as `name`."""
+    return subprocess.Popen([sys.executable, "-m", "controller_client", spec, "--endpoint", address,
+                             "--name", name, "--quiet", "--connect-timeout", "20"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
 KINDS = ("memory", "tcp", "zenoh")
 PROCESS_KINDS = ("tcp", "zenoh")  # transports that cross a process boundary
 
@@ -83,3 +91,33 @@ def _main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.exit(_main(sys.argv[1:]))
+
+
+# --- fixtures shared by the suites (imported into each test module) -------------------------
+
+import pytest  # noqa: E402  (fixtures only; the rest of the kit runs in child processes too)
+
+
+@pytest.fixture(autouse=True)
+def every_zenoh_session_is_closed():
+    """No test may leave a Zenoh session (or its watchdog thread) behind."""
+    yield
+    deadline = time.monotonic() + 2.0
+    while (left := [s for s in list(_zenoh_sessions()) if not s._stopped]) and time.monotonic() < deadline:
+        time.sleep(0.02)  # a controller thread may still be closing after BYE
+    assert not left, f"{len(left)} zenoh session(s) left open"
+
+
+@pytest.fixture(params=KINDS)
+def kind(request):
+    return request.param
+
+
+@pytest.fixture(params=PROCESS_KINDS)
+def process_kind(request):
+    return request.param
+
+
+def _zenoh_sessions():
+    from protocol.transports import zenoh as zt
+    return list(zt._sessions)
