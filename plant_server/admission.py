@@ -21,6 +21,7 @@ from protocol.messages import PROTOCOL, Hello, Reject, ServerHello, Welcome
 class Admitted:
     channel: Channel
     hello: Hello
+    active: bool = False  # what its WELCOME said
 
 
 class Admission:
@@ -105,7 +106,7 @@ class Admission:
             ch.fail(e)
             return
         self.on_event("connected", peer=ch.peer, role=hello.role, name=hello.name, active=reply.active)
-        self.on_admit(Admitted(ch, hello))
+        self.on_admit(Admitted(ch, hello, reply.active))
 
     def _refuse(self, ch: Channel, code: str, reason: str) -> None:
         self.on_event("rejected", peer=ch.peer, code=code, reason=reason)

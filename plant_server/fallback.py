@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from protocol.messages import Hello, Welcome
+from protocol.messages import PROTOCOL, Hello, Welcome
 
 
 class _DirectChannel:
@@ -43,7 +43,7 @@ class InProcessPeer:
         self.name = name or f"fallback:{type(controller).__name__.lower()}"
         controller.reset(welcome)
         self.channel = _DirectChannel(controller, self.name)
-        self.hello = Hello(welcome.session, "controller", self.name)
+        self.hello = Hello(PROTOCOL, "controller", self.name)
 
     def answer(self, k: int, y):
         self.channel.send_state(k, y)

@@ -131,13 +131,7 @@ class PantographPlant:
         return self._observe(self.t0, self.state, 0.0)
 
     def step(self, u: Sequence[float]) -> list[float]:
-        if len(u) != 1:
-            raise ValueError(f"expected 1 control value (force), got {len(u)}")
-        force = float(u[0])
-        if not math.isfinite(force):
-            raise ValueError(f"control force must be finite, got {u[0]!r}")
-        self._request = force
-        force = self._lo if force < self._lo else (self._hi if force > self._hi else force)
+        self._request, force = control_force(u, self._lo, self._hi)
         t_k = self.t0 + self.k * self.dt
         if self._fast_step is not None:
             self.state = self._fast_step(t_k, self.state, force, self.dt, self.substeps)
@@ -218,6 +212,16 @@ def _choose_preload(params: PantographParams, preload, catenary: str) -> Pantogr
         raise ValueError(f"pantograph {params.name!r} has no preload/static_uplift: give preload")
     soft = catenary.removeprefix("fe:") == "SYT 7.0/9.8"
     return params.with_preload(params.preload_choices[0] if soft else params.preload_choices[-1])
+
+
+def control_force(u: Sequence[float], lo: float, hi: float) -> tuple[float, float]:
+    """(requested, applied) force of a control vector: one finite value, saturated to [lo, hi]."""
+    if len(u) != 1:
+        raise ValueError(f"expected 1 control value (force), got {len(u)}")
+    force = float(u[0])
+    if not math.isfinite(force):
+        raise ValueError(f"control force must be finite, got {u[0]!r}")
+    return force, (lo if force < lo else (hi if force > hi else force))
 
 
 def check_run_args(*, direction, dt, substeps, t0, x0, overrides, preload) -> dict:

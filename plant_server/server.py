@@ -80,7 +80,7 @@ class PlantServer:
                         lambda: self._k)
             return
         peer = Peer(a.hello.name, a.channel, a.hello, shadow=a.hello.shadow)
-        self.roster.admit(peer, active=self.roster._claimed == a.hello.name)
+        self.roster.admit(peer, active=a.active)
 
     # --- the run -------------------------------------------------------------------------
 

@@ -30,7 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..plant import CONTROL_LIMIT, _choose_preload, check_run_args, measurement_names
+from ..plant import CONTROL_LIMIT, _choose_preload, check_run_args, control_force, measurement_names
 from .catenary import stagger
 from .chain import Chain, build_chain
 from .fe_dynamic_model import NEWMARK_BETA, NEWMARK_GAMMA, FEModel, fe_model
@@ -92,12 +92,7 @@ class FEPlant:
         return self._observe(self.t0, x, 0.0)
 
     def step(self, u: Sequence[float]) -> list[float]:
-        if len(u) != 1:
-            raise ValueError(f"expected 1 control value (force), got {len(u)}")
-        force = float(u[0])
-        if not math.isfinite(force):
-            raise ValueError(f"control force must be finite, got {u[0]!r}")
-        force = self._lo if force < self._lo else (self._hi if force > self._hi else force)
+        _, force = control_force(u, self._lo, self._hi)
         t_k = self.t0 + self.k * self.dt
         x = 0.0
         for i in range(1, self.substeps + 1):
