@@ -225,8 +225,8 @@ class StateReader:
 
     One correction, for a modal catenary mass with a rolling head: the linear model has no
     stagger, so its contact force is k_c (z_head - z_cat); the plant's is k_c (z_head + y roll
-    - z_cat) with the stagger y(x) (+-0.3 m) -- the static roll alone puts z_cat 2.4 cm below
-    z_head on the thesis 3-mass model, which the model would read as a 1200 N force error.
+    - z_cat) with the stagger y(x) (+-0.3 m) -- the static roll alone puts z_cat 6 mm below
+    z_head on the thesis 3-mass model, which the model would read as a ~300 N force error.
     So z_cat is read relative to the contact point's roll offset, z_cat - y roll, and vz_cat
     as vz_cat - y roll_rate - (dy/dt) roll, dy/dt from consecutive stagger samples.
     """

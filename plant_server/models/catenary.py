@@ -1,12 +1,24 @@
-"""The catenary as the lumped model sees it (thesis 2.2.2): k(x), w(x), y(x).
+"""The catenary as the lumped model sees it (thesis 2.2.2): k(x), w(x), y(x) and a damper.
 
 k(x): static stiffness at the contact point; w(x): unloaded contact-wire height relative
 to the supports (pre-sag, negative = lower); y(x): stagger, +-zigzag at the supports,
-linear in between, alternating span to span (y(0) = +zigzag).
+linear in between, alternating span to span (y(0) = +zigzag); `damping` [N s/m]: a
+dashpot in parallel with k(x), acting on the rate at which the wire point under the head
+is pushed up (models/dynamics.py). It stands for the energy the line carries away as
+waves; its order is the impedance a tensioned wire offers a point force, 2 sqrt(T rho)
+(waves leave both ways), which is the default for the FE-tabulated catenaries (contact
+wire only: the messenger follows through the droppers with a delay); `damping_factor`
+scales that default (so that one fitted factor means the same on every catenary), or
+`damping` gives the damper in N s/m.
 
-`at(x)` gives (k, w, y) in one call: it runs in the integrator's inner loop, so it is
-plain float arithmetic, no numpy. `at_with_slopes(x)` adds dw/dx and dy/dx (the modal
-catenary mass needs the wire's vertical speed).
+Pre-sag `presag` is always metres (the wire's depth at mid-span below the supports). Or
+it follows a design rule: `presag_design_force` F_d [N] gives the pre-sag that makes the
+static uplift under F_d level along the span, p = F_d (1/k_mid - 1/k_support) (the
+thesis, 2.2.2: pre-sag is put in to reduce the stiffness variation at mid-span).
+
+`at(x)` gives (k, w, y) in one call and `at_with_slopes(x)` adds dw/dx and dy/dx (the
+wire's vertical speed under a moving head is -dw/dx v): they run in the integrator's inner
+loop, so they are plain float arithmetic, no numpy.
 """
 
 from __future__ import annotations
@@ -17,11 +29,35 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["AnalyticCatenary", "TabulatedCatenary", "catenary_from_name", "stagger", "FE_NAMES"]
+from plant_server.models.presag import DESIGN_FORCE, presag_for_design_force
+
+__all__ = ["AnalyticCatenary", "TabulatedCatenary", "catenary_from_name", "stagger", "FE_NAMES",
+           "wire_impedance", "merge_params", "ALTERNATIVES"]
 
 FE_NAMES = ("SYT 7.0/9.8", "SYT 15/15")
-ANALYTIC_KEYS = ("k0", "alpha", "span", "zigzag", "presag")
+ANALYTIC_KEYS = ("k0", "alpha", "span", "zigzag", "presag", "presag_design_force", "damping")
 TABLE_POINTS = 200  # at most this many points of k(x) in describe()
+# keys that say one thing two ways: giving one replaces the other
+ALTERNATIVES = (("presag", DESIGN_FORCE), ("damping", "damping_factor"))
+
+
+def merge_params(table: dict, overrides: dict) -> dict:
+    """A catenary table updated by overrides, where an override given one way (say
+    presag_design_force) replaces the table's value given the other way (presag)."""
+    merged = {**table, **overrides}
+    for group in ALTERNATIVES:
+        given = [key for key in group if key in overrides]
+        if len(given) == 1:
+            for key in group:
+                if key != given[0]:
+                    merged.pop(key, None)
+    return merged
+
+
+def wire_impedance(tension: float, mass_per_length: float) -> float:
+    """2 sqrt(T rho) [N s/m]: the force per unit vertical speed a point load meets on a long
+    tensioned wire (a wave leaves each way, each with impedance sqrt(T rho))."""
+    return 2.0 * math.sqrt(tension * mass_per_length)
 
 
 def stagger(x: float, span: float, zigzag: float) -> tuple[float, float]:
@@ -34,22 +70,33 @@ def stagger(x: float, span: float, zigzag: float) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class AnalyticCatenary:
-    """k(x) = k0 (1 + alpha cos 2 pi x / L); parabolic pre-sag of depth `presag` [m] at mid-span."""
+    """k(x) = k0 (1 + alpha cos 2 pi x / L); parabolic pre-sag of depth `presag` [m] at mid-span
+    (or the one `presag_design_force` [N] asks for); `damping` [N s/m] parallel to k(x)."""
 
     k0: float = 2000.0
     alpha: float = 0.3
     span: float = 65.0
     zigzag: float = 0.3
-    presag: float = 0.0
+    presag: float | None = None
+    presag_design_force: float | None = None
+    damping: float = 0.0
     kind: str = field(default="analytic", init=False)
 
     def __post_init__(self):
         bad = [n for n in ("k0", "span") if not (getattr(self, n) > 0.0 and math.isfinite(getattr(self, n)))]
-        bad += [n for n in ("zigzag", "presag") if not (getattr(self, n) >= 0.0 and math.isfinite(getattr(self, n)))]
+        bad += [n for n in ("zigzag", "presag", "presag_design_force", "damping")
+                if getattr(self, n) is not None and not (getattr(self, n) >= 0.0 and math.isfinite(getattr(self, n)))]
         if not (0.0 <= self.alpha < 1.0):
             bad.append("alpha (0 <= alpha < 1)")
         if bad:
             raise ValueError(f"analytic catenary parameters out of range: {', '.join(bad)}")
+        if self.presag is not None and self.presag_design_force is not None:
+            raise ValueError("analytic catenary: give presag [m] or presag_design_force [N], not both")
+        if self.presag_design_force is not None:
+            k_mid, k_sup = self.k0 * (1.0 - self.alpha), self.k0 * (1.0 + self.alpha)
+            object.__setattr__(self, "presag", presag_for_design_force(self.presag_design_force, k_mid, k_sup))
+        elif self.presag is None:
+            object.__setattr__(self, "presag", 0.0)
 
     @property
     def k_mean(self) -> float:
@@ -64,10 +111,16 @@ class AnalyticCatenary:
                 -4.0 * self.presag * s * (1.0 - s), y)
 
     def at_with_slopes(self, x: float) -> tuple[float, float, float, float, float]:
-        k, w, y = self.at(x)
         L = self.span
         s = (x % L) / L
-        return k, w, y, -4.0 * self.presag * (1.0 - 2.0 * s) / L, stagger(x, L, self.zigzag)[1]
+        p = (x / L) % 2.0
+        zz = self.zigzag
+        if p < 1.0:
+            y, dy = zz * (1.0 - 2.0 * p), -2.0 * zz / L
+        else:
+            y, dy = zz * (2.0 * p - 3.0), 2.0 * zz / L
+        return (self.k0 * (1.0 + self.alpha * math.cos(2.0 * math.pi * s)),
+                -4.0 * self.presag * s * (1.0 - s), y, -4.0 * self.presag * (1.0 - 2.0 * s) / L, dy)
 
     def table(self, points: int = TABLE_POINTS) -> tuple[list[float], list[float]]:
         xs = np.linspace(0.0, self.span, points)
@@ -76,7 +129,8 @@ class AnalyticCatenary:
     def describe(self) -> dict:
         xs, ks = self.table()
         return {"kind": self.kind, "span": self.span, "k_mean": self.k_mean, "k0": self.k0,
-                "alpha": self.alpha, "zigzag": self.zigzag, "presag": self.presag, "x": xs, "k": ks}
+                "alpha": self.alpha, "zigzag": self.zigzag, "presag": self.presag,
+                "presag_design_force": self.presag_design_force, "damping": self.damping, "x": xs, "k": ks}
 
 
 class TabulatedCatenary:
@@ -88,7 +142,8 @@ class TabulatedCatenary:
 
     kind = "tabulated"
 
-    def __init__(self, span, x, k, w, zigzag: float = 0.3, name: str = "tabulated"):
+    def __init__(self, span, x, k, w, zigzag: float = 0.3, name: str = "tabulated", damping: float = 0.0,
+                 presag_design_force: float | None = None):
         x, k, w = (np.asarray(a, dtype=float) for a in (x, k, w))
         span, zigzag = float(span), float(zigzag)
         if not (x.ndim == 1 and x.shape == k.shape == w.shape and x.size >= 2):
@@ -99,11 +154,14 @@ class TabulatedCatenary:
             raise ValueError("tabulated catenary: x must increase strictly and lie within [0, span]")
         if np.any(k <= 0.0):
             raise ValueError("tabulated catenary: k must be positive")
+        if not (math.isfinite(damping) and damping >= 0.0):
+            raise ValueError(f"tabulated catenary: damping must be >= 0 N s/m, got {damping!r}")
         if x[-1] < span:  # close the period: the value at x0 + span is the value at x0
             x, k, w = np.r_[x, x[0] + span], np.r_[k, k[0]], np.r_[w, w[0]]
         if x[0] > 0.0:  # the value at 0 is the value at span
             x, k, w = np.r_[0.0, x], np.r_[np.interp(span, x, k), k], np.r_[np.interp(span, x, w), w]
         self.span, self.zigzag, self.name = span, zigzag, name
+        self.damping, self.presag_design_force = float(damping), presag_design_force
         self.x, self.k, self.w = x, k, w
         self._xs, self._ks, self._ws = x.tolist(), k.tolist(), w.tolist()
         dx = np.diff(x)
@@ -136,10 +194,17 @@ class TabulatedCatenary:
         return ks[i] + f * (ks[i + 1] - ks[i]), ws[i] + f * (ws[i + 1] - ws[i]), y
 
     def at_with_slopes(self, x: float) -> tuple[float, float, float, float, float]:
-        k, w, y = self.at(x)
-        i, _ = self._segment(x % self.span)
-        dw = (self._ws[i + 1] - self._ws[i]) / (self._xs[i + 1] - self._xs[i])
-        return k, w, y, dw, stagger(x, self.span, self.zigzag)[1]
+        L = self.span
+        i, f = self._segment(x % L)
+        ks, ws, xs = self._ks, self._ws, self._xs
+        p = (x / L) % 2.0
+        zz = self.zigzag
+        if p < 1.0:
+            y, dy = zz * (1.0 - 2.0 * p), -2.0 * zz / L
+        else:
+            y, dy = zz * (2.0 * p - 3.0), 2.0 * zz / L
+        dw = ws[i + 1] - ws[i]
+        return ks[i] + f * (ks[i + 1] - ks[i]), ws[i] + f * dw, y, dw / (xs[i + 1] - xs[i]), dy
 
     def table(self, points: int = TABLE_POINTS) -> tuple[list[float], list[float]]:
         if len(self._xs) <= points:
@@ -151,12 +216,14 @@ class TabulatedCatenary:
         xs, ks = self.table()
         return {"kind": self.kind, "name": self.name, "span": self.span, "k_mean": self.k_mean,
                 "zigzag": self.zigzag, "k_min": float(self.k.min()), "k_max": float(self.k.max()),
-                "presag_max": float(-self.w.min()), "x": xs, "k": ks}
+                "presag_max": float(-self.w.min()), "damping": self.damping,
+                "presag_design_force": self.presag_design_force, "x": xs, "k": ks}
 
 
 def catenary_from_name(name: str, params_override: dict | None = None):
     """'analytic' -> AnalyticCatenary(**params); 'SYT 7.0/9.8', 'SYT 15/15', 'fe:<name>' ->
-    TabulatedCatenary from the static FE model (params override its parameter table)."""
+    TabulatedCatenary from the static FE model (params override its parameter table;
+    `damping` and `presag_design_force` are read here, the rest goes to the FE model)."""
     params = dict(params_override or {})
     if name == "analytic":
         unknown = sorted(set(params) - set(ANALYTIC_KEYS))
@@ -171,12 +238,22 @@ def catenary_from_name(name: str, params_override: dict | None = None):
     if not name.startswith("fe:") and fe_name not in FE_NAMES:
         raise ValueError(f"unknown catenary {name!r}; allowed: 'analytic', "
                          f"{', '.join(repr(n) for n in FE_NAMES)}, or 'fe:<name>'")
-    from .fe import static as fe_static  # lazy: the FE model (and its cache) only when asked for
+    from plant_server.models.fe import static as fe_static  # lazy: the FE model (and its cache) only when asked for
 
-    if params:
-        table = {**fe_static.load_catenary_params(fe_name), **params}
-        static = fe_static.static_catenary(table)
-    else:
-        static = fe_static.static_catenary(fe_name)
+    table = merge_params(fe_static.load_catenary_params(fe_name), params)
+    damping, factor = table.pop("damping", None), table.pop("damping_factor", None)
+    table, design_force = fe_static.resolve_presag(table)
+    static = fe_static.static_catenary(table)
+    if damping is not None and factor is not None:
+        raise ValueError(f"catenary {name!r}: give damping [N s/m] or damping_factor, not both")
+    if damping is None:
+        factor = 1.0 if factor is None else factor
+        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not (math.isfinite(factor) and factor >= 0):
+            raise ValueError(f"catenary {name!r}: damping_factor must be a number >= 0, got {factor!r}")
+        damping = factor * wire_impedance(static.params["contact_tension"], static.params["contact_mass"])
     zigzag = float(static.params.get("zigzag", 0.3))
-    return TabulatedCatenary(static.span, static.x, static.k, static.w, zigzag, name=name)
+    try:
+        return TabulatedCatenary(static.span, static.x, static.k, static.w, zigzag, name=name,
+                                 damping=float(damping), presag_design_force=design_force)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"catenary {name!r}: {exc}") from None

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Sequence
 
-from plant_server.models.catenary import catenary_from_name
+from plant_server.models.catenary import catenary_from_name, merge_params
 from plant_server.models.pantograph.chain import ACTUATORS, Chain
 from plant_server.models.pantograph.build import build_chain
 from plant_server.models.pantograph.dynamics import evaluate, rhs
@@ -177,9 +177,11 @@ def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict 
     overrides = check_run_args(direction=direction, dt=dt, substeps=substeps, t0=t0, x0=x0,
                                overrides=overrides, preload=preload)
     params = _choose_preload(load_params(model, overrides), preload, catenary)
+    if params.catenary_rules and catenary != "analytic":  # fitted with the set; the scenario's win
+        catenary_params = merge_params(dict(params.catenary_rules), dict(catenary_params or {}))
     cat = catenary_from_name(catenary, catenary_params)
     speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))
-    chain = build_chain(params, actuator=actuator, k_mean=cat.k_mean, direction=direction,
+    chain = build_chain(params, actuator=actuator, k_mean=cat.k_mean, c_cat=cat.damping, direction=direction,
                         v_ref=speed.velocity(float(t0)), actuator_params=actuator_params)
     return PantographPlant(params=params, chain=chain, catenary=cat, catenary_name=catenary, speed=speed,
                            direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0))

@@ -49,7 +49,7 @@ def static_rows() -> list[dict]:
     en_static = {"span": fe["span"], "dropper_positions": fe["dropper_positions"],
                  "messenger_tension": fe["messenger_tension"], "contact_tension": fe["contact_tension"],
                  "contact_mass": fe["contact_mass"], "stitch_length": 0.0, "stitch_tension": 0.0,
-                 "zigzag": fe["zigzag"], "presag": fe["presag_m"] / fe["span"],
+                 "zigzag": fe["zigzag"], "presag": fe["presag_m"],
                  "dropper_stiffness": fe["dropper_stiffness"], "steady_arm_stiffness": fe["steady_arm_stiffness"],
                  "messenger_support_stiffness": fe["messenger_support_stiffness"]}
     for name in ("en50318", "SYT 15/15", "SYT 7.0/9.8"):

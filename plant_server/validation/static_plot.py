@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> Path:
         ax_k.legend(loc="upper center", fontsize=8)
         ax_w.plot(cat.x, 1e3 * cat.w, color="C3", lw=1.5)
         ax_w.plot(drop, 1e3 * cat.w_at(drop), "o", color="C3", ms=4, label="dropper points")
-        ax_w.set_title(f"{name}: pre-sag (mid-span sag {1e3 * cat.params['presag'] * cat.span:.1f} mm)")
+        ax_w.set_title(f"{name}: pre-sag (mid-span sag {1e3 * cat.params['presag']:.1f} mm)")
         ax_w.set_ylabel("w [mm]")
         ax_w.set_xlabel("x from support [m]")
         ax_w.legend(loc="upper center", fontsize=8)

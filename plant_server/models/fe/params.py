@@ -6,8 +6,8 @@ One flat dict per catenary, SI units, built from the data files and checked:
   (pre-sag there is in metres at mid-span);
 - ``fe:SYT 15/15``, ``fe:SYT 7.0/9.8``: data/catenaries.toml through static.py's
   normalisation (so the droppers, steady arms, dropper and support stiffness are exactly
-  those of the static model the lumped plant uses); pre-sag there is a fraction of the
-  span. What that file does not give (bending stiffness, stitch-wire mass, damping,
+  those of the static model the lumped plant uses); pre-sag there is metres at mid-span
+  or the design rule of models/presag.py. What that file does not give (bending stiffness, stitch-wire mass, damping,
   encumbrance) is representative, see REPRESENTATIVE.
 
 FE settings (all numbers, so that a scenario's [plant.catenary_params] can carry them):
@@ -22,7 +22,9 @@ import math
 import tomllib
 from pathlib import Path
 
+from plant_server.models.catenary import merge_params
 from plant_server.models.fe import static as fe_static
+from plant_server.models.presag import DESIGN_FORCE
 
 DATA_DIR = Path(__file__).resolve().parents[2] / "data"
 EN50318_FILE = DATA_DIR / "en50318.toml"
@@ -85,10 +87,12 @@ def _en50318(overrides: dict) -> dict:
 
 
 def _syt(name: str, overrides: dict) -> dict:
-    table = {**fe_static.load_catenary_params(name)}
+    table = fe_static.load_catenary_params(name)
     static_keys = {k: v for k, v in overrides.items() if k in table or k in fe_static.DEFAULTS
-                   or k == "steady_arm_stiffness"}
-    table.update(static_keys)
+                   or k in ("steady_arm_stiffness", "presag", DESIGN_FORCE)}
+    table, _ = fe_static.resolve_presag(merge_params(table, static_keys))
+    for key in ("damping", "damping_factor"):  # the lumped model's catenary damper: the FE model has its own
+        table.pop(key, None)
     q = fe_static.normalise_params(table)  # droppers, steady arm, dropper/support stiffness as static.py
     cm, mm = float(q["contact_mass"]), float(q.get("messenger_mass", 0.6))
     p = {
@@ -106,8 +110,8 @@ def _syt(name: str, overrides: dict) -> dict:
     }
     p.update({k: v for k, v in overrides.items() if k not in static_keys})
     p["dropper_positions"] = [float(d) for d in q["dropper_positions"]]
-    p["presag_m"] = float(p["presag"]) * float(p["span"])
-    p["presag_unit"] = "fraction of the span"
+    p["presag_m"] = float(p["presag"])
+    p["presag_unit"] = "m at mid-span"
     return p
 
 

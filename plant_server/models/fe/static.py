@@ -30,8 +30,9 @@ import numpy as np
 
 from plant_server.models.fe import static_cache as fe_static_cache
 from plant_server.models.fe.stitched import solve_static_catenary
+from plant_server.models.presag import DESIGN_FORCE, presag_for_design_force
 
-MODEL_VERSION = "fe_static/1"
+MODEL_VERSION = "fe_static/2"  # 2: presag in metres (was a fraction of the span)
 DATA_FILE = Path(__file__).resolve().parents[2] / "data" / "catenaries.toml"
 
 DEFAULTS = {
@@ -54,7 +55,7 @@ KEYED = (
 )
 
 __all__ = ["StaticCatenary", "load_catenary_params", "known_catenaries", "static_catenary",
-           "normalise_params", "clear_memory_cache", "MODEL_VERSION"]
+           "normalise_params", "resolve_presag", "clear_memory_cache", "MODEL_VERSION"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,6 +195,24 @@ def normalise_params(params: dict) -> dict:
     return p
 
 
+def resolve_presag(table: dict) -> tuple[dict, float | None]:
+    """(a copy of a static-FE catenary table with `presag` in metres, the design force or
+    None). The rule takes k(x) from the FE model of the level wire: the stiffness does not
+    depend on the sag."""
+    table = dict(table)
+    if DESIGN_FORCE not in table:
+        return table, None
+    name = table.get("name", "catenary")
+    force = table.pop(DESIGN_FORCE)
+    if "presag" in table:
+        raise ValueError(f"{name}: give presag [m] or {DESIGN_FORCE} [N], not both")
+    if isinstance(force, bool) or not isinstance(force, (int, float)) or not (math.isfinite(force) and force >= 0.0):
+        raise ValueError(f"{name}: {DESIGN_FORCE} must be a number of N >= 0, got {force!r}")
+    level = static_catenary({**table, "presag": 0.0})
+    table["presag"] = presag_for_design_force(force, float(level.k_at(0.5 * level.span)), float(level.k_at(0.0)))
+    return table, float(force)
+
+
 def _canonical_key(p: dict, spans: int, points: int) -> str:
     keyed = {key: p[key] for key in KEYED}
     keyed.update(spans=spans, points=points, model=MODEL_VERSION)
@@ -236,7 +255,12 @@ def static_catenary(name_or_params: str | dict, *, spans: int = 5, points: int =
         raise ValueError(f"spans must be an odd integer >= 3, got {spans!r}")
     if not (isinstance(points, int) and points >= 3):
         raise ValueError(f"points must be an integer >= 3, got {points!r}")
+    params, design_force = resolve_presag(params)
+    for key in ("damping", "damping_factor"):  # the lumped plant's catenary damper: not static
+        params.pop(key, None)
     p = normalise_params(params)
     x, k, w = _arrays(_canonical_key(p, spans, points))
+    if design_force is not None:
+        p[DESIGN_FORCE] = design_force
     p.update(spans=spans, points=points, model_version=MODEL_VERSION)
     return StaticCatenary(span=p["span"], x=x, k=k, w=w, params=p)

@@ -132,7 +132,7 @@ def presag_along_span(p: dict, grid: np.ndarray) -> np.ndarray:
     """Unloaded contact-wire height w at ``grid`` relative to the supports (m, up +).
 
     The dropper points (and the supports) are held on the designed parabola with the
-    mid-span sag presag·span; between them the contact wire, a string of tension
+    mid-span sag presag [m]; between them the contact wire, a string of tension
     T_contact, sags under its own weight contact_mass·g.
     """
     L = p["span"]
@@ -145,7 +145,7 @@ def presag_along_span(p: dict, grid: np.ndarray) -> np.ndarray:
     f = string_load_vector(n, dofs, nodes, -p["contact_mass"] * G)
     held = np.array([_nearest(nodes, xh) for xh in held_x])
     xi = nodes[held] / L
-    design = -4.0 * p["presag"] * L * xi * (1.0 - xi)
+    design = -4.0 * p["presag"] * xi * (1.0 - xi)
     design[0] = design[-1] = 0.0
     u = solve_prescribed(net.stiffness(), f, held, design)
     return u[eval_nodes]

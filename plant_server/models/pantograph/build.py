@@ -10,12 +10,13 @@ from plant_server.models.pantograph.params import PantographParams
 __all__ = ["build_chain"]
 
 
-def build_chain(params: PantographParams, *, actuator: str, k_mean: float, direction: str = "closed",
-                v_ref: float = 0.0, actuator_params: dict | None = None) -> Chain:
-    """The chain for a parameter set, actuator, mean catenary stiffness and reference speed [m/s].
-    The air spring acts on the lowest body (the frame) and takes `actuator_params`."""
-    chain = assemble_chain(params, actuator=actuator, k_mean=k_mean, direction=direction, v_ref=v_ref,
-                           actuator_params=actuator_params)
+def build_chain(params: PantographParams, *, actuator: str, k_mean: float, c_cat: float = 0.0,
+                direction: str = "closed", v_ref: float = 0.0, actuator_params: dict | None = None) -> Chain:
+    """The chain for a parameter set, actuator, mean catenary stiffness, catenary damper
+    [N s/m] and reference speed [m/s]. The air spring acts on the lowest body (the frame)
+    and takes `actuator_params`."""
+    chain = assemble_chain(params, actuator=actuator, k_mean=k_mean, c_cat=c_cat, direction=direction,
+                           v_ref=v_ref, actuator_params=actuator_params)
     if params.modal and (params.m_c is None or params.c_c is None):
         # imported here: modal.py pulls in scipy.optimize, which a run without a modal mass never needs
         from plant_server.models.pantograph.modal import choose_modal_mass

@@ -27,15 +27,28 @@ from plant_server.models.pantograph.params import PantographParams
 
 ACTUATORS = ("none", "frame", "head", "air-spring")  # 'air-spring' appends actuator states
 
-__all__ = ["Chain", "assemble_chain", "stop_force", "series", "ACTUATORS"]
+__all__ = ["Chain", "assemble_chain", "stop_force", "series", "series_damping", "ACTUATORS"]
 
 
 def series(k_a: float, k_b: float) -> float:
     return k_a * k_b / (k_a + k_b)
 
 
+def series_damping(k_cat: float, k_contact: float, c_cat: float, c_contact: float) -> float:
+    """The damper of the catenary element (k_cat parallel c_cat) in series with the contact
+    element (k_contact parallel c_contact), to first order in frequency:
+    (k_c^2 c_cat + k_cat^2 c_c) / (k_cat + k_c)^2, so that the massless wire point between
+    the two needs no state of its own. In the thesis's element (one spring-damper from the
+    head to the wire: k_c -> infinity) this is exact at every frequency; the 50 kN/m
+    penalty spring adds its compliance, and the first-order element then differs from the
+    exact series by about |k_cat + i w c_cat| / k_c (2 % at 1 Hz, 12 % at 5 Hz for the
+    SYT 7.0/9.8 default damper; tests/models/test_model_contact_damping.py)."""
+    d = k_cat + k_contact
+    return (k_contact * k_contact * c_cat + k_cat * k_cat * c_contact) / (d * d)
+
+
 def stop_force(rel: float, ks: float, ds: float) -> float:
-    """Force on the head from the stroke stop: zero inside +-ds, ks * excess beyond."""
+    """Force on the head from a stroke stop: zero inside +-ds, ks * excess beyond."""
     if rel > ds:
         return -ks * (rel - ds)
     if rel < -ds:
@@ -54,13 +67,15 @@ class Chain:
     j_roll: float
     k_roll: float  # k_head b^2: two units k/2 at +-b
     c_roll: float
-    ks: float
-    ds: float
+    b: float  # half-distance of the two head suspension units (each carries a stop of ks/2)
+    ks: float  # total stop stiffness (both units)
+    ds: float  # free stroke of each unit
     k_contact: float
     modal: bool
     m_c: float
     c_c: float
-    c_contact: float
+    c_contact: float  # damper of the contact element (parallel to k_contact)
+    c_cat: float  # catenary damper parallel to k(x) (2-mass: in series with the contact)
     k_mean: float
     f_static: float  # F0, contact force at the reference
     pen_ref: float  # contact penetration at the reference
@@ -91,15 +106,21 @@ class Chain:
     def k_series_mean(self) -> float:
         return series(self.k_mean, self.k_contact)
 
+    @property
+    def c_series_mean(self) -> float:
+        """The contact's damper at the mean catenary stiffness (2-mass; see series_damping)."""
+        return series_damping(self.k_mean, self.k_contact, self.c_cat, self.c_contact)
+
     def with_modal(self, m_c: float, c_c: float) -> "Chain":
         return replace(self, m_c=float(m_c), c_c=float(c_c))
 
 
-def assemble_chain(params: PantographParams, *, actuator: str, k_mean: float, direction: str = "closed",
-                   v_ref: float = 0.0, actuator_params: dict | None = None) -> Chain:
-    """The chain for a parameter set, actuator, mean catenary stiffness and reference speed [m/s],
-    with the modal catenary mass as the parameters give it (build.build_chain chooses a missing one).
-    The air spring acts on the lowest body (the frame) and takes `actuator_params`."""
+def assemble_chain(params: PantographParams, *, actuator: str, k_mean: float, c_cat: float = 0.0,
+                   direction: str = "closed", v_ref: float = 0.0, actuator_params: dict | None = None) -> Chain:
+    """The chain for a parameter set, actuator, mean catenary stiffness, catenary damper [N s/m]
+    and reference speed [m/s], with the modal catenary mass as the parameters give it
+    (build.build_chain chooses a missing one). The air spring acts on the lowest body (the
+    frame) and takes `actuator_params`."""
     if actuator not in ACTUATORS:
         raise ValueError(f"unknown actuator {actuator!r}; allowed: {', '.join(ACTUATORS)}")
     if params.preload is None:
@@ -112,6 +133,8 @@ def assemble_chain(params: PantographParams, *, actuator: str, k_mean: float, di
                          f"only, not {actuator!r}")
     if not k_mean > 0.0:
         raise ValueError(f"mean catenary stiffness must be positive, got {k_mean}")
+    if not c_cat >= 0.0:
+        raise ValueError(f"catenary damping must be >= 0 N s/m, got {c_cat}")
     names = params.body_names
     n = len(names)
     aero = make_aero(params.aero_kind, direction, params.aero_coeffs)
@@ -131,9 +154,9 @@ def assemble_chain(params: PantographParams, *, actuator: str, k_mean: float, di
     chain = Chain(
         body_names=names, masses=params.masses, inv_masses=tuple(1.0 / m for m in params.masses),
         stiffness=params.stiffness, damping=params.damping, head_roll=params.head_roll,
-        j_roll=params.j1, k_roll=k_head * b2, c_roll=c_head * b2, ks=params.ks, ds=params.ds,
+        j_roll=params.j1, k_roll=k_head * b2, c_roll=c_head * b2, b=params.b, ks=params.ks, ds=params.ds,
         k_contact=kc, modal=params.modal, m_c=params.m_c or 0.0, c_c=params.c_c or 0.0,
-        c_contact=params.contact_damping, k_mean=float(k_mean), f_static=f_static,
+        c_contact=params.contact_damping, c_cat=float(c_cat), k_mean=float(k_mean), f_static=f_static,
         pen_ref=f_static / (kc if params.modal else series(k_mean, kc)),
         cat_ref=f_static / k_mean, preload=params.preload, aero=aero,
         aero_body=names.index(params.aero_body) if params.aero_kind != "none" else n - 1,

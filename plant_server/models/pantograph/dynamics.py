@@ -6,17 +6,25 @@ Forces on the chain (positive up), in deviation from the reference:
   - static: the reference contact force F0 on the head (the constant forces and the
     internal springs' static loads balance it at the reference), plus the change of the
     aero uplift from its reference value when the speed varies;
-  - stop: zero inside the free stroke +-ds, ks * excess beyond (head vs body below);
-  - contact (penalty, unilateral): 2-mass: F_c = max(0, k_s(x) (z_c - w(x) + p0)), with
-    k_s = k(x) k_c / (k(x) + k_c) the catenary spring in series with the contact spring,
-    z_c = z_head + y(x) roll the contact point on the strip, p0 the static penetration;
-    F_c pushes the head down and gives the roll moment -F_c y;
+  - stops: zero inside the free stroke +-ds, ks * excess beyond. A rolling head has one
+    stop of ks/2 in each of its two suspension units at +-b, acting on the unit's own
+    stroke z_head +- b roll - z_below: the stops bound the roll as well as the heave;
+  - contact (penalty, unilateral): 2-mass: the catenary element (k(x) parallel to the
+    catenary damper c_cat) in series with the contact element (k_c parallel c_c),
+    F_c = max(0, k_s(x) p + c_s(x) dp/dt) while p = z_c - w(x) + p0 > 0, else 0, with
+    k_s = k k_c / (k + k_c), c_s = (k_c^2 c_cat + k^2 c_c) / (k + k_c)^2 (chain.series_damping),
+    z_c = z_head + y(x) roll the contact point on the strip, p0 the static penetration and
+    dp/dt = vz_head + y roll_rate + y' v roll - w' v: the damper sees the wire profile
+    move under the head. F_c pushes the head down and gives the roll moment -F_c y;
     modal (thesis ch. 8): F_c = max(0, k_c d + c_c' d') while d = z_c - z_cat + p0 > 0,
     and m_c hangs on k(x) and a parallel damper to the moving unloaded wire w(x);
   - control: u on the actuated body (held over the exchange step); with the air spring
     (chain.air, models/actuator.py) u is the request (already clipped to the range by the
     plant), the body gets the delivered force clip(act_force) and the three actuator
     states, appended after the mechanical ones, follow the valve + bellows dynamics.
+
+models/fast_two_body.py repeats this arithmetic for 2-body chains, operation for
+operation (the results are bit-identical): change both together.
 """
 
 from __future__ import annotations
@@ -29,13 +37,14 @@ __all__ = ["evaluate", "rhs"]
 def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
     """(ds/dt, contact_force, stop_force, aero_force, k_cat, w, y, x) at time t, state s."""
     x = speed.position(t)
+    v_train = speed.velocity(t)
     n, nq, h = chain.n_bodies, chain.n_q, chain.n_bodies - 1
     f = [0.0] * n
     f[h] = chain.f_static
     if speed.constant:
         aero = chain.aero_ref
     else:
-        aero = chain.aero(speed.velocity(t))
+        aero = chain.aero(v_train)
         f[chain.aero_body] += aero - chain.aero_ref
 
     stiffness, damping = chain.stiffness, chain.damping
@@ -48,12 +57,22 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
             f[i - 1] += link
         z_below, v_below = z, vz
 
-    f_stop = 0.0
+    i_roll = chain.i_roll
+    theta = s[i_roll] if i_roll >= 0 else 0.0
+    f_stop = m_stop = 0.0
     ks = chain.ks
     if ks:
         rel = s[h] - s[h - 1] if h else s[h]
         ds = chain.ds
-        if rel > ds:
+        if i_roll >= 0:  # one stop of ks/2 in each suspension unit
+            half, bt = 0.5 * ks, chain.b * theta
+            r = rel + bt
+            f_p = -half * (r - ds) if r > ds else (-half * (r + ds) if r < -ds else 0.0)
+            r = rel - bt
+            f_m = -half * (r - ds) if r > ds else (-half * (r + ds) if r < -ds else 0.0)
+            f_stop = f_p + f_m
+            m_stop = chain.b * (f_p - f_m)
+        elif rel > ds:
             f_stop = -ks * (rel - ds)
         elif rel < -ds:
             f_stop = -ks * (rel + ds)
@@ -61,12 +80,9 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
         if h:
             f[h - 1] -= f_stop
 
-    i_roll = chain.i_roll
-    theta = s[i_roll] if i_roll >= 0 else 0.0
     kc = chain.k_contact
+    k_cat, w, y, dw_dx, dy_dx = catenary.at_with_slopes(x)
     if chain.modal:
-        k_cat, w, y, dw_dx, dy_dx = catenary.at_with_slopes(x)
-        v_train = speed.velocity(t)
         ic = chain.i_cat
         z_cat, v_cat = s[ic], s[nq + ic]
         gap = s[h] + y * theta - z_cat + chain.pen_ref
@@ -80,9 +96,16 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
                 f_c = 0.0
         a_cat = (f_c - k_cat * (z_cat - w + chain.cat_ref) - chain.c_c * (v_cat - dw_dx * v_train)) / chain.m_c
     else:
-        k_cat, w, y = catenary.at(x)
         pen = s[h] + y * theta - w + chain.pen_ref
-        f_c = k_cat * kc / (k_cat + kc) * pen if pen > 0.0 else 0.0
+        f_c = 0.0
+        if pen > 0.0:
+            rate = s[nq + h] - dw_dx * v_train
+            if i_roll >= 0:
+                rate += y * s[nq + i_roll] + dy_dx * v_train * theta
+            d = k_cat + kc
+            f_c = k_cat * kc / d * pen + (kc * kc * chain.c_cat + k_cat * k_cat * chain.c_contact) / (d * d) * rate
+            if f_c < 0.0:
+                f_c = 0.0
     f[h] -= f_c
 
     air = chain.air
@@ -96,7 +119,7 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
     deriv = list(s[nq:nq + nq])
     deriv += [fi * inv_m for fi, inv_m in zip(f, chain.inv_masses)]
     if i_roll >= 0:
-        deriv.append((-chain.k_roll * theta - chain.c_roll * s[nq + i_roll] - f_c * y) / chain.j_roll)
+        deriv.append((-chain.k_roll * theta - chain.c_roll * s[nq + i_roll] - f_c * y + m_stop) / chain.j_roll)
     if chain.modal:
         deriv.append(a_cat)
     if air is not None:

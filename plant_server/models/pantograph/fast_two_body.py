@@ -23,13 +23,15 @@ def make_two_body_stepper(chain: Chain, catenary, speed):
     """
     if chain.n_bodies != 2 or chain.modal or not speed.constant or chain.air is not None:
         return None  # the air spring's states take the generic path
-    at = catenary.at
+    at = catenary.at_with_slopes
     x0, v_train, t0 = speed.x0, speed.v, speed.t0
     k0, k1 = chain.stiffness
     c0, c1 = chain.damping
     im0, im1 = chain.inv_masses
     f_static, pen_ref, kc = chain.f_static, chain.pen_ref, chain.k_contact
-    ks, ds = chain.ks, chain.ds
+    c_cat, c_ct = chain.c_cat, chain.c_contact
+    ks, ds, b = chain.ks, chain.ds, chain.b
+    half_ks = 0.5 * ks
     roll = chain.i_roll >= 0
     k_roll, c_roll, j_roll = chain.k_roll, chain.c_roll, chain.j_roll
     act = chain.act_body
@@ -42,24 +44,40 @@ def make_two_body_stepper(chain: Chain, catenary, speed):
         link = k1 * (z1 - z0) + c1 * (v1 - v0)
         f1 = f_static - link
         f0 += link
-        f_stop = 0.0
+        f_stop = m_stop = 0.0
         if ks:
             rel = z1 - z0
-            if rel > ds:
+            if roll:
+                bt = b * th
+                r = rel + bt
+                f_p = -half_ks * (r - ds) if r > ds else (-half_ks * (r + ds) if r < -ds else 0.0)
+                r = rel - bt
+                f_m = -half_ks * (r - ds) if r > ds else (-half_ks * (r + ds) if r < -ds else 0.0)
+                f_stop = f_p + f_m
+                m_stop = b * (f_p - f_m)
+            elif rel > ds:
                 f_stop = -ks * (rel - ds)
             elif rel < -ds:
                 f_stop = -ks * (rel + ds)
             f1 += f_stop
             f0 -= f_stop
-        k_cat, w, y = at(x)
+        k_cat, w, y, dw_dx, dy_dx = at(x)
         pen = z1 + y * th - w + pen_ref
-        f_c = k_cat * kc / (k_cat + kc) * pen if pen > 0.0 else 0.0
+        f_c = 0.0
+        if pen > 0.0:
+            rate = v1 - dw_dx * v_train
+            if roll:
+                rate += y * om + dy_dx * v_train * th
+            d = k_cat + kc
+            f_c = k_cat * kc / d * pen + (kc * kc * c_cat + k_cat * k_cat * c_ct) / (d * d) * rate
+            if f_c < 0.0:
+                f_c = 0.0
         f1 -= f_c
         if act == 0:
             f0 += u
         elif act == 1:
             f1 += u
-        a_roll = (-k_roll * th - c_roll * om - f_c * y) / j_roll if roll else 0.0
+        a_roll = (-k_roll * th - c_roll * om - f_c * y + m_stop) / j_roll if roll else 0.0
         return f0 * im0, f1 * im1, a_roll, f_c, f_stop, k_cat, w, y, x
 
     def step(t_k, state, u, dt, substeps):

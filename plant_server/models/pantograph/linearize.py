@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plant_server.models.pantograph.chain import Chain
+from plant_server.models.pantograph.chain import Chain, series_damping
 
 __all__ = ["mck_matrices", "linear_model", "linear_model_with_actuator", "state_matrix"]
 
@@ -52,6 +52,7 @@ def mck_matrices(chain: Chain, k_cat: float | None = None):
         couple(C, c, -1, chain.c_c)
     else:
         couple(K, h, -1, k_cat * chain.k_contact / (k_cat + chain.k_contact))
+        couple(C, h, -1, series_damping(k_cat, chain.k_contact, chain.c_cat, chain.c_contact))
     if chain.act_body >= 0:
         b[chain.act_body] = 1.0
     return M, C, K, b
@@ -89,6 +90,7 @@ def linear_model(chain: Chain) -> dict:
         c_row[nq + h], c_row[nq + c] = chain.c_contact, -chain.c_contact
     else:
         c_row[h] = chain.k_series_mean
+        c_row[nq + h] = chain.c_series_mean
     output("contact_force", c_row)
     for i, body in enumerate(chain.body_names):
         output(f"z_{body}", np.eye(ns)[i])

@@ -5,6 +5,11 @@ A set is read from data/pantographs.toml (or a file of the same shape) into one 
 a rolling head); a chain gives lists m, k, c from the head down; optional are ks, ds,
 preload or static_uplift, contact_stiffness, aero (formula or kind) and aero_body.
 
+A calibrated set may carry a [catenary] table of catenary rules fitted with it
+(CATENARY_RULES: damping_factor, presag_design_force, damping, presag): they apply to
+the named (FE-tabulated) catenaries unless the scenario's [plant.catenary_params] says
+otherwise.
+
 Every number has a flat override name, numbered from the head down as in the thesis
 (m1 = head, m2 = frame / upper frame, m3 = lower frame; k_i, c_i is the link below body i,
 so k1 is the head suspension and the last k is the link to the roof).
@@ -29,11 +34,15 @@ PANTOGRAPHS_FILE = DATA_DIR / "pantographs.toml"
 BODY_NAMES = {1: ("head",), 2: ("frame", "head"), 3: ("lower", "upper", "head")}
 # The thesis 3-mass model (ch. 8) is the thesis 2-mass pantograph plus a modal catenary mass.
 DERIVED_SETS = {"thesis-3mass": "thesis-2mass"}
-MODAL_DEFAULTS = {"catenary_mode_hz": 0.80, "contact_damping": 10.0}
+MODAL_DEFAULTS = {"catenary_mode_hz": 0.80}
 # No stop unless a set gives one (ks = 0 switches it off).
 STOP_DEFAULTS = {"ks": 0.0, "ds": 0.04}
 CONTACT_STIFFNESS = 50000.0
+# The thesis joins head and wire through a spring-damper (2.3). Its damper, parallel to the
+# contact spring (representative: the order of the head suspension's own damper).
+CONTACT_DAMPING = 10.0
 AERO_KINDS = ("none", "thesis-table", "polynomial")
+CATENARY_RULES = ("damping_factor", "presag_design_force", "damping", "presag")
 
 __all__ = ["PantographParams", "load_params", "known_sets", "parse_polynomial"]
 
@@ -69,6 +78,7 @@ class PantographParams:
     c_c: float | None  # None = chosen to keep the damping ratio of the lowest mode
     contact_damping: float
     values: tuple[tuple[str, float], ...]  # the flat, overridable numbers (for describe())
+    catenary_rules: tuple[tuple[str, float], ...] = ()  # fitted with the set (see CATENARY_RULES)
 
     @property
     def n_bodies(self) -> int:
@@ -87,6 +97,7 @@ class PantographParams:
             "aero": {"kind": self.aero_kind, "formula": self.aero_formula, "body": self.aero_body},
             "modal_catenary_mass": self.modal,
             "values": {k: float(v) for k, v in self.values},
+            "catenary_rules": {k: float(v) for k, v in self.catenary_rules},
         }
 
 
@@ -194,6 +205,7 @@ def _flatten(name: str, t: dict, modal: bool) -> tuple[dict, dict]:
     for key, default in STOP_DEFAULTS.items():
         flat[key] = _number(name, key, t.get(key, default))
     flat["contact_stiffness"] = _number(name, "contact_stiffness", t.get("contact_stiffness", CONTACT_STIFFNESS))
+    flat["contact_damping"] = _number(name, "contact_damping", t.get("contact_damping", CONTACT_DAMPING))
     preload = t.get("preload", t.get("static_uplift"))
     choices: tuple[float, ...] = ()
     if isinstance(preload, list):
@@ -214,8 +226,19 @@ def _flatten(name: str, t: dict, modal: bool) -> tuple[dict, dict]:
         "aero": str(aero),
         "aero_body": str(t.get("aero_body", formula_body if aero not in ("none", "thesis-table") else "head")),
         "air_spring_range": tuple(t["air_spring_range"]) if "air_spring_range" in t else None,
+        "catenary_rules": _catenary_rules(name, t.get("catenary", {})),
     }
     return flat, fixed
+
+
+def _catenary_rules(name: str, table) -> tuple[tuple[str, float], ...]:
+    if not isinstance(table, dict):
+        raise ValueError(f"pantograph {name!r}: catenary must be a table of {', '.join(CATENARY_RULES)}")
+    unknown = sorted(set(table) - set(CATENARY_RULES))
+    if unknown:
+        raise ValueError(f"pantograph {name!r}: catenary.{unknown[0]} is not a catenary rule; "
+                         f"allowed: {', '.join(CATENARY_RULES)}")
+    return tuple((k, _number(name, f"catenary.{k}", v)) for k, v in table.items())
 
 
 # -- building ----------------------------------------------------------------------------
@@ -247,7 +270,7 @@ def _build(name: str, flat: dict, fixed: dict) -> PantographParams:
         aero_formula=formula, aero_body=fixed["aero_body"], air_spring_range=fixed["air_spring_range"],
         modal=fixed["modal"], catenary_mode_hz=flat.get("catenary_mode_hz", 0.0),
         m_c=flat.get("m_c"), c_c=flat.get("c_c"), contact_damping=flat.get("contact_damping", 0.0),
-        values=tuple(flat.items()),
+        values=tuple(flat.items()), catenary_rules=fixed["catenary_rules"],
     )
 
 

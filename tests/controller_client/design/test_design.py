@@ -24,13 +24,20 @@ def test_masses_and_stiffness_dependence_match_the_plant(model, masses, actuator
         assert lp.masses[name] == pytest.approx(m, rel=1e-12)
     assert lp.head_state == "z_head"
     assert lp.actuated_state == ("z_head" if actuator == "head" else p.describe()["linear_model"]["states"][0])
+    nq = lp.nq
+    rates = state_matrix(p.chain)[0][nq:, nq:]
     for k in (1400.0, lp.k_mean, 2700.0):
         A, B = state_matrix(p.chain, k)
+        # the design follows the stiffness along the span; the contact's damper it holds at its
+        # value at the mean stiffness (it varies by ~5 % along a span: chain.series_damping)
+        assert np.abs(A[nq:, nq:] - rates).max() <= 0.1 * np.abs(rates).max()
+        A[nq:, nq:] = rates
         assert np.allclose(lp.A_at(k), A, rtol=0, atol=1e-12 * np.abs(A).max())
         assert np.allclose(lp.B, B)
         if not lp.modal:
             cf = np.zeros(lp.n)
             cf[lp.si("z_head")] = series(k, p.chain.k_contact)
+            cf[lp.si("vz_head")] = p.chain.c_series_mean
             assert np.allclose(lp.Cf_at(k), cf, rtol=1e-12)
 
 
@@ -104,7 +111,7 @@ def test_zoh_equals_python_control():
 def test_state_reader_puts_the_catenary_mass_under_the_contact_point():
     """Modal catenary + rolling head: with z_cat read relative to the roll offset at the
     stagger, the linear contact-force row reproduces the measured force deviation (without
-    it, the static roll alone reads as a ~1200 N error)."""
+    it, the static roll alone reads as a ~300 N error)."""
     p = plant("frame", model="thesis-3mass")
     w = welcome_for(p)
     lp = linear_plant(w.model)
@@ -117,6 +124,6 @@ def test_state_reader_puts_the_catenary_mass_under_the_contact_point():
         err.append(cf @ read(y) - (y[i_f] - lp.f0))
         y = p.step([0.0])
     assert np.sqrt(np.mean(np.square(err))) < 0.2  # N (measured 0.03)
-    y = p.reset()  # at x = 0: stagger 0.3 m, static roll -0.08 rad
+    y = p.reset()  # at x = 0: stagger 0.3 m, static roll -0.02 rad
     raw = np.array([y[i] for i in state_measurement_indices(lp, w)])
-    assert abs(cf @ raw - (y[i_f] - lp.f0)) > 500.0
+    assert abs(cf @ raw - (y[i_f] - lp.f0)) > 200.0

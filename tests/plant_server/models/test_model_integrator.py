@@ -46,9 +46,10 @@ def max_error(plant, ref):
 
 # Bounds on max |state - reference| over 0.8 s (states are O(1e-2) m, m/s, rad, rad/s).
 # RK4's global error scales as (omega_max h)^4 with h = 1 ms: omega_max ~ 30 rad/s for the
-# two-mass chains (head on k1 + catenary), ~55 rad/s for DSA380 (upper on 14.1 kN/m) and
-# ~90 rad/s for the modal model (head on the bare 50 kN/m contact spring).
-BOUNDS = {"thesis-2mass": 1e-8, "en50318-2mass": 1e-8, "dsa380-3mass": 2e-7, "thesis-3mass": 5e-6}
+# two-mass chains (head on k1 + catenary) and ~39 rad/s for the thesis head's roll
+# (k1 b^2 / j1 with b = 0.6 m: (39/30)^4 ~ 3x the error), ~55 rad/s for DSA380 (upper on
+# 14.1 kN/m) and ~90 rad/s for the modal model (head on the bare 50 kN/m contact spring).
+BOUNDS = {"thesis-2mass": 3e-8, "en50318-2mass": 1e-8, "dsa380-3mass": 2e-7, "thesis-3mass": 5e-6}
 
 
 @pytest.mark.parametrize("model", sorted(BOUNDS))

@@ -14,6 +14,7 @@ from plant_server.models.aero import make_aero
 from plant_server.models.catenary import catenary_from_name
 from plant_server.config.scenario import load_scenario
 from plant_server.calibration.steady import steady_stats
+from plant_server.results.trace import read_trace
 from plant_server.validation.thesis import scenario_case
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -62,8 +63,10 @@ def test_thesis_case_is_the_thesis_case_and_long_enough(path):
 
 def test_one_thesis_case_end_to_end_meets_static_equilibrium(tmp_path):
     """SYT 7.0/9.8, open knee, 50 N at 250 km/h through run_scenario (memory transport): the mean
-    contact force is preload + aerodynamic uplift within 1 %, without loss of contact; and the
-    in-process runner behind docs/validation.md gives the same statistics."""
+    contact force is what the pantograph's static balance says, preload + aerodynamic uplift
+    + what the roof spring k2 adds for the frame's mean height (the pre-sagged wire holds the
+    frame lower on average), without loss of contact; and the in-process runner behind
+    docs/validation.md gives the same statistics."""
     path = THESIS / "syt7-open-50N.toml"
     sc = load_scenario(path)
     res = run_scenario(sc, out_dir=tmp_path / "run", transport="memory", plots=False)
@@ -71,7 +74,15 @@ def test_one_thesis_case_end_to_end_meets_static_equilibrium(tmp_path):
     cf = res.summary["contact_force"]
     truth = sc.plant.preload + make_aero("thesis-table", "open")(sc.plant.speed / 3.6)
     assert truth == pytest.approx(96.48)
-    assert cf["mean"] == pytest.approx(truth, rel=0.01)
+    # over whole spans the accelerations average out: mean F_c = F0 - k2 mean(z_frame) - c2 mean(vz_frame)
+    tr = read_trace(tmp_path / "run" / "trace.csv", ["x", "contact_force", "z_frame", "vz_frame"])
+    w = res.summary["window"]
+    sel = (tr["x"] >= w["x_start"]) & (tr["x"] < w["x_end"])
+    k2, c2 = 50.0, 90.0  # [thesis-2mass]
+    balance = truth - k2 * tr["z_frame"][sel].mean() - c2 * tr["vz_frame"][sel].mean()
+    assert tr["contact_force"][sel].mean() == pytest.approx(balance, rel=2e-3)
+    assert cf["mean"] == pytest.approx(balance, rel=2e-3)  # the 20 Hz filter keeps the mean
+    assert abs(cf["mean"] - truth) < 0.03 * truth  # and the roof spring's share is small
     assert cf["loss_pct"] == 0.0
     assert res.summary["window"]["spans"] == 8 and not res.summary["window"]["reduced"]
     mine = steady_stats(scenario_case("syt7-open-50N", []))

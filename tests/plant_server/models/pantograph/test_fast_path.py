@@ -25,7 +25,8 @@ def bits(row):
 def test_fast_path_is_bit_identical(model, actuator, substeps):
     # soft preloads (the thesis set adds ~70 N aero uplift at 320 km/h) so the head leaves the wire
     preload = {"en50318-2mass": 40.0, "thesis-2mass": 10.0}[model]
-    fast = make_plant(model=model, catenary_params={"alpha": 0.5, "presag": 0.05}, preload=preload,
+    # a damped catenary (its damper sees the moving profile and the roll) and a soft unit stop
+    fast = make_plant(model=model, catenary_params={"alpha": 0.5, "presag": 0.15, "damping": 20.0}, preload=preload,
                       speed_kmh=320.0, actuator=actuator, substeps=substeps, x0=3.0, t0=0.25,
                       overrides={"ks": 1e5, "ds": 0.01})
     slow = generic_twin(fast)
@@ -34,7 +35,7 @@ def test_fast_path_is_bit_identical(model, actuator, substeps):
     rng = random.Random(7)
     lost = stopped = 0
     for k in range(3000):
-        u = [rng.uniform(-400.0, 400.0)]
+        u = [rng.uniform(-800.0, 800.0)]
         a, b = fast.step(u), slow.step(u)
         assert bits(a) == bits(b), k
         lost += a[3] == 0.0

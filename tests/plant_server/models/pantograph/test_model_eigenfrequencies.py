@@ -75,7 +75,7 @@ def test_en50318_two_mass():
 
 
 def test_thesis_two_mass_with_roll():
-    m1, k1, m2, k2, j1, b = 7.2, 4200.0, 15.0, 50.0, 1.0, 0.3  # [thesis-2mass]
+    m1, k1, m2, k2, j1, b = 7.2, 4200.0, 15.0, 50.0, 1.0, 0.6  # [thesis-2mass]
     M = np.diag([m2, m1, j1])
     K = [[k2 + k1, -k1, 0], [-k1, k1 + K_SER, 0], [0, 0, k1 * b * b]]  # roll: two units k1/2 at +-b
     expected = hand_frequencies(M, K)

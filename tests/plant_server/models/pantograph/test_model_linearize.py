@@ -15,8 +15,8 @@ MODELS = ["en50318-2mass", "thesis-2mass", "thesis-3mass", "dsa380-3mass"]
 FLAT = {"alpha": 0.0, "zigzag": 0.0}  # the linearisation point: mean stiffness, no stagger
 
 
-def flat_plant(model, actuator="frame"):
-    return make_plant(model=model, catenary_params=FLAT, speed_kmh=250.0, actuator=actuator,
+def flat_plant(model, actuator="frame", damping=0.0):
+    return make_plant(model=model, catenary_params={**FLAT, "damping": damping}, speed_kmh=250.0, actuator=actuator,
                       preload=None if model in ("en50318-2mass", "dsa380-3mass") else 60.0)
 
 
@@ -39,8 +39,9 @@ def test_reference_is_an_equilibrium(model):
 
 @pytest.mark.parametrize("actuator", ["frame", "head", "none"])
 @pytest.mark.parametrize("model", MODELS)
-def test_linear_model_matches_finite_differences(model, actuator):
-    plant = flat_plant(model, actuator)
+@pytest.mark.parametrize("damping", [0.0, 190.0])
+def test_linear_model_matches_finite_differences(model, actuator, damping):
+    plant = flat_plant(model, actuator, damping)
     lin = plant.describe()["linear_model"]
     A, B = np.array(lin["A"]), np.array(lin["B"])
     A_fd, B_fd = fd_jacobians(plant)
@@ -53,7 +54,7 @@ def test_linear_model_matches_finite_differences(model, actuator):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_outputs_match_the_plant_measurements(model):
-    plant = flat_plant(model, "head")
+    plant = flat_plant(model, "head", damping=190.0)
     lin = plant.describe()["linear_model"]
     C, D = np.array(lin["C"]), np.array(lin["D"])
     names = [n for n, _ in plant.measurements]
@@ -110,10 +111,13 @@ def test_three_mass_lowest_eigenfrequency_is_0p80_hz():
     f3, zeta3 = lowest(state_matrix(M, C, K))
     assert f3 == pytest.approx(0.80, rel=1e-9)
     # the damper keeps the damping ratio the two-mass system (catenary as a spring) had
+    # (catenary as a spring, no catenary damper on the analytic catenary; the contact damper
+    # in series with it: ccon (k0 / (k0 + kc))^2)
     ks = k0 * kc / (k0 + kc)
+    cs = ccon * (k0 / (k0 + kc)) ** 2
     M2 = np.diag([m2, m1, j1])
     K2 = np.array([[k2 + k1, -k1, 0], [-k1, k1 + ks, 0], [0, 0, k1 * b * b]])
-    C2 = np.array([[c2 + c1, -c1, 0], [-c1, c1, 0], [0, 0, c1 * b * b]])
+    C2 = np.array([[c2 + c1, -c1, 0], [-c1, c1 + cs, 0], [0, 0, c1 * b * b]])
     f2, zeta2 = lowest(state_matrix(M2, C2, K2))
     assert f2 > 1.2  # the massless catenary puts it much higher
     assert zeta3 == pytest.approx(zeta2, rel=1e-9)
