@@ -18,38 +18,60 @@ from pathlib import Path
 
 from plant_server.calibration.fit import (EXTREMES, WEIGHTS, FitParam, FitSettings, check_settings,
                                           default_fit_params, fit)
+from plant_server.calibration.checks import holdout, run_checks, split_speeds
+from plant_server.calibration.report_checks import bound_message
+from plant_server.calibration.settings import DEFAULT_FIT, THESIS_BOUNDS, catenary_start, is_catenary
 from plant_server.calibration.report import command_line, write_param_file, write_report
 from plant_server.models.pantograph.params import load_params
 from plant_server.calibration.stat_table import TableError, load_table
 
 __all__ = ["register", "main", "settings_from", "write_param_file", "write_report"]
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_BOUNDS = 0, 1, 2, 3
 CONFIG_KEYS = ("model", "fit", "overrides", "weights", "extremes", "spans", "skip_spans", "dt", "substeps",
                "max_evals", "starts", "local_starts", "workers", "seed")
 INT_KEYS = ("spans", "skip_spans", "substeps", "max_evals", "starts", "local_starts", "workers", "seed")
 
-EPILOG = """\
+_DEFAULTS = ", ".join(f"{k} {THESIS_BOUNDS[k][0]:g}-{THESIS_BOUNDS[k][1]:g}" for k in DEFAULT_FIT)
+EPILOG = f"""\
 TABLE holds one table shaped like [table_3_2] in plant_server/data/thesis_tables.toml
 (catenary, direction, preload; arrays speed, mean, std, max, min); pick one of several
 with FILE.toml#NAME. The mean is not fitted (preload + aerodynamic table fix it): it is
 checked. The residuals are std (weight 1) and max, min (weight 0.2) per speed, in N.
-Default fit for the thesis sets: m1 4-12 kg, k1 1000-10000 N/m, c1 0-100 N s/m, c2 0-150 N s/m
-(physical ranges of pantograph heads and frame dampers; why: plant_server/calibration/fit.py).
+
+what is fitted: pantograph parameters of the set (m1, k1, c1, c2, ...) and, with the prefix
+catenary., catenary rules: catenary.damping_factor (x the wire impedance 2 sqrt(T rho)),
+catenary.presag_design_force [N] (the pre-sag that levels the path under that force), or the
+absolute catenary.damping [N s/m], catenary.presag [m] (these two do not transfer to another
+catenary). Fitted catenary rules go to the runs' catenary_params and into FILE's [catenary]
+table, so plant.model = "FILE" reproduces the fit on the named catenaries.
+Default fit for the thesis sets (why each bound: plant_server/calibration/settings.py):
+  {_DEFAULTS}
+
+the report checks whether the fit means something:
+  bounds       a fitted value within 1e-3 of its range from a bound: reported, exit 3
+               (the files are still written) unless --allow-bounds
+  leave-out    the same fit on every other speed (or --holdout 175,225,275), the other
+               speeds predicted; --no-holdout skips it (it costs about half the fit again)
+  plausibility max |roll|, head stroke margin to the stops, stop engagement, and the eigenmodes
+               of the fitted set against the span-passing band v/L (only the
+               pantograph-catenary mode may sit in it: the thesis's first resonance)
 
 examples:
   plant-server calibrate plant_server/data/thesis_tables.toml#table_3_2 --out my-set.toml
-  plant-server calibrate table.toml --out fit.toml --fit k1=2000:8000 --fit c1=0:100 --max-evals 80
-  plant-server calibrate table.toml --out fit.toml --fit k1=1000:10000:4200 --override m2=12
+  plant-server calibrate table.toml --out fit.toml --fit k1=2000:8000 --fit catenary.damping_factor=0.25:1.7
+  plant-server calibrate table.toml --out fit.toml --fit k1=1000:10000:4200 --override m2=12 \\
+      --override catenary.presag_design_force=80 --holdout 200,250,300 --max-evals 80
       then:  plant-server run scenarios/thesis/syt15-closed-60N.toml --set plant.model="fit.toml"
 
 the fit set-up can also live in a [calibrate] section (of TABLE's file or --config FILE):
   [calibrate]
   model = "thesis-2mass"
-  fit = { k1 = [1000, 10000], c2 = [0, 150, 90] }    # [lo, hi] or [lo, hi, start]
-  max_evals = 160
+  fit = {{ k1 = [1000, 10000], c2 = [20, 150, 90], catenary = {{ damping_factor = [0.25, 1.7] }} }}
+  max_evals = 160                                     # [lo, hi] or [lo, hi, start]
 command-line options win over --config, which wins over TABLE's own [calibrate].
-exit status: 0 fitted; 1 a simulation failed; 2 bad TABLE, bad options (every problem listed).
+exit status: 0 fitted; 1 no simulation could be made; 2 bad TABLE, bad options (every problem
+listed); 3 fitted, but a parameter ended on a bound (see the report; --allow-bounds: 0).
 """
 
 
@@ -76,12 +98,28 @@ def register(sub) -> None:
                              ("dt", float, "exchange step, s (0.001)"), ("substeps", int, "RK4 substeps (1)"),
                              ("workers", int, "processes (default 2, fewer on a 1-core machine)"), ("seed", int, "Sobol seed")):
         p.add_argument(f"--{name}", type=kind, help=what)
+    p.add_argument("--holdout", metavar="V1,V2,...", type=_speeds,
+                   help="speeds [km/h] the leave-speeds-out check fits on; the others are predicted "
+                        "(default every other speed from the first)")
+    p.add_argument("--no-holdout", action="store_true", help="skip the leave-speeds-out check")
+    p.add_argument("--allow-bounds", action="store_true",
+                   help="exit 0 even when a fitted parameter ends on a bound (the report says so anyway)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=main)
 
 
 class UsageError(ValueError):
     pass
+
+
+def _speeds(text: str) -> tuple[float, ...]:
+    try:
+        out = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected speeds in km/h separated by commas, got {text!r}") from None
+    if not out:
+        raise argparse.ArgumentTypeError("expected at least one speed")
+    return out
 
 
 def _bounds(name: str, spec, where: str) -> FitParam:
@@ -136,6 +174,27 @@ def _config(path: Path, where: str) -> dict:
     return sec
 
 
+def _flat(section: dict) -> dict:
+    """A [calibrate] fit/overrides table with catenary rules as a sub-table (catenary = {...}
+    or dotted keys catenary.damping_factor = ...) -> flat names with the catenary. prefix."""
+    out = {}
+    for k, v in section.items():
+        if k == "catenary" and isinstance(v, dict):
+            out.update({f"catenary.{kk}": vv for kk, vv in v.items()})
+        else:
+            out[k] = v
+    return out
+
+
+def _start(name: str, base: dict, table, model: str, overrides: dict) -> float:
+    if is_catenary(name):
+        try:
+            return catenary_start(table, model, name, overrides)
+        except ValueError as exc:
+            raise UsageError(f"--fit {name}: {exc}") from None
+    return base[name]
+
+
 def settings_from(args, table) -> FitSettings:
     """FitSettings from TABLE's [calibrate], --config and the options (in that order)."""
     cfg: dict = {}
@@ -148,28 +207,28 @@ def settings_from(args, table) -> FitSettings:
                 cfg[key] = {**cfg.get(key, {}), **sec.get(key, {})}
             cfg.update({k: v for k, v in sec.items() if k not in ("fit", "overrides", "weights")})
     model = args.model or cfg.get("model", "thesis-2mass")
-    overrides = {k: _number(v, f"calibrate.overrides.{k}") for k, v in cfg.get("overrides", {}).items()}
+    overrides = {k: _number(v, f"calibrate.overrides.{k}") for k, v in _flat(cfg.get("overrides", {})).items()}
     overrides.update({k: _number(v, f"--override {k}") for k, v in _pairs(args.override, "--override").items()})
     weights = dict(WEIGHTS)
     weights.update({k: _number(v, f"calibrate.weights.{k}") for k, v in cfg.get("weights", {}).items()})
     weights.update({k: _number(v, f"--weight {k}") for k, v in _pairs(args.weight, "--weight").items()})
-    specs = {k: _bounds(k, v, f"calibrate.fit.{k}") for k, v in cfg.get("fit", {}).items()}
+    specs = {k: _bounds(k, v, f"calibrate.fit.{k}") for k, v in _flat(cfg.get("fit", {})).items()}
     specs.update({k: _bounds(k, v, f"--fit {k}") for k, v in _pairs(args.fit, "--fit").items()})
     try:
-        base = dict(load_params(model, overrides).values)
-        params = default_fit_params(model, overrides) if not specs else ()
+        base = dict(load_params(model, {k: v for k, v in overrides.items() if not is_catenary(k)}).values)
+        params = default_fit_params(model, overrides, table) if not specs else ()
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if specs:
         for key in ("preload", "static_uplift"):
             if key in specs:
                 raise UsageError(f"--fit {key}: the preload is the table's ({table.preload:g} N), not a fit parameter")
-        unknown = [k for k in specs if k not in base]
+        unknown = [k for k in [*specs, *overrides] if k not in base and not is_catenary(k)]
         if unknown:
-            raise UsageError(f"--fit {unknown[0]}: not a parameter of {model!r}; its parameters: "
-                             f"{', '.join(sorted(base))}")
-        params = tuple(replace(p, start=min(max(base[p.name], p.lo), p.hi)) if math.isnan(p.start) else p
-                       for p in specs.values())
+            raise UsageError(f"--fit/--override {unknown[0]}: not a parameter of {model!r}; its parameters: "
+                             f"{', '.join(sorted(base))}, or a catenary rule catenary.NAME")
+        params = tuple(replace(p, start=min(max(_start(p.name, base, table, model, overrides), p.lo), p.hi))
+                       if math.isnan(p.start) else p for p in specs.values())
     kw = {k: cfg[k] for k in INT_KEYS + ("dt", "extremes") if k in cfg}
     for key in INT_KEYS + ("dt", "extremes"):
         value = getattr(args, key, None)
@@ -200,17 +259,41 @@ def main(args) -> int:
     say(f"{table.name}: {table.catenary}, {table.direction} knee, {table.preload:g} N; fitting "
         + ", ".join(f"{p.name} in [{p.lo:g}, {p.hi:g}]" for p in settings.params)
         + f"; at most {settings.max_evals} sets on {settings.workers} process(es)")
+    if args.holdout is not None and args.no_holdout:
+        print("plant-server calibrate: --holdout and --no-holdout: give one", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        if not args.no_holdout:
+            split_speeds(table, args.holdout)
+    except ValueError as exc:
+        print(f"plant-server calibrate: --{exc}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         res = fit(table, settings, progress=say)
-    except (ValueError, ArithmeticError) as exc:
-        print(f"plant-server calibrate: a simulation failed: {exc}", file=sys.stderr)
+        held = None if args.no_holdout else holdout(table, settings, args.holdout, progress=say)
+        if held is not None:
+            held["full_fitted"] = res.fitted
+        checks = run_checks(table, settings, res.fitted, res.stats)
+    except (ValueError, ArithmeticError, RuntimeError) as exc:
+        print(f"plant-server calibrate: {exc}", file=sys.stderr)
         return EXIT_FAILED
     report = args.report or args.out.with_suffix(".md")
-    cmd = command_line(args.table, args.out, settings, args.report)
-    write_param_file(res, args.out, cmd)
-    write_report(res, report, args.out, cmd)
+    cmd = command_line(args.table, args.out, settings, args.report,
+                       holdout=False if args.no_holdout else args.holdout, allow_bounds=args.allow_bounds)
+    write_param_file(res, args.out, cmd, holdout=held)
+    write_report(res, report, args.out, cmd, checks=checks, holdout=held)
     if not args.quiet:
         print(f"fitted {', '.join(f'{k} = {v:.6g}' for k, v in res.fitted.items())}")
         print(f"cost {res.cost_start:.4g} -> {res.cost:.4g} in {res.evaluations} parameter sets, {res.wall_s:.1f} s")
+        if held is not None:
+            worst = max(held["errors"], key=lambda e: abs(e["rel"]))
+            print(f"leave-out: held-out std error up to {100 * worst['rel']:+.1f} % ({worst['speed']:g} km/h)")
+        if not checks["modes_ok"]:
+            print("plausibility: a pantograph mode other than the pantograph-catenary one is in the "
+                  "span-passing band (see the report)")
         print(f"wrote {args.out} and {report}")
+    if res.at_bounds:
+        print(f"plant-server calibrate: on a bound: {bound_message(res)}", file=sys.stderr)
+        if not args.allow_bounds:
+            return EXIT_BOUNDS
     return EXIT_OK

@@ -1,5 +1,6 @@
-"""Fit pantograph parameters to a table of steady-state contact-force statistics (pure:
-no command line, no files written; `plant_server.calibration.command` is the command).
+"""Fit pantograph parameters and catenary rules (settings.py says which, and their bounds)
+to a table of steady-state contact-force statistics (pure: no command line, no files
+written; `plant_server.calibration.command` is the command).
 
 What is fitted, and why: the mean contact force of a steady run with no loss of contact
 is preload + aerodynamic uplift (static equilibrium), and the aerodynamic table is itself
@@ -19,7 +20,9 @@ the bounds, then bounded least squares (scipy.optimize.least_squares, 'trf') fro
 best ``local_starts`` of them, with a forward-difference Jacobian whose columns are
 simulated in parallel. Runs go over a ProcessPoolExecutor (one task = one speed of one
 parameter set), in-process plants (plant_server/calibration/steady.py), no sockets. The best set
-ever simulated is the result.
+ever simulated is the result. A set whose run cannot start (the static equilibrium the run
+starts from does not exist, e.g. a catenary damper force above the static force where the
+wire profile moves under the head) counts as far off (FAILED_RESIDUAL) and is listed.
 """
 from __future__ import annotations
 
@@ -30,115 +33,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from plant_server.models.pantograph.params import load_params
+from plant_server.calibration.settings import (BOUND_TOL, EXTREMES, WEIGHTS, FitParam, FitSettings,
+                                               check_settings, default_fit_params, run_catenary_params,
+                                               split_values)
 from plant_server.calibration.stat_table import StatTable
-from plant_server.calibration.steady import simulate_many
+from plant_server.calibration.steady import simulate_many, steady_stats_or_error
 
-__all__ = ["FitParam", "FitSettings", "FitResult", "default_fit_params", "check_settings", "fit", "Evaluator"]
+__all__ = ["FitParam", "FitSettings", "FitResult", "default_fit_params", "check_settings", "fit", "Evaluator",
+           "WEIGHTS", "EXTREMES", "run_cases", "at_bounds"]
 
-WEIGHTS = {"std": 1.0, "max": 0.2, "min": 0.2}
-EXTREMES = ("auto", "stat", "raw")
 FD_STEP = 1e-3  # forward-difference step in the normalised coordinates (fraction of the range)
-
-# Physical default bounds for the thesis structure (the set the thesis kept confidential):
-# head mass m1: 4..12 kg, collector heads with their strips (the EN 50318 reference head is
-#   7.2 kg, the DSA380 head 7.12 kg; the range allows lighter and heavier heads than those);
-# head suspension k1: 1..10 kN/m (reference 4.2 kN/m; DSA380 9.43 kN/m); below ~1 kN/m a force
-#   variation of ~+-50 N would take the head through its +-4 cm free stroke onto the stop;
-# head damping c1: 0..100 N s/m (reference 10; the public sets have 0-10, the range allows a damped head);
-# frame damping c2: 0..150 N s/m (reference 90: the frame damper that sets the low mode's damping).
-# The frame mass m2 and roof stiffness k2 are left alone by default: m2 moves with the low
-# mode whose frequency the catenary's mean stiffness dominates, and k2 (50 N/m) is the
-# near-constant-force air spring - neither is well determined by a contact-force table.
-THESIS_BOUNDS = {"m1": (4.0, 12.0), "k1": (1000.0, 10000.0), "c1": (0.0, 100.0), "c2": (0.0, 150.0)}
-DEFAULT_BOUNDS = {"thesis-2mass": THESIS_BOUNDS, "thesis-3mass": THESIS_BOUNDS}
-
-
-@dataclass(frozen=True)
-class FitParam:
-    name: str
-    lo: float
-    hi: float
-    start: float
-
-
-@dataclass(frozen=True)
-class FitSettings:
-    model: str = "thesis-2mass"
-    params: tuple[FitParam, ...] = ()
-    overrides: dict = field(default_factory=dict)  # fixed values for other parameters
-    actuator: str = "none"
-    spans: int = 8  # evaluated spans per speed
-    skip_spans: int = 2
-    dt: float = 1e-3
-    substeps: int = 1
-    filter_hz: float = 20.0
-    weights: dict = field(default_factory=lambda: dict(WEIGHTS))
-    extremes: str = "auto"
-    max_evals: int = 160
-    starts: int = 32
-    local_starts: int = 2
-    workers: int = 2
-    seed: int = 0
-
-
-def default_fit_params(model: str, overrides: dict | None = None) -> tuple[FitParam, ...]:
-    """The physical defaults: m1, k1, c1, c2 for the thesis sets; for others m1, k1, c1 and
-    the roof damper, bounds scaled from the set's values."""
-    p = load_params(model, overrides)
-    values = dict(p.values)
-    if model in DEFAULT_BOUNDS:
-        bounds = DEFAULT_BOUNDS[model]
-    else:
-        roof_c = f"c{p.n_bodies}"
-        bounds = {"m1": (0.5 * values["m1"], 2.0 * values["m1"]),
-                  "k1": (0.25 * values["k1"], 2.5 * values["k1"]),
-                  "c1": (0.0, max(100.0, 2.0 * values["c1"])),
-                  roof_c: (0.0, max(150.0, 2.0 * values[roof_c]))}
-    return tuple(FitParam(k, lo, hi, min(max(values[k], lo), hi)) for k, (lo, hi) in bounds.items())
-
-
-def check_settings(settings: FitSettings, table: StatTable) -> list[str]:
-    """Problems with the fit set-up (unknown names, bad bounds), all at once."""
-    problems = []
-    if not settings.params:
-        problems.append("fit: no parameters to fit")
-    names = [p.name for p in settings.params]
-    for dup in sorted({n for n in names if names.count(n) > 1}):
-        problems.append(f"fit.{dup}: given twice")
-    for p in settings.params:
-        if p.name in ("preload", "static_uplift"):
-            problems.append(f"fit.{p.name}: the preload is the table's ({table.preload:g} N), not a fit parameter")
-        elif p.name in settings.overrides:
-            problems.append(f"fit.{p.name}: also fixed in overrides; give it once")
-        elif not (math.isfinite(p.lo) and math.isfinite(p.hi) and p.lo < p.hi):
-            problems.append(f"fit.{p.name}: bounds {p.lo:g}:{p.hi:g} must be finite with lo < hi")
-        elif not p.lo <= p.start <= p.hi:
-            problems.append(f"fit.{p.name}: start {p.start:g} lies outside {p.lo:g}:{p.hi:g}")
-    if "preload" in settings.overrides or "static_uplift" in settings.overrides:
-        problems.append(f"overrides.preload: the preload is the table's ({table.preload:g} N)")
-    if problems:
-        return problems
-    for corner in ("lo", "hi", "start"):
-        try:
-            load_params(settings.model, {**settings.overrides,
-                                          **{p.name: getattr(p, corner) for p in settings.params}})
-        except ValueError as exc:
-            problems.append(f"fit ({corner} values): {exc}")
-            break
-    for key, w in settings.weights.items():
-        if key not in WEIGHTS or not (isinstance(w, (int, float)) and w >= 0 and math.isfinite(w)):
-            problems.append(f"weights.{key}: allowed std, max, min with weights >= 0, got {w!r}")
-    if settings.extremes not in EXTREMES:
-        problems.append(f"extremes: {settings.extremes!r} is not one of {', '.join(EXTREMES)}")
-    for key, lo in (("spans", 1), ("skip_spans", 0), ("substeps", 1), ("max_evals", 1), ("starts", 0),
-                    ("local_starts", 0), ("workers", 1), ("seed", 0)):
-        v = getattr(settings, key)
-        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-            problems.append(f"{key}: expected an integer >= {lo}, got {v!r}")
-    if not (isinstance(settings.dt, (int, float)) and 1e-6 <= settings.dt <= 0.01):
-        problems.append(f"dt: {settings.dt!r} s is out of range 1e-6..0.01")
-    return problems
+# a set whose run cannot start (no static equilibrium) gets this residual per table value, in
+# units of the table's std: far worse than any set that runs, so the search moves away
+FAILED_RESIDUAL = 10.0
 
 
 # ---------------------------------------------------------------------- objective
@@ -160,6 +67,7 @@ class Evaluator:
         self.memo: dict[bytes, tuple[np.ndarray, list[dict]]] = {}
         self.best: tuple[float, np.ndarray, list[dict]] | None = None
         self.history: list[float] = []  # cost of each simulated set, in order
+        self.failed: list[tuple[dict, str]] = []  # sets whose runs could not start, and why
 
     def values(self, u) -> dict:
         x = self.lo + np.clip(np.asarray(u, float), 0.0, 1.0) * (self.hi - self.lo)
@@ -169,18 +77,16 @@ class Evaluator:
         return np.array([(values[p.name] - p.lo) / (p.hi - p.lo) for p in self.s.params])
 
     def cases(self, u) -> list[dict]:
-        t, s = self.table, self.s
-        base = dict(model=s.model, catenary=t.catenary, catenary_params=t.catenary_params or None,
-                    direction=t.direction, preload=t.preload, actuator=s.actuator,
-                    overrides={**s.overrides, **self.values(u)}, dt=s.dt, substeps=s.substeps,
-                    spans=s.spans, skip_spans=s.skip_spans, filter_hz=s.filter_hz)
-        return [dict(base, speed_kmh=v) for v in t.speed]
+        return run_cases(self.table, self.s, self.values(u))
 
     def residuals(self, stats: list[dict]) -> np.ndarray:
         w, r = self.weights, []
         kmax, kmin = ("stat_max", "stat_min") if self.stat else ("max", "min")
         for st, (_, _, s, mx, mn) in zip(stats, self.table.rows()):
-            r += [w["std"] * (st["std"] - s), w["max"] * (st[kmax] - mx), w["min"] * (st[kmin] - mn)]
+            if "error" in st:  # the run could not start: a large, smooth-free penalty
+                r += [FAILED_RESIDUAL * s * w[key] for key in ("std", "max", "min")]
+            else:
+                r += [w["std"] * (st["std"] - s), w["max"] * (st[kmax] - mx), w["min"] * (st[kmin] - mn)]
         return np.array(r)
 
     def evaluate(self, us: list[np.ndarray]) -> list[np.ndarray]:
@@ -191,7 +97,7 @@ class Evaluator:
         if self.count + len(todo) > self.limit:
             raise BudgetExhausted
         cases = [c for _, u in todo for c in self.cases(u)]
-        flat = simulate_many(cases, self.pool)
+        flat = simulate_many(cases, self.pool, steady_stats_or_error)
         n = len(self.table.speed)
         for i, (k, u) in enumerate(todo):
             stats = flat[i * n:(i + 1) * n]
@@ -199,7 +105,10 @@ class Evaluator:
             self.memo[k] = (r, stats)
             cost = 0.5 * float(r @ r)
             self.history.append(cost)
-            if self.best is None or cost < self.best[0]:
+            failed = [st["error"] for st in stats if "error" in st]
+            if failed:
+                self.failed.append((self.values(u), failed[0]))
+            elif self.best is None or cost < self.best[0]:
                 self.best = (cost, np.asarray(u, float).copy(), stats)
         self.count += len(todo)
         return [self.memo[k][0] for k in keys]
@@ -223,6 +132,7 @@ class FitResult:
     wall_s: float
     at_bounds: list[str]
     history: list[float]
+    failed: list = field(default_factory=list)  # (values, why) of the sets that could not run
 
 
 def _jacobian(ev: Evaluator, u: np.ndarray, r0: np.ndarray) -> np.ndarray:
@@ -302,14 +212,16 @@ def fit(table: StatTable, settings: FitSettings, *, progress=None) -> FitResult:
             local.append(info)
             say(f"local {j + 1}/{n_local}: cost {info['cost_start']} -> {info['cost_end']} "
                 f"({info['evaluations']} sets, {info['message']})")
+        if ev.best is None:
+            raise ValueError(f"no parameter set could be simulated; the first failure: {ev.failed[0][1]} "
+                             f"at {ev.failed[0][0]}")
         cost, u_best, stats = ev.best
         fitted = ev.values(u_best)
-        at_bounds = [p.name for p in settings.params
-                     if min(fitted[p.name] - p.lo, p.hi - fitted[p.name]) <= 1e-3 * (p.hi - p.lo)]
         return FitResult(table=table, settings=settings, start={p.name: p.start for p in settings.params},
                          fitted=fitted, cost_start=cost_start, cost=cost, stats_start=stats_start, stats=stats,
                          stat_extremes=ev.stat, evaluations=ev.count, sobol_points=n_sobol, local=local,
-                         wall_s=time.perf_counter() - wall0, at_bounds=at_bounds, history=list(ev.history))
+                         wall_s=time.perf_counter() - wall0, at_bounds=at_bounds(settings.params, fitted),
+                         history=list(ev.history), failed=list(ev.failed))
     finally:
         if pool is not None:
             pool.shutdown()
@@ -317,3 +229,28 @@ def fit(table: StatTable, settings: FitSettings, *, progress=None) -> FitResult:
 
 def with_params(settings: FitSettings, params) -> FitSettings:
     return replace(settings, params=tuple(params))
+
+
+def at_bounds(params, fitted: dict) -> list[tuple[str, str, float]]:
+    """(name, 'lower'|'upper', bound) of every fitted value within BOUND_TOL of its range
+    from a bound."""
+    out = []
+    for p in params:
+        x, tol = fitted[p.name], BOUND_TOL * (p.hi - p.lo)
+        if x - p.lo <= tol:
+            out.append((p.name, "lower", p.lo))
+        elif p.hi - x <= tol:
+            out.append((p.name, "upper", p.hi))
+    return out
+
+
+def run_cases(table: StatTable, s: FitSettings, values: dict, speeds=None) -> list[dict]:
+    """steady_stats tasks for a parameter set (fitted and fixed values, flat names with the
+    catenary. prefix for catenary rules) at the table's speeds (or `speeds`)."""
+    merged = {**s.overrides, **values}
+    base = dict(model=s.model, catenary=table.catenary,
+                catenary_params=run_catenary_params(table, s.model, merged) or None,
+                direction=table.direction, preload=table.preload, actuator=s.actuator,
+                overrides=split_values(merged)[0], dt=s.dt, substeps=s.substeps,
+                spans=s.spans, skip_spans=s.skip_spans, filter_hz=s.filter_hz)
+    return [dict(base, speed_kmh=v) for v in (table.speed if speeds is None else speeds)]

@@ -7,13 +7,27 @@ import shlex
 from pathlib import Path
 
 from plant_server.calibration.fit import WEIGHTS, FitResult, FitSettings
+from plant_server.calibration.report_checks import bounds_section, holdout_section, plausibility_section, rel_rms
+from plant_server.calibration.settings import run_catenary_params, split_values, transferable
 from plant_server.models.pantograph.params import load_params
 from plant_server.config.scenario import toml_value
 
 __all__ = ["command_line", "write_param_file", "write_report"]
 
 
-def command_line(table_spec: str, out: Path, s: FitSettings, report: Path | None = None) -> str:
+def _key(k: str) -> str:
+    """A TOML key: quoted when dotted (catenary.damping_factor is one name, not a sub-table)."""
+    return f'"{k}"' if "." in k else k
+
+
+def _inline(d: dict) -> str:
+    return "{ " + ", ".join(f"{_key(k)} = {toml_value(x)}" for k, x in d.items()) + " }"
+
+
+def command_line(table_spec: str, out: Path, s: FitSettings, report: Path | None = None, *,
+                 holdout=None, allow_bounds: bool = False) -> str:
+    """The command that regenerates a fit; holdout: the speeds of the leave-out fit, False
+    for --no-holdout, None for the default split."""
     cmd = ["plant-server", "calibrate", table_spec, "--out", str(out)]
     if report is not None:
         cmd += ["--report", str(report)]
@@ -24,15 +38,25 @@ def command_line(table_spec: str, out: Path, s: FitSettings, report: Path | None
             "--spans", str(s.spans), "--skip-spans", str(s.skip_spans), "--dt", f"{s.dt:g}",
             "--substeps", str(s.substeps), "--seed", str(s.seed), "--extremes", s.extremes]
     cmd += [x for k, v in s.weights.items() if v != WEIGHTS.get(k) for x in ("--weight", f"{k}={v:g}")]
+    if holdout is False:
+        cmd.append("--no-holdout")
+    elif holdout is not None:
+        cmd += ["--holdout", ",".join(f"{v:g}" for v in holdout)]
+    if allow_bounds:
+        cmd.append("--allow-bounds")
     return shlex.join(cmd)
 
 
-def write_param_file(res: FitResult, path: Path, cmd: str) -> None:
+def write_param_file(res: FitResult, path: Path, cmd: str, *, holdout: dict | None = None) -> None:
     """The fitted set as a parameter file in the shape of data/pantographs.toml (one set at
-    the top level), so that `plant.model = "PATH"` loads it; provenance in [calibration]."""
+    the top level), so that `plant.model = "PATH"` loads it; fitted catenary rules in its
+    [catenary] table; provenance (and the leave-speeds-out check) in [calibration]."""
     s = res.settings
-    p = load_params(s.model, {**s.overrides, **res.fitted})
+    values = {**s.overrides, **res.fitted}
+    p = load_params(s.model, split_values(values)[0])
     v = dict(p.values)
+    rules = run_catenary_params(res.table, s.model, values)
+    rules = {k: x for k, x in rules.items() if k in dict(p.catenary_rules) or f"catenary.{k}" in values}
     lines = [f"# Pantograph parameters fitted by `plant-server calibrate` to {res.table.source}",
              f"# ({res.table.catenary}, {res.table.direction} knee, {res.table.preload:g} N).",
              f"# Regenerate: {cmd}",
@@ -62,12 +86,21 @@ def write_param_file(res: FitResult, path: Path, cmd: str) -> None:
     lines.append(f"aero_body = {toml_value(p.aero_body)}")
     if p.air_spring_range is not None:
         lines.append(f"air_spring_range = {toml_value(list(p.air_spring_range))}")
+    if rules:
+        lines += ["", "[catenary]   # catenary rules fitted with the set: applied to the named catenaries unless a "
+                  "scenario's [plant.catenary_params] says otherwise"]
+        lines += [f"{k} = {toml_value(x)}" + ("" if transferable(f"catenary.{k}") else
+                                              f"   # an absolute value of {res.table.catenary}: it does not transfer")
+                  for k, x in rules.items()]
     lines += ["", "[calibration]   # provenance (ignored by the loader)",
               f"table = {toml_value(res.table.source)}", f"base_model = {toml_value(s.model)}",
               f"fitted = {toml_value(list(res.fitted))}",
-              f"bounds = {toml_value({q.name: [q.lo, q.hi] for q in s.params})}",
-              f"start = {toml_value(res.start)}",
+              f"bounds = {_inline({q.name: [q.lo, q.hi] for q in s.params})}",
+              f"start = {_inline(res.start)}",
+              f"at_bounds = {toml_value([name for name, _, _ in res.at_bounds])}",
               f"cost = {toml_value(res.cost)}", f"cost_start = {toml_value(res.cost_start)}",
+              f"speed = {toml_value(list(res.table.speed))}",
+              f"std = {toml_value([st['std'] for st in res.stats])}   # N, the fitted set's runs at those speeds",
               f"evaluations = {res.evaluations}",
               f"spans = {s.spans}", f"skip_spans = {s.skip_spans}", f"dt = {toml_value(s.dt)}",
               f"substeps = {s.substeps}", f"extremes = {toml_value('stat' if res.stat_extremes else 'raw')}",
@@ -76,7 +109,16 @@ def write_param_file(res: FitResult, path: Path, cmd: str) -> None:
         end = {"cost_start": info["cost_start"], "cost_end": info["cost_end"], **(info["end"] or {})}
         if info.get("end_std"):
             end["std"] = info["end_std"]
-        lines += ["", "[[calibration.local_search]]"] + [f"{k} = {toml_value(x)}" for k, x in end.items() if x is not None]
+        lines += ["", "[[calibration.local_search]]"] + [f"{_key(k)} = {toml_value(x)}" for k, x in end.items()
+                                                         if x is not None]
+    if holdout is not None:  # the leave-speeds-out check, for docs/validation.md
+        r = holdout["result"]
+        lines += ["", "[calibration.holdout]   # the same fit on fit_speeds only; std predicted at held",
+                  f"fit_speeds = {toml_value(list(holdout['fit_speeds']))}", f"held = {toml_value(list(holdout['held']))}",
+                  f"fitted = {_inline(r.fitted)}", f"at_bounds = {toml_value([n for n, _, _ in r.at_bounds])}",
+                  f"std_table = {toml_value([e['std_table'] for e in holdout['errors']])}",
+                  f"std_predicted = {toml_value([e['std_pred'] for e in holdout['errors']])}",
+                  f"std_fitted = {toml_value([st['std'] for st in r.stats])}"]
     lines.append("")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines), encoding="utf-8")
@@ -86,11 +128,15 @@ def _f(x, nd=2) -> str:
     return "–" if x is None else f"{x:.{nd}f}"
 
 
-def write_report(res: FitResult, path: Path, param_path: Path, cmd: str) -> None:
+def write_report(res: FitResult, path: Path, param_path: Path, cmd: str, *, checks: dict | None = None,
+                 holdout: dict | None = None) -> None:
+    """The Markdown report; `checks` (checks.run_checks) and `holdout` (command.run_holdout)
+    add their sections when given."""
     t, s = res.table, res.settings
     kmax, kmin = ("stat_max", "stat_min") if res.stat_extremes else ("max", "min")
     errs = [st["std"] - sd for st, (_, _, sd, _, _) in zip(res.stats, t.rows())]
     rms = math.sqrt(sum(e * e for e in errs) / len(errs))
+    rel = rel_rms(e / sd for e, sd in zip(errs, t.std))
     mean_err = max(abs(st["mean"] / m - 1) for st, (_, m, _, _, _) in zip(res.stats, t.rows()))
     out = [f"# Calibration: {s.model} fitted to {t.name}", "",
            f"Generated by `{cmd}`; do not edit by hand.", "",
@@ -110,20 +156,27 @@ def write_report(res: FitResult, path: Path, param_path: Path, cmd: str) -> None
            f"squares from the best {len(res.local)}; {res.evaluations} parameter sets simulated "
            f"(budget {s.max_evals}), {s.workers} worker process(es), wall time {res.wall_s:.1f} s.",
            f"- **Cost:** {res.cost_start:.4g} at the start → **{res.cost:.4g}** fitted; RMS std error "
-           f"{rms:.2f} N, largest mean error {100 * mean_err:.2f} %.", "",
+           f"{rms:.2f} N (relative: **{100 * rel:.2f} % RMS**), largest mean error {100 * mean_err:.2f} %.", "",
            "## Parameters", "", "| name | start | fitted | lower | upper | note |", "|---|---:|---:|---:|---:|---|"]
+    on_bound = {name for name, _, _ in res.at_bounds}
     for p in s.params:
-        note = "at a bound" if p.name in res.at_bounds else ""
+        note = "**on a bound**" if p.name in on_bound else ("catenary rule" if p.name.startswith("catenary.") else "")
         out.append(f"| {p.name} | {p.start:.6g} | **{res.fitted[p.name]:.6g}** | {p.lo:g} | {p.hi:g} | {note} |")
     out += ["", "## Table vs fitted, per speed", "",
             f"Statistics of the 20 Hz filtered contact force over the evaluation window; max/min columns "
             f"of ours are `{kmax}`/`{kmin}`; 'start' is the starting set.", "",
-            "| speed km/h | mean table | mean fit | std table | std start | std fit | max table | max fit "
-            "| min table | min fit | loss % | stop % |", "|" + "---:|" * 12]
+            "| speed km/h | mean table | mean fit | std table | std start | std fit | std error % | max table "
+            "| max fit | min table | min fit | loss % | stop % |", "|" + "---:|" * 13]
     for st, s0, (v, m, sd, mx, mn) in zip(res.stats, res.stats_start, t.rows()):
-        out.append(f"| {v:g} | {m:.2f} | {st['mean']:.2f} | {sd:.2f} | {s0['std']:.2f} | **{st['std']:.2f}** | "
-                   f"{mx:.2f} | {st[kmax]:.2f} | {mn:.2f} | {st[kmin]:.2f} | {st['loss_pct']:.2f} | "
-                   f"{st['stop_pct']:.1f} |")
+        std0 = f"{s0['std']:.2f}" if "std" in s0 else "–"
+        out.append(f"| {v:g} | {m:.2f} | {st['mean']:.2f} | {sd:.2f} | {std0} | **{st['std']:.2f}** | "
+                   f"{100 * (st['std'] / sd - 1):+.1f} | {mx:.2f} | {st[kmax]:.2f} | {mn:.2f} | {st[kmin]:.2f} | "
+                   f"{st['loss_pct']:.2f} | {st['stop_pct']:.1f} |")
+    out += [""] + bounds_section(res)[:-1]
+    if holdout is not None or checks is not None:
+        out += [""] + holdout_section(holdout)[:-1]
+    if checks is not None:
+        out += [""] + plausibility_section(checks, res)[:-1]
     out += ["", "## Search", "", "Each local search starts from one of the best points of the global stage; "
             "where they end apart, the table has more than one local fit.", "",
             "| local search | start | end | start cost | end cost | std at the end, N | fun calls | Jacobians "
@@ -134,9 +187,9 @@ def write_report(res: FitResult, path: Path, param_path: Path, cmd: str) -> None
         out.append(f"| {i} | {pts[0]} | {pts[1]} | {_f(info['cost_start'], 4)} | {_f(info['cost_end'], 4)} | "
                    f"{std} | {info['nfev']} | {info['njev']} | {info['evaluations']} | {info['message']} |")
     notes = []
-    if res.at_bounds:
-        notes.append(f"{', '.join(res.at_bounds)} ended at a bound: the table pulls beyond the physical range "
-                     "allowed; widen it only with a reason.")
+    if res.failed:
+        notes.append(f"{len(res.failed)} parameter set(s) could not be run and counted as far off; the first: "
+                     f"{res.failed[0][1]} at " + ", ".join(f"{k} = {x:.4g}" for k, x in res.failed[0][0].items()))
     if any(st["stop_pct"] > 0 for st in res.stats):
         notes.append("the head-stroke stop engages in the window at some speed (column stop %): part of the "
                      "fitted force variation comes from the stop, not from the suspension alone.")

@@ -12,7 +12,8 @@ import numpy as np
 from plant_server.analysis.contact import contact_statistics
 from plant_server.plants.lumped import make_plant
 
-__all__ = ["run_distance", "passive_run", "window_stats", "steady_stats", "simulate_many", "RUN_MARGIN_M"]
+__all__ = ["run_distance", "passive_run", "window_stats", "steady_stats", "steady_stats_or_error", "simulate_many",
+           "RUN_MARGIN_M"]
 
 RUN_MARGIN_M = 5.0  # run a little past the last whole span so that it is complete
 
@@ -22,41 +23,62 @@ def run_distance(span: float, spans: int, skip_spans: int) -> float:
     return (spans + 2 * skip_spans) * span + RUN_MARGIN_M
 
 
-def passive_run(plant, n_steps: int):
-    """t, x, contact force, stop force of `n_steps` rows k = 0..n-1 with the control at 0:
-    the rows the serving loop records with the passive controller (y_k before step k)."""
+def passive_run(plant, n_steps: int) -> dict:
+    """Rows k = 0..n-1 with the control at 0 (the rows the serving loop records with the
+    passive controller, y_k before step k): t, x, contact force, stop force, and the head's
+    stroke on its suspension (z_head - z of the body below, deviations from the static
+    equilibrium) and roll (0 for a head without roll)."""
     names = [m[0] for m in plant.measurements]
-    ix, ic, istop = names.index("x"), names.index("contact_force"), names.index("stop_force")
-    xs, fs, ss = [0.0] * n_steps, [0.0] * n_steps, [0.0] * n_steps
+    below = f"z_{plant.chain.body_names[-2]}" if plant.chain.n_bodies > 1 else None
+    cols = {"x": "x", "f": "contact_force", "stop": "stop_force", "z_head": "z_head", "roll": "roll"}
+    if below:
+        cols["z_below"] = below
+    idx = {key: names.index(name) for key, name in cols.items() if name in names}
+    rows = {key: [0.0] * n_steps for key in idx}
     u = [0.0]
     y = plant.reset()
     step = plant.step
     for k in range(n_steps):
-        xs[k], fs[k], ss[k] = y[ix], y[ic], y[istop]
+        for key, i in idx.items():
+            rows[key][k] = y[i]
         if k + 1 < n_steps:
             y = step(u)
-    t = plant.t0 + np.arange(n_steps) * plant.dt
-    return t, np.asarray(xs), np.asarray(fs), np.asarray(ss)
+    out = {key: np.asarray(v) for key, v in rows.items()}
+    out.setdefault("roll", np.zeros(n_steps))
+    out.setdefault("z_below", np.zeros(n_steps))
+    out["t"] = plant.t0 + np.arange(n_steps) * plant.dt
+    return out
 
 
-def window_stats(plant, t, x, f, stop, *, skip_spans: int, filter_hz: float) -> dict:
-    """EN 50317 statistics plus how much the head stroke stop worked in the window."""
+def window_stats(plant, run: dict, *, skip_spans: int, filter_hz: float) -> dict:
+    """EN 50317 statistics plus how the head used its stroke in the window: stop engagement
+    (stop_pct, stop_max [N]), the largest |roll| (roll_max_deg), the largest stroke of a
+    suspension unit |z_head +- b roll - z_below| (stroke_max [m]) and what is left of the free
+    stroke ds before a stop (stroke_margin [m], negative = on the stop)."""
     span = plant.catenary.span
-    st = contact_statistics(t, x, f, span=span, skip_spans=skip_spans, filter_hz=filter_hz)
+    x = run["x"]
+    st = contact_statistics(run["t"], x, run["f"], span=span, skip_spans=skip_spans, filter_hz=filter_hz)
     win = st.pop("window")
     lo, hi = win["x_start"], win["x_end"]
     sel = (x >= lo - 1e-9) & (x <= hi + 1e-9) if not win["reduced"] else np.ones(x.size, bool)
-    sw = stop[sel]
+    sw = run["stop"][sel]
+    roll = run["roll"][sel]
+    rel = run["z_head"][sel] - run["z_below"][sel]
+    b = plant.chain.b if plant.chain.i_roll >= 0 else 0.0
+    stroke = float(np.max(np.maximum(np.abs(rel + b * roll), np.abs(rel - b * roll)))) if rel.size else 0.0
     st.update(spans=win["spans"], reduced=win["reduced"],
               stop_pct=100.0 * float(np.count_nonzero(sw)) / max(1, sw.size),
-              stop_max=float(np.max(np.abs(sw))) if sw.size else 0.0)
+              stop_max=float(np.max(np.abs(sw))) if sw.size else 0.0,
+              roll_max_deg=math.degrees(float(np.max(np.abs(roll)))) if roll.size else 0.0,
+              stroke_max=stroke, stroke_margin=float(plant.chain.ds) - stroke)
     return st
 
 
 def steady_stats(case: dict) -> dict:
     """One steady run (a picklable task): case = make_plant kwargs + spans, skip_spans, filter_hz
     (and optionally distance [m] or n_steps instead of the run length `spans` gives).
-    Returns the window statistics (mean, std, max, min, stat_max, stat_min, loss_pct, stop_pct, ...)."""
+    Returns the window statistics (mean, std, max, min, stat_max, stat_min, loss_pct, stop_pct,
+    roll_max_deg, stroke_max, stroke_margin, ...)."""
     case = dict(case)
     spans, skip, filter_hz = case.pop("spans"), case.pop("skip_spans"), case.pop("filter_hz")
     distance, n = case.pop("distance", None), case.pop("n_steps", None)
@@ -65,16 +87,24 @@ def steady_stats(case: dict) -> dict:
     if n is None:
         dist = distance if distance is not None else run_distance(plant.catenary.span, spans, skip)
         n = int(math.ceil(dist / v / plant.dt))
-    t, x, f, stop = passive_run(plant, n)
-    out = window_stats(plant, t, x, f, stop, skip_spans=skip, filter_hz=filter_hz)
+    out = window_stats(plant, passive_run(plant, n), skip_spans=skip, filter_hz=filter_hz)
     out["speed_kmh"] = v * 3.6
     out["static_force"] = float(plant.chain.f_static)
     out["m_c"] = float(plant.chain.m_c) if plant.chain.modal else None
     return out
 
 
-def simulate_many(cases: list[dict], pool: ProcessPoolExecutor | None) -> list[dict]:
-    """steady_stats over cases, in order (in parallel when a pool is given)."""
+def steady_stats_or_error(case: dict) -> dict:
+    """steady_stats, or {"error": why} when the run cannot be made (no static equilibrium to
+    start from, parameters out of range): a fit meets such sets and must go on."""
+    try:
+        return steady_stats(case)
+    except (RuntimeError, ValueError, ArithmeticError) as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
+def simulate_many(cases: list[dict], pool: ProcessPoolExecutor | None, fn=steady_stats) -> list[dict]:
+    """fn (steady_stats) over cases, in order (in parallel when a pool is given)."""
     if pool is None:
-        return [steady_stats(c) for c in cases]
-    return list(pool.map(steady_stats, cases, chunksize=1))
+        return [fn(c) for c in cases]
+    return list(pool.map(fn, cases, chunksize=1))

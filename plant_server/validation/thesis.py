@@ -1,6 +1,9 @@
 """plant-server validate: regenerate docs/validation.md, our steady-state statistics against
-the thesis's Table 3.2 speed by speed, for the representative and a calibrated parameter set,
-plus predictions on the cases the fit never saw, the EN 50367 mean-force check and one figure.
+the thesis's Table 3.2 speed by speed, for the representative and a calibrated parameter set
+(what was fitted, the leave-speeds-out check recorded in the set's file, plausibility: roll,
+head stroke, eigenmodes), predictions on the cases the fit never saw (Tables 3.1, 3.3, 3.4),
+what made the old std flat (head units at the stagger, no catenary damper), the EN 50367
+mean-force check and one figure.
 
 Every run is a thesis scenario (scenarios/thesis/*.toml) with --set overrides, stepped
 in-process with the passive controller's zero control: the rows, and so the statistics,
@@ -21,6 +24,8 @@ from plant_server.models.aero import thesis_table
 from plant_server.models.catenary import catenary_from_name
 from plant_server.models.pantograph.params import load_params
 from plant_server.config.scenario import load_scenario
+from plant_server.calibration.checks import band, eigenmodes, mode_check
+from plant_server.calibration.settings import CATENARY_PREFIX, is_catenary
 from plant_server.calibration.stat_table import TableError, load_table
 from plant_server.calibration.steady import simulate_many
 from plant_server.validation.doc import IMG, document, figure
@@ -47,7 +52,10 @@ def en50367_target(v_kmh: float) -> float:
 def register(sub) -> None:
     p = sub.add_parser("validate", help="regenerate docs/validation.md (ours vs the thesis's Table 3.2)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="example:\n  plant-server validate\n  plant-server validate --params my-fit.toml "
+                       epilog="The calibrated set's fitted parameters (pantograph and catenary.* rules), its\n"
+                              "leave-speeds-out check and bounds come from its file's [calibration] table (written\n"
+                              "by plant-server calibrate); validate runs the rest itself (~200 runs, a few minutes).\n"
+                              "examples:\n  plant-server validate\n  plant-server validate --params my-fit.toml "
                               "--out /tmp/validation.md\nexit status: 0 written; 2 bad --params or missing files.")
     p.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE",
                    help="calibrated parameter set (default plant_server/data/thesis-2mass-calibrated.toml)")
@@ -77,13 +85,25 @@ def scenario_case(name: str, sets: list[str]) -> dict:
 
 
 def fitted_values(path: Path) -> tuple[dict, dict]:
-    """(fitted values, [calibration] table) of a parameter file; without [calibration]: the
-    values that differ from thesis-2mass."""
+    """(fitted values by flat name, catenary rules as catenary.NAME; [calibration] table) of a
+    parameter file; without [calibration]: the values that differ from thesis-2mass."""
     with open(path, "rb") as fh:
         info = tomllib.load(fh).get("calibration", {})
-    values = dict(load_params(str(path)).values)
+    p = load_params(str(path))
+    values = {**dict(p.values), **{CATENARY_PREFIX + k: v for k, v in p.catenary_rules}}
     names = info.get("fitted") or [k for k, v in load_params("thesis-2mass").values if values.get(k) != v]
     return {k: values[k] for k in names}, info
+
+
+def _modes(model: str, catenary: str, preload: float, direction: str, speeds) -> dict:
+    """Eigenmodes of a set on a catenary, checked against that catenary's span-passing band."""
+    from plant_server.plants.lumped import make_plant
+
+    plant = make_plant(model=model, catenary=catenary, direction=direction, preload=preload,
+                       speed_kmh=speeds[0], actuator="none")
+    lo, hi = speeds[0] / 3.6 / plant.catenary.span, speeds[-1] / 3.6 / plant.catenary.span
+    return {"band": (lo, hi), "modes": mode_check(eigenmodes(plant.chain), lo, hi),
+            "damping": plant.catenary.damping, "presag": plant.catenary.describe()["presag_max"]}
 
 
 def build(params_path: Path, workers: int = 2) -> dict:
@@ -92,13 +112,18 @@ def build(params_path: Path, workers: int = 2) -> dict:
     speeds = list(table.speed)
     fitted, info = fitted_values(params_path)
     model = 'plant.model="' + Path(params_path).resolve().as_posix().replace('"', '\\"') + '"'
-    ov = [f"plant.overrides.{k}={v!r}" for k, v in fitted.items()]
+    ov = [f"plant.catenary_params.{k[len(CATENARY_PREFIX):]}={v!r}" if is_catenary(k)
+          else f"plant.overrides.{k}={v!r}" for k, v in fitted.items()]
     series = {  # key -> (scenario, sets)
         "rep": ("syt7-open-50N", []), "cal": ("syt7-open-50N", [model]),
         "cal3": ("syt7-open-50N", ["plant.model=thesis-3mass", *ov]),
         "rep3": ("syt7-open-50N", ["plant.model=thesis-3mass"]),
         "cal_nosag": ("syt7-open-50N", [model, "plant.catenary_params.presag=0.0"]),
         "rep_nosag": ("syt7-open-50N", ["plant.catenary_params.presag=0.0"]),
+        # what made the std flat before issue 13: head units at the stagger, no catenary damper
+        "rep_b03": ("syt7-open-50N", ["plant.overrides.b=0.3"]),
+        "rep_nodamp": ("syt7-open-50N", ["plant.catenary_params.damping=0.0"]),
+        "rep_b03_nodamp": ("syt7-open-50N", ["plant.overrides.b=0.3", "plant.catenary_params.damping=0.0"]),
     }
     for tab, scen in CASES.items():
         if tab != "3.2":
@@ -123,16 +148,22 @@ def build(params_path: Path, workers: int = 2) -> dict:
         c = catenary_from_name(name)
         d = c.describe()
         cats[name] = {"span": c.span, "k_mean": c.k_mean, "k_min": d["k_min"], "k_max": d["k_max"],
-                      "presag": d["presag_max"]}
-    case_info = {}
+                      "presag": d["presag_max"], "presag_design_force": d["presag_design_force"],
+                      "damping": d["damping"]}
+    case_info, modes = {}, {}
     for tab, scen in CASES.items():
         c = scenario_case(scen, [])
         case_info[tab] = {"scenario": scen, "catenary": c["catenary"], "direction": c["direction"],
                           "preload": c["preload"], "aero": dict(zip(*thesis_table(c["direction"])))}
+        if tab in ("3.2", "3.3"):  # one case per catenary
+            for key, m in (("rep", "thesis-2mass"), ("cal", str(params_path))):
+                modes[(key, c["catenary"])] = _modes(m, c["catenary"], c["preload"], c["direction"], speeds)
     return {"table": table, "speeds": speeds, "res": res, "series": series, "fitted": fitted, "info": info,
             "params_rel": rel(params_path), "table_rel": f"{rel(Path(TABLE.partition('#')[0]))}#table_3_2",
-            "rep": dict(load_params("thesis-2mass").values), "cases": case_info,
-            "cal_values": dict(load_params(str(params_path)).values), "catenaries": cats,
+            "rep": dict(load_params("thesis-2mass").values), "cases": case_info, "modes": modes,
+            "cal_values": dict(load_params(str(params_path)).values),
+            "cal_rules": dict(load_params(str(params_path)).catenary_rules), "catenaries": cats,
+            "mode_hz": load_params("thesis-3mass").catenary_mode_hz,
             "en50367": [en50367_target(v) for v in speeds]}
 
 

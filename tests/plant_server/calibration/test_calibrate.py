@@ -120,9 +120,13 @@ def test_config_section_in_table_file(truth_table, tmp_path):
 
 def test_default_parameters_are_the_physical_ones():
     from plant_server.calibration.fit import default_fit_params
-    got = {p.name: (p.lo, p.hi, p.start) for p in default_fit_params("thesis-2mass")}
-    assert set(got) == {"m1", "k1", "c1", "c2"}
-    assert all(lo <= start <= hi for lo, hi, start in got.values())
+    table = load_table(f"{THESIS_TABLES}#table_3_2")
+    got = {p.name: (p.lo, p.hi, p.start) for p in default_fit_params("thesis-2mass", table=table)}
+    # the catenary's transferable rules and the frame damper; starts = the data's values
+    assert got == {"catenary.damping_factor": (0.25, 1.7, 1.0), "catenary.presag_design_force": (0.0, 150.0, 100.0),
+                   "c2": (20.0, 150.0, 90.0)}
+    # no catenary rule to fit on the analytic catenary
+    assert {p.name for p in default_fit_params("thesis-2mass")} == {"c2"}
 
 
 GOOD = ('catenary = "SYT 7.0/9.8"\ndirection = "open"\npreload = 50.0\nspeed = [200, 250]\n'
