@@ -26,7 +26,6 @@ wire profile moves under the head) counts as far off (FAILED_RESIDUAL) and is li
 """
 from __future__ import annotations
 
-import math
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace

@@ -117,9 +117,12 @@ def _table_3_2(data: dict) -> list[str]:
     rep_ratio = [a["std"] / sd for a, sd in zip(r["rep"], t.std)]
     mean_err = max(abs(s["mean"] / m - 1) for k in ("rep", "cal") for s, m in zip(r[k], t.mean))
     rep = r["rep"]
-    L += ["", f"- Means (inputs): within {100 * mean_err:.2f} % for both sets — the static equilibrium holds "
-          "(what is left is the frame-to-roof spring, k2 = 50 N/m, at the mean frame height, which pre-sag and "
-          "uplift shift by centimetres: about 1 N).",
+    nodamp_err = max(abs(s["mean"] / m - 1) for s, m in zip(r["rep_nodamp"], t.mean))
+    L += ["", f"- Means (inputs): within {100 * mean_err:.2f} % for both sets. What is left is the frame-to-roof "
+          "spring, k2 = 50 N/m, at the frame's mean height (mean F_c = preload + uplift - k2 mean(z_frame); "
+          "tests/plant_server/validation/test_thesis_scenarios.py checks that balance): the pre-sagged wire and "
+          "the catenary damper hold the frame lower on average (without the damper the representative set's "
+          f"means are within {100 * nodamp_err:.2f} %).",
           f"- Representative set (not tuned): std {min(rep_ratio):.2f}–{max(rep_ratio):.2f} of the thesis's, "
           f"RMS {100 * _rel_rms(rep, t.std):.1f} %; it rises {rep[-1]['std'] / rep[0]['std']:.2f}× from "
           f"{v[0]:g} to {v[-1]:g} km/h (the thesis: {t.std[-1] / t.std[0]:.2f}×).",
@@ -201,25 +204,35 @@ def _plausibility(data: dict) -> list[str]:
 
 def _diagnosis(data: dict) -> list[str]:
     r, v, t = data["res"], data["speeds"], data["table"]
+    std = {k: [s["std"] for s in r[k]] for k in ("rep", "rep_b03", "rep_nodamp", "rep_b03_nodamp")}
+    ratio = {k: x[-1] / x[0] for k, x in std.items()}
     L = ["## Why the std used to be flat", "",
          "Before issue 13 our Table 3.2 std was flat, 5.75–6.49 N over 175–300 km/h, a quarter of the "
          "thesis's. This document used to blame a pantograph that \"follows the wire more gently\"; that was "
-         "wrong. The cause was the head's roll geometry: the two suspension units sat at ±0.3 m from the "
-         "centre (b = 0.3 m), exactly at the ±0.3 m stagger, so at a support, where the wire is at the "
-         "stagger, the roll added a compliance y²/(k1 b²) = 1/k1 to the contact point: the head became "
-         "twice as soft exactly where the catenary is stiff, and the support/mid-span stiffness contrast "
-         "that drives the span-passing force was cut down. The missing catenary damper took away the rest. "
-         "The representative set now has b = 0.6 m (units under the ends of ~1.2 m strips; "
-         "plant_server/data/pantographs.toml) and the catenary a damper of 2 √(Tρ). With today's plant "
-         "(per-unit stops, contact spring-damper, pre-sag rule), putting either back:", ""]
+         "wrong: the pantograph's vertical values were the same then as now. Two things in the plant were "
+         "missing or wrong. The head's two suspension units sat at ±0.3 m (b = 0.3 m), exactly at the ±0.3 m "
+         "stagger: at a support, where the wire is at the stagger, the roll added a compliance "
+         "y²/(k1 b²) = 1/k1 to the contact point and cut the support/mid-span stiffness contrast that drives "
+         "the span-passing force. And the catenary had no damper, so the wire profile moving under the head "
+         "(its slope times the speed, a rate that grows with speed) met no resistance. The representative "
+         "set now has b = 0.6 m (units under the ends of ~1.2 m strips; plant_server/data/pantographs.toml) "
+         "and the catenary a damper of 2 √(Tρ). Putting either back in today's plant (per-unit stops, "
+         "contact spring-damper, pre-sag rule: not the old plant, so not the old numbers):", ""]
     L += _hdr("representative set", *[f"{x:g} km/h" for x in v], f"{v[-1]:g}/{v[0]:g}")
     rows = [("as shipped (b 0.6 m, catenary damper)", "rep"), ("b = 0.3 m", "rep_b03"),
             ("no catenary damper", "rep_nodamp"), ("b = 0.3 m and no catenary damper", "rep_b03_nodamp")]
     for label, key in rows:
-        st = [s["std"] for s in r[key]]
-        L.append(_row([label, *[f"{x:.2f}" for x in st], f"{st[-1] / st[0]:.2f}"]))
+        L.append(_row([label, *[f"{x:.2f}" for x in std[key]], f"{ratio[key]:.2f}"]))
     L.append(_row(["thesis Table 3.2", *[f"{x:.2f}" for x in t.std], f"{t.std[-1] / t.std[0]:.2f}"]))
-    return L + [""]
+    L += ["", f"What the numbers show now: the catenary damper carries the rise. Without it the std is "
+          f"{min(std['rep_nodamp']):.1f}–{max(std['rep_nodamp']):.1f} N and rises only {ratio['rep_nodamp']:.2f}× "
+          f"(b = 0.6 m) or {ratio['rep_b03_nodamp']:.2f}× (b = 0.3 m: flat, as before); with it, "
+          f"{ratio['rep']:.2f}× (b = 0.6 m) and {ratio['rep_b03']:.2f}× (b = 0.3 m). So b = 0.3 m flattens the "
+          "std only where the damper is missing (as in the old plant, whose smaller pre-sag also left more of "
+          "the stiffness contrast to the roll: the issue's audit found 5.1 → 18.8 N with b = 0.6 m there), "
+          "while the damper, whose force grows with the speed, is what makes today's std rise like the "
+          "thesis's. Its size is therefore the first thing the calibration fits.", ""]
+    return L
 
 
 def _predictions(data: dict) -> list[str]:
