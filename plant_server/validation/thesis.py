@@ -54,7 +54,7 @@ def register(sub) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="The calibrated set's fitted parameters (pantograph and catenary.* rules), its\n"
                               "leave-speeds-out check and bounds come from its file's [calibration] table (written\n"
-                              "by plant-server calibrate); validate runs the rest itself (~200 runs, a few minutes).\n"
+                              "by plant-server calibrate); validate runs the rest itself (90 steady runs, a few minutes).\n"
                               "examples:\n  plant-server validate\n  plant-server validate --params my-fit.toml "
                               "--out /tmp/validation.md\nexit status: 0 written; 2 bad --params or missing files.")
     p.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE",
