@@ -133,7 +133,8 @@ def test_rk4_with_the_damped_contact_matches_solve_ivp(model):
         assert y[3] == 1.0 and y[-3] == 0.0  # in contact, stops idle: a smooth case
         error = max(error, float(np.max(np.abs(np.array(plant.state) - sol.sol(plant.t)))))
     assert speed.position(plant.t) < 60.0  # inside one span: no stagger kink
-    assert error < (5e-6 if model == "thesis-3mass" else 1e-8)
+    # the bounds of test_model_integrator.py: RK4's (omega_max h)^4, the thesis head's roll included
+    assert error < {"thesis-3mass": 5e-6, "thesis-2mass": 3e-8}.get(model, 1e-8)
 
 
 def test_each_suspension_unit_has_its_own_stop_and_the_roll_is_bounded():
