@@ -8,14 +8,18 @@ system, and the catenary's matrix S = K + a0 M + a1 C stays factorised for the w
   the contact point on the contact wire at the step's end);
 - the contact force F, the slack droppers' corrections c (a slack dropper's linear force
   N0 + k_d B^T u cancelled by an equal load, the columns S^-1 B precomputed) and the
-  pantograph's coordinates q (small dense Newmark matrix, the stroke stop as a
-  piecewise-linear spring) solve one small dense system; its active sets (contact
-  closed?, which droppers slack, stop side) are found by iterating to a fixed point
-  (usually 1-2 passes, warm-started from the last step);
+  pantograph's coordinates q (small dense Newmark matrix, the stroke stops as
+  piecewise-linear springs) solve one small dense system; its active sets (contact
+  closed?, which droppers slack, each stop's side) are found by iterating to a fixed
+  point (usually 1-2 passes, warm-started from the last step);
 - then u = u0 + G F + Z_s c.
 
-So the contact stiffness (50 kN/m), the slack droppers and the stop are all treated
+So the contact stiffness (50 kN/m), the slack droppers and the stops are all treated
 implicitly and exactly (no lagged forces, no stability limit), and nothing is refactorised.
+
+Stops as in models/pantograph/dynamics.py: a head without roll has one stop of ks on its
+stroke d.q = z_head - z_below; a rolling head has one stop of ks/2 in each suspension unit,
+on the unit's stroke z_head +- b roll - z_below, so the stops bound the roll as well.
 """
 
 from __future__ import annotations
@@ -51,14 +55,14 @@ class CoupledStepper:
         m, hd = chain.n_q, chain.n_bodies - 1
         self.m, self.head = m, hd
         self.e_head = np.eye(m)[hd]
-        self.d = self.e_head - (np.eye(m)[hd - 1] if hd else 0.0)  # stop: head relative to the body below
-        self.dd = np.outer(self.d, self.d)
+        self.d = self.e_head - (np.eye(m)[hd - 1] if hd else 0.0)  # head relative to the body below
+        self.stops = self._stop_units()
         self.e_aero = np.eye(m)[chain.aero_body]
         self.kc = chain.k_contact
         self.pen0 = chain.f_static / chain.k_contact  # contact spring's static compression
         nd = model.N0.size
         self.n, self.nd = model.n, nd
-        self.on, self.slack, self.sigma = False, np.zeros(nd, dtype=bool), 0
+        self.on, self.slack, self.sigma = False, np.zeros(nd, dtype=bool), self._no_stop
         self.passes_max, self.unconverged = 0, 0
         self._rhs = np.zeros((model.n, 2), order="F")
         self.reset_state()
@@ -68,7 +72,38 @@ class CoupledStepper:
         self.u, self.v, self.a = np.zeros(n), np.zeros(n), np.zeros(n)
         self.q, self.qd, self.qdd = np.zeros(m), np.zeros(m), np.zeros(m)
         self.F = self.f_stop = 0.0
-        self.on, self.slack[:], self.sigma = False, False, 0
+        self.on, self.slack[:], self.sigma = False, False, self._no_stop
+
+    def _stop_units(self) -> tuple:
+        """(stroke vector, stiffness, outer product) of each stop: one on the head's stroke,
+        or, for a rolling head, one of ks/2 per suspension unit (stroke d.q +- b roll)."""
+        chain, ks = self.chain, self.chain.ks
+        if chain.i_roll < 0:
+            units = ((self.d, ks),)
+        else:
+            e_roll = np.eye(self.m)[chain.i_roll]
+            units = tuple((self.d + sign * chain.b * e_roll, 0.5 * ks) for sign in (1.0, -1.0))
+        self._no_stop = (0,) * len(units)
+        return tuple((dv, k, np.outer(dv, dv)) for dv, k in units)
+
+    def _stop_terms(self, sigma) -> tuple:
+        """(matrix, load) the active stops add to the pantograph's rows: a stop on side s
+        (+-1) beyond its free stroke ds is the spring k (d.q - s ds) on its stroke d.q."""
+        ds = self.chain.ds
+        mats = [k * dd for (_, k, dd), sg in zip(self.stops, sigma) if sg]
+        loads = [(sg * k * ds) * dv for (dv, k, _), sg in zip(self.stops, sigma)]
+        mat = mats[0] if len(mats) == 1 else (mats[0] + mats[1] if mats else 0.0)
+        return mat, (loads[0] if len(loads) == 1 else loads[0] + loads[1])
+
+    def _stop_sides(self, q) -> tuple:
+        ds = self.chain.ds
+        return tuple(1 if (rel := float(dv @ q)) > ds else (-1 if rel < -ds else 0) for dv, _, _ in self.stops)
+
+    def _stop_force(self, q, sigma) -> float:
+        """Vertical force of the stops on the head (the sum over the units), N."""
+        ds = self.chain.ds
+        forces = [-k * (float(dv @ q) - sg * ds) if sg else 0.0 for (dv, k, _), sg in zip(self.stops, sigma)]
+        return forces[0] if len(forces) == 1 else forces[0] + forces[1]
 
     def r_vec(self, y: float) -> np.ndarray:
         """Contact point on the strip: z_head + y roll."""
@@ -86,16 +121,17 @@ class CoupledStepper:
         gZ = gv @ side.Z[gi]                       # = B^T S^-1 g (S symmetric)
         BTu0 = u0[model.d_up] - u0[model.d_cw]
         N0 = model.N0
-        ks, ds = self.chain.ks, self.chain.ds
+        ks = self.chain.ks
         on, slack, sigma = self.on, self.slack.copy(), self.sigma
         for passes in range(1, MAX_PASSES + 1):
             s = np.flatnonzero(slack)
             ns = s.size
             A = np.zeros((m + 1 + ns, m + 1 + ns))
             b = np.zeros(m + 1 + ns)
-            A[:m, :m] = Sp + (ks * self.dd if sigma else 0.0)
+            stop_mat, stop_load = self._stop_terms(sigma)
+            A[:m, :m] = Sp + stop_mat
             A[:m, m] = r
-            b[:m] = bq + (sigma * ks * ds) * self.d
+            b[:m] = bq + stop_load
             if on:
                 A[m, :m] = -kc * r
                 A[m, m] = 1.0 + kc * gG
@@ -115,10 +151,7 @@ class CoupledStepper:
             if self.slack_on:
                 n_lin = N0 + kd * (BTu0 + gZ * F + side.BZ[:, s] @ c)
                 new_slack = n_lin < 0.0
-            new_sigma = 0
-            if ks:
-                rel = float(self.d @ q)
-                new_sigma = 1 if rel > ds else (-1 if rel < -ds else 0)
+            new_sigma = self._stop_sides(q) if ks else self._no_stop
             if new_on == on and new_sigma == sigma and np.array_equal(new_slack, slack):
                 break
             on, slack, sigma = new_on, new_slack, new_sigma
@@ -126,8 +159,7 @@ class CoupledStepper:
             self.unconverged += 1
         self.passes_max = max(self.passes_max, passes)
         self.on, self.slack, self.sigma = on, slack, sigma
-        f_stop = -ks * (float(self.d @ q) - sigma * ds) if sigma else 0.0
-        return q, (F if on else 0.0), s, c, f_stop
+        return q, (F if on else 0.0), s, c, self._stop_force(q, sigma)
 
     # -- static equilibrium ----------------------------------------------------------
     def static(self, x: float, y: float, f_ext: np.ndarray) -> None:
