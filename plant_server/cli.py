@@ -117,16 +117,33 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return p
 
 
+def _statistics_lines(s: dict) -> list[str]:
+    """The contact force's statistics, the uplift at the support (FE plant) and, for the EN 50318
+    reference case, each quantity against its range."""
+    cf = s.get("contact_force") or {}
+    lines = []
+    if cf:
+        lines.append("contact force: mean {mean:.1f} N  std {std:.1f} N  max {max:.1f} N  min {min:.1f} N  "
+                     "stat_max {stat_max:.1f} N  stat_min {stat_min:.1f} N  loss {loss_pct:.2f} %".format(
+                         **{k: (v if v is not None else float('nan'))
+                            for k, v in cf.items() if isinstance(v, (int, float, type(None)))}))
+    up = (s.get("catenary") or {}).get("uplift_at_support_mm")
+    if up is not None:
+        lines.append(f"uplift of the contact wire at the support: max {up:.1f} mm "
+                     f"(support at x = {s['catenary'].get('support_x_m') or 0.0:g} m)")
+    if s.get("en50318"):
+        from .analysis.en50318 import check_lines
+        lines += check_lines(s["en50318"])
+    return lines
+
+
 def _print_summary(res, label: str) -> None:
     s = res.summary
-    cf = s.get("contact_force") or {}
     rate = f"{s['steps_per_s']:,.0f} steps/s" if s.get("steps_per_s") else "-"
     wall = f"{s['wall_s']:.2f} s" if s.get("wall_s") is not None else "-"
     print(f"{label}: {s.get('steps')} steps over {s.get('transport')} in {wall} ({rate})")
-    if cf:
-        print("contact force: mean {mean:.1f} N  std {std:.1f} N  max {max:.1f} N  min {min:.1f} N  "
-              "loss {loss_pct:.2f} %".format(**{k: (v if v is not None else float('nan'))
-                                               for k, v in cf.items() if isinstance(v, (int, float, type(None)))}))
+    for line in _statistics_lines(s):
+        print(line)
     for p in s.get("periods") or []:  # a speed-profile run: statistics per steady-speed period
         print(f"  steady {p.get('speed_kmh', 0):5.0f} km/h, t {p.get('t_start', 0):6.1f}–{p.get('t_end', 0):6.1f} s: "
               f"mean {p.get('mean') or float('nan'):.1f} N  std {p.get('std') or float('nan'):.1f} N")
@@ -163,10 +180,9 @@ def _report(args) -> int:
         print(f"plant-server report: {args.dir} has no trace.csv; give a results folder", file=sys.stderr)
         return EXIT_USAGE
     s = build_report(args.dir, plots=not args.no_plots)
-    cf = s.get("contact_force") or {}
     print(f"{args.dir}: {s.get('last_complete_step')} last complete step, complete={s.get('complete')}")
-    if cf:
-        print(f"contact force: mean {cf.get('mean')} std {cf.get('std')} max {cf.get('max')} min {cf.get('min')}")
+    for line in _statistics_lines(s):
+        print(line)
     return EXIT_OK
 
 

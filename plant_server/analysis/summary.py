@@ -7,7 +7,9 @@ each number is documented with the code that computes it:
 * contact-force statistics - :mod:`plant_server.analysis.contact`;
 * spectrum, band RMS and the passing-frequency bands - :mod:`plant_server.analysis.spectra`;
 * steady-speed periods - :mod:`plant_server.analysis.periods`;
-* per-span peak-to-peak - :func:`per_span` below.
+* per-span peak-to-peak - :func:`per_span` below;
+* uplift of the contact wire at the supports (FE plant) - :mod:`plant_server.analysis.uplift`;
+* the EN 50318 quantities against their ranges - :mod:`plant_server.analysis.en50318`.
 """
 from __future__ import annotations
 
@@ -17,8 +19,10 @@ from typing import Any, Mapping
 import numpy as np
 
 from plant_server.analysis.contact import STAT_KEYS, force_statistics, lowpass
+from plant_server.analysis.en50318 import en50318_check
 from plant_server.analysis.periods import steady_periods
 from plant_server.analysis.spectra import band_rms, passing_bands, passing_frequencies, spectrum, window_enbw
+from plant_server.analysis.uplift import support_uplift
 from plant_server.analysis.window import evaluation_window
 
 __all__ = ["per_span", "analyse", "jsonable"]
@@ -182,6 +186,9 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
     roll = _col(trace, "roll")
     if roll is not None:
         result["roll"] = _series_block(x, roll, mask, span, window)
+    uplift = _col(trace, "uplift_support")
+    if uplift is not None and x is not None:
+        result["catenary"] = support_uplift(x, uplift, mask, span)
 
     # passing frequencies from the speed actually run over the window
     speed = None
@@ -219,6 +226,11 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
             notes.append(f"no band RMS: {exc}")
     result["bands"] = bands
     result["window"] = window
+    control = _col(trace, "control_force")
+    check = en50318_check(result, plant.get("model") or {}, filter_hz,
+                          controlled=control is not None and bool((control != 0.0).any()))
+    if check is not None:
+        result["en50318"] = check
 
     has_profile = bool(((meta.get("scenario") or {}).get("plant") or {}).get("speed_profile"))
     if v is not None and n >= 3 and (has_profile or (passing or {}).get("speed_varies")):

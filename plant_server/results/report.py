@@ -20,10 +20,10 @@ from plant_server.results.trace import read_trace
 
 __all__ = ["build_report", "trace_sha256", "ANALYSIS_KEYS"]
 
-ANALYSIS_KEYS = ("contact_force", "contact_force_unfiltered", "head", "roll", "bands",
-                 "passing", "window", "periods", "notes")
+ANALYSIS_KEYS = ("contact_force", "contact_force_unfiltered", "head", "roll", "catenary", "bands",
+                 "passing", "window", "en50318", "periods", "notes")
 TRACE_COLUMNS = ("k", "t", "x", "v", "contact_force", "in_contact", "z_head", "roll",
-                 "z_frame", "control_force")
+                 "z_frame", "control_force", "uplift_support")
 
 
 def trace_sha256(path, nbytes: int | None = None) -> str:

@@ -17,17 +17,17 @@ import argparse
 import math
 import pickle
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from plant_server.models.fe import static as fe_static
 from plant_server.models.fe.model import _cached, fe_model
-from plant_server.models.fe.params import EN50318_FILE, fe_catenary_params
+from plant_server.analysis.en50318 import en50318_ranges
+from plant_server.models.fe.params import fe_catenary_params
 from plant_server.validation.runs import en50318_case, fe_std, lumped_std
 from plant_server.validation.wave import pulse_speed, pulse_speed_in_model
-from plant_server.validation.fe_doc import render
+from plant_server.validation.fe_doc import PRESAG_BEFORE, render
 from plant_server.models.pantograph.params import load_params
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -36,11 +36,6 @@ CH8_SPANS, CH8_SKIP = 10, 3
 PARTING_REL = 0.20  # a lumped model "parts" from the FE one where their std differ by more than this
 
 __all__ = ["main", "collect"]
-
-
-def ranges() -> dict:
-    with open(EN50318_FILE, "rb") as fh:
-        return tomllib.load(fh)["ranges"]
 
 
 def static_rows() -> list[dict]:
@@ -133,8 +128,8 @@ def sensitivity() -> list[dict]:
     for speed, label, cp in ((300.0, "droppers linear (no slack)", {"slack_droppers": 0}),
                              (300.0, f"damping ratio >= {zeta:g} over 1-20 Hz (Rayleigh x {lift:.2f})",
                               {"damping_ratio": zeta * lift}),
-                             (300.0, "no pre-sag", {"presag": 0.0}),
-                             (250.0, "no pre-sag", {"presag": 0.0})):
+                             (300.0, PRESAG_BEFORE, {"presag": 0.055}),
+                             (250.0, PRESAG_BEFORE, {"presag": 0.055})):
         rows.append(sensitivity_row(speed, label, cp))
     return rows
 
@@ -217,7 +212,7 @@ def figures(cases: dict, ch8_data: dict | None, img: Path) -> dict:
 
 def collect(quick: bool = False) -> dict:
     t0 = time.perf_counter()
-    data: dict = {"ranges": ranges()}
+    data: dict = {"ranges": en50318_ranges()}
     print("EN 50318 cases ...", flush=True)
     _cached.cache_clear()  # so that the 300 km/h case's build time is a real one (the Cost section)
     data["cases"] = {v: en50318_case(v, keep_trace=True) for v in (300.0, 250.0)}

@@ -1,12 +1,11 @@
-"""Runs behind docs/fe-validation.md and bench/fe_plant.py: in-process, passive (u = 0),
-the standard's processing (analysis.contact_statistics: 20 Hz low-pass over the whole
-record, then the window of whole spans left after skip_spans at each end; contact loss on
-the unfiltered force).
+"""Runs behind docs/fe-validation.md and bench/fe_plant.py: in-process, passive (u = 0).
 
 EN 50318 case: 10 spans of 60 m, the pantograph runs x = 0..600 m, skip_spans = 4 leaves
-spans 5 and 6 (x = 240..360 m). Uplift at the support: the largest uplift of the contact
-wire (from its static position) during the run at the supports that bound or lie in the
-window (x = 240, 300, 360 m).
+spans 5 and 6 (x = 240..360 m). Its numbers come out of analysis.summary.analyse, the very
+function that writes a run's summary.json (20 Hz low-pass over the whole record, then the
+window; contact loss on the unfiltered force; the uplift at the support from the plant's
+``uplift_support`` measurement, analysis/uplift.py), so `plant-server run
+scenarios/en50318_300.toml` gives the same numbers.
 """
 
 from __future__ import annotations
@@ -17,6 +16,7 @@ import time
 import numpy as np
 
 from plant_server.analysis.contact import contact_statistics
+from plant_server.analysis.summary import analyse
 from plant_server.plants.fe import make_fe_plant
 
 KMH = 3.6
@@ -26,25 +26,29 @@ __all__ = ["run_passive", "en50318_case", "lumped_std", "fe_std", "STAT_KEYS"]
 
 
 def run_passive(plant, distance: float, *, supports: bool = False) -> dict:
-    """Step ``plant`` with u = 0 over ``distance`` m; arrays t, x, force (+ support uplifts)."""
+    """Step ``plant`` with u = 0 over ``distance`` m; arrays t, x, force, uplift_support (the
+    FE plant's measurement; absent for a plant without it) and, with ``supports``, the uplift
+    at every support at every step."""
     v = plant.speed.velocity(plant.t0)
     n = int(math.ceil(distance / v / plant.dt))
     names = [m for m, _ in plant.measurements]
-    ix, ifc = names.index("x"), names.index("contact_force")
+    cols = {"x": names.index("x"), "force": names.index("contact_force")}
+    if "uplift_support" in names:
+        cols["uplift_support"] = names.index("uplift_support")
     y = plant.reset()
-    xs, fs = np.empty(n + 1), np.empty(n + 1)
-    xs[0], fs[0] = y[ix], y[ifc]
+    rows = np.empty((n + 1, len(y)))
+    rows[0] = y
     ups = np.zeros((n + 1, plant.model.mesh.spans + 1)) if supports else None
     step = plant.step
     u = [0.0]
     t0 = time.perf_counter()
     for k in range(1, n + 1):
-        y = step(u)
-        xs[k], fs[k] = y[ix], y[ifc]
+        rows[k] = step(u)
         if supports:
             ups[k] = plant.support_uplifts()
     wall = time.perf_counter() - t0
-    out = {"t": plant.t0 + plant.dt * np.arange(n + 1), "x": xs, "force": fs, "wall_s": wall, "steps": n}
+    out = {"t": plant.t0 + plant.dt * np.arange(n + 1), **{key: rows[:, i].copy() for key, i in cols.items()},
+           "wall_s": wall, "steps": n}
     if supports:
         out["support_uplift"] = ups
     return out
@@ -58,18 +62,20 @@ def en50318_case(speed_kmh: float, catenary_params: dict | None = None, substeps
                           speed_kmh=speed_kmh, actuator="none", substeps=substeps)
     build = time.perf_counter() - t_build
     span, spans = plant.model.mesh.span, plant.model.mesh.spans
-    skip = (spans - 2) // 2  # the two central spans
     r = run_passive(plant, span * spans, supports=True)
-    st = contact_statistics(r["t"], r["x"], r["force"], span=span, skip_spans=skip, filter_hz=20.0)
-    w = st["window"]
-    j0 = int(round(w["x_start"] / span))
-    j1 = int(round(w["x_end"] / span))
-    uplift = r["support_uplift"][:, j0:j1 + 1].max(axis=0)
-    out = {k: float(st[k]) for k in STAT_KEYS}
-    out.update(uplift_at_support_mm=float(uplift.max() * 1e3),
-               uplift_each_mm=[float(u * 1e3) for u in uplift], window=w, build_s=build,
-               wall_s=r["wall_s"], steps=r["steps"], speed_kmh=float(speed_kmh),
-               passes_max=plant.stepper.passes_max, unconverged=plant.stepper.unconverged)
+    model = plant.describe()
+    meta = {"plant": {"span": span, "droppers": model["catenary"]["droppers"], "speed_kmh": speed_kmh,
+                      "model": model}}
+    trace = {"t": r["t"], "x": r["x"], "contact_force": r["force"], "uplift_support": r["uplift_support"]}
+    res = analyse(trace, meta, {"skip_spans": (spans - 2) // 2, "filter_hz": 20.0})  # the two central spans
+    out = {k: float(res["contact_force"][k]) for k in STAT_KEYS}
+    cat = res["catenary"]
+    out.update(uplift_at_support_mm=float(cat["uplift_at_support_mm"]),
+               uplift_each_mm=[p["max_mm"] for p in cat["per_support"]],
+               uplift_support_x_m=[p["x_m"] for p in cat["per_support"]], window=res["window"],
+               en50318=res.get("en50318"), build_s=build, wall_s=r["wall_s"], steps=r["steps"],
+               speed_kmh=float(speed_kmh), passes_max=plant.stepper.passes_max,
+               unconverged=plant.stepper.unconverged)
     if keep_trace:
         out["trace"] = r
     return out

@@ -1,35 +1,27 @@
 """EN 50318 validation of the FE catenary plant: the reference case at 250 and 300 km/h
 against the standard's ranges (data/en50318.toml [ranges]), with the standard's processing
-(validation/runs.en50318_case: 20 Hz filter, spans 5-6 of 10, contact loss unfiltered).
+(validation/runs.en50318_case: 20 Hz filter, spans 5-6 of 10, contact loss unfiltered, the
+uplift at the support from the plant's measurement), the very analysis summary.json gets.
 
-The model's inputs are the reference data as shipped, nothing tuned. Quantities that fall
-outside their range with those inputs are strict xfails: they are reported, not hidden, and
-a change that brings one inside makes its test fail until this list and
-docs/fe-validation.md are updated. Why we believe they fall outside: docs/fe-validation.md.
+The model's inputs are the reference data as shipped (pre-sag 0: data/en50318.toml says why),
+nothing tuned: every one of the 16 quantities is a strict test. A normal `plant-server run`
+of the reference scenario must report the same numbers, with the ranges beside them.
 """
 
 from __future__ import annotations
 
-import tomllib
+import json
 
 import pytest
 
-from plant_server.models.fe.params import EN50318_FILE
+from conftest import ROOT
+from plant_server.analysis.en50318 import QUANTITIES, en50318_ranges
 from plant_server.validation.runs import en50318_case
 
 pytestmark = pytest.mark.slow
 
-with open(EN50318_FILE, "rb") as fh:
-    RANGES = tomllib.load(fh)["ranges"]
-QUANTITIES = ("mean", "std", "stat_max", "stat_min", "max", "min", "uplift_at_support_mm", "loss_pct")
-# outside the range with the shipped reference data (docs/fe-validation.md says why)
-OUTSIDE = {
-    (250, "std"), (250, "stat_max"), (250, "stat_min"), (250, "min"), (250, "uplift_at_support_mm"),
-    (300, "std"), (300, "stat_max"), (300, "stat_min"), (300, "max"), (300, "uplift_at_support_mm"),
-}
-REASON = ("outside the EN 50318 range with the reference data as shipped (force varies more, wire lifts less "
-          "at the supports than the reference results; the 0.055 m pre-sag, marked 'secondary' in the data, is "
-          "what we believe differs from the standard): docs/fe-validation.md")
+RANGES = en50318_ranges()
+KEYS = [q[0] for q in QUANTITIES]
 
 
 @pytest.fixture(scope="module")
@@ -37,14 +29,14 @@ def cases():
     return {v: en50318_case(float(v)) for v in (250, 300)}
 
 
-def _params():
-    for v in (250, 300):
-        for q in QUANTITIES:
-            marks = [pytest.mark.xfail(strict=True, reason=REASON)] if (v, q) in OUTSIDE else []
-            yield pytest.param(v, q, marks=marks, id=f"{v}-{q}")
+def test_the_ranges_are_the_16_quantities_of_the_standard():
+    assert sorted(RANGES) == ["250", "300"]
+    for v in RANGES.values():
+        assert sorted(v) == sorted(KEYS) and all(lo <= hi for lo, hi in v.values())
 
 
-@pytest.mark.parametrize("speed, quantity", list(_params()))
+@pytest.mark.parametrize("speed", [250, 300])
+@pytest.mark.parametrize("quantity", KEYS)
 def test_en50318_quantity_is_inside_its_range(cases, speed, quantity):
     lo, hi = RANGES[str(speed)][quantity]
     value = cases[speed][quantity]
@@ -55,22 +47,40 @@ def test_en50318_quantity_is_inside_its_range(cases, speed, quantity):
 def test_the_evaluation_window_is_spans_5_and_6_of_10(cases, speed):
     w = cases[speed]["window"]
     assert (w["x_start"], w["x_end"], w["spans"], w["reduced"]) == (240.0, 360.0, 2, False)
+    assert cases[speed]["uplift_support_x_m"] == [240.0, 300.0, 360.0]
+
+
+@pytest.mark.parametrize("speed", [250, 300])
+def test_the_run_is_recognised_as_the_reference_case(cases, speed):
+    check = cases[speed]["en50318"]
+    assert check["reference_case"] and check["differs"] == []
+    assert check["inside"] == check["of"] == 8
 
 
 def test_the_active_set_iteration_always_converged(cases):
     assert all(c["unconverged"] == 0 for c in cases.values())
 
 
-def test_the_300_kmh_case_costs_well_under_a_few_minutes(cases):
-    # bench/fe_plant.py measures the budget (< 60 s); here only a guard against a gross regression
-    c = cases[300]
-    assert c["build_s"] + c["wall_s"] < 180.0
+def test_the_pre_sag_shipped_before_is_not_the_reference_case():
+    """0.055 m, a third party's assumption (data/en50318.toml): the check says the run differs."""
+    case = en50318_case(300.0, {"presag": 0.055})
+    check = case["en50318"]
+    assert not check["reference_case"] and any("presag" in d for d in check["differs"])
 
 
-@pytest.mark.parametrize("speed", [250, 300])
-def test_without_the_pre_sag_every_quantity_is_inside_its_range(speed):
-    """The sensitivity run docs/fe-validation.md rests its explanation on (not the table):
-    the same case with the contact wire level between supports."""
-    case = en50318_case(float(speed), {"presag": 0.0})
-    outside = {q: case[q] for q in QUANTITIES if not RANGES[str(speed)][q][0] <= case[q] <= RANGES[str(speed)][q][1]}
-    assert not outside
+def test_plant_server_run_reports_every_quantity_with_its_range(cases, run_cli, tmp_path):
+    out = tmp_path / "run"
+    proc = run_cli("plant_server", "run", str(ROOT / "scenarios" / "en50318_300.toml"), "--out", str(out),
+                   "--no-plots", timeout=600.0)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    ours = cases[300]
+    for key, block, _, _ in QUANTITIES:
+        assert summary[block][key] == pytest.approx(ours[key], rel=1e-9, abs=1e-9), key
+    assert summary["catenary"]["uplift_at_support_mm"] == pytest.approx(ours["uplift_at_support_mm"], rel=1e-12)
+    assert summary["en50318"]["reference_case"] and summary["en50318"]["inside"] == 8
+    text = proc.stdout
+    assert "EN 50318 at 300 km/h: 8 of 8 inside" in text and "OUT" not in text
+    assert "uplift of the contact wire at the support: max" in text
+    for label in ("stat_max = mean + 3 std", "actual min", "uplift at the support", "contact loss"):
+        assert label in text

@@ -35,7 +35,7 @@ def en50318_static_params(**extra) -> dict:
     return {"span": p["span"], "dropper_positions": p["dropper_positions"],
             "messenger_tension": p["messenger_tension"], "contact_tension": p["contact_tension"],
             "contact_mass": p["contact_mass"], "stitch_length": 0.0, "stitch_tension": 0.0,
-            "zigzag": p["zigzag"], "presag": p["presag_m"] / p["span"],
+            "zigzag": p["zigzag"], "presag": p["presag_m"],
             "dropper_stiffness": p["dropper_stiffness"], "steady_arm_stiffness": p["steady_arm_stiffness"],
             "messenger_support_stiffness": p["messenger_support_stiffness"], **extra}
 
@@ -252,7 +252,8 @@ def test_the_control_force_acts_on_the_frame_within_the_limits():
     st = plant.stepper
     st.static(150.0, 0.0, plant._forces(0.0, 20.0))
     assert st.F == pytest.approx(140.0 - plant.chain.stiffness[0] * st.q[0], rel=1e-9)
-    assert st.F == pytest.approx(140.0, abs=1.5)  # the roof spring (50 N/m) takes under a newton
+    # the roof spring (50 N/m) takes k2 times the frame's rise, about the wire's static uplift F / k(x)
+    assert st.F == pytest.approx(140.0 - 50.0 * 140.0 / plant.model.k_at(150.0), rel=0.01)
     plant.reset()
     forces = [dict(zip(names, plant.step([20.0])))["contact_force"] for _ in range(400)]
     assert max(forces) > 135.0 and np.mean(forces) > 125.0  # the frame pushes the head into the wire
