@@ -37,7 +37,8 @@ def main(argv=None) -> int:
     total, r = best
     print(f"EN 50318, {a.speed:g} km/h, 10 spans, {r['steps']} steps of 1 ms, substeps {a.substeps}")
     print(f"  build  {r['build_s']:.2f} s   run  {r['wall_s']:.2f} s   "
-          f"({r['wall_s'] / r['steps'] * 1e6:.0f} us/step)   total  {total:.2f} s")
+          f"({r['wall_s'] / r['steps'] * 1e6:.0f} us/step; CPU {r['cpu_s'] / r['steps'] * 1e6:.0f} us/step)   "
+          f"total  {total:.2f} s")
     print(f"  contact force: mean {r['mean']:.1f} N, std {r['std']:.1f} N, uplift at the support "
           f"{r['uplift_at_support_mm']:.1f} mm  (budget: total < 60 s: "
           f"{'ok' if total < 60.0 else 'OVER'})")

@@ -5,8 +5,10 @@
     y = plant.step([u])    # u held over [t_k, t_k+1); measurements at t_k+1
 
 Same measurement names as PantographPlant for the same pantograph, same control
-("force", same limits, actuators none | frame | head), plus ``uplift_support`` [m]: the
-contact wire's uplift from its static position at the support nearest the contact point.
+("force", same limits, actuators none | frame | head), same head stops (one per suspension
+unit for a rolling head), plus ``uplift_support`` [m]: the contact wire's uplift from its
+static position at the support nearest the contact point (summary.json's
+``catenary.uplift_at_support_mm`` is its largest value over the evaluation window).
 
 What the shared names mean here:
 - ``k_cat``: the FE model's own static stiffness at the contact point (1 / compliance of

@@ -108,7 +108,7 @@ was); the run prints them (a test checks the run against the numbers here). Per 
   messenger supports as springs at every support ({p['messenger_support_stiffness']:g} N/m; held when the
   data says infinite, as for SYT); the CW anchored (w = 0) at the model's two ends.
 - **Pre-sag and static initialisation.** The CW is held at the supports (height 0) and at
-  the droppers on the designed parabola (-{p['presag_m'] * 1e3:g} mm at mid-span); its weight then gives the
+  the droppers on the designed parabola (pre-sag {p['presag_m'] * 1e3:g} mm at mid-span); its weight then gives the
   dropper tensions (reactions), the messenger (held at the encumbrance at the supports)
   carries its weight and them, and the dropper lengths follow (less their stretch). So the
   catenary under gravity with those lengths hangs exactly at the designed shape (a test
@@ -336,10 +336,13 @@ def _ch8(data) -> str:
 
 def _cost(data) -> str:
     c300 = data["cases"][300.0]
+    cpu = c300.get("cpu_s")
+    cpu_txt = (f"; CPU time of this process {cpu:.1f} s ({cpu / c300['steps'] * 1e6:.0f} us per step), what the "
+               "wall time would be on an idle core" if cpu is not None else "")
     return (f"## Cost\n\nEN 50318 at 300 km/h, 10 spans, {c300['steps']} steps of 1 ms: model build "
-            f"{c300['build_s']:.2f} s (cached within a process), run {c300['wall_s']:.1f} s "
-            f"({c300['wall_s'] / c300['steps'] * 1e6:.0f} us per step), in process, on this machine (2 cores shared "
-            "with other work while it ran). Budget: under 60 s. Measure again with `python bench/fe_plant.py`.\n\n")
+            f"{c300['build_s']:.2f} s (cached within a process), run {c300['wall_s']:.1f} s wall "
+            f"({c300['wall_s'] / c300['steps'] * 1e6:.0f} us per step){cpu_txt}; in process, on this machine (2 cores "
+            "shared with other work while it ran). Budget: under 60 s. Measure again with `python bench/fe_plant.py`.\n\n")
 
 
 def _representative(data) -> str:

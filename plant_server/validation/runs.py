@@ -28,7 +28,8 @@ __all__ = ["run_passive", "en50318_case", "lumped_std", "fe_std", "STAT_KEYS"]
 def run_passive(plant, distance: float, *, supports: bool = False) -> dict:
     """Step ``plant`` with u = 0 over ``distance`` m; arrays t, x, force, uplift_support (the
     FE plant's measurement; absent for a plant without it) and, with ``supports``, the uplift
-    at every support at every step."""
+    at every support at every step; the loop's wall and CPU time (this process's, which other
+    work on the machine does not inflate as it does the wall time)."""
     v = plant.speed.velocity(plant.t0)
     n = int(math.ceil(distance / v / plant.dt))
     names = [m for m, _ in plant.measurements]
@@ -41,14 +42,14 @@ def run_passive(plant, distance: float, *, supports: bool = False) -> dict:
     ups = np.zeros((n + 1, plant.model.mesh.spans + 1)) if supports else None
     step = plant.step
     u = [0.0]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(1, n + 1):
         rows[k] = step(u)
         if supports:
             ups[k] = plant.support_uplifts()
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     out = {"t": plant.t0 + plant.dt * np.arange(n + 1), **{key: rows[:, i].copy() for key, i in cols.items()},
-           "wall_s": wall, "steps": n}
+           "wall_s": wall, "cpu_s": cpu, "steps": n}
     if supports:
         out["support_uplift"] = ups
     return out
@@ -73,7 +74,7 @@ def en50318_case(speed_kmh: float, catenary_params: dict | None = None, substeps
     out.update(uplift_at_support_mm=float(cat["uplift_at_support_mm"]),
                uplift_each_mm=[p["max_mm"] for p in cat["per_support"]],
                uplift_support_x_m=[p["x_m"] for p in cat["per_support"]], window=res["window"],
-               en50318=res.get("en50318"), build_s=build, wall_s=r["wall_s"], steps=r["steps"],
+               en50318=res.get("en50318"), build_s=build, wall_s=r["wall_s"], cpu_s=r["cpu_s"], steps=r["steps"],
                speed_kmh=float(speed_kmh), passes_max=plant.stepper.passes_max,
                unconverged=plant.stepper.unconverged)
     if keep_trace:
