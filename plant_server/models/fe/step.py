@@ -57,6 +57,8 @@ class CoupledStepper:
         self.e_head = np.eye(m)[hd]
         self.d = self.e_head - (np.eye(m)[hd - 1] if hd else 0.0)  # head relative to the body below
         self.stops = self._stop_units()
+        self._no_stop = (0,) * len(self.stops)  # every stop inside its free stroke
+        self._free_terms = self._compute_stop_terms(self._no_stop)  # the common case, once
         self.e_aero = np.eye(m)[chain.aero_body]
         self.kc = chain.k_contact
         self.pen0 = chain.f_static / chain.k_contact  # contact spring's static compression
@@ -83,12 +85,15 @@ class CoupledStepper:
         else:
             e_roll = np.eye(self.m)[chain.i_roll]
             units = tuple((self.d + sign * chain.b * e_roll, 0.5 * ks) for sign in (1.0, -1.0))
-        self._no_stop = (0,) * len(units)
         return tuple((dv, k, np.outer(dv, dv)) for dv, k in units)
 
     def _stop_terms(self, sigma) -> tuple:
+        return self._free_terms if sigma == self._no_stop else self._compute_stop_terms(sigma)
+
+    def _compute_stop_terms(self, sigma) -> tuple:
         """(matrix, load) the active stops add to the pantograph's rows: a stop on side s
-        (+-1) beyond its free stroke ds is the spring k (d.q - s ds) on its stroke d.q."""
+        (+-1) beyond its free stroke ds is the spring k (d.q - s ds) on its stroke d.q. One stop
+        gives exactly the single stop's operations of before (a head without roll: bit for bit)."""
         ds = self.chain.ds
         mats = [k * dd for (_, k, dd), sg in zip(self.stops, sigma) if sg]
         loads = [(sg * k * ds) * dv for (dv, k, _), sg in zip(self.stops, sigma)]
@@ -101,6 +106,8 @@ class CoupledStepper:
 
     def _stop_force(self, q, sigma) -> float:
         """Vertical force of the stops on the head (the sum over the units), N."""
+        if sigma == self._no_stop:
+            return 0.0
         ds = self.chain.ds
         forces = [-k * (float(dv @ q) - sg * ds) if sg else 0.0 for (dv, k, _), sg in zip(self.stops, sigma)]
         return forces[0] if len(forces) == 1 else forces[0] + forces[1]
