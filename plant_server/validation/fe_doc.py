@@ -337,8 +337,8 @@ def _ch8(data) -> str:
 def _cost(data) -> str:
     c300 = data["cases"][300.0]
     cpu = c300.get("cpu_s")
-    cpu_txt = (f"; CPU time of this process {cpu:.1f} s ({cpu / c300['steps'] * 1e6:.0f} us per step), what the "
-               "wall time would be on an idle core" if cpu is not None else "")
+    cpu_txt = (f"; CPU time of this process {cpu:.1f} s ({cpu / c300['steps'] * 1e6:.0f} us per step: other work "
+               "on the machine inflates the wall time much more than the CPU time)" if cpu is not None else "")
     return (f"## Cost\n\nEN 50318 at 300 km/h, 10 spans, {c300['steps']} steps of 1 ms: model build "
             f"{c300['build_s']:.2f} s (cached within a process), run {c300['wall_s']:.1f} s wall "
             f"({c300['wall_s'] / c300['steps'] * 1e6:.0f} us per step){cpu_txt}; in process, on this machine (2 cores "
