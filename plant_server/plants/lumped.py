@@ -57,8 +57,10 @@ class PantographPlant:
     """Pantograph + lumped catenary, stepped at dt with the control held (ZOH)."""
 
     def __init__(self, *, params: PantographParams, chain: Chain, catenary, catenary_name: str, speed,
-                 direction: str, dt: float, substeps: int, t0: float, x0: float, fast_path: bool = True):
+                 direction: str, dt: float, substeps: int, t0: float, x0: float, fast_path: bool = True,
+                 modal_target: tuple[float | None, str] = (None, "")):
         self.params, self.chain, self.catenary, self.speed = params, chain, catenary, speed
+        self.modal_target = modal_target  # (Hz, source) of a modal catenary mass's target
         self.catenary_name, self.direction = catenary_name, direction
         self.dt, self.substeps, self.t0, self.x0 = dt, substeps, t0, x0
         self.measurements = measurement_names(chain)
@@ -160,7 +162,8 @@ class PantographPlant:
         if chain.modal:
             out["modal_catenary"] = {"m_c": float(chain.m_c), "c_c": float(chain.c_c),
                                      "c_contact": float(chain.c_contact),
-                                     "target_hz": float(self.params.catenary_mode_hz)}
+                                     "target_hz": self.modal_target[0],
+                                     "target_source": self.modal_target[1]}
         return out
 
 
@@ -181,7 +184,13 @@ def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict 
         catenary_params = merge_params(dict(params.catenary_rules), dict(catenary_params or {}))
     cat = catenary_from_name(catenary, catenary_params)
     speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))
+    mode = (params.catenary_mode_hz, "given (catenary_mode_hz)")
+    if params.modal and params.catenary_mode_hz is None and params.m_c is None:
+        from plant_server.models.pantograph.modal import modal_target  # lazy: scipy.optimize, the FE model
+
+        mode = modal_target(catenary, catenary_params)  # the catenary's own lowest mode
     chain = build_chain(params, actuator=actuator, k_mean=cat.k_mean, c_cat=cat.damping, direction=direction,
-                        v_ref=speed.velocity(float(t0)), actuator_params=actuator_params)
+                        v_ref=speed.velocity(float(t0)), actuator_params=actuator_params, mode_hz=mode[0])
     return PantographPlant(params=params, chain=chain, catenary=cat, catenary_name=catenary, speed=speed,
-                           direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0))
+                           direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0),
+                           modal_target=mode)

@@ -1,7 +1,9 @@
-"""Disk cache for the static FE catenary: one .npz per canonical parameter key.
+"""Disk cache for FE catenary results: one .npz per canonical parameter key.
 
+Two kinds use it: the static FE catenary (kind "fe_static", arrays x, k, w) and the modal
+analysis of the dynamic one (kind "fe_modes", array f; models/fe/modes.py).
 Directory: $PANTOCOSIM_CACHE if set (read at every call), else ~/.cache/pantocosim.
-File name: fe_static-<sha256 of the key>.npz; the key (which includes the model version)
+File name: <kind>-<sha256 of the key>.npz; the key (which includes the model version)
 is stored inside too and checked on load. Writes go to a temporary file in the same
 directory and are renamed into place (atomic). A file that cannot be read, or that holds
 another key or bad arrays, counts as absent: the caller recomputes and overwrites it.
@@ -27,18 +29,19 @@ def cache_dir() -> Path:
     return Path(env).expanduser() if env else Path.home() / ".cache" / "pantocosim"
 
 
-def cache_path(key: str) -> Path:
+def cache_path(key: str, kind: str = "fe_static") -> Path:
     digest = hashlib.sha256(key.encode("utf-8")).hexdigest()
-    return cache_dir() / f"fe_static-{digest}.npz"
+    return cache_dir() / f"{kind}-{digest}.npz"
 
 
-def load(key: str) -> tuple[np.ndarray, ...] | None:
-    path = cache_path(key)
+def load(key: str, kind: str = "fe_static", names: tuple[str, ...] = _NAMES) -> tuple[np.ndarray, ...] | None:
+    """The arrays `names` stored under `key`, all 1-D of one size >= 2 and finite; else None."""
+    path = cache_path(key, kind)
     try:
         with np.load(path, allow_pickle=False) as data:
             if str(data["key"]) != key:
                 return None
-            arrays = tuple(np.array(data[name], dtype=np.float64) for name in _NAMES)
+            arrays = tuple(np.array(data[name], dtype=np.float64) for name in names)
     except Exception:  # absent, truncated, not an npz, missing entries: recompute
         return None
     n = arrays[0].size
@@ -47,14 +50,15 @@ def load(key: str) -> tuple[np.ndarray, ...] | None:
     return arrays
 
 
-def store(key: str, arrays: tuple[np.ndarray, ...]) -> Path | None:
-    path = cache_path(key)
+def store(key: str, arrays: tuple[np.ndarray, ...], kind: str = "fe_static",
+          names: tuple[str, ...] = _NAMES) -> Path | None:
+    path = cache_path(key, kind)
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, key=np.array(key), **dict(zip(_NAMES, arrays)))
+            np.savez(fh, key=np.array(key), **dict(zip(names, arrays)))
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

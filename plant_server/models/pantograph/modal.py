@@ -3,9 +3,15 @@
 The two-mass model sees the catenary as a massless spring, so its lowest eigenfrequency
 (frame on the catenary) is too high. A modal mass m_c between the head's contact spring
 and the catenary spring k(x) brings it down; m_c is chosen so that the lowest
-eigenfrequency of the whole linear system at the mean stiffness is the target (0.80 Hz),
-and the damper c_c parallel to k(x) so that the lowest mode keeps the damping ratio it
-had without m_c. Eigenfrequency and damping ratio of a mode are read from the
+eigenfrequency of the whole linear system at the mean stiffness is the target, and the
+damper c_c parallel to k(x) so that the lowest mode keeps the damping ratio it had
+without m_c.
+
+The target is the catenary's own lowest mode (modal_target): for an FE-tabulated
+catenary the lowest vertical eigenfrequency of its FE model (models/fe/modes.py; SYT
+7.0/9.8 0.771 Hz, SYT 15/15 0.870 Hz, EN 50318 0.832 Hz); the analytic catenary has no
+wires, so it takes the thesis's 0.80 Hz (derived in its ch. 8 from a 60 m span, which the
+FE analysis of the 60 m SYT 7.0/9.8 meets within 4 %). `catenary_mode_hz` overrides it. Eigenfrequency and damping ratio of a mode are read from the
 eigenvalues lambda of the state matrix: f = |lambda| / 2 pi, zeta = -Re(lambda) / |lambda|
 (the natural frequency and ratio that control toolboxes' damp() report).
 """
@@ -21,7 +27,19 @@ from scipy.optimize import brentq
 from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.linearize import state_matrix
 
-__all__ = ["lowest_mode", "choose_modal_mass"]
+__all__ = ["lowest_mode", "choose_modal_mass", "modal_target", "THESIS_MODE_HZ"]
+
+THESIS_MODE_HZ = 0.80  # the thesis's target (ch. 8, a 60 m span): for a catenary without wires
+
+
+def modal_target(catenary_name: str, catenary_params: dict | None = None) -> tuple[float, str]:
+    """(target [Hz], where it comes from) for the modal mass on catenary `catenary_name`."""
+    if catenary_name == "analytic":
+        return THESIS_MODE_HZ, "thesis ch. 8 (60 m span); the analytic catenary has no wires"
+    from plant_server.models.fe.modes import lowest_mode_hz  # lazy: the FE model only when asked for
+
+    name = catenary_name.removeprefix("fe:")
+    return lowest_mode_hz(name, catenary_params), f"lowest mode of the FE catenary fe:{name} (models/fe/modes.py)"
 
 
 def lowest_mode(A) -> tuple[float, float]:
@@ -61,7 +79,7 @@ def choose_modal_mass(chain: Chain, target_hz: float, *, m_c: float | None = Non
     """(m_c, c_c); a value given is kept, the other chosen. Alternates two brentq solves
     (frequency in m_c, damping ratio in c_c) until both hold to ~1e-12."""
     f_base, zeta0 = lowest_mode(state_matrix(_without_modal_mass(chain))[0])
-    if target_hz >= f_base and m_c is None:
+    if m_c is None and target_hz >= f_base:
         raise ValueError(f"catenary_mode_hz {target_hz} must be below the two-mass model's lowest "
                          f"eigenfrequency {f_base:.3f} Hz (a modal mass can only lower it)")
 

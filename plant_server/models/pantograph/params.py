@@ -33,8 +33,9 @@ PANTOGRAPHS_FILE = DATA_DIR / "pantographs.toml"
 # Body names from the roof up, by number of bodies in the chain.
 BODY_NAMES = {1: ("head",), 2: ("frame", "head"), 3: ("lower", "upper", "head")}
 # The thesis 3-mass model (ch. 8) is the thesis 2-mass pantograph plus a modal catenary mass.
+# Its target, catenary_mode_hz, is the catenary's own lowest mode unless given (modal.py).
 DERIVED_SETS = {"thesis-3mass": "thesis-2mass"}
-MODAL_DEFAULTS = {"catenary_mode_hz": 0.80}
+MODAL_OPTIONAL = ("catenary_mode_hz", "m_c", "c_c")
 # No stop unless a set gives one (ks = 0 switches it off).
 STOP_DEFAULTS = {"ks": 0.0, "ds": 0.04}
 CONTACT_STIFFNESS = 50000.0
@@ -73,7 +74,7 @@ class PantographParams:
     aero_body: str
     air_spring_range: tuple[float, float] | None
     modal: bool  # thesis ch. 8 modal catenary mass between head and ground
-    catenary_mode_hz: float
+    catenary_mode_hz: float | None  # None = the catenary's lowest mode (modal.modal_target)
     m_c: float | None  # None = chosen so the lowest eigenfrequency is catenary_mode_hz
     c_c: float | None  # None = chosen to keep the damping ratio of the lowest mode
     contact_damping: float
@@ -212,8 +213,6 @@ def _flatten(name: str, t: dict, modal: bool) -> tuple[dict, dict]:
         choices = tuple(_number(name, "preload", p) for p in preload)
     elif preload is not None:
         flat["preload"] = _number(name, "preload", preload)
-    if modal:
-        flat.update(MODAL_DEFAULTS)
     # aero: explicit 'aero' (formula or kind) wins; the thesis structure (roll head) takes the
     # thesis table on the head; otherwise none. A formula acts on the upper frame if any.
     aero = t.get("aero", "thesis-table" if roll else "none")
@@ -222,7 +221,7 @@ def _flatten(name: str, t: dict, modal: bool) -> tuple[dict, dict]:
         "description": str(t.get("description", "")), "status": str(t.get("status", "user")),
         "n": n, "roll": roll, "modal": modal, "preload_choices": choices,
         # overridable though absent by default (auto-chosen or chosen per catenary)
-        "optional": (("m_c", "c_c") if modal else ()) + (("preload",) if "preload" not in flat else ()),
+        "optional": (MODAL_OPTIONAL if modal else ()) + (("preload",) if "preload" not in flat else ()),
         "aero": str(aero),
         "aero_body": str(t.get("aero_body", formula_body if aero not in ("none", "thesis-table") else "head")),
         "air_spring_range": tuple(t["air_spring_range"]) if "air_spring_range" in t else None,
@@ -268,7 +267,7 @@ def _build(name: str, flat: dict, fixed: dict) -> PantographParams:
         ks=flat["ks"], ds=flat["ds"], preload=flat.get("preload"), preload_choices=fixed["preload_choices"],
         contact_stiffness=flat["contact_stiffness"], aero_kind=kind, aero_coeffs=coeffs,
         aero_formula=formula, aero_body=fixed["aero_body"], air_spring_range=fixed["air_spring_range"],
-        modal=fixed["modal"], catenary_mode_hz=flat.get("catenary_mode_hz", 0.0),
+        modal=fixed["modal"], catenary_mode_hz=flat.get("catenary_mode_hz"),
         m_c=flat.get("m_c"), c_c=flat.get("c_c"), contact_damping=flat.get("contact_damping", 0.0),
         values=tuple(flat.items()), catenary_rules=fixed["catenary_rules"],
     )

@@ -54,8 +54,10 @@ def test_thesis_3mass_is_thesis_2mass_plus_modal_mass():
     two, three = load_params("thesis-2mass"), load_params("thesis-3mass")
     assert three.modal and not two.modal
     assert (three.masses, three.stiffness, three.damping, three.j1) == (two.masses, two.stiffness, two.damping, two.j1)
-    assert three.catenary_mode_hz == 0.80 and three.m_c is None
+    # the target is the catenary's lowest mode unless given (tests/plant_server/models/fe/test_fe_modes.py)
+    assert three.catenary_mode_hz is None and three.m_c is None
     assert load_params("thesis-3mass", {"m_c": 40.0}).m_c == 40.0
+    assert load_params("thesis-3mass", {"catenary_mode_hz": 0.8}).catenary_mode_hz == 0.8
 
 
 def test_overrides_apply_by_thesis_numbering():
