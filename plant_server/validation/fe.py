@@ -5,10 +5,12 @@
 Everything in the document is computed here (nothing typed in by hand but the prose):
 the EN 50318 table at 250 and 300 km/h, the mesh / time-step convergence, the wave
 speed, the static stiffness against models/fe/static.py, the thesis's chapter-8 comparison (std of
-the contact force against speed, lumped 2-mass and 3-mass against FE, SYT 15/15), cost.
+the contact force against speed, lumped 2-mass and 3-mass against FE, on the 60 m SYT 7.0/9.8,
+with the catenaries' lowest modes), cost.
 --quick: fewer speeds in the chapter-8 sweep and no convergence study (for a look);
---data FILE keeps the computed numbers, --render-only rewrites the text from them.
-Takes ~10 minutes on 2 cores.
+--data FILE keeps the computed numbers, --render-only rewrites the text from them;
+--only ch8 runs the chapter-8 sweep alone and replaces that section (and its figure) in --out.
+Takes ~10 minutes on 2 cores (--only ch8: ~5).
 """
 
 from __future__ import annotations
@@ -24,15 +26,22 @@ import numpy as np
 from plant_server.models.fe import static as fe_static
 from plant_server.models.fe.model import _cached, fe_model
 from plant_server.analysis.en50318 import en50318_ranges
+from plant_server.models.fe import modes
 from plant_server.models.fe.params import fe_catenary_params
+from plant_server.plants.lumped import make_plant
 from plant_server.validation.runs import en50318_case, fe_std, lumped_std
 from plant_server.validation.wave import pulse_speed, pulse_speed_in_model
-from plant_server.validation.fe_doc import PRESAG_BEFORE, render
+from plant_server.validation.fe_doc import CH8_HEADING, PRESAG_BEFORE, render, render_ch8
 from plant_server.models.pantograph.params import load_params
 
 ROOT = Path(__file__).resolve().parents[2]
-CH8_SPEEDS = (100.0, 150.0, 200.0, 250.0, 280.0, 310.0, 340.0)
+# The thesis's chapter 8 compares its lumped models with an FE program on a 60 m span (where
+# its 0.80 Hz comes from): of our catenaries, SYT 7.0/9.8 is the thesis's own 60 m one, run with
+# the thesis pantograph as in Table 3.2 (EN 50318's 60 m line belongs to another pantograph).
+CH8_CATENARY = "SYT 7.0/9.8"
+CH8_SPEEDS = (100.0, 140.0, 180.0, 210.0, 240.0, 270.0, 300.0)  # up to 0.8 of its wave speed
 CH8_SPANS, CH8_SKIP = 10, 3
+MODAL_CATENARIES = ("SYT 7.0/9.8", "SYT 15/15", "en50318")
 PARTING_REL = 0.20  # a lumped model "parts" from the FE one where their std differ by more than this
 
 __all__ = ["main", "collect"]
@@ -70,19 +79,35 @@ def wave_rows() -> list[dict]:
     return rows
 
 
+def modal_rows() -> list[dict]:
+    """The first band of each FE catenary (models/fe/modes.py) and the span-string rule."""
+    rows = []
+    for name in MODAL_CATENARIES:
+        p = fe_catenary_params(name)
+        f = modes.band(name)
+        rows.append({"name": name, "span": p["span"], "spans": p["spans"], "lowest": float(f[0]),
+                     "top": float(f[-1]), "rule": modes.string_rule_hz(p)})
+    return rows
+
+
 def ch8(speeds) -> dict:
-    c = math.sqrt(15000.0 / 1.08) * 3.6  # km/h, SYT 15/15 contact wire
+    p = fe_catenary_params(CH8_CATENARY)
+    c = math.sqrt(p["contact_tension"] / p["contact_mass"]) * 3.6  # km/h, the contact wire's wave speed
     rows = []
     for v in speeds:
         t0 = time.perf_counter()
-        fe = fe_std("thesis-2mass", "fe:SYT 15/15", v, CH8_SPANS, CH8_SKIP)
+        fe = fe_std("thesis-2mass", "fe:" + CH8_CATENARY, v, CH8_SPANS, CH8_SKIP)
         rows.append({"speed": v, "frac": v / c, "fe": fe["std"], "fe_mean": fe["mean"], "fe_loss": fe["loss_pct"],
-                     "l2": lumped_std("thesis-2mass", "SYT 15/15", v, CH8_SPANS, CH8_SKIP),
-                     "l3": lumped_std("thesis-3mass", "SYT 15/15", v, CH8_SPANS, CH8_SKIP),
+                     "l2": lumped_std("thesis-2mass", CH8_CATENARY, v, CH8_SPANS, CH8_SKIP),
+                     "l3": lumped_std("thesis-3mass", CH8_CATENARY, v, CH8_SPANS, CH8_SKIP),
                      "wall_s": time.perf_counter() - t0})
         print(f"  ch.8 {v:g} km/h: FE {fe['std']:.1f} N, 2-mass {rows[-1]['l2']:.1f} N, "
               f"3-mass {rows[-1]['l3']:.1f} N", flush=True)
-    return {"c_kmh": c, "rows": rows, "parting": {k: parting(rows, k) for k in ("l2", "l3")}}
+    three = make_plant(model="thesis-3mass", catenary=CH8_CATENARY, speed_kmh=speeds[0]).describe()
+    return {"c_kmh": c, "rows": rows, "parting": {k: parting(rows, k) for k in ("l2", "l3")},
+            "catenary": CH8_CATENARY, "span": p["span"], "tension": p["contact_tension"], "rho": p["contact_mass"],
+            "preload": three["preload"], "modal": three["modal_catenary"], "modes": modal_rows(),
+            "parting_rel": PARTING_REL}
 
 
 def parting(rows: list[dict], key: str) -> dict:
@@ -185,29 +210,49 @@ def figures(cases: dict, ch8_data: dict | None, img: Path) -> dict:
     fig.savefig(img / "fe_en50318_force.png", dpi=110)
     plt.close(fig)
     if ch8_data:
-        rows = ch8_data["rows"]
-        v = [r["speed"] for r in rows]
-        fig, ax = plt.subplots(figsize=(8, 4.8))
-        ax.plot(v, [r["fe"] for r in rows], "o-", label="FE catenary (waves)")
-        ax.plot(v, [r["l2"] for r in rows], "s--", label="lumped 2-mass (k(x) spring)")
-        ax.plot(v, [r["l3"] for r in rows], "^--", label="lumped 3-mass (modal mass, 0.80 Hz)")
-        for key, style in (("l2", ":"), ("l3", "-.")):
-            p = ch8_data["parting"][key]
-            if p["speed"]:
-                ax.axvline(p["speed"], color="0.5", ls=style, lw=1)
-        c = ch8_data["c_kmh"]
-        top = ax.secondary_xaxis("top", functions=(lambda s: s / c, lambda f: f * c))
-        top.set_xlabel("speed / wave speed of the contact wire")
-        ax.set_xlabel("speed [km/h]")
-        ax.set_ylabel("std of the contact force, 20 Hz [N]")
-        ax.set_title("thesis-2mass on SYT 15/15 (thesis ch. 8)", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend()
-        fig.tight_layout()
-        names["ch8"] = "img/fe_ch8_std_vs_speed.png"
-        fig.savefig(img / "fe_ch8_std_vs_speed.png", dpi=110)
-        plt.close(fig)
+        names["ch8"] = ch8_figure(ch8_data, img)
     return names
+
+
+def ch8_figure(ch8_data: dict, img: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    img.mkdir(parents=True, exist_ok=True)
+    rows = ch8_data["rows"]
+    v = [r["speed"] for r in rows]
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    ax.plot(v, [r["fe"] for r in rows], "o-", label="FE catenary (waves)")
+    ax.plot(v, [r["l2"] for r in rows], "s--", label="lumped 2-mass (k(x) spring)")
+    ax.plot(v, [r["l3"] for r in rows], "^--",
+            label=f"lumped 3-mass (modal mass, {ch8_data['modal']['target_hz']:.2f} Hz)")
+    for key, style in (("l2", ":"), ("l3", "-.")):
+        p = ch8_data["parting"][key]
+        if p["speed"]:
+            ax.axvline(p["speed"], color="0.5", ls=style, lw=1)
+    c = ch8_data["c_kmh"]
+    top = ax.secondary_xaxis("top", functions=(lambda s: s / c, lambda f: f * c))
+    top.set_xlabel("speed / wave speed of the contact wire")
+    ax.set_xlabel("speed [km/h]")
+    ax.set_ylabel("std of the contact force, 20 Hz [N]")
+    ax.set_title(f"thesis-2mass on {ch8_data['catenary']} (thesis ch. 8)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(img / "fe_ch8_std_vs_speed.png", dpi=110)
+    plt.close(fig)
+    return "img/fe_ch8_std_vs_speed.png"
+
+
+def replace_ch8(doc: str, section: str) -> str:
+    """`doc` with its chapter-8 section (from its heading to the next '## ') replaced."""
+    start = doc.find(CH8_HEADING)
+    if start < 0:
+        raise ValueError(f"no {CH8_HEADING!r} section to replace; run without --only")
+    end = doc.find("\n## ", start + len(CH8_HEADING))
+    return doc[:start] + section + (doc[end + 1:] if end >= 0 else "")
 
 
 def collect(quick: bool = False) -> dict:
@@ -224,7 +269,6 @@ def collect(quick: bool = False) -> dict:
     data["sensitivity"] = [] if quick else sensitivity()
     print("chapter 8 sweep ...", flush=True)
     data["ch8"] = ch8(CH8_SPEEDS[::2] if quick else CH8_SPEEDS)
-    data["ch8"]["parting_rel"] = PARTING_REL
     data["params"] = fe_catenary_params("en50318")
     data["params_syt"] = fe_catenary_params("SYT 15/15")
     data["model"] = fe_model(data["params"])
@@ -239,8 +283,16 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--data", help="pickle file: save the computed data there, or with --render-only read it")
     ap.add_argument("--render-only", action="store_true", help="re-render from --data without running")
+    ap.add_argument("--only", choices=("ch8",), help="run one section and replace it in --out")
     a = ap.parse_args(argv)
     out = Path(a.out)
+    if a.only == "ch8":
+        t0 = time.perf_counter()
+        data = {"ch8": ch8(CH8_SPEEDS[::2] if a.quick else CH8_SPEEDS)}
+        data["figures"] = {"ch8": ch8_figure(data["ch8"], out.parent / "img")}
+        out.write_text(replace_ch8(out.read_text(), render_ch8(data)))
+        print(f"wrote the chapter-8 section of {out} ({time.perf_counter() - t0:.0f} s)")
+        return 0
     if a.render_only:
         if not a.data:
             ap.error("--render-only needs --data FILE")
