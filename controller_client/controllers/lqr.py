@@ -9,34 +9,60 @@ roll, vz_frame, ...; a modal catenary mass relative to the head's roll at the st
 design.StateReader); x_ref = 0 is the static equilibrium at the mean stiffness (the
 linear model's origin). Stateless, so a live swap is bumpless up to the gain change.
 
-Defaults q_force 1 /N^2, q_head 0, r 0.03 /N^2: K = [10256, -5668, 0, 470, 166, 0] on the
-thesis 2-mass model at SYT 15/15 (states z_frame, z_head, roll, vz_frame, vz_head, roll_rate).
-For an actuator whose range is an absolute force (air spring), u is added to the request at
-the operating point (design.control_channel).
+Defaults q_force 1 /N^2, q_head 0; r (the effort weight) from the actuator's range: the
+smallest r >= R_FLOOR = 0.03 /N^2 whose predicted control on the line (design/effort.py: the
+closed loop, with the actuator's dynamics when WELCOME gives them, under the catenary's
+span-periodic disturbance at the reference speed) stays inside 70 % of each side of the
+control's range. An ideal actuator's +-2000 N never binds: r = 0.03, K = [12358, -8732, 0,
+521, 117, 0] on the thesis 2-mass model at SYT 15/15 (states z_frame, z_head, roll, vz_frame,
+vz_head, roll_rate). The air spring's -10 N binds: r ~ 3 on the thesis 3-mass model. An
+explicit r is used as given. For an actuator whose range is an absolute force (air spring),
+u is added to the request at the operating point (design.control_channel).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..design.model import StateReader, control_channel, linear_plant
+from ..design.effort import Predictor, fit_weight, law_closed_loop
+from ..design.model import StateReader, actuator_model, control_channel, linear_plant
 from ..design.lq import lqr_gain
+
+R_FLOOR = 0.03  # 1/N^2 against q_force = 1 /N^2: the effort weight when the range does not bind
 
 
 class LQR:
-    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float = 0.03):
-        self.q_force, self.q_head, self.r = float(q_force), float(q_head), float(r)
-        if not (self.q_force >= 0 and self.q_head >= 0 and self.r > 0):
+    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float | None = None):
+        self.q_force, self.q_head = float(q_force), float(q_head)
+        self.r_given = None if r is None else float(r)
+        self.r = self.r_given
+        if not (self.q_force >= 0 and self.q_head >= 0 and (self.r is None or self.r > 0)):
             raise ValueError("lqr: q_force, q_head >= 0 and r > 0 needed")
 
-    def weights(self, lp):
+    def weights(self, lp, r: float | None = None):
         cf = lp.output_row("contact_force")[0]
         Q = self.q_force * np.outer(cf, cf)
         ih = lp.si(lp.head_state)
         Q[ih, ih] += self.q_head
-        return Q, np.array([[self.r]])
+        return Q, np.array([[self.r if r is None else r]])
+
+    def effort_weight(self, lp, model: dict) -> float:
+        """r: as given, else the smallest r >= R_FLOOR whose control fits the range (design/effort.py)."""
+        if self.r_given is not None:
+            return self.r_given
+        act = actuator_model(model)
+        if act.lo is None or act.hi is None:
+            return R_FLOOR
+        pred = Predictor(lp, model)
+
+        def extremes(r: float):
+            K = lqr_gain(lp.A, lp.B, *self.weights(lp, r))[0]
+            return pred.extremes(*law_closed_loop(lp, act, K))
+
+        return fit_weight(extremes, R_FLOOR, act.lo, act.hi)
 
     def design(self, model: dict):
         lp = linear_plant(model)
+        self.r = self.effort_weight(lp, model)
         Q, R = self.weights(lp)
         self.lp, self.Q, self.R = lp, Q, R
         self.K, self.S, self.E = lqr_gain(lp.A, lp.B, Q, R)

@@ -27,14 +27,16 @@ saturated to the control's limits; the estimator is fed the request actually sen
 
 For an ideal actuator (no TF dynamics) this is `lqr` with the same weights.
 
-Params: q_force (1 /N^2), q_head (0 /m^2), q_act (0 /N^2, on the delivered force), r (0.03 /N^2);
+Params: q_force (1 /N^2), q_head (0 /m^2), q_act (0 /N^2, on the delivered force), r (None: the
+smallest r >= 0.03 /N^2 whose predicted request stays inside 70 % of each side of the range, as
+`lqr` chooses it, here on the augmented loop; design/effort.py);
 sigma_head (50 N), sigma_act (2 N), sigma_pos (1e-5 m), sigma_vel (1e-4 m/s), sigma_force
 (0.1 N); rate_limit (True); delivered / request: the measurement names of the delivered force
 and of the request the plant applied (warm start and estimator), used when present.
-On the thesis 3-mass model through the air spring use r = 0.3, q_head = 1e6: the default design
-drives the request onto the air spring's -10 N limit (std change vs passive at 200/250/300
-km/h: defaults +33/+3/-42 %, r = 0.3 with q_head = 1e6 +21/+11/+4 %; the sweep is
-scenarios/study/air-spring-weights.toml, the table in docs/control-study.md).
+Through the air spring (-10 ... +100 N about the preload) a fixed r = 0.03 drove the request onto
+the -10 N limit; the weight chosen from the range keeps it off (r ~ 1 on the thesis 3-mass model
+at SYT 15/15; the sweep scenarios/study/air-spring-weights.toml and docs/control-study.md show
+what other weights do).
 """
 from __future__ import annotations
 
@@ -42,17 +44,20 @@ import math
 
 import numpy as np
 
+from ..design.effort import Predictor, fit_weight
 from ..design.model import StateReader, actuator_model, control_channel, linear_plant
 from ..design.lq import augment_with_actuator, lqr_gain, zoh
+from .lqr import R_FLOOR
 
 
 class LQRActuator:
-    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, q_act: float = 0.0, r: float = 0.03,
+    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, q_act: float = 0.0, r: float | None = None,
                  sigma_head: float = 50.0, sigma_act: float = 2.0, sigma_pos: float = 1e-5,
                  sigma_vel: float = 1e-4, sigma_force: float = 0.1, rate_limit: bool = True,
                  delivered: str = "actuator_force", request: str = "actuator_request"):
-        self.q_force, self.q_head, self.q_act, self.r = float(q_force), float(q_head), float(q_act), float(r)
-        if not (self.q_force >= 0 and self.q_head >= 0 and self.q_act >= 0 and self.r > 0):
+        self.q_force, self.q_head, self.q_act = float(q_force), float(q_head), float(q_act)
+        self.r_given = self.r = None if r is None else float(r)
+        if not (self.q_force >= 0 and self.q_head >= 0 and self.q_act >= 0 and (self.r is None or self.r > 0)):
             raise ValueError("lqr-actuator: q_force, q_head, q_act >= 0 and r > 0 needed")
         self.sigma = dict(head=float(sigma_head), act=float(sigma_act), pos=float(sigma_pos),
                           vel=float(sigma_vel), force=float(sigma_force))
@@ -80,13 +85,27 @@ class LQRActuator:
         Q[ih, ih] += self.q_head
         # the delivered force Ca xa + Da r: its cost splits into Q, R and a cross term
         Q[n:, n:] += self.q_act * Ca.T @ Ca
-        R = np.array([[self.r + self.q_act * float(Da[0, 0]) ** 2]])
         Ncross = np.zeros((N, 1))
         Ncross[n:, :] = self.q_act * Ca.T @ Da
-        if np.any(Ncross):
-            K, S, E = ct.lqr(A, B, Q, R, Ncross, method="scipy")
-        else:
-            K, S, E = lqr_gain(A, B, Q, R)
+
+        def gain(r: float):
+            R = np.array([[r + self.q_act * float(Da[0, 0]) ** 2]])
+            if np.any(Ncross):
+                return (*ct.lqr(A, B, Q, R, Ncross, method="scipy"), R)
+            return (*lqr_gain(A, B, Q, R), R)
+
+        self.r = self.r_given
+        if self.r is None:
+            self.r = R_FLOOR
+            if act.lo is not None and act.hi is not None:
+                pred = Predictor(lp, model)
+
+                def extremes(r: float):  # of the request r = -K [x; xa]
+                    Kr = np.asarray(gain(r)[0])
+                    return pred.extremes(A - B @ Kr, -Kr[0])
+
+                self.r = fit_weight(extremes, R_FLOOR, act.lo, act.hi)
+        K, S, E, R = gain(self.r)
         self.A, self.B, self.Q, self.R = A, B, Q, R
         self.K, self.S, self.E = np.asarray(K), np.asarray(S), np.asarray(E)
         self.n, self.na = n, na

@@ -15,7 +15,8 @@ table against x mod L and looked up (linear, periodic interpolation) from the me
 
     u = sat(-K(x mod L) (x_state - x_ref)),  x_ref = 0.
 
-Params: q_force, q_head, r as `lqr`; spans (4) integrated, points (400) in the table,
+Params: q_force, q_head, r as `lqr` (r from the actuator's range unless given, at the mean
+stiffness); spans (4) integrated, points (400) in the table,
 terminal "care" | "zero", speed_kmh (default: the model's reference speed), rtol (1e-7) and
 atol_rel (1e-9, times max|S_inf|) of LSODA. With a constant k(x) the table equals the `lqr`
 gains (to 2e-10 with S_f = 0, tests/controller_client/controllers/test_lqr_tv.py). The k(x) table is
@@ -32,7 +33,7 @@ from .lqr import LQR
 
 
 class LQRTimeVarying(LQR):
-    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float = 0.03, spans: int = 4,
+    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float | None = None, spans: int = 4,
                  points: int = 400, terminal: str = "care", speed_kmh: float | None = None,
                  rtol: float = 1e-7, atol_rel: float = 1e-9):
         super().__init__(q_force, q_head, r)

@@ -5,26 +5,62 @@
 Not a thesis controller, just the simplest feedback that visibly changes the contact
 force (it adds damping to the frame mode and stiffens the head against the wire's
 unevenness). The reference is the head position at the first step, so it starts bumpless.
+
+Default gains kp 2000 N/m, kd 100 N s/m, scaled down (both by one factor) when their predicted
+control on the line would leave 70 % of the actuator's range (design/effort.py: the air
+spring's -10 N binds, an ideal +-2000 N does not); without a linear model in WELCOME they are
+used as they are. Explicit kp / kd are used as given.
 """
 from __future__ import annotations
 
+import numpy as np
+
+from ..design.effort import Predictor, fit_scale, law_closed_loop
+from ..design.model import DesignError, actuator_model, linear_plant
+
+DEFAULT_KP, DEFAULT_KD = 2000.0, 100.0
+
 
 class PD:
-    def __init__(self, kp: float = 2000.0, kd: float = 100.0, head: str = "z_head", frame: str = "vz_frame"):
-        self.kp, self.kd = float(kp), float(kd)
+    def __init__(self, kp: float | None = None, kd: float | None = None, head: str = "z_head",
+                 frame: str = "vz_frame", mean_tau: float = 1.0):
+        self.fit = kp is None and kd is None  # the default gains fit themselves to the range
+        self.kp0 = DEFAULT_KP if kp is None else float(kp)
+        self.kd0 = DEFAULT_KD if kd is None else float(kd)
+        self.kp, self.kd, self.scale = self.kp0, self.kd0, 1.0
         self.head, self.frame = head, frame
+        self.mean_tau = float(mean_tau)
+
+    def range_scale(self, model: dict) -> float:
+        """The factor on the default gains that keeps the predicted control inside the range."""
+        try:
+            lp = linear_plant(model)
+            K = np.zeros((1, lp.n))
+            K[0, lp.si(self.head)], K[0, lp.si(self.frame)] = self.kp0, self.kd0
+        except DesignError:
+            return 1.0
+        act = actuator_model(model)
+        if act.lo is None or act.hi is None:
+            return 1.0
+        pred = Predictor(lp, model)
+        return fit_scale(lambda s: pred.extremes(*law_closed_loop(lp, act, s * K)), act.lo, act.hi)
 
     def reset(self, welcome) -> None:
         self._i_head = welcome.measurement_index(self.head)
         self._i_frame = welcome.measurement_index(self.frame)
+        if self.fit:
+            self.scale = self.range_scale(welcome.model or {})
+            self.kp, self.kd = self.scale * self.kp0, self.scale * self.kd0
         c = welcome.controls[0]
         self._lo, self._hi = c.lo, c.hi
         self._rest = [0.0] * (len(welcome.controls) - 1)
         self._ref = None
+        self._a = 0.0 if self.mean_tau <= 0 else welcome.dt / (self.mean_tau + welcome.dt)
 
     def __call__(self, k: int, y) -> list[float]:
         z = y[self._i_head]
         if self._ref is None:
             self._ref = z
+        self._ref += self._a * (z - self._ref)  # the head's running mean (0: the first position)
         u = -(self.kp * (z - self._ref) + self.kd * y[self._i_frame])
         return [min(self._hi, max(self._lo, u)), *self._rest]

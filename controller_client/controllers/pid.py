@@ -13,12 +13,18 @@ F_ref: the `f_ref` parameter, else the static contact force of the model descrip
 (welcome.model['static_contact_force'], the mean static force F0), else the mean of the
 measured force over the first `ref_samples` steps (the controller holds u = 0 meanwhile).
 
-Default gains Kp 20, Ki 200 1/s, Kd 0.3 s, N = 2 pi 100 rad/s, chosen on the thesis 2-mass
-model with the head actuator, SYT 15/15: the discrete loop (ZOH plant at 1 ms, Tustin PID)
-has a gain margin of about 20 (26 dB), a phase margin of 47 deg and max|S| = 1.31
-(tests/controller_client/controllers/test_pid.py checks GM >= 6 dB, PM >= 45 deg).
+Default gains Kp 20, Ki 200 1/s, N = 2 pi 100 rad/s; Kd from the plant (kd None): the largest
+of KD_CANDIDATES (0.3 s down to 0) for which the discrete loop on WELCOME's linear model (ZOH
+plant at the exchange step, Tustin PID) is stable with max|S| <= 1.5 (modulus margin 0.67: gain
+margins beyond x3 and /1.7, phase margin beyond 39 deg). The derivative is needed where the
+contact force has no rate term of its own (contact spring alone: Kd 0.3 s, max|S| 1.31 on the
+analytic catenary); where the catenary's damper gives it one (F_c = k_s p + c_s dp/dt, c_s =
+235 N s/m on SYT 15/15) a derivative of the force reaches the head's acceleration, i.e. the
+control itself, with the loop gain Kd c_s / m_head (9.8 for 0.3 s): there Kd = 0, max|S| 1.49.
+No candidate on a plant: DesignError (give kd). tests/controller_client/controllers/test_pid.py
+checks the margins.
 
-Params: kp, ki [1/s], kd [s], n_filter [rad/s]; f_ref [N] (None: the model's F0); ref_samples
+Params: kp, ki [1/s], kd [s] (None: from the plant, above), n_filter [rad/s]; f_ref [N] (None: the model's F0); ref_samples
 (200, used only without F0); du_max [N/s] (None: no rate limit); kb (back-calculation gain,
 None: Ki/Kp); force ("contact_force") and applied ("control_force"): the measurements read.
 warm_start(k, history) reconstructs the filter and the integrator from the measured force
@@ -27,6 +33,10 @@ and the applied control, so a live swap continues the control without a bump.
 from __future__ import annotations
 
 import math
+
+import numpy as np
+
+from ..design.model import DesignError
 
 
 class DiscretePID:
@@ -85,11 +95,46 @@ class DiscretePID:
             self.step(r, ys[-1])
 
 
+KD_CANDIDATES = (0.3, 0.1, 0.03, 0.01, 0.003, 0.0)  # s, tried from the largest
+MAX_S = 1.5  # the largest |1 / (1 + L)| a default loop may have
+
+
+def loop_quality(model: dict, dt: float, kp: float, ki: float, kd: float, n_filter: float) -> tuple[bool, float]:
+    """(closed loop stable, max|S|) of the Tustin PID on the force against the ZOH linear model
+    (force at the actuated body) at the exchange step dt."""
+    import control as ct
+
+    from ..design.model import linear_plant
+
+    lp = linear_plant(model)
+    cf = lp.output_row("contact_force")[0]
+    G = ct.sample_system(ct.ss(lp.A, lp.B, cf[None, :], 0), dt, "zoh")
+    s = ct.tf("s")
+    pid = kp + ki / s + (kd * n_filter * s / (s + n_filter) if kd else 0)
+    L = ct.sample_system(pid, dt, "tustin") * G
+    if np.max(np.abs(ct.feedback(L, 1).poles())) >= 1.0:
+        return False, math.inf
+    w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 2000)
+    return True, float(np.max(1.0 / np.abs(1.0 + L(np.exp(1j * w * dt)))))
+
+
+def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: float) -> float:
+    """The largest of KD_CANDIDATES whose loop is stable with max|S| <= MAX_S."""
+    for kd in KD_CANDIDATES:
+        stable, max_s = loop_quality(model, dt, kp, ki, kd, n_filter)
+        if stable and max_s <= MAX_S:
+            return kd
+    raise DesignError(f"pid-ideal: no derivative gain of {KD_CANDIDATES} s gives a stable loop with "
+                      f"max|S| <= {MAX_S} on this plant (kp {kp:g}, ki {ki:g}); give kd (and kp, ki)")
+
+
 class PIDIdeal:
-    def __init__(self, kp: float = 20.0, ki: float = 200.0, kd: float = 0.3, n_filter: float = 2 * math.pi * 100,
-                 f_ref: float | None = None, ref_samples: int = 200, du_max: float | None = None,
-                 kb: float | None = None, force: str = "contact_force", applied: str = "control_force"):
-        self.kp, self.ki, self.kd, self.n_filter = float(kp), float(ki), float(kd), float(n_filter)
+    def __init__(self, kp: float = 20.0, ki: float = 200.0, kd: float | None = None,
+                 n_filter: float = 2 * math.pi * 100, f_ref: float | None = None, ref_samples: int = 200,
+                 du_max: float | None = None, kb: float | None = None, force: str = "contact_force",
+                 applied: str = "control_force"):
+        self.kp, self.ki, self.n_filter = float(kp), float(ki), float(n_filter)
+        self.kd_given = self.kd = None if kd is None else float(kd)
         self.f_ref_param = None if f_ref is None else float(f_ref)
         self.ref_samples = int(ref_samples)
         self.du_max = math.inf if du_max is None else float(du_max)
@@ -102,6 +147,9 @@ class PIDIdeal:
         self._i_applied = names.index(self.applied) if self.applied in names else None
         c = welcome.controls[0]
         self._rest = [0.0] * (len(welcome.controls) - 1)
+        self.kd = self.kd_given
+        if self.kd is None:
+            self.kd = derivative_gain(welcome.model or {}, welcome.dt, self.kp, self.ki, self.n_filter)
         self.pid = DiscretePID(self.kp, self.ki, self.kd, self.n_filter, welcome.dt, c.lo, c.hi,
                                Kb=self.kb, du_max=self.du_max, d_on_meas=True)
         self.f_ref = self.f_ref_param

@@ -16,7 +16,8 @@ it follows a design rule: `presag_design_force` F_d [N] gives the pre-sag that m
 static uplift under F_d level along the span, p = F_d (1/k_mid - 1/k_support) (the
 thesis, 2.2.2: pre-sag is put in to reduce the stiffness variation at mid-span).
 
-`at(x)` gives (k, w, y) in one call and `at_with_slopes(x)` adds dw/dx and dy/dx (the
+describe() carries k(x) and w(x) on the same points over one span (x, k, w), for the
+controllers' designs. `at(x)` gives (k, w, y) in one call and `at_with_slopes(x)` adds dw/dx and dy/dx (the
 wire's vertical speed under a moving head is -dw/dx v): they run in the integrator's inner
 loop, so they are plain float arithmetic, no numpy.
 """
@@ -130,7 +131,8 @@ class AnalyticCatenary:
         xs, ks = self.table()
         return {"kind": self.kind, "span": self.span, "k_mean": self.k_mean, "k0": self.k0,
                 "alpha": self.alpha, "zigzag": self.zigzag, "presag": self.presag,
-                "presag_design_force": self.presag_design_force, "damping": self.damping, "x": xs, "k": ks}
+                "presag_design_force": self.presag_design_force, "damping": self.damping, "x": xs, "k": ks,
+                "w": [self.at(x)[1] for x in xs]}
 
 
 class TabulatedCatenary:
@@ -217,7 +219,8 @@ class TabulatedCatenary:
         return {"kind": self.kind, "name": self.name, "span": self.span, "k_mean": self.k_mean,
                 "zigzag": self.zigzag, "k_min": float(self.k.min()), "k_max": float(self.k.max()),
                 "presag_max": float(-self.w.min()), "damping": self.damping,
-                "presag_design_force": self.presag_design_force, "x": xs, "k": ks}
+                "presag_design_force": self.presag_design_force, "x": xs, "k": ks,
+                "w": [self.at(x)[1] for x in xs]}
 
 
 def catenary_from_name(name: str, params_override: dict | None = None):

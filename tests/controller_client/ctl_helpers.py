@@ -60,9 +60,11 @@ def run(p, ctl, *, spans: float = 8, welcome: Welcome | None = None, step=None):
     return np.array(Y), np.array(U)
 
 
-def stats(p, Y) -> dict:
+def stats(p, Y, filter_hz: float = 20.0) -> dict:
+    """EN 50317 statistics (2 spans skipped at each end); filter_hz 4 keeps the band a force at
+    the frame reaches (below the head's mode, 4.8 Hz on the thesis 2-mass model)."""
     names = [n for n, _ in p.measurements]
     t = p.t0 + np.arange(len(Y)) * p.dt
     return contact_statistics(t, Y[:, names.index("x")], Y[:, names.index("contact_force")],
-                              span=p.describe()["catenary"]["span"])
+                              span=p.describe()["catenary"]["span"], filter_hz=filter_hz)
 

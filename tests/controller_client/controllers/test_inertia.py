@@ -45,7 +45,10 @@ def test_gain_sets_and_overrides():
 
 def test_law_uses_the_masses_of_the_model():
     c, w = law(plant("frame"))
-    assert c.law == pytest.approx({"az_head": 0.5 * 7.2, "az_frame": 0.5 * 15.0, "vz_frame": -300.0})
+    assert c.scale == 1.0  # an ideal force at the frame: the set as it is
+    assert c.law == pytest.approx({"az_frame": 0.5 * 15.0, "vz_frame": -300.0})  # regular: no head inertia
+    assert law(plant("frame"), g_head=0.5)[0].law == pytest.approx(
+        {"az_head": 0.5 * 7.2, "az_frame": 0.5 * 15.0, "vz_frame": -300.0})
     y = np.random.default_rng(0).normal(size=len(w.measurements))
     ref = sum(g * y[w.measurement_index(n)] for n, g in c.law.items())
     assert c(0, list(y))[0] == pytest.approx(ref, rel=1e-12)
@@ -65,12 +68,25 @@ def test_top_is_stable_without_the_delay_and_unstable_with_it():
     assert re < 0 and rho > 1.002
 
 
-def test_regular_reduces_the_std_and_top_rattles_the_actuator():
+def test_regular_set_scales_to_the_air_spring():
+    """The air spring relieves 10 N: the set is scaled so its predicted request keeps inside."""
+    c, _ = law(plant("air-spring", model="thesis-3mass"))
+    assert 0.05 < c.scale < 1.0
+    assert c.law["vz_frame"] == pytest.approx(-300.0 * c.scale)
+
+
+def test_regular_beats_passive_and_top_rattles_the_actuator():
+    """The frame's force reaches the contact force below the head's mode (4.8 Hz): regular takes
+    a fifth off the std of the force low-passed at 4 Hz (measured 24 %) and so beats passive;
+    above, the dropper passings (7.5, 15 Hz at 250 km/h) carry most of the std, out of its reach
+    (measured 5.5 % on the 20 Hz std)."""
     p = plant("frame")
-    s0 = stats(p, run(p, make_controller("passive"))[0])
+    Y0 = run(p, make_controller("passive"))[0]
+    s0, b0 = stats(p, Y0), stats(p, Y0, filter_hz=4.0)
     Y, U = run(p, make_controller("inertia"))
-    s = stats(p, Y)
-    assert s["std"] <= 0.7 * s0["std"] and s["loss_pct"] <= s0["loss_pct"] and np.max(np.abs(U)) < 200
+    s, b = stats(p, Y), stats(p, Y, filter_hz=4.0)
+    assert s["std"] < s0["std"] and s["loss_pct"] <= s0["loss_pct"] and np.max(np.abs(U)) < 200
+    assert b["std"] <= 0.8 * b0["std"]
     Y, U = run(p, make_controller("inertia", {"gains": "top"}))
     # a 13 Hz oscillation that grows until the actuator limits hold it (against ~11 N rms for regular)
     assert np.max(np.abs(U)) == 2000.0 and np.sqrt(np.mean(U ** 2)) > 500.0

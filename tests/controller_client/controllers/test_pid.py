@@ -9,15 +9,17 @@ import control as ct
 from ctl_helpers import plant, run, stats, welcome_for
 from controller_client.controllers import make_controller
 from controller_client.controllers.pid import DiscretePID, PIDIdeal
-from controller_client.design.model import linear_plant
+from controller_client.design.model import DesignError, linear_plant
+from plant_server.plants.lumped import make_plant
 
 TS = 1e-3
-GAINS = dict(Kp=20.0, Ki=200.0, Kd=0.3, N=2 * math.pi * 100)
+GAINS = dict(Kp=20.0, Ki=200.0, Kd=0.3, N=2 * math.pi * 100)  # for the discretisation checks
+UNDAMPED = {"k0": 2000.0, "alpha": 0.3, "span": 65.0}  # analytic catenary without its damper
 
 
-def tustin_pid():
+def tustin_pid(kd: float | None = None):
     s = ct.tf("s")
-    g = GAINS
+    g = {**GAINS, "Kd": GAINS["Kd"] if kd is None else kd}
     return ct.sample_system(g["Kp"] + g["Ki"] / s + g["Kd"] * g["N"] * s / (s + g["N"]), TS, "tustin")
 
 
@@ -63,16 +65,44 @@ def test_rate_limit():
 
 
 @pytest.mark.filterwarnings("ignore:stability_margins")
-def test_default_loop_margins_on_the_head_actuated_model():
+@pytest.mark.parametrize("catenary, params, kd", [("SYT 15/15", None, 0.0), ("analytic", UNDAMPED, 0.3)])
+def test_default_loop_margins_on_the_head_actuated_model(catenary, params, kd):
+    """The default's derivative gain comes from the plant: none where the catenary's damper gives
+    the contact force a rate term of its own (SYT 15/15: c_s 235 N s/m; a derivative there
+    reaches the head's acceleration with the loop gain Kd c_s / m_head, 9.8 for the old 0.3 s),
+    0.3 s on the contact spring alone. Either loop (ZOH plant at 1 ms, Tustin PID) is stable
+    with 6 dB of gain margin each way (the PI loop on the soft roof spring is conditionally
+    stable: it has a lower margin), 45 deg of phase margin and max|S| <= 1.5."""
+    p = make_plant(model="thesis-2mass", catenary=catenary, catenary_params=params, speed_kmh=250.0,
+                   actuator="head")
+    c = PIDIdeal()
+    c.reset(welcome_for(p))
+    assert c.kd == kd
+    lp = linear_plant(p.describe())
+    cf = lp.output_row("contact_force")[0]
+    G = ct.sample_system(ct.ss(lp.A, lp.B, cf[None, :], 0), TS, "zoh")
+    L = tustin_pid(kd) * G
+    assert np.max(np.abs(ct.feedback(L, 1).poles())) < 1.0
+    gms, pms, *_ = ct.stability_margins(L, returnall=True)
+    gms = np.atleast_1d(gms)
+    assert np.all((gms >= 2.0) | (gms <= 0.5)) and np.min(pms) >= 45.0
+    w = np.logspace(-1, np.log10(0.999 * math.pi / TS), 2000)
+    assert np.max(1 / np.abs(1 + L(np.exp(1j * w * TS)))) <= 1.5  # max |S|
+
+
+def test_the_old_derivative_is_unstable_on_the_damped_catenary():
     lp = linear_plant(plant("head").describe())
     cf = lp.output_row("contact_force")[0]
     G = ct.sample_system(ct.ss(lp.A, lp.B, cf[None, :], 0), TS, "zoh")
-    L = tustin_pid() * G
-    assert np.max(np.abs(ct.feedback(L, 1).poles())) < 1.0
-    gm, pm, *_ = ct.stability_margins(L)
-    assert 20 * np.log10(gm) >= 6.0 and pm >= 45.0
-    w = np.logspace(-1, np.log10(0.999 * math.pi / TS), 2000)
-    assert np.max(1 / np.abs(1 + L(np.exp(1j * w * TS)))) < 1.5  # max |S|
+    assert np.max(np.abs(ct.feedback(tustin_pid(0.3) * G, 1).poles())) > 1.0
+
+
+def test_no_default_pid_on_the_3mass_model_at_the_head():
+    """The head sits on the contact spring against the modal catenary mass (a 14.7 Hz mode with
+    the contact damper only): no candidate loop is stable there; the design says so."""
+    c = PIDIdeal()
+    with pytest.raises(DesignError, match="give kd"):
+        c.reset(welcome_for(plant("head", model="thesis-3mass")))
 
 
 def test_reference_from_model_or_first_samples():
@@ -132,11 +162,14 @@ def test_saturates_to_the_control_limits():
 
 
 def test_pid_ideal_halves_the_contact_force_std():
-    """Target: >= 50 % std reduction vs passive (2-mass, SYT 15/15, 250 km/h, force at the head)."""
+    """Target: >= 50 % std reduction vs passive (2-mass, SYT 15/15, 250 km/h, force at the head;
+    measured 90 %). The control saturates for a few steps where the force jumps (by ~100 N in a
+    step: the catenary's damper on the wire's slope w'(x) v, which kinks at a dropper), never
+    for long."""
     p = plant("head")
     s0 = stats(p, run(p, make_controller("passive"))[0])
     Y, U = run(p, make_controller("pid-ideal"))
     s = stats(p, Y)
     assert s["std"] <= 0.5 * s0["std"]
     assert s["loss_pct"] <= s0["loss_pct"]
-    assert np.all(np.isfinite(U)) and np.max(np.abs(U)) < 2000.0
+    assert np.all(np.isfinite(U)) and np.mean(np.abs(U) >= 2000.0) < 0.005

@@ -12,8 +12,9 @@ THESIS = ["pid-ideal", "inertia", "lqr", "lqr-tv", "lqr-actuator"]
 ACTUATOR = {"pid-ideal": "head", "lqr-actuator": "air-spring"}  # the others: an ideal force at the frame
 
 
-@pytest.mark.parametrize("model", ["thesis-2mass", "thesis-3mass"])
-@pytest.mark.parametrize("name", THESIS)
+# pid-ideal refuses the 3-mass model at the head (no stable default loop: test_pid.py)
+@pytest.mark.parametrize("name, model", [(n, m) for n in THESIS for m in ("thesis-2mass", "thesis-3mass")
+                                         if (n, m) != ("pid-ideal", "thesis-3mass")])
 def test_registered_and_runs_a_span(name, model):
     assert name in REGISTRY
     p = plant(ACTUATOR.get(name, "frame"), model=model)
