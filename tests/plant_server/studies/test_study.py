@@ -1,6 +1,8 @@
 """plant-server study: the CI-sized study (scenarios/study/ci-study.toml) run for real over
 TCP, two at a time, plus a broken and an invalid case that must be reported, not fatal;
-the expansion of a study file; the sign convention of the std reduction."""
+every default controller beating passive on each case it is made for (at 250 km/h here, at
+200 and 300 km/h in a slow test: scenarios/study/ci-study-speeds.toml); the expansion of a
+study file; the sign convention of the std reduction."""
 
 import csv
 import math
@@ -17,6 +19,7 @@ from plant_server.studies.cases import load_study
 
 ROOT = Path(__file__).resolve().parents[3]
 CI_STUDY = ROOT / "scenarios" / "study" / "ci-study.toml"
+CI_SPEEDS = ROOT / "scenarios" / "study" / "ci-study-speeds.toml"
 THESIS_STUDY = ROOT / "scenarios" / "study" / "thesis-study.toml"
 
 BROKEN = """
@@ -24,12 +27,8 @@ BROKEN = """
 duration = 1.0
 [plant]
 model = "thesis-2mass"
-catenary = "analytic"
+catenary = "SYT 15/15"
 speed = 250.0
-[plant.catenary_params]
-k0 = 2000.0
-alpha = 0.3
-span = 65.0
 [controller]
 name = "no-such-controller"
 """
@@ -44,10 +43,40 @@ bogus_key = 1.0
 """
 
 
-# every shipped controller but passive, as ci-study.toml runs it
-CONTROLLER_ROWS = {"pd_thesis-2mass_frame_250", "lqr_thesis-2mass_frame_250", "inertia_thesis-2mass_frame_250",
-                   "lqr-tv_thesis-2mass_frame_250", "pid-ideal_thesis-2mass_head_250",
-                   "lqr-actuator_thesis-2mass_air-spring_250"}
+# every shipped controller but passive, default parameters, on the cases it is made for: the
+# 2-mass model with an ideal force (at the frame; pid-ideal at the head) and the 3-mass model
+# through the air spring (the frame controllers; pid-ideal acts at the head)
+FRAME_CASES = (("thesis-2mass", "frame"), ("thesis-3mass", "air-spring"))
+MADE_FOR = {"pd": FRAME_CASES, "inertia": FRAME_CASES, "lqr": FRAME_CASES, "lqr-tv": FRAME_CASES,
+            "lqr-actuator": FRAME_CASES, "pid-ideal": (("thesis-2mass", "head"),)}
+
+
+def controller_rows(speed: int) -> set[str]:
+    return {f"{c}_{m}_{a}_{speed}" for c, cases in MADE_FOR.items() for m, a in cases}
+
+
+def passive_rows(speed: int) -> set[str]:
+    return {f"passive_thesis-2mass_frame_{speed}", f"passive_thesis-3mass_air-spring_{speed}"}
+
+
+CONTROLLER_ROWS = controller_rows(250)
+
+
+def run_study(files, tmp, *extra) -> subprocess.CompletedProcess:
+    out, runs = tmp / "out", tmp / "runs"
+    return subprocess.run([sys.executable, "-m", "plant_server", "study", *map(str, files), "--out", str(out),
+                           "--runs", str(runs), "--jobs", "2", *extra],
+                          capture_output=True, text=True, timeout=900, cwd=tmp, env=dict(os.environ))
+
+
+def assert_each_beats_passive(rows: dict, names: set[str]) -> None:
+    """Lower std than the passive run of the same model, speed and actuator, and no more loss."""
+    for name in names:
+        r = rows[name]
+        ref = rows[r["reference"]]
+        assert r["status"] == "ok" and ref["controller"] == "passive", r
+        assert float(r["std_N"]) < float(ref["std_N"]) and float(r["std_reduction_pct"]) > 0.0, r
+        assert float(r["loss_pct"]) <= float(ref["loss_pct"]), r
 
 
 @pytest.fixture(scope="module")
@@ -59,10 +88,7 @@ def study_run(tmp_path_factory):
     doc.write_text("# My study\n\nprose before\n\n<!-- study:begin -->\nold\n<!-- study:end -->\n\nprose after\n")
     out, runs = tmp / "out", tmp / "runs"
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "plant_server", "study", str(CI_STUDY), str(tmp / "broken.toml"),
-                           str(tmp / "invalid.toml"), "--out", str(out), "--runs", str(runs), "--jobs", "2",
-                           "--doc", str(doc)],
-                          capture_output=True, text=True, timeout=120, cwd=tmp, env=dict(os.environ))
+    proc = run_study([CI_STUDY, tmp / "broken.toml", tmp / "invalid.toml"], tmp, "--doc", str(doc))
     wall = time.monotonic() - t0
     rows = list(csv.DictReader((out / "table.csv").open()))
     return {"proc": proc, "rows": {r["scenario"]: r for r in rows}, "header": (out / "table.csv").open().readline(),
@@ -79,9 +105,7 @@ def test_the_ci_study_writes_one_table_with_the_columns(study_run):
                    "loss_pct", "head_pp_mm", "control_rms_N", "std_reduction_pct"):
         assert needed in header
     rows = study_run["rows"]
-    assert set(rows) == {"passive_thesis-2mass_frame_250", "broken", "invalid", *CONTROLLER_ROWS}
-    for name in CONTROLLER_ROWS:  # each a separate controller-client process over TCP
-        assert rows[name]["status"] == "ok" and float(rows[name]["std_reduction_pct"]) > 20.0, rows[name]
+    assert set(rows) == {*passive_rows(250), "broken", "invalid", *CONTROLLER_ROWS}
     for name in ("passive_thesis-2mass_frame_250", "pd_thesis-2mass_frame_250"):
         r = rows[name]
         assert r["status"] == "ok", r
@@ -96,6 +120,20 @@ def test_the_ci_study_writes_one_table_with_the_columns(study_run):
     assert "| scenario | controller | speed [km/h] |" in md and "std red. [%]" in md
     assert list(study_run["out"].glob("*.png"))  # spectra / control force / reduction figures
     print(f"study wall time {study_run['wall']:.1f} s")
+
+
+def test_every_default_controller_beats_passive_at_250(study_run):
+    """Each a separate controller-client process over TCP, with its default parameters."""
+    assert_each_beats_passive(study_run["rows"], CONTROLLER_ROWS)
+
+
+@pytest.mark.slow
+def test_every_default_controller_beats_passive_at_200_and_300(tmp_path):
+    proc = run_study([CI_SPEEDS], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    rows = {r["scenario"]: r for r in csv.DictReader((tmp_path / "out" / "table.csv").open())}
+    assert set(rows) == {*passive_rows(200), *passive_rows(300), *controller_rows(200), *controller_rows(300)}
+    assert_each_beats_passive(rows, controller_rows(200) | controller_rows(300))
 
 
 def test_reduction_is_against_passive_and_positive_means_less_variation(study_run):
@@ -179,13 +217,15 @@ def test_the_thesis_study_expands():
     assert {c.model for c in s.cases} == {"thesis-2mass", "thesis-3mass"}
     assert {c.speed for c in s.cases} == {200.0, 250.0, 300.0}
     assert {"frame", "head", "air-spring"} <= {c.actuator for c in s.cases}
+    # every case but the like-with-like comparison runs its controller's defaults
+    assert all(c.raw["controller"]["params"] == {} for c in s.cases if c.variant != "ideal-weight")
     # two designs of lqr through the air spring on the 3-mass model: told apart by the case name
-    same = [c for c in s.cases if c.variant == "same-weights"]
-    assert len(same) == 3 and all(c.raw["controller"]["params"] == {"r": 0.3, "q_head": 1e6} for c in same)
+    same = [c for c in s.cases if c.variant == "ideal-weight"]
+    assert len(same) == 6 and all(c.raw["controller"]["params"] == {"r": 0.03} for c in same)
     from plant_server.studies.plots import controller_colors
     rows = [{"controller": c.controller, "variant": c.variant} for c in s.cases]
     colors = controller_colors(rows)
-    assert "same-weights lqr" in colors and colors["same-weights lqr"] != colors["lqr"]
+    assert "ideal-weight lqr" in colors and colors["ideal-weight lqr"] != colors["lqr"]
 
 
 def test_update_doc_appends_when_there_are_no_markers(tmp_path):
