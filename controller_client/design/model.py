@@ -6,7 +6,8 @@ What a design reads from ``welcome.model`` (plant_server/plants/lumped.py ``desc
   {contact_force F0, k_cat k_mean}: the chain linearised about the static equilibrium at
   the mean catenary stiffness; states are deviations, named like the measurements
   (z_frame, vz_frame, roll, z_cat, ...); output ``contact_force`` is F_c - F0.
-* ``catenary``: ``span``, ``x``/``k`` (the k(x) table over one span), ``k_mean``.
+* ``catenary``: ``span``, ``x``/``k`` (the k(x) table over one span), ``k_mean``; ``w`` (the
+  unloaded wire's height at the same x, pre-sag) and ``zigzag`` for design/effort.py.
 * ``speed``: ``v_kmh`` (the reference speed, for the Riccati sweep in time).
 * ``actuator``: {"kind", "num", "den", "lo", "hi", "rate", "offset"[, "state_space"]}: the
   requested -> delivered force TF (num [1], den [1] for the ideal "frame"/"head"), the
