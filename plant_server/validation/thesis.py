@@ -22,6 +22,7 @@ from protocol.errors import ScenarioError
 
 from plant_server.models.aero import thesis_table
 from plant_server.models.catenary import catenary_from_name
+from plant_server.models.pantograph.modal import modal_target
 from plant_server.models.pantograph.params import load_params
 from plant_server.config.scenario import load_scenario
 from plant_server.calibration.checks import band, eigenmodes, mode_check
@@ -163,7 +164,7 @@ def build(params_path: Path, workers: int = 2) -> dict:
             "rep": dict(load_params("thesis-2mass").values), "cases": case_info, "modes": modes,
             "cal_values": dict(load_params(str(params_path)).values),
             "cal_rules": dict(load_params(str(params_path)).catenary_rules), "catenaries": cats,
-            "mode_hz": load_params("thesis-3mass").catenary_mode_hz,
+            "mode_hz": modal_target(scenario_case(series["rep3"][0], [])["catenary"])[0],  # its catenary's lowest mode
             "en50367": [en50367_target(v) for v in speeds]}
 
 
