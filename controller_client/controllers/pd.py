@@ -1,10 +1,15 @@
 """PD at the frame: damp the frame's velocity and push back on the head's displacement.
 
-    u = -(kp * (z_head - z_head(0)) + kd * vz_frame), saturated to the plant's limits.
+    u = -(kp * (z_head - z_ref) + kd * vz_frame), saturated to the plant's limits.
 
 Not a thesis controller, just the simplest feedback that visibly changes the contact
 force (it adds damping to the frame mode and stiffens the head against the wire's
-unevenness). The reference is the head position at the first step, so it starts bumpless.
+unevenness). The reference z_ref is the head's running mean (first-order, time constant
+mean_tau = 1 s; 0: the first position, held), starting at the first position so it starts
+bumpless: the PD pushes back on the head's oscillation, not on its mean height, which the
+aerodynamic uplift raises with speed (fighting that lowers the mean force and, through the
+air spring, spends its 10 N of relief: saturated 54-94 % of the time on the 3-mass model
+with the first position held, 0-13 % with the running mean).
 
 Default gains kp 2000 N/m, kd 100 N s/m, scaled down (both by one factor) when their predicted
 control on the line would leave 70 % of the actuator's range (design/effort.py: the air
