@@ -11,7 +11,7 @@ from protocol.messages import Activate, Bye, Deactivate, MsgType, Welcome
 from protocol.transports import connect
 from protocol.vectors import bad_answer
 
-from controller_client.controller import Controller, WarmStart
+from controller_client.controller import Closes, Controller, WarmStart
 
 STATE = int(MsgType.STATE)
 
@@ -28,7 +28,7 @@ def run_controller(controller: Controller, endpoint: str, *, name: str = "contro
                    shadow: bool = False, takeover: bool = False,
                    transport_options: dict | None = None) -> ClientResult:
     """Serve `controller` (see controller_client/controller.py) to the plant at `endpoint`
-    until the run ends.
+    until the run ends, then close it when it has a close() (Closes).
 
     The wait for each STATE has a deadline: the plant's step deadline while active (a
     plant that stops talking mid-run is dead), `idle_timeout` while standby.
@@ -77,6 +77,9 @@ def run_controller(controller: Controller, endpoint: str, *, name: str = "contro
     except BaseException as e:
         _give_up(ch, conn, E.LocalProtocolError(f"controller {name!r} crashed: {e!r}"))
         raise
+    finally:
+        if isinstance(controller, Closes):  # e.g. an FMU: terminate and free it
+            controller.close()
 
 
 def _give_up(ch: Channel | None, conn, error: E.PantocosimError) -> None:

@@ -9,7 +9,7 @@ from typing import Protocol, Sequence, runtime_checkable
 
 from protocol.messages import Welcome
 
-__all__ = ["Controller", "WarmStart"]
+__all__ = ["Controller", "WarmStart", "Closes"]
 
 
 @runtime_checkable
@@ -49,3 +49,12 @@ class WarmStart(Protocol):
     """
 
     def warm_start(self, k: int, history: Sequence[Sequence[float]]) -> None: ...
+
+
+@runtime_checkable
+class Closes(Protocol):
+    """Optional, beside Controller: a controller that holds something outside Python's reach (an
+    FMU's instance and its extracted files, controllers/fmu.py). `close()` is called once when
+    the run ends for it, however it ends (BYE, an error, the plant lost)."""
+
+    def close(self) -> None: ...

@@ -57,15 +57,18 @@ def _load_class(spec: str) -> type:
 
 
 def make_controller(spec: str, params: dict | None = None):
-    """A controller instance from a registered name or 'file.py:Class' / 'pkg.mod:Class'."""
+    """A controller instance from a registered name, 'fmu:path/ctrl.fmu' or 'file.py:Class' /
+    'pkg.mod:Class'."""
     params = dict(params or {})
+    if spec.startswith("fmu:"):
+        return _make_fmu(spec, params)
     if ":" in spec:
         cls = _load_class(spec)
     elif spec in REGISTRY:
         cls = REGISTRY[spec]
     else:
         raise ControllerLoadError(f"unknown controller {spec!r}; registered: {', '.join(sorted(REGISTRY))}, "
-                                  "or give 'path/file.py:Class' / 'package.module:Class'")
+                                  "or give 'path/file.py:Class' / 'package.module:Class' / 'fmu:path/ctrl.fmu'")
     try:
         inspect.signature(cls).bind(**params)
     except TypeError as e:
@@ -76,3 +79,11 @@ def make_controller(spec: str, params: dict | None = None):
             raise ControllerLoadError(f"controller {spec!r} has no {method}(); a controller needs "
                                       "reset(welcome) and __call__(k, y) -> u")
     return ctl
+
+
+def _make_fmu(spec: str, params: dict):
+    from controller_client.controllers.fmu import FMUController  # FMPy is an optional extra: imported only for an FMU
+    try:
+        return FMUController(spec.removeprefix("fmu:"), **params)
+    except (ValueError, ImportError) as e:
+        raise ControllerLoadError(f"controller {spec!r}: {e}") from None

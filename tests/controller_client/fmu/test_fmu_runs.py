@@ -1,0 +1,83 @@
+"""FMU controllers end to end: real FMUs built by pythonfmu, loaded by FMPy, serving a
+thesis scenario. The truth: the Python PD with the same gains gives the same trace, bit for bit."""
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("fmpy")
+pytest.importorskip("pythonfmu")
+
+from conftest import ROOT  # noqa: E402
+from fmu_kit import PD_SCRIPT, SLAVES, build_fmu  # noqa: E402
+from plant_server.config.scenario import load_scenario, toml_value  # noqa: E402
+from plant_server.launch import run_scenario  # noqa: E402
+
+THESIS = ROOT / "scenarios" / "thesis" / "syt7-open-50N.toml"
+# The thesis case with an ideal force at the frame; 4 spans keep it short, 1 skipped at each end.
+THESIS_SETS = ["plant.actuator=frame", "run.distance=245.0", "analysis.skip_spans=1"]
+GAINS = {"kp": 1500.0, "kd": 120.0}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fmus")
+    return {"pd": build_fmu(PD_SCRIPT, d), "renamed": build_fmu(SLAVES / "renamed_pd.py", d)}
+
+
+def run(tmp_path, name, spec, params, transport="memory", sets=()):
+    sc = load_scenario(THESIS, [*THESIS_SETS, f'controller.name="{spec}"', *sets,
+                                *(f"controller.params.{k}={toml_value(v)}" for k, v in params.items())])
+    return run_scenario(sc, out_dir=tmp_path / name, transport=transport, plots=False, pin=False)
+
+
+def rows_without_controller(out: Path) -> list[str]:
+    """Every trace row but its last field (the controller's name, which differs by design)."""
+    return [line.rpartition(",")[0] for line in (out / "trace.csv").read_text().splitlines()]
+
+
+def test_pd_fmu_gives_the_python_pd_trace_bit_for_bit(tmp_path, fmus):
+    python = run(tmp_path, "python", "pd", GAINS)
+    fmu = run(tmp_path, "fmu", f"fmu:{fmus['pd']}", GAINS)
+    assert python.ok and fmu.ok, (python.error, fmu.error)
+    a, b = rows_without_controller(python.out_dir), rows_without_controller(fmu.out_dir)
+    assert len(a) == len(b) == python.summary["n_steps"] + 1
+    assert a == b
+    assert fmu.summary["contact_force"] == python.summary["contact_force"]
+    # The control really acted (not a trace of zeros on both sides).
+    last = (fmu.out_dir / "trace.csv").read_text().splitlines()[-1].split(",")
+    header = (fmu.out_dir / "trace.csv").read_text().splitlines()[0].split(",")
+    assert float(last[header.index("u_force [N]")]) != 0.0
+
+
+def test_the_fmu_over_tcp_in_its_own_process_gives_the_same_trace(tmp_path, fmus):
+    """controller-client fmu:… as a separate process (the launch spawns it), TCP between."""
+    mem = run(tmp_path, "mem", f"fmu:{fmus['pd']}", GAINS, sets=["run.distance=125.0"])
+    tcp = run(tmp_path, "tcp", f"fmu:{fmus['pd']}", GAINS, transport="tcp", sets=["run.distance=125.0"])
+    assert tcp.ok, tcp.error
+    assert tcp.summary["trace_sha256"] == mem.summary["trace_sha256"]
+
+
+def test_an_explicit_mapping_binds_other_names(tmp_path, fmus):
+    params = dict(GAINS, inputs={"head_position": "z_head", "frame_velocity": "vz_frame"},
+                  outputs={"u": "force"})
+    python = run(tmp_path, "python", "pd", GAINS, sets=["run.distance=125.0"])
+    fmu = run(tmp_path, "renamed", f"fmu:{fmus['renamed']}", params, sets=["run.distance=125.0"])
+    assert fmu.ok, fmu.error
+    assert rows_without_controller(python.out_dir) == rows_without_controller(fmu.out_dir)
+
+
+def test_without_a_mapping_the_error_says_what_to_map(tmp_path, fmus):
+    r = run(tmp_path, "unmapped", f"fmu:{fmus['renamed']}", {}, sets=["run.distance=125.0"])
+    assert not r.ok
+    assert "RenamedPD.fmu" in r.error and "input 'head_position' matches no measurement" in r.error
+    assert "inputs = {head_position" in r.error
+
+
+def test_an_fmu_that_fails_a_step_ends_the_run_naming_the_fmu_and_the_step(tmp_path, fmus):
+    params = dict(GAINS, fail_at=0.05, inputs={"head_position": "z_head", "frame_velocity": "vz_frame"},
+                  outputs={"u": "force"})
+    r = run(tmp_path, "failing", f"fmu:{fmus['renamed']}", params, transport="tcp",
+            sets=["run.distance=125.0"])
+    assert not r.ok
+    assert "FMU RenamedPD.fmu: doStep failed at step 50" in r.error, r.error
+    assert r.summary["steps"] == 50
