@@ -18,8 +18,8 @@ registered controllers: {', '.join(sorted(REGISTRY))}
 your own: a file and class, e.g. my_ctl.py:MyController, or package.module:Class;
 the class needs reset(welcome) and __call__(k, y) -> list of floats.
 an FMU (FMI 2.0/3.0 co-simulation, needs pantocosim[fmi]): fmu:path/to/ctrl.fmu; its inputs and
-outputs match the plant's measurement and control names (or map them: --set 'inputs={a="z_head"}',
---set 'outputs={u="force"}'); any other --set is the start value of an FMU parameter.
+outputs match the plant's measurement and control names (or map them: --set 'inputs={{a="z_head"}}',
+--set 'outputs={{u="force"}}'); any other --set is the start value of an FMU parameter.
 
 examples:
   controller-client passive --endpoint tcp://127.0.0.1:7447

@@ -7,7 +7,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("protocol", "plant_server", "controller_client")
+PACKAGES = ("protocol", "plant_server", "controller_client", "pantocosim")
 
 
 def modules(root: Path = ROOT) -> dict[str, Path]:

@@ -7,7 +7,7 @@ import sys
 import pytest
 from conftest import ROOT
 
-PACKAGES = ("protocol", "plant_server", "controller_client")
+PACKAGES = ("protocol", "plant_server", "controller_client", "pantocosim")
 
 
 @pytest.mark.parametrize("package", PACKAGES)
@@ -23,8 +23,8 @@ def test_every_exported_name_resolves_to_where_it_lives(package):
 
 
 def test_importing_the_packages_imports_none_of_their_modules():
-    probe = ("import sys; import protocol, plant_server, controller_client; "
+    probe = ("import sys; import protocol, plant_server, controller_client, pantocosim; "
              "print(sorted(m for m in sys.modules if m.startswith(('protocol.', 'plant_server.', "
-             "'controller_client.', 'numpy')) and m != 'protocol.exports'))")
+             "'controller_client.', 'pantocosim.', 'numpy')) and m != 'protocol.exports'))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr

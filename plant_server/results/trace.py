@@ -90,6 +90,17 @@ class Trace:
     def measurements(self) -> list[str]:
         return [n for n in self.names if n not in ("k", "t") and not n.startswith("u_")]
 
+    def to_pandas(self):
+        """A pandas DataFrame of the columns (pandas is optional: an ImportError saying so);
+        the units in ``df.attrs["units"]``."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("to_pandas() needs pandas: pip install pandas") from None
+        df = pd.DataFrame({n: self.columns[n] for n in self.names})
+        df.attrs["units"] = dict(self.units)
+        return df
+
     @property
     def controls(self) -> list[str]:
         return [n for n in self.names if n.startswith("u_")]

@@ -74,23 +74,38 @@ class Recording:
         return out
 
 
-def read_recording(path: str | Path) -> Recording:
+def iter_records(path: str | Path):
+    """(header, iterator over the [t, dir, conn, k, payload] records), read as they are taken
+    (a recording of a long run need not fit in memory)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such recording (runs write DIR/{RECORDING_FILE})")
-    unpacker = msgpack.Unpacker(raw=False, max_buffer_size=1 << 30)
-    with open(path, "rb") as f:
-        unpacker.feed(f.read())
-    items = iter(unpacker)
+    fh = open(path, "rb")
+    items = iter(msgpack.Unpacker(fh, raw=False, max_buffer_size=1 << 30))
     try:
         header = next(items)
-    except StopIteration:
+    except (StopIteration, ValueError):
+        fh.close()
         raise ValueError(f"{path}: empty recording") from None
     if not isinstance(header, dict) or header.get("kind") != RECORDING_KIND:
+        fh.close()
         raise ValueError(f"{path}: not a pantocosim recording (no header)")
-    records = [r for r in items if isinstance(r, list) and len(r) == 5]
-    rec = Recording(header, records)
-    for t, d, conn, k, payload in records:
+
+    def records():
+        with fh:
+            try:
+                for r in items:
+                    if isinstance(r, list) and len(r) == 5:
+                        yield r
+            except ValueError:  # a record cut short by a crash ends the recording
+                return
+    return header, records()
+
+
+def read_recording(path: str | Path) -> Recording:
+    header, records = iter_records(path)
+    rec = Recording(header, list(records))
+    for t, d, conn, k, payload in rec.records:
         if d == "tx" and payload[:2] == b"\x92\x03":  # [3, {...}]: a WELCOME
             m = decode(payload)
             if isinstance(m, Welcome):

@@ -1,0 +1,43 @@
+"""`pantocosim.run`: a scenario (a file or a dict) run in this process, its results loaded."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+from plant_server.config.scenario import load_scenario, scenario_from_dict, toml_value
+
+from pantocosim.results import Result, load_results
+
+
+class RunError(RuntimeError):
+    """The run failed (controller lost, protocol error); `.result` holds what it wrote."""
+
+    def __init__(self, message: str, result: Result):
+        super().__init__(message)
+        self.result = result
+
+
+def run(scenario: str | Path | Mapping, set: Mapping | None = None, *, transport: str = "memory",
+        out: str | Path | None = None, plots: bool = False, name: str | None = None,
+        check: bool = True) -> Result:
+    """Run `scenario` (a TOML file, or a dict of the same tables) and return its Result.
+
+    `set`: overrides by dotted key, {"plant.speed": 300, "controller.params.kp": 1500}.
+    `transport`: "memory" (plant and controller threads in this process: the reference
+    trace) or "tcp" / "zenoh" (the controller as its own process). `out`: the results
+    folder (default: the scenario's output.dir, as `plant-server run`). `plots`: also write
+    plots/*.png. `check`: raise RunError when the run fails (else return the Result, `.ok` False).
+    A bad scenario raises protocol.errors.ScenarioError listing every problem.
+    """
+    from plant_server.launch import run_scenario
+
+    sets = [f"{k}={toml_value(v)}" for k, v in (set or {}).items()]
+    if isinstance(scenario, Mapping):
+        sc = scenario_from_dict(dict(scenario), name=name or "scenario", source="<dict>", sets=sets)
+    else:
+        sc = load_scenario(scenario, sets)
+    done = run_scenario(sc, out_dir=Path(out) if out else None, transport=transport, pin=False, plots=plots)
+    result = load_results(done.out_dir)
+    if check and not done.ok:
+        raise RunError(f"run {sc.name!r} failed: {done.error}", result)
+    return result
