@@ -17,7 +17,7 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # scipy.optimize: ~1.5 s that `plant-server run` should not pay); all of them for --help.
 PLUGGED_COMMANDS = {"swap": "plant_server.swap_cmd", "replay": "plant_server.replay",
                     "calibrate": "plant_server.calibration.command", "study": "plant_server.studies.command",
-                    "validate": "plant_server.validation.thesis"}
+                    "validate": "plant_server.validation.thesis", "export": "plant_server.export_cmd"}
 CORE_COMMANDS = ("run", "serve", "report")
 
 
@@ -45,6 +45,7 @@ examples:
       then, in another terminal or on another host:
   controller-client pd --endpoint tcp://127.0.0.1:7447
   plant-server report results/quickstart                     statistics + plots, also of a crashed run
+  plant-server export results/quickstart --format mat        the trace etc. as one MATLAB file
 
 --set KEY=VALUE overrides a scenario key by its dotted path; VALUE is read as a TOML value,
 else as a plain string (e.g. --set plant.catenary="SYT 7.0/9.8").
