@@ -130,12 +130,36 @@ def _print_summary(res, label: str) -> None:
         print("contact force: mean {mean:.1f} N  std {std:.1f} N  max {max:.1f} N  min {min:.1f} N  "
               "loss {loss_pct:.2f} %".format(**{k: (v if v is not None else float('nan'))
                                                for k, v in cf.items() if isinstance(v, (int, float, type(None)))}))
+    _print_segments(s)
     for p in s.get("periods") or []:  # a speed-profile run: statistics per steady-speed period
         print(f"  steady {p.get('speed_kmh', 0):5.0f} km/h, t {p.get('t_start', 0):6.1f}–{p.get('t_end', 0):6.1f} s: "
               f"mean {p.get('mean') or float('nan'):.1f} N  std {p.get('std') or float('nan'):.1f} N")
     from plant_server.results.format import RESULT_FILES
     files = [f for f in RESULT_FILES if (Path(res.out_dir) / f).exists()] + (["plots/"] if s.get("plots") else [])
     print(f"results: {res.out_dir}/  ({', '.join(files)})")
+
+
+def _num(v, fmt: str = ".1f") -> str:
+    return format(v, fmt) if isinstance(v, (int, float)) else "-"
+
+
+def _print_segments(s: dict) -> None:
+    """Per controller segment (when the run swapped) and per shadow: their statistics."""
+    segments = s.get("segments") or []
+    if len(segments) > 1:
+        print("per controller (contact force over the part of the evaluation window each covers):")
+        for g in segments:
+            w, cf = g.get("window") or {}, g.get("contact_force") or {}
+            spans = f", {w['spans']:.2f} spans" if isinstance(w.get("spans"), float) else ""
+            print(f"  {g['name']:<14} steps {g['from_step']}–{g['to_step']} (window: {w.get('n', 0)} steps{spans}): "
+                  f"mean {_num(cf.get('mean'))} N  std {_num(cf.get('std'))} N  max {_num(cf.get('max'))} N  "
+                  f"min {_num(cf.get('min'))} N" + ("  [< 1 span]" if g.get("notes") and w.get("n") else ""))
+    for sh in s.get("shadows") or []:
+        for c, block in (sh.get("requested_control") or {}).items():
+            a, b = block["shadow"], block["active"]
+            print(f"  shadow {sh['name']} (not applied) requested {c}: mean {_num(a['mean'])} std {_num(a['std'])} "
+                  f"{block['unit']}; the active controller's: mean {_num(b['mean'])} std {_num(b['std'])} "
+                  f"{block['unit']}; rms difference {_num(block['difference_rms'])} {block['unit']}")
 
 
 def _run(args, serve: bool) -> int:
@@ -170,6 +194,7 @@ def _report(args) -> int:
     print(f"{args.dir}: {s.get('last_complete_step')} last complete step, complete={s.get('complete')}")
     if cf:
         print(f"contact force: mean {cf.get('mean')} std {cf.get('std')} max {cf.get('max')} min {cf.get('min')}")
+    _print_segments(s)
     return EXIT_OK
 
 

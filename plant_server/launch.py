@@ -174,7 +174,7 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     thread_errors: list[BaseException] = []
     with PlantRun(plant, ep, opts, out, run_meta=scenario_meta(sc, plant), max_frame=sc.transport.max_frame,
                   flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback,
-                  progress=progress) as run:
+                  progress=progress, recording=sc.output.recording, trace_every=sc.output.trace_every) as run:
         try:
             if spawn_controller:
                 for c in controllers_of(sc):

@@ -46,14 +46,15 @@ class PlantRun:
     def __init__(self, plant: Plant, endpoint: Endpoint, options: ServeOptions, out_dir: str | Path, *,
                  run_meta: dict | None = None, flush_every: int | None = None,
                  max_frame: int = DEFAULT_MAX_FRAME, fallback=None,
-                 progress: Callable[[int], None] | None = None):
+                 progress: Callable[[int], None] | None = None, recording: bool = True, trace_every: int = 1):
         check_bind(endpoint, options.token)
         self.options = options
         self.out_dir = Path(out_dir)
         meta = {**plant_meta(plant, options.n_steps, options.t0), **(run_meta or {})}
         self.recorder = Recorder(self.out_dir, measurements=plant.measurements, controls=plant.controls,
                                  dt=plant.dt, t0=options.t0, run_meta=meta,
-                                 flush_every=flush_every or max(1, round(1.0 / plant.dt)))  # default: 1 s
+                                 flush_every=flush_every or max(1, round(1.0 / plant.dt)),  # default: 1 s
+                                 recording=recording, trace_every=trace_every)
         try:
             self.listener = listen(endpoint, max_frame=max_frame)
             check_listening(self.listener, options.token)

@@ -18,6 +18,7 @@ import numpy as np
 
 from plant_server.analysis.contact import STAT_KEYS, force_statistics, lowpass
 from plant_server.analysis.periods import steady_periods
+from plant_server.analysis.segments import segment_blocks, shadow_blocks
 from plant_server.analysis.spectra import band_rms, passing_bands, passing_frequencies, spectrum, window_enbw
 from plant_server.analysis.window import evaluation_window
 
@@ -101,14 +102,16 @@ def _series_block(x, z, mask, span, window_info):
     return block
 
 
-def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None = None) -> dict:
+def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None = None,
+            shadows: Mapping | None = None) -> dict:
     """The summary block of a run (json-ready: plain floats/lists, None for NaN).
 
     ``trace``: a :class:`~plant_server.results.trace.Trace` (or any mapping name -> array).
     ``run_meta``: run.json content (plant.span, plant.droppers, plant.speed_kmh, dt,
     scenario). ``analysis_cfg``: the scenario's [analysis] table (skip_spans,
     filter_hz; optional harmonics, accel_tol, min_duration, settle_s); defaults to
-    run_meta["analysis"] over run_meta["scenario"]["analysis"].
+    run_meta["analysis"] over run_meta["scenario"]["analysis"]. ``shadows``: name -> (k, U)
+    of shadow.csv, for the shadows' block (segments.py).
     """
     meta = dict(run_meta or {})
     if analysis_cfg is None:
@@ -130,6 +133,9 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
     if t is None:
         raise ValueError("trace has neither a 't' column nor 'k' with run_meta['dt']")
     n = t.size
+    if k is not None and n > 2 and int(np.median(np.diff(k))) > 1:
+        notes.append(f"trace.csv holds every {int(np.median(np.diff(k)))}-th step (output.trace_every): the "
+                     f"statistics come from those rows only")
     v = _col(trace, "v")
     x = _col(trace, "x")
     if x is None:
@@ -164,8 +170,10 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
         result["contact_force_unfiltered"] = {**empty, "filter_hz": None}
     else:
         unf = force_statistics(force, force, mask)
+        stat_force = None
         try:
-            filt = force_statistics(lowpass(t, force, filter_hz), force, mask)
+            stat_force = lowpass(t, force, filter_hz)
+            filt = force_statistics(stat_force, force, mask)
         except ValueError as exc:
             notes.append(f"contact force not filtered: {exc}")
             filt = {**empty, "loss_pct": unf["loss_pct"], "n": unf["n"], "error": str(exc)}
@@ -173,6 +181,14 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
         unf["filter_hz"] = None
         result["contact_force"] = filt
         result["contact_force_unfiltered"] = unf
+        if "controller" in trace and stat_force is not None:
+            result["segments"] = segment_blocks(k if k is not None else np.arange(n), t, x, trace["controller"],
+                                                stat_force, force, mask, span)
+    if shadows and k is not None:
+        controls = [c for c in getattr(trace, "names", trace) if str(c).startswith("u_")]
+        units = getattr(trace, "units", {})
+        result["shadows"] = shadow_blocks(k, mask, {c[2:]: _col(trace, c) for c in controls},
+                                          {c[2:]: units.get(c, "") for c in controls}, shadows)
 
     z_head = _col(trace, "z_head")
     if z_head is not None:

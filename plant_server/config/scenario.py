@@ -91,6 +91,8 @@ class OutputCfg:
     dir: str
     flush_every: float
     plots: bool
+    recording: bool = True   # write recording.msgpack (every frame of the wire)
+    trace_every: int = 1     # write every N-th step's row to trace.csv (large grids)
 
 
 @dataclass(frozen=True)
@@ -180,6 +182,18 @@ def apply_sets(raw: dict, sets: list[str]) -> list[str]:
         else:
             node[leaf] = parse_value(value.strip())
     return problems
+
+
+def _check_trace_every(c: Checker, output: OutputCfg, analysis: AnalysisCfg, dt) -> None:
+    """The statistics come from the rows written: every N-th step must still sample the
+    filtered force above twice the filter's corner (no anti-alias filter runs before)."""
+    n, f = output.trace_every, analysis.filter_hz
+    if isinstance(n, int) and n > 1 and isinstance(dt, (int, float)) and f:
+        nyquist = 1.0 / (2.0 * n * dt)
+        if nyquist <= f:
+            c.problem(f"output.trace_every: {n} steps of {dt:g} s sample at {1 / (n * dt):g} Hz, whose Nyquist "
+                      f"frequency {nyquist:g} Hz is not above analysis.filter_hz = {f:g} Hz; use "
+                      f"trace_every < {1.0 / (2.0 * dt * f):g}")
 
 
 # --- loading ----------------------------------------------------------------------------
@@ -273,14 +287,16 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
                              max_frame=t.integer("max_frame", 1 << 20, lo=1024, hi=1 << 30),
                              pin=t.boolean("pin", True))
 
-    o = c.section("output", ("dir", "flush_every", "plots"))
+    o = c.section("output", ("dir", "flush_every", "plots", "recording", "trace_every"))
     output = OutputCfg(dir=o.string("dir", "results/{scenario}"),
                        flush_every=o.number("flush_every", 1.0, lo=0.0, lo_open=True, unit="s"),
-                       plots=o.boolean("plots", True))
+                       plots=o.boolean("plots", True), recording=o.boolean("recording", True),
+                       trace_every=o.integer("trace_every", 1, lo=1))
 
     a = c.section("analysis", ("skip_spans", "filter_hz"))
     analysis = AnalysisCfg(skip_spans=a.integer("skip_spans", 2, lo=0),
                            filter_hz=a.number("filter_hz", 20.0, lo=0.0, unit="Hz"))
+    _check_trace_every(c, output, analysis, dt)
 
     expect = tuple(_expectation(c, k, v) for k, v in c.table_at("expect").items())
     return Scenario(name=name, source=source, run=run, plant=plant, controller=controller, swaps=swaps,

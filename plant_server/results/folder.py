@@ -7,8 +7,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from plant_server.results.format import EVENTS_FILE, RUN_FILE, SUMMARY_FILE, TRACE_FILE
-from plant_server.results.trace import Trace, read_trace
+from plant_server.results.format import EVENTS_FILE, RUN_FILE, SHADOW_FILE, SUMMARY_FILE, TRACE_FILE
+from plant_server.results.trace import Trace, read_shadows, read_trace
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,8 @@ def read_folder(path) -> RunResults:
     summary = _json(rdir / SUMMARY_FILE) or {}
     if "contact_force" not in summary:  # the run died before its report: compute it, write nothing
         from plant_server.analysis.summary import analyse, jsonable
-        summary = jsonable({"complete": False, **summary, **analyse(trace, meta, None)})
+        shadows = read_shadows(rdir / SHADOW_FILE)
+        summary = jsonable({"complete": False, **summary, **analyse(trace, meta, None, shadows=shadows)})
         summary.setdefault("notes", []).insert(0, "statistics computed from the complete rows of trace.csv "
                                                   "(the run wrote no summary)")
     return RunResults(rdir, summary, _events(rdir / EVENTS_FILE), trace, meta)

@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 
 from plant_server.analysis.contact import lowpass
 from plant_server.analysis.spectra import spectrum
+from plant_server.results.plot_marks import content_fmax, mark_swaps, run_context
 
 __all__ = ["make_plots", "compare_runs", "plot_contact_force", "plot_spectrum",
            "plot_band_rms", "plot_head", "plot_periods", "figure", "save_png", "envelope"]
@@ -39,8 +40,11 @@ def figure(nrows: int = 1, ncols: int = 1, height: float = 4.5, **kw):
     return fig, axes
 
 
-def save_png(fig: Figure, path: Path) -> str:
-    """Write `fig` to `path` as PNG (whole or not at all), release it; returns the path."""
+def save_png(fig: Figure, path: Path, context: str = "") -> str:
+    """Write `fig` to `path` as PNG (whole or not at all), release it; returns the path.
+    `context` (scenario · speed · controllers) becomes the figure's top title."""
+    if context:
+        fig.suptitle(context, fontsize=10, color="0.25")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     fig.savefig(tmp, format="png")
@@ -91,13 +95,33 @@ def _mark_passing(ax, passing: Mapping | None, label: bool = True):
                    label=("dropper passing" if label else None))
 
 
-def plot_contact_force(trace, analysis: Mapping, path: Path) -> str | None:
+def _control_series(trace) -> list[tuple[str, np.ndarray, dict]]:
+    """The control force as applied (control_force) and as requested (u_ columns), when any is not 0."""
+    out = []
+    if "control_force" in trace:
+        out.append(("applied control_force", _col(trace, "control_force"), dict(color="tab:blue", lw=0.9)))
+    for name in [n for n in getattr(trace, "names", trace) if str(n).startswith("u_")]:
+        out.append((f"requested {name}", _col(trace, name), dict(color="tab:red", lw=0.7, ls="--")))
+    return out if any(np.any(v != 0) for _, v, _ in out) else []
+
+
+def plot_contact_force(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
     x, t, f = _col(trace, "x"), _col(trace, "t"), _col(trace, "contact_force")
     if f is None or t is None:
         return None
     pos, xlabel = (x, "position along the track x [m]") if x is not None else (t, "time t [s]")
     cf = analysis.get("contact_force") or {}
-    fig, axes = figure(height=5)
+    controls = _control_series(trace)
+    fig, axes = figure(2 if controls else 1, 1, height=8 if controls else 5, sharex=True)
+    if controls:
+        axc = axes[1, 0]
+        for label, v, style in controls:
+            axc.plot(*envelope(pos, v), label=label, **style)
+        mark_swaps(axc, pos, trace, label=False)
+        axc.set_title("Control force")
+        axc.set_ylabel("force [N]")
+        axc.set_xlabel(xlabel)
+        axc.legend(loc="upper right", fontsize=8)
     ax = axes[0, 0]
     ax.plot(*envelope(pos, f), color="0.65", lw=0.6, label="unfiltered")
     fhz = cf.get("filter_hz")
@@ -119,15 +143,17 @@ def plot_contact_force(trace, analysis: Mapping, path: Path) -> str | None:
         ax.hlines([cf["stat_max"], cf["stat_min"]], lo, hi, color="k", ls="--", lw=1.0,
                   label=f"mean ± 3σ (σ = {cf['std']:.1f} N)")
     ax.axhline(0.0, color="tab:red", lw=0.8, alpha=0.6)
+    mark_swaps(ax, pos, trace)
     loss = cf.get("loss_pct")
     ax.set_title("Contact force" + (f" - contact loss {loss:.2f} %" if loss is not None else ""))
-    ax.set_xlabel(xlabel)
+    if not controls:
+        ax.set_xlabel(xlabel)
     ax.set_ylabel("contact force [N]")
     ax.legend(loc="upper right", fontsize=8)
-    return save_png(fig, path)
+    return save_png(fig, path, context)
 
 
-def plot_spectrum(trace, analysis: Mapping, path: Path) -> str | None:
+def plot_spectrum(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
     t = _col(trace, "t")
     mask = _window_mask(trace, analysis)
     sigs = [(n, lab, u) for n, lab, u in (("contact_force", "contact force", "N"),
@@ -136,47 +162,69 @@ def plot_spectrum(trace, analysis: Mapping, path: Path) -> str | None:
     if t is None or mask is None or not sigs or mask.sum() < 8:
         return None
     passing = analysis.get("passing")
-    fmax = 25.0
-    if passing and passing.get("dropper_hz"):
-        fmax = max(fmax, 1.3 * passing["dropper_hz"])
     fig, axes = figure(len(sigs), 1, height=3.2 * len(sigs) + 0.8)
     for ax, (name, label, unit) in zip(axes[:, 0], sigs):
         f, amp = spectrum(t, _col(trace, name), mask)
+        fmax = content_fmax(f, amp, passing)  # each signal's axis ends where its content does
         sel = f <= fmax
         ax.plot(f[sel], amp[sel], color="tab:blue", lw=1.0, label=label)
         _mark_passing(ax, passing)
         ax.set_xlim(0, fmax)
         ax.set_ylabel(f"amplitude [{unit}]")
-        ax.set_title(f"Amplitude spectrum of the {label} (evaluation window, Hann)")
+        ax.set_title(f"Amplitude spectrum of the {label} (evaluation window, Hann; axis fitted to the content)")
         ax.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("frequency [Hz]")
-    return save_png(fig, path)
+    return save_png(fig, path, context)
 
 
-def plot_band_rms(analysis: Mapping, path: Path) -> str | None:
+def _band_label(name: str, b: Mapping) -> str:
+    """What a band is: 'span passing 2×', 'dropper passing', with its centre and edges."""
+    if name.startswith("span_"):
+        what = f"span passing {name[5:]}× v/L"
+    elif name == "dropper":
+        what = "dropper passing"
+    else:
+        what = name
+    centre = f" {b['f_hz']:.2f} Hz" if b.get("f_hz") else ""
+    return f"{what}{centre}\n[{b['lo_hz']:.2f}, {b['hi_hz']:.2f}] Hz"
+
+
+def _overlapping(items) -> bool:
+    edges = sorted((b["lo_hz"], b["hi_hz"]) for _, b in items)
+    return any(lo < prev_hi for (_, prev_hi), (lo, _) in zip(edges, edges[1:]))
+
+
+def plot_band_rms(analysis: Mapping, path: Path, context: str = "") -> str | None:
+    """The RMS in each band around a passing frequency as bars; the total (the whole filtered
+    band) as a line: the bands are windows onto the spectrum, not a split of the total."""
     bands = analysis.get("bands") or {}
-    items = [(k, b) for k, b in bands.items() if b.get("rms") is not None]
+    items = [(k, b) for k, b in bands.items() if b.get("rms") is not None and k != "total"]
+    total = (bands.get("total") or {}).get("rms")
     if not items:
         return None
-    fig, axes = figure(height=4)
+    fig, axes = figure(height=4.5)
     ax = axes[0, 0]
-    names = [k for k, _ in items]
     vals = [b["rms"] for _, b in items]
-    ticks = [f"{k}\n{b['f_hz']:.2f} Hz" if b.get("f_hz") else
-             f"{k}\n{b['lo_hz']:.2g}-{b['hi_hz']:.3g} Hz" for k, b in items]
-    colors = ["tab:red" if k.startswith("span") else "tab:purple" if k == "dropper"
-              else "0.5" for k in names]
+    colors = ["tab:red" if k.startswith("span") else "tab:purple" for k, _ in items]
     ax.bar(range(len(vals)), vals, color=colors)
-    ax.set_xticks(range(len(vals)), ticks, fontsize=8)
-    for i, b in enumerate(b for _, b in items):
-        ax.annotate(f"{b['rms']:.2f}", (i, b["rms"]), ha="center", va="bottom", fontsize=8)
-    ax.set_xlabel("frequency band")
+    ax.set_xticks(range(len(vals)), [_band_label(k, b) for k, b in items], fontsize=7)
+    for i, v in enumerate(vals):
+        ax.annotate(f"{v:.2f}", (i, v), ha="center", va="bottom", fontsize=8)
+    if total is not None:
+        tb = bands["total"]
+        ax.axhline(total, color="0.4", ls="--", lw=1.0,
+                   label=f"total RMS {tb['lo_hz']:.2g}–{tb['hi_hz']:.3g} Hz: {total:.2f} N (not the sum of the bars)")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_xlabel("band around each passing frequency")
     ax.set_ylabel("RMS of the contact force [N]")
-    ax.set_title("Contact force RMS in the span-passing and dropper bands")
-    return save_png(fig, path)
+    overlap = " - the bands overlap (short window): a bar counts content its neighbour counts too" \
+        if _overlapping(items) else ""
+    ax.set_title("Contact force RMS in bands around the span-passing harmonics and the dropper passing" + overlap,
+                 fontsize=9 if overlap else None)
+    return save_png(fig, path, context)
 
 
-def plot_head(trace, analysis: Mapping, path: Path) -> str | None:
+def plot_head(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
     x, t = _col(trace, "x"), _col(trace, "t")
     pos, xlabel = (x, "position along the track x [m]") if x is not None else (t, "time t [s]")
     rows = [(n, lab, u) for n, lab, u in (("z_head", "head displacement z_head", "m"),
@@ -223,14 +271,15 @@ def plot_head(trace, analysis: Mapping, path: Path) -> str | None:
         if span and x is not None and 0 < len(supports) <= 80:   # supports, when readable
             ax.vlines(np.asarray(supports) * span, 0, 1, transform=ax.get_xaxis_transform(),
                       color="0.75", lw=0.5)
+        mark_swaps(ax, pos, trace)
         ax.set_title(title)
         ax.set_ylabel(("vertical displacement" if unit == "m" else "roll angle") + f" [{unit}]")
         ax.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel(xlabel)
-    return save_png(fig, path)
+    return save_png(fig, path, context)
 
 
-def plot_periods(trace, analysis: Mapping, path: Path) -> str | None:
+def plot_periods(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
     periods = analysis.get("periods")
     t, v = _col(trace, "t"), _col(trace, "v")
     if not periods or t is None or v is None:
@@ -253,7 +302,7 @@ def plot_periods(trace, analysis: Mapping, path: Path) -> str | None:
     ax2.set_ylabel("contact force [N]")
     ax2.set_xlabel("time t [s]")
     ax2.set_title("Contact force statistics per steady period")
-    return save_png(fig, path)
+    return save_png(fig, path, context)
 
 
 def make_plots(trace, analysis: Mapping, run_meta: Mapping | None, out_dir) -> list[str]:
@@ -262,12 +311,13 @@ def make_plots(trace, analysis: Mapping, run_meta: Mapping | None, out_dir) -> l
     out = Path(out_dir)
     if out.name != "plots":
         out = out / "plots"
+    context = run_context(run_meta, trace)
     written = [
-        plot_contact_force(trace, analysis, out / "contact_force.png"),
-        plot_spectrum(trace, analysis, out / "spectrum.png"),
-        plot_band_rms(analysis, out / "band_rms.png"),
-        plot_head(trace, analysis, out / "head.png"),
-        plot_periods(trace, analysis, out / "periods.png"),
+        plot_contact_force(trace, analysis, out / "contact_force.png", context),
+        plot_spectrum(trace, analysis, out / "spectrum.png", context),
+        plot_band_rms(analysis, out / "band_rms.png", context),
+        plot_head(trace, analysis, out / "head.png", context),
+        plot_periods(trace, analysis, out / "periods.png", context),
     ]
     return [p for p in written if p]
 

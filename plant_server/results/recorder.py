@@ -30,13 +30,15 @@ class Recorder:
     formatted by the trace-writer process (trace_writer.py) chunk by chunk."""
 
     def __init__(self, out_dir: str | Path, *, measurements, controls, dt: float, t0: float = 0.0,
-                 flush_every: int = 1000, run_meta: dict | None = None, recording: bool = True):
+                 flush_every: int = 1000, run_meta: dict | None = None, recording: bool = True,
+                 trace_every: int = 1):
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         for stale in RESULT_FILES:  # a previous run's files in this folder would pass for ours
             (self.dir / stale).unlink(missing_ok=True)
         self.dt, self.t0 = dt, t0
         self.flush_every = max(1, int(flush_every))
+        self.trace_every = max(1, int(trace_every))  # only steps k % trace_every == 0 get a row
         self.ncols = 1 + len(measurements) + len(controls) + 1  # k, y, u, controller index
         self._rows = array("d")
         self._frames: list = []       # wire recording records, handed over at flush
@@ -71,12 +73,14 @@ class Recorder:
 
     def step(self, k: int, y, u) -> None:
         """One row: k, y_k, u_k (the writer adds t_k = t0 + k*dt, computed, never accumulated)."""
+        self.last_step = k
+        if k % self.trace_every:
+            return
         rows = self._rows
         rows.append(k)
         rows.extend(y)
         rows.extend(u)
         rows.append(self._ctrl)
-        self.last_step = k
         self._pending += 1
         if self._pending >= self.flush_every:
             self.flush()

@@ -15,16 +15,16 @@ from pathlib import Path
 from typing import Any
 
 from plant_server.analysis.summary import analyse, jsonable
-from plant_server.results.format import RUN_FILE, SUMMARY_FILE, TRACE_FILE
+from plant_server.results.format import RUN_FILE, SHADOW_FILE, SUMMARY_FILE, TRACE_FILE
 from plant_server.results.json_file import write_json_atomic
-from plant_server.results.trace import read_trace
+from plant_server.results.trace import read_shadows, read_trace, trace_names
 
 __all__ = ["build_report", "trace_sha256", "ANALYSIS_KEYS"]
 
 ANALYSIS_KEYS = ("contact_force", "contact_force_unfiltered", "head", "roll", "bands",
-                 "passing", "window", "periods", "notes")
+                 "passing", "window", "periods", "notes", "segments", "shadows")
 TRACE_COLUMNS = ("k", "t", "x", "v", "contact_force", "in_contact", "z_head", "roll",
-                 "z_frame", "control_force")
+                 "z_frame", "control_force", "controller")
 
 
 def trace_sha256(path, nbytes: int | None = None) -> str:
@@ -67,8 +67,9 @@ def build_report(results_dir, *, plots: bool = True) -> dict:
         notes_extra.append("no run.json: span, droppers and analysis settings unknown")
     old = _read_json(rdir / SUMMARY_FILE)
 
-    trace = read_trace(trace_path, columns=TRACE_COLUMNS)
-    result = analyse(trace, meta, None)
+    controls = [n for n in trace_names(trace_path) if n.startswith("u_")]
+    trace = read_trace(trace_path, columns=TRACE_COLUMNS + tuple(controls))
+    result = analyse(trace, meta, None, shadows=read_shadows(rdir / SHADOW_FILE))
     result["notes"] = notes_extra + result.get("notes", [])
 
     summary: dict[str, Any] = dict(old or {})

@@ -25,7 +25,7 @@ import numpy as np
 
 from plant_server.results.format import TEXT_COLUMNS
 
-__all__ = ["Trace", "read_trace", "split_header_field"]
+__all__ = ["Trace", "read_trace", "read_shadows", "trace_names", "split_header_field"]
 
 _FIELD_RE = re.compile(r"^(?P<name>.*?)\s*\[(?P<unit>[^\[\]]*)\]\s*$")
 
@@ -238,3 +238,32 @@ def read_trace(path: str | os.PathLike, columns: Iterable[str] | None = None) ->
         complete_nbytes=complete_nbytes,
         header=tuple(header[i] for i in (usecols if usecols is not None else range(len(header)))),
     )
+
+
+def trace_names(path: str | os.PathLike) -> list[str]:
+    """The column names (without units) of a trace file's header line."""
+    with open(path, "rb") as fh:
+        line = fh.readline().decode("utf-8", "replace").lstrip("\ufeff").rstrip("\r\n")
+    return [split_header_field(h)[0] for h in line.split(",") if h.strip()]
+
+
+def read_shadows(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """shadow.csv (k, controller, u_...) as {shadow name: (k int64, U float64 rows)}; a last
+    line cut by a crash is left out; a missing file is no shadows."""
+    try:
+        text = open(path, encoding="utf-8").read()
+    except FileNotFoundError:
+        return {}
+    lines = text.split("\n")[1:]
+    if not text.endswith("\n"):
+        lines = lines[:-1]
+    rows: dict[str, list[list[str]]] = {}
+    for line in lines:
+        if line.strip():
+            k, name, *u = line.split(",")
+            rows.setdefault(name, []).append([k, *u])
+    out = {}
+    for name, r in rows.items():
+        arr = np.array(r, dtype=np.float64)
+        out[name] = (arr[:, 0].astype(np.int64), arr[:, 1:])
+    return out

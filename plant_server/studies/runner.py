@@ -113,6 +113,11 @@ def _metrics(out: Path, summary: dict) -> dict:
     m: dict[str, Any] = {k: cf.get(k) for k in ("mean", "std", "max", "min", "loss_pct")}
     pp = head.get("pp_max")
     m["head_pp_mm"] = 1e3 * pp if pp is not None else None
+    segments = summary.get("segments") or []
+    if len(segments) > 1:  # a scheduled swap: an A/B case, one std per controller segment
+        m["segments"] = " → ".join(
+            f"{g['name']} {g['contact_force']['std']:.2f}" if g["contact_force"].get("std") is not None
+            else f"{g['name']} -" for g in segments)
     trace = read_trace(out / "trace.csv", columns=("x", "control_force", "actuator_saturated"))
     mask = window_mask(trace, summary)
     if "control_force" in trace and mask.any():

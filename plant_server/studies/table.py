@@ -39,13 +39,14 @@ COLUMNS = (
     ("control_rms", "control_rms_N", "u RMS [N]", "{:.1f}"),
     ("saturated_pct", "saturated_pct", "sat [%]", "{:.1f}"),
     ("std_reduction_pct", "std_reduction_pct", "std red. [%]", "{:+.1f}"),
+    ("segments", "segments_std_N", "std per controller [N]", "{}"),
     ("reference", "reference", "reference", "{}"),
     ("steps", "steps", "steps", "{}"),
     ("wall_s", "wall_s", "wall [s]", "{:.1f}"),
     ("error", "error", "error", "{}"),
 )
 MD_KEYS = ("scenario", "controller", "speed", "model", "actuator", "catenary", "status", "std", "max", "min",
-           "loss_pct", "head_pp_mm", "control_rms", "saturated_pct", "std_reduction_pct")
+           "loss_pct", "head_pp_mm", "control_rms", "saturated_pct", "std_reduction_pct", "segments")
 
 
 LOST_CONTACT_PCT = 50.0  # a run without contact over this share of the window is no control result
@@ -89,6 +90,8 @@ def _status_text(r: dict) -> str:
 
 def markdown_table(rows: list[dict]) -> str:
     keys = [k for k in MD_KEYS if k != "catenary" or len({r["catenary"] for r in rows}) > 1]
+    if not any(r.get("segments") for r in rows):  # only a study with a swap case (an A/B run) has them
+        keys.remove("segments")
     spec = {k: (md, fmt) for k, _, md, fmt in COLUMNS}
     lines = ["| " + " | ".join(spec[k][0] for k in keys) + " |",
              "|" + "|".join("---" if k in ("scenario", "controller", "model", "actuator", "catenary", "status")

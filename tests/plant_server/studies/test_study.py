@@ -3,6 +3,7 @@ TCP, two at a time, plus a broken and an invalid case that must be reported, not
 the expansion of a study file; the sign convention of the std reduction."""
 
 import csv
+import json
 import math
 import os
 import subprocess
@@ -194,3 +195,17 @@ def test_update_doc_appends_when_there_are_no_markers(tmp_path):
     update_doc(doc, "table 2")
     text = doc.read_text()
     assert "table 2" in text and "table 1" not in text and text.count("<!-- study:end -->") == 1
+
+
+def test_a_scheduled_swap_is_an_ab_case_with_one_std_per_controller(tmp_path):
+    """scenarios/ci/swap.toml as a study case: its row gives the std of each segment."""
+    out, runs = tmp_path / "out", tmp_path / "runs"
+    proc = subprocess.run([sys.executable, "-m", "plant_server", "study", str(ROOT / "scenarios" / "ci" / "swap.toml"),
+                           "--out", str(out), "--runs", str(runs), "--transport", "memory", "--no-plots"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (row,) = [r for r in csv.DictReader((out / "table.csv").open()) if r["scenario"] == "swap"]
+    summary = json.loads((runs / "swap" / "summary.json").read_text())
+    stds = [g["contact_force"]["std"] for g in summary["segments"]]
+    assert row["segments_std_N"] == f"passive {stds[0]:.2f} → pd {stds[1]:.2f}"
+    assert "std per controller [N]" in (out / "table.md").read_text()
