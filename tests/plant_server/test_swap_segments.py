@@ -108,3 +108,12 @@ def test_no_recording_and_every_nth_row(tmp_path):
     assert any("every 10-th step" in n for n in res.summary["notes"])
     with pytest.raises(ScenarioError, match="output.trace_every: 30 steps.*use trace_every < 25"):
         load_scenario(SWAP, ["output.trace_every=30"])
+
+
+def test_a_run_without_swap_has_one_segment_equal_to_the_run(tmp_path):
+    sc = load_scenario(ROOT / "scenarios" / "ci" / "pd.toml")
+    res = run_scenario(sc, out_dir=tmp_path / "pd", transport="memory", pin=False, plots=False)
+    (g,) = res.summary["segments"]
+    assert g["name"] == "pd" and g["from_step"] == 0 and g["to_step"] == res.summary["n_steps"] - 1
+    run_cf = {k: v for k, v in res.summary["contact_force"].items() if k != "filter_hz"}
+    assert g["contact_force"] == run_cf and g["window"]["share"] == 1.0
