@@ -13,8 +13,9 @@ from protocol.codec import decode
 @dataclass(frozen=True)
 class Frame:
     """One frame as it crossed the wire: `t` (monotonic s), `direction` "tx" (plant -> peer)
-    or "rx", `connection` (the peer), `k` (the step, None for the handshake), `payload` (the
-    bytes), `message` (decoded: protocol.messages.State, Control, Welcome, ...)."""
+    or "rx" (a raw+tcp peer's bare frames: "raw-tx", "raw-rx"), `connection` (the peer), `k`
+    (the step, None for the handshake), `payload` (the bytes), `message` (decoded:
+    protocol.messages.State, Control, Welcome, ...; None for a raw frame)."""
     t: float
     direction: str
     connection: str
@@ -23,7 +24,7 @@ class Frame:
 
     @property
     def message(self) -> Any:
-        return decode(self.payload)
+        return None if self.direction.startswith("raw") else decode(self.payload)
 
 
 class RecordingFrames:

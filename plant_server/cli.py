@@ -17,7 +17,8 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # scipy.optimize: ~1.5 s that `plant-server run` should not pay); all of them for --help.
 PLUGGED_COMMANDS = {"swap": "plant_server.swap_cmd", "replay": "plant_server.replay",
                     "calibrate": "plant_server.calibration.command", "study": "plant_server.studies.command",
-                    "validate": "plant_server.validation.thesis", "export": "plant_server.export_cmd"}
+                    "validate": "plant_server.validation.thesis", "export": "plant_server.export_cmd",
+                    "describe": "plant_server.describe_cmd"}
 CORE_COMMANDS = ("run", "serve", "report")
 
 
@@ -94,7 +95,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                   "  plant-server run scenarios/quickstart.toml --transport memory   # one process, reference trace")
     run.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(run)
-    run.add_argument("--transport", choices=("tcp", "zenoh", "memory"), help="override transport.kind")
+    run.add_argument("--transport", choices=("tcp", "zenoh", "memory", "raw"),
+                     help="override transport.kind (raw: raw doubles for Simulink's TCP/IP blocks on a free "
+                          "loopback port; the run waits for that peer)")
 
     serve = sub.add_parser("serve", help="serve a scenario's plant and wait for a controller to connect",
                            description="Listen on ENDPOINT and run the scenario with the controller that "
@@ -104,8 +107,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     serve.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(serve)
     serve.add_argument("--endpoint", required=True, metavar="ENDPOINT",
-                       help="tcp://HOST:PORT or zenoh://HOST:PORT (port 0 picks a free one; a "
-                            "non-loopback HOST needs a token)")
+                       help="tcp://HOST:PORT, zenoh://HOST:PORT or raw+tcp://HOST:PORT (raw doubles for "
+                            "Simulink's TCP/IP blocks; plant-server describe); port 0 picks a free one; a "
+                            "non-loopback HOST needs a token (raw: transport.raw.allow)")
 
     for module in _plugged_for(argv):  # each module adds its own subcommand (register) and runs it (main)
         _plug(module).register(sub)

@@ -25,7 +25,7 @@ from .config.errors import ScenarioError
 from .config.scenario import Scenario, toml_value
 from .run import PlantRun
 from .serving.options import ScheduledSwap, ServeOptions
-from .serving.security import check_bind
+from .serving.security import check_bind, check_raw_bind
 
 
 @dataclass
@@ -144,13 +144,19 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                  endpoint: str | None = None, spawn_controller: bool = True) -> RunResult:
     """The main job. `spawn_controller=False` is `serve`: wait for controllers from outside."""
     kind = parse_endpoint(endpoint).kind if endpoint else (transport or sc.transport.kind)
+    kind = "raw" if kind == "raw+tcp" else kind
     ep_text = endpoint or (sc.transport.endpoint if kind == sc.transport.kind else
-                           {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0"}.get(kind, ""))
+                           {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0",
+                            "raw": "raw+tcp://127.0.0.1:0"}.get(kind, ""))
     if kind == "memory":
         ep_text = f"memory://run-{uuid.uuid4().hex[:8]}"
     ep = parse_endpoint(ep_text)
     token = load_token()
-    check_bind(ep, token)
+    if kind == "raw":  # the raw peer (Simulink) is started by its user: run waits for it, as serve does
+        check_raw_bind(ep, sc.transport.raw.allow)
+        spawn_controller = False
+    else:
+        check_bind(ep, token)
     if pin if pin is not None else sc.transport.pin:
         pin_to_one_cpu()
     plant = build_plant(sc)
@@ -174,7 +180,8 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     thread_errors: list[BaseException] = []
     with PlantRun(plant, ep, opts, out, run_meta=scenario_meta(sc, plant), max_frame=sc.transport.max_frame,
                   flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback,
-                  progress=progress, recording=sc.output.recording, trace_every=sc.output.trace_every) as run:
+                  progress=progress, recording=sc.output.recording, trace_every=sc.output.trace_every,
+                  raw=sc.transport.raw) as run:
         try:
             if spawn_controller:
                 for c in controllers_of(sc):
@@ -189,6 +196,9 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
             else:
                 print(f"plant-server: listening on {run.address} (waiting up to "
                       f"{sc.run.connect_timeout:g} s for a controller)", file=sys.stderr, flush=True)
+                if kind == "raw":
+                    print(f"plant-server: raw doubles: `plant-server describe {sc.source}` says how to set the "
+                          "Simulink blocks", file=sys.stderr, flush=True)
             outcome, failed = run.serve()
             error = None
             if failed is not None:

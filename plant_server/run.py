@@ -18,12 +18,13 @@ from typing import Callable
 
 from protocol.endpoints import Endpoint
 from protocol.framing import DEFAULT_MAX_FRAME
+from protocol.raw_format import RawSettings
 from protocol.transports import listen
 
 from plant_server.plants.base import Plant
 from plant_server.results.recorder import Recorder
 from plant_server.serving.options import RunFailed, RunOutcome, ServeOptions
-from plant_server.serving.security import check_bind, check_listening
+from plant_server.serving.security import check_bind, check_listening, check_raw_bind
 from plant_server.serving.server import PlantServer
 
 # What every run's summary.json holds, whoever built the run (`plant-server report` adds the
@@ -46,8 +47,13 @@ class PlantRun:
     def __init__(self, plant: Plant, endpoint: Endpoint, options: ServeOptions, out_dir: str | Path, *,
                  run_meta: dict | None = None, flush_every: int | None = None,
                  max_frame: int = DEFAULT_MAX_FRAME, fallback=None,
-                 progress: Callable[[int], None] | None = None, recording: bool = True, trace_every: int = 1):
-        check_bind(endpoint, options.token)
+                 progress: Callable[[int], None] | None = None, recording: bool = True, trace_every: int = 1,
+                 raw: RawSettings | None = None):
+        raw_peer = endpoint.kind == "raw+tcp"  # Simulink's blocks: an adapter speaks for them (transports/raw.py)
+        if raw_peer:
+            check_raw_bind(endpoint, raw.allow if raw else ())
+        else:
+            check_bind(endpoint, options.token)
         self.options = options
         self.out_dir = Path(out_dir)
         meta = {**plant_meta(plant, options.n_steps, options.t0), **(run_meta or {})}
@@ -56,8 +62,11 @@ class PlantRun:
                                  flush_every=flush_every or max(1, round(1.0 / plant.dt)),  # default: 1 s
                                  recording=recording, trace_every=trace_every)
         try:
-            self.listener = listen(endpoint, max_frame=max_frame)
-            check_listening(self.listener, options.token)
+            if raw_peer:
+                self.listener = listen(endpoint, raw=raw, token=options.token)
+            else:
+                self.listener = listen(endpoint, max_frame=max_frame)
+                check_listening(self.listener, options.token)
         except BaseException:
             self.recorder.close()
             raise

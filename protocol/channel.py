@@ -40,13 +40,25 @@ def _with_context(e: E.PantocosimError, peer: str, step: int | None) -> E.Pantoc
 
 
 class Channel:
-    __slots__ = ("conn", "machine", "tap", "name")
+    __slots__ = ("conn", "machine", "_tap", "name")
 
     def __init__(self, conn: Connection, side: Side, *, peer: str | None = None, tap: Tap | None = None):
         self.conn = conn
         self.machine = Lockstep(side, peer or conn.peer)
         self.tap = tap
         self.name = ""
+
+    @property
+    def tap(self) -> Tap | None:
+        return self._tap
+
+    @tap.setter
+    def tap(self, tap: Tap | None) -> None:
+        """Sees every payload both ways. A connection that translates (transports/raw.py: the
+        raw peer speaks no protocol) gets it too, for the bytes it really moved."""
+        self._tap = tap
+        if hasattr(self.conn, "wire_tap"):
+            self.conn.wire_tap = tap
 
     @property
     def peer(self) -> str:
@@ -71,8 +83,8 @@ class Channel:
         self._send_payload(encode_control(k, u), k)
 
     def _send_payload(self, payload: bytes, k) -> None:
-        if self.tap:
-            self.tap("tx", payload, k)
+        if self._tap:
+            self._tap("tx", payload, k)
         self.conn.send(payload)
 
     def recv_step(self, timeout: float, code: int, *, step: int | None = None) -> Step:
@@ -87,8 +99,8 @@ class Channel:
             raise _with_context(e, self.peer, step) from None
         hit = peek_vector(payload, code)
         if hit is not None and self.machine.accept_vector(code, hit[0], hit[1]):
-            if self.tap:
-                self.tap("rx", payload, hit[0])
+            if self._tap:
+                self._tap("rx", payload, hit[0])
             return hit
         m = self._check(payload, step)
         if m.type != code:
@@ -107,8 +119,8 @@ class Channel:
     def _check(self, payload: bytes, step: int | None) -> Message:
         try:
             m = decode(payload)
-            if self.tap:
-                self.tap("rx", payload, getattr(m, "k", step))
+            if self._tap:
+                self._tap("rx", payload, getattr(m, "k", step))
             self.machine.receive(m)
         except E.PantocosimError as e:
             raise _with_context(e, self.peer, step) from None

@@ -1,11 +1,12 @@
-"""Endpoint strings: tcp://HOST:PORT, zenoh://HOST:PORT, memory://NAME. Pure parsing."""
+"""Endpoint strings: tcp://HOST:PORT, zenoh://HOST:PORT, raw+tcp://HOST:PORT (raw doubles, for
+Simulink's TCP/IP blocks), memory://NAME. Pure parsing."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from .errors import ConfigError
 
-KINDS = ("tcp", "zenoh", "memory")
+KINDS = ("tcp", "zenoh", "memory", "raw+tcp")
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,8 @@ class Endpoint:
 def parse_endpoint(text: str) -> Endpoint:
     kind, sep, rest = text.partition("://")
     if not sep or kind not in KINDS:
-        raise ConfigError(f"endpoint {text!r}: expected tcp://HOST:PORT, zenoh://HOST:PORT or memory://NAME")
+        raise ConfigError(f"endpoint {text!r}: expected tcp://HOST:PORT, zenoh://HOST:PORT, raw+tcp://HOST:PORT "
+                          "or memory://NAME")
     if kind == "memory":
         if not rest:
             raise ConfigError(f"endpoint {text!r}: memory endpoints need a name, e.g. memory://run1")

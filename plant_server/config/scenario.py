@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from protocol.errors import ConfigError
+from protocol.raw_format import RawSettings
+
 from plant_server.config.errors import ScenarioError
 
 from plant_server.config.schema import Checker
@@ -20,7 +23,7 @@ from plant_server.config.schema import Checker
 LOSS_POLICIES = ("abort", "hold", "fallback")
 ACTUATORS = ("none", "head", "frame", "air-spring")
 DIRECTIONS = ("open", "closed")
-TRANSPORTS = ("tcp", "zenoh", "memory")
+TRANSPORTS = ("tcp", "zenoh", "memory", "raw")
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,7 @@ class TransportCfg:
     endpoint: str
     max_frame: int
     pin: bool
+    raw: RawSettings = field(default_factory=RawSettings)  # [transport.raw]: raw+tcp:// (Simulink)
 
 
 @dataclass(frozen=True)
@@ -280,12 +284,18 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         if sw and sw.step is not None and duration is not None and sw.step >= round(duration / (dt or 0.001)):
             c.problem(f"swap[{i}].step: {sw.step} is beyond the run's last step")
 
-    t = c.section("transport", ("kind", "endpoint", "max_frame", "pin"))
+    t = c.section("transport", ("kind", "endpoint", "max_frame", "pin", "raw"))
     kind = t.choice("kind", "tcp", TRANSPORTS)
-    default_ep = {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0", "memory": "memory://run"}[kind or "tcp"]
+    default_ep = {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0", "memory": "memory://run",
+                  "raw": "raw+tcp://127.0.0.1:0"}[kind or "tcp"]
+    try:
+        raw_settings = RawSettings.from_table(t.table("raw"))
+    except (ConfigError, TypeError) as e:
+        c.problem(str(e))
+        raw_settings = RawSettings()
     transport = TransportCfg(kind=kind, endpoint=t.string("endpoint", default_ep),
                              max_frame=t.integer("max_frame", 1 << 20, lo=1024, hi=1 << 30),
-                             pin=t.boolean("pin", True))
+                             pin=t.boolean("pin", True), raw=raw_settings)
 
     o = c.section("output", ("dir", "flush_every", "plots", "recording", "trace_every"))
     output = OutputCfg(dir=o.string("dir", "results/{scenario}"),

@@ -26,6 +26,17 @@ def check_bind(endpoint: Endpoint, token: bytes | None) -> None:
         "every controller, or listen on 127.0.0.1")
 
 
+def check_raw_bind(endpoint: Endpoint, allow) -> None:
+    """A raw peer (raw+tcp://, Simulink's blocks) cannot prove anything: listening beyond
+    loopback needs the addresses that may connect, in transport.raw.allow."""
+    if is_loopback(endpoint.host) or allow:
+        return
+    raise ConfigError(
+        f"refusing to listen on {endpoint} for raw doubles without transport.raw.allow: a raw peer has "
+        "no credentials, so list the addresses that may connect (allow = [\"10.0.0.7\"]), or listen on "
+        "127.0.0.1")
+
+
 def check_listening(listener: Listener, token: bytes | None) -> None:
     """What the listener really listens on (its locators: a Zenoh config file may add
     endpoints the endpoint string does not show) must be loopback too, unless there is a token."""

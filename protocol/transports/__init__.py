@@ -20,6 +20,9 @@ def listen(endpoint: str | Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, **op
     if ep.kind == "zenoh":
         from .zenoh.listener import ZenohListener
         return ZenohListener(ep, max_frame=max_frame, **options)
+    if ep.kind == "raw+tcp":  # options: raw (the [transport.raw] table or RawSettings), token
+        from .raw import RawListener, settings_from
+        return RawListener(ep, settings_from(options), token=options.get("token"))
     raise ConfigError(f"no transport for {ep}")
 
 
