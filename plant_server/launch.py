@@ -193,6 +193,9 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                                                            sc.run.connect_timeout))
                 if children:
                     run.server.peer_alive = lambda: children[0].dead()
+                elif threads:  # a controller that failed to start in-process (bad parameter): say so at once
+                    run.server.peer_alive = lambda: (f"the controller thread failed: {thread_errors[0]}"
+                                                     if thread_errors else None)
             else:
                 print(f"plant-server: listening on {run.address} (waiting up to "
                       f"{sc.run.connect_timeout:g} s for a controller)", file=sys.stderr, flush=True)

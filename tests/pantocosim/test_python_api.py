@@ -60,9 +60,10 @@ def test_run_takes_a_dict_and_overrides(tmp_path):
 
 def test_a_failed_run_raises_with_its_result_or_returns_it(tmp_path):
     sets = {"run.duration": 0.5, "controller.name": "examples/no_such_file.py:Nope"}
-    with pytest.raises(pantocosim.RunError) as err:
-        pantocosim.run(PD, set={**sets, "run.connect_timeout": 1.0}, out=tmp_path / "f")
-    assert not err.value.result.ok and err.value.result.error
+    with pytest.raises(pantocosim.RunError) as err:  # at once, not after run.connect_timeout
+        pantocosim.run(PD, set=sets, out=tmp_path / "f")
+    assert not err.value.result.ok and "the controller thread failed" in err.value.result.error
+    assert "no_such_file.py" in err.value.result.error
 
 
 def test_load_results_of_a_crashed_folder_computes_its_statistics_in_memory(tmp_path):
