@@ -214,6 +214,9 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                 t.join(timeout=sc.run.step_deadline + 1.0)
             for c in children:
                 c.finish()
+        why = [f"the controller thread failed: {e}" for e in thread_errors if error and str(e) not in error]
+        if why:  # in-process controllers: their own words (the plant may only have seen them go)
+            error += " [" + "; ".join(why) + "]"
         run.finish(outcome, error)
     from .results.report import build_report
     summary = build_report(out, plots=sc.output.plots if plots is None else plots)
