@@ -81,3 +81,24 @@ def test_an_fmu_that_fails_a_step_ends_the_run_naming_the_fmu_and_the_step(tmp_p
     assert not r.ok
     assert "FMU RenamedPD.fmu: doStep failed at step 50" in r.error, r.error
     assert r.summary["steps"] == 50
+
+
+def test_an_fmi3_fmu_gives_the_python_pd_trace_bit_for_bit(tmp_path):
+    """FMI 3.0 through FMPy's FMU3Slave: the PD in C (fmi3/pd_fmi3.c, no fused multiply-add),
+    with a fixed internal step that divides dt."""
+    from fmu_kit import build_fmi3
+    fmu = build_fmi3(tmp_path / "fmi3", fixed_internal_step=0.0005)
+    sets = ["run.distance=125.0"]
+    python = run(tmp_path, "python", "pd", GAINS, sets=sets)
+    fmi3 = run(tmp_path, "fmi3", f"fmu:{fmu}", GAINS, sets=sets)
+    assert fmi3.ok, fmi3.error
+    assert rows_without_controller(python.out_dir) == rows_without_controller(fmi3.out_dir)
+
+
+def test_an_fmu_that_cannot_step_at_dt_is_refused_with_what_would_work(tmp_path):
+    from fmu_kit import build_fmi3
+    fmu = build_fmi3(tmp_path / "fmi3", fixed_internal_step=0.0004)
+    r = run(tmp_path, "coarse", f"fmu:{fmu}", GAINS, sets=["run.distance=125.0"])
+    assert not r.ok
+    assert "FMU PD3.fmu: it steps internally at 0.0004 s and cannot advance by the plant's dt = 0.001 s" in r.error
+    assert "set run.dt to a multiple of 0.0004 s" in r.error
