@@ -27,7 +27,7 @@ def run(scenario: str | Path | Mapping, set: Mapping | None = None, *, transport
     trace) or "tcp" / "zenoh" (the controller as its own process). `out`: the results
     folder (default: the scenario's output.dir, as `plant-server run`). `plots`: also write
     plots/*.png. `check`: raise RunError when the run fails (else return the Result, `.ok` False).
-    A bad scenario raises protocol.errors.ScenarioError listing every problem.
+    A bad scenario raises plant_server.config.errors.ScenarioError listing every problem.
     """
     from plant_server.launch import run_scenario
 

@@ -10,7 +10,7 @@ import pytest
 import pantocosim
 from conftest import ROOT
 from plant_server.results.trace import read_trace
-from protocol.errors import ScenarioError
+from plant_server.config.errors import ScenarioError
 from protocol.messages import Control, State, Welcome
 
 DOC = ROOT / "docs" / "python-api.md"

@@ -12,7 +12,7 @@ from conftest import ROOT
 from plant_server.config.scenario import load_scenario
 from plant_server.launch import run_scenario
 from plant_server.results.trace import read_shadows, read_trace
-from protocol.errors import ScenarioError
+from plant_server.config.errors import ScenarioError
 
 SWAP = ROOT / "scenarios" / "ci" / "swap.toml"
 SHADOW = ['standby=[{controller = "pd", params = {kp = 2000.0, kd = 100.0}}, '

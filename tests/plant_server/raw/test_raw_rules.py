@@ -9,7 +9,8 @@ import pytest
 from plant_server.config.scenario import load_scenario
 from plant_server.serving.security import check_raw_bind
 from protocol.endpoints import parse_endpoint
-from protocol.errors import ConfigError, ScenarioError
+from plant_server.config.errors import ScenarioError
+from protocol.errors import ConfigError
 from protocol.raw_format import RawFormat, RawSettings
 from protocol.transports.raw import is_allowed
 from raw_kit import THESIS, THESIS_SETS, client, finish, start_plant
