@@ -2,10 +2,10 @@
 connect, bad settings, and `plant-server describe`."""
 import json
 import signal
-import time
 
 import pytest
 
+from conftest import wait_for_rows
 from plant_server.config.scenario import load_scenario
 from plant_server.serving.security import check_raw_bind
 from protocol.endpoints import parse_endpoint
@@ -18,20 +18,11 @@ from raw_kit import THESIS, THESIS_SETS, client, finish, start_plant
 N_Y, HEAD, FRAME = 18, 10, 8  # thesis-2mass: the order `plant-server describe` prints
 
 
-def wait_rows(path, n, timeout=60.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if path.exists() and path.read_text().count("\n") > n:
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"{path} did not reach {n} rows")
-
-
 def test_a_silent_raw_peer_runs_into_the_step_deadline(tmp_path):
     plant, endpoint = start_plant(THESIS, tmp_path / "r", [*THESIS_SETS, "run.step_deadline=1.0",
                                                            "output.flush_every=0.01"])
     sim = client(endpoint, N_Y, HEAD, FRAME)
-    wait_rows(tmp_path / "r" / "trace.csv", 100)
+    wait_for_rows(tmp_path / "r" / "trace.csv", 100)
     sim.send_signal(signal.SIGSTOP)
     try:
         err = finish(plant)
@@ -47,7 +38,7 @@ def test_a_lost_raw_peer_falls_back_and_the_run_completes(tmp_path):
     plant, endpoint = start_plant(THESIS, tmp_path / "r", [*THESIS_SETS, 'run.on_controller_loss="fallback"',
                                                            "output.flush_every=0.01"])
     sim = client(endpoint, N_Y, HEAD, FRAME)
-    wait_rows(tmp_path / "r" / "trace.csv", 200)
+    wait_for_rows(tmp_path / "r" / "trace.csv", 200)
     sim.kill()
     err = finish(plant)
     assert plant.returncode == 0, err
