@@ -22,7 +22,7 @@ def test_a_silent_raw_peer_runs_into_the_step_deadline(tmp_path):
     plant, endpoint = start_plant(THESIS, tmp_path / "r", [*THESIS_SETS, "run.step_deadline=1.0",
                                                            "output.flush_every=0.01"])
     sim = client(endpoint, N_Y, HEAD, FRAME)
-    wait_for_rows(tmp_path / "r" / "trace.csv", 100)
+    wait_for_rows(tmp_path / "r" / "trace.csv", 100, timeout=60)
     sim.send_signal(signal.SIGSTOP)
     try:
         err = finish(plant)
@@ -38,7 +38,7 @@ def test_a_lost_raw_peer_falls_back_and_the_run_completes(tmp_path):
     plant, endpoint = start_plant(THESIS, tmp_path / "r", [*THESIS_SETS, 'run.on_controller_loss="fallback"',
                                                            "output.flush_every=0.01"])
     sim = client(endpoint, N_Y, HEAD, FRAME)
-    wait_for_rows(tmp_path / "r" / "trace.csv", 200)
+    wait_for_rows(tmp_path / "r" / "trace.csv", 200, timeout=60)
     sim.kill()
     err = finish(plant)
     assert plant.returncode == 0, err
