@@ -3,7 +3,7 @@
 Folders by concern: serving/ (the lockstep loop and who is connected), config/ (scenario
 files), plants/ (what the loop steps), models/ (the physics), results/ (a run's folder),
 analysis/ (EN 50317 statistics), calibration/, studies/, validation/ (the commands that
-run many plants); at the top: cli, launch (one run, both sides), api (serve your own plant),
+run many plants), cluster/ (where those runs go: a local pool or a Dask cluster); at the top: cli, launch (one run, both sides), api (serve your own plant),
 replay, swap_cmd, progress.
 
 The names below are loaded on first use, so `import plant_server` stays cheap.
@@ -13,7 +13,7 @@ from __future__ import annotations
 from protocol.exports import lazy_exports
 
 __all__ = ["serve_plant", "run_scenario", "load_scenario", "Plant", "make_plant", "make_fe_plant",
-           "read_trace", "build_report", "RunFailed"]
+           "read_trace", "build_report", "RunFailed", "ScenarioError"]
 
 _WHERE = {
     "serve_plant": "plant_server.api",
@@ -25,6 +25,7 @@ _WHERE = {
     "read_trace": "plant_server.results.trace",
     "build_report": "plant_server.results.report",
     "RunFailed": "plant_server.serving.options",
+    "ScenarioError": "plant_server.config.errors",
 }
 
 

@@ -7,6 +7,8 @@ from pathlib import Path
 
 from protocol import errors as E
 
+from .config.errors import ScenarioError
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 # Subcommands that live in their own module: `register(subparsers)` adds the parser and
@@ -15,7 +17,8 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # scipy.optimize: ~1.5 s that `plant-server run` should not pay); all of them for --help.
 PLUGGED_COMMANDS = {"swap": "plant_server.swap_cmd", "replay": "plant_server.replay",
                     "calibrate": "plant_server.calibration.command", "study": "plant_server.studies.command",
-                    "validate": "plant_server.validation.thesis"}
+                    "validate": "plant_server.validation.thesis", "export": "plant_server.export_cmd",
+                    "describe": "plant_server.describe_cmd"}
 CORE_COMMANDS = ("run", "serve", "report")
 
 
@@ -43,6 +46,7 @@ examples:
       then, in another terminal or on another host:
   controller-client pd --endpoint tcp://127.0.0.1:7447
   plant-server report results/quickstart                     statistics + plots, also of a crashed run
+  plant-server export results/quickstart --format mat        the trace etc. as one MATLAB file
 
 --set KEY=VALUE overrides a scenario key by its dotted path; VALUE is read as a TOML value,
 else as a plain string (e.g. --set plant.catenary="SYT 7.0/9.8").
@@ -91,7 +95,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                   "  plant-server run scenarios/quickstart.toml --transport memory   # one process, reference trace")
     run.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(run)
-    run.add_argument("--transport", choices=("tcp", "zenoh", "memory"), help="override transport.kind")
+    run.add_argument("--transport", choices=("tcp", "zenoh", "memory", "raw"),
+                     help="override transport.kind (raw: raw doubles for Simulink's TCP/IP blocks on a free "
+                          "loopback port; the run waits for that peer)")
 
     serve = sub.add_parser("serve", help="serve a scenario's plant and wait for a controller to connect",
                            description="Listen on ENDPOINT and run the scenario with the controller that "
@@ -101,8 +107,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     serve.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(serve)
     serve.add_argument("--endpoint", required=True, metavar="ENDPOINT",
-                       help="tcp://HOST:PORT or zenoh://HOST:PORT (port 0 picks a free one; a "
-                            "non-loopback HOST needs a token)")
+                       help="tcp://HOST:PORT, zenoh://HOST:PORT or raw+tcp://HOST:PORT (raw doubles for "
+                            "Simulink's TCP/IP blocks; plant-server describe); port 0 picks a free one; a "
+                            "non-loopback HOST needs a token (raw: transport.raw.allow)")
 
     for module in _plugged_for(argv):  # each module adds its own subcommand (register) and runs it (main)
         _plug(module).register(sub)
@@ -144,12 +151,36 @@ def _print_summary(res, label: str) -> None:
     print(f"{label}: {s.get('steps')} steps over {s.get('transport')} in {wall} ({rate})")
     for line in _statistics_lines(s):
         print(line)
+    _print_segments(s)
     for p in s.get("periods") or []:  # a speed-profile run: statistics per steady-speed period
         print(f"  steady {p.get('speed_kmh', 0):5.0f} km/h, t {p.get('t_start', 0):6.1f}–{p.get('t_end', 0):6.1f} s: "
               f"mean {p.get('mean') or float('nan'):.1f} N  std {p.get('std') or float('nan'):.1f} N")
     from plant_server.results.format import RESULT_FILES
     files = [f for f in RESULT_FILES if (Path(res.out_dir) / f).exists()] + (["plots/"] if s.get("plots") else [])
     print(f"results: {res.out_dir}/  ({', '.join(files)})")
+
+
+def _num(v, fmt: str = ".1f") -> str:
+    return format(v, fmt) if isinstance(v, (int, float)) else "-"
+
+
+def _print_segments(s: dict) -> None:
+    """Per controller segment (when the run swapped) and per shadow: their statistics."""
+    segments = s.get("segments") or []
+    if len(segments) > 1:
+        print("per controller (contact force over the part of the evaluation window each covers):")
+        for g in segments:
+            w, cf = g.get("window") or {}, g.get("contact_force") or {}
+            spans = f", {w['spans']:.2f} spans" if isinstance(w.get("spans"), float) else ""
+            print(f"  {g['name']:<14} steps {g['from_step']}–{g['to_step']} (window: {w.get('n', 0)} steps{spans}): "
+                  f"mean {_num(cf.get('mean'))} N  std {_num(cf.get('std'))} N  max {_num(cf.get('max'))} N  "
+                  f"min {_num(cf.get('min'))} N" + ("  [< 1 span]" if g.get("notes") and w.get("n") else ""))
+    for sh in s.get("shadows") or []:
+        for c, block in (sh.get("requested_control") or {}).items():
+            a, b = block["shadow"], block["active"]
+            print(f"  shadow {sh['name']} (not applied) requested {c}: mean {_num(a['mean'])} std {_num(a['std'])} "
+                  f"{block['unit']}; the active controller's: mean {_num(b['mean'])} std {_num(b['std'])} "
+                  f"{block['unit']}; rms difference {_num(block['difference_rms'])} {block['unit']}")
 
 
 def _run(args, serve: bool) -> int:
@@ -183,6 +214,7 @@ def _report(args) -> int:
     print(f"{args.dir}: {s.get('last_complete_step')} last complete step, complete={s.get('complete')}")
     for line in _statistics_lines(s):
         print(line)
+    _print_segments(s)
     return EXIT_OK
 
 
@@ -195,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
             return _report(args)
         if hasattr(args, "func"):
             return args.func(args)
-    except E.ScenarioError as e:
+    except ScenarioError as e:
         print(f"plant-server: {e}", file=sys.stderr)
         return EXIT_USAGE
     except (E.ConfigError, E.ConnectError) as e:

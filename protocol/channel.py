@@ -12,10 +12,22 @@ from typing import Callable
 from . import errors as E
 from .codec import decode, encode, encode_control, encode_state, peek_vector
 from .lockstep import Lockstep, Side
-from .messages import Error, Message
+from .messages import Error, Message, State, Step
 from .transports.base import Connection
 
 Tap = Callable[[str, bytes, "int | None"], None]  # (direction "tx"|"rx", payload, step)
+_step = Step._make
+
+
+class NotAStep(Exception):
+    """recv_step's other outcome: where the next step was expected, the peer sent `message`,
+    one the table allows there (to a controller: BYE, ACTIVATE, DEACTIVATE). Not an error:
+    the caller acts on the message. A plant never gets one: after STATE the table allows the
+    controller nothing but CONTROL (or ERROR, which raises PeerError)."""
+
+    def __init__(self, message: Message):
+        self.message = message
+        super().__init__(f"{message.type.name} where a step was expected")
 
 
 def _with_context(e: E.PantocosimError, peer: str, step: int | None) -> E.PantocosimError:
@@ -28,13 +40,25 @@ def _with_context(e: E.PantocosimError, peer: str, step: int | None) -> E.Pantoc
 
 
 class Channel:
-    __slots__ = ("conn", "machine", "tap", "name")
+    __slots__ = ("conn", "machine", "_tap", "name")
 
     def __init__(self, conn: Connection, side: Side, *, peer: str | None = None, tap: Tap | None = None):
         self.conn = conn
         self.machine = Lockstep(side, peer or conn.peer)
         self.tap = tap
         self.name = ""
+
+    @property
+    def tap(self) -> Tap | None:
+        return self._tap
+
+    @tap.setter
+    def tap(self, tap: Tap | None) -> None:
+        """Sees every payload both ways. A connection that translates (transports/raw.py: the
+        raw peer speaks no protocol) gets it too, for the bytes it really moved."""
+        self._tap = tap
+        if hasattr(self.conn, "wire_tap"):
+            self.conn.wire_tap = tap
 
     @property
     def peer(self) -> str:
@@ -59,24 +83,29 @@ class Channel:
         self._send_payload(encode_control(k, u), k)
 
     def _send_payload(self, payload: bytes, k) -> None:
-        if self.tap:
-            self.tap("tx", payload, k)
+        if self._tap:
+            self._tap("tx", payload, k)
         self.conn.send(payload)
 
-    def recv_step(self, timeout: float, code: int, *, step: int | None = None):
-        """Hot path: `(k, values)` when the next message is the expected STATE (client) or
-        CONTROL (server) of the open step; any other message goes through `recv`'s full
-        checks and is returned as a Message (or raises)."""
+    def recv_step(self, timeout: float, code: int, *, step: int | None = None) -> Step:
+        """The next step: the STATE (code STATE, controller side) or CONTROL (code CONTROL,
+        plant side) the table expects, as a Step. The common case takes the hot path
+        (peek_vector + accept_vector); anything else gets `recv`'s full checks and either
+        raises (a protocol error, PeerError, PeerClosed, PeerTimeout), is still the expected
+        step (a Step), or is another message the table allows here: NotAStep carries it."""
         try:
             payload = self.conn.recv(timeout)
         except E.PantocosimError as e:
             raise _with_context(e, self.peer, step) from None
         hit = peek_vector(payload, code)
         if hit is not None and self.machine.accept_vector(code, hit[0], hit[1]):
-            if self.tap:
-                self.tap("rx", payload, hit[0])
+            if self._tap:
+                self._tap("rx", payload, hit[0])
             return hit
-        return self._check(payload, step)
+        m = self._check(payload, step)
+        if m.type != code:
+            raise NotAStep(m)
+        return _step((m.k, list(m.y if isinstance(m, State) else m.u)))
 
     def recv(self, timeout: float, *, step: int | None = None) -> Message:
         """The next message, checked against the table. Raises PeerError when the peer
@@ -90,14 +119,22 @@ class Channel:
     def _check(self, payload: bytes, step: int | None) -> Message:
         try:
             m = decode(payload)
-            if self.tap:
-                self.tap("rx", payload, getattr(m, "k", step))
+            if self._tap:
+                self._tap("rx", payload, getattr(m, "k", step))
             self.machine.receive(m)
         except E.PantocosimError as e:
             raise _with_context(e, self.peer, step) from None
         if isinstance(m, Error):
             raise E.PeerError(f"peer gave up: [{m.code}] {m.message}", peer=self.peer, step=step)
         return m
+
+    def give_up(self, error: E.PantocosimError) -> None:
+        """End the connection over `error`: a peer that broke the protocol learns why (ERROR,
+        then close); a connection that failed by itself (closed, timed out) is only closed."""
+        if isinstance(error, E.RemoteProtocolError):
+            self.fail(error)
+        else:
+            self.close()
 
     def fail(self, error: E.PantocosimError) -> None:
         """Tell the peer why we give up (best effort), then close."""

@@ -12,6 +12,7 @@ from . import errors as E
 from .messages import (
     PROTOCOL, ROLES, Activate, Control, Deactivate, Hello, Message, MsgType, State, Welcome,
 )
+from .vectors import misfit
 
 
 class Side(Enum):
@@ -81,7 +82,9 @@ class Lockstep:
         self._apply(m, sender=C if self.side is S else S, remote=True)
 
     # Hot paths: the common step, same rules as `_apply`; anything unusual returns False
-    # (or takes the general path) so that the table and its checks give the verdict.
+    # (or takes the general path) so that the table and its checks give the verdict. The
+    # vector test is protocol.vectors.fits written out (a call costs ~0.1 µs, four per step);
+    # tests/protocol/test_vectors.py and test_fuzz.py hold it to the rule and the full path.
     def send_state(self, k: int, y) -> None:
         if (self.state is _STEP_IDLE and k == self.next_k and len(y) == self.n_meas
                 and all(map(_isfinite, y))):
@@ -180,13 +183,13 @@ class Lockstep:
         self.last_control_k = m.k
 
     def _check_vector(self, v, n, name, what, k, remote):
-        if len(v) != n:
-            self._fail(E.WrongLength, f"{name} carries {len(v)} values, the session has {n} {what}",
-                       remote, k)
-        if not all(map(_isfinite, v)):
-            bad = next(i for i, x in enumerate(v) if not _isfinite(x))
-            self._fail(E.NonFiniteValue, f"{name} value {bad} is {v[bad]!r}: values must be finite",
-                       remote, k)
+        bad = misfit(v, n)
+        if bad is None:
+            return
+        cls, i = bad
+        if cls is E.WrongLength:
+            self._fail(cls, f"{name} carries {i} values, the session has {n} {what}", remote, k)
+        self._fail(cls, f"{name} value {i} is {v[i]!r}: values must be finite", remote, k)
 
     def _check_activate(self, m: Activate, remote: bool):
         self.next_k = m.k

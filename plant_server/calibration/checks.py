@@ -161,9 +161,9 @@ def holdout_errors(table: StatTable, held, stats: list[dict]) -> list[dict]:
     return rows
 
 
-def holdout(table: StatTable, s: FitSettings, fit_speeds=None, *, progress=None) -> dict:
+def holdout(table: StatTable, s: FitSettings, fit_speeds=None, *, progress=None, pool=None) -> dict:
     """The leave-speeds-out check: the same fit on `fit_speeds` (default every other speed),
-    then the set it finds run at the held-out speeds."""
+    then the set it finds run at the held-out speeds; `pool` as for fit()."""
     from plant_server.calibration.fit import fit, run_cases
     from plant_server.calibration.steady import simulate_many
 
@@ -171,7 +171,7 @@ def holdout(table: StatTable, s: FitSettings, fit_speeds=None, *, progress=None)
     say = progress or (lambda msg: None)
     say(f"leave-out: fitting on {', '.join(f'{v:g}' for v in chosen)} km/h, "
         f"holding out {', '.join(f'{v:g}' for v in held)} km/h")
-    res = fit(subtable(table, chosen), s, progress=lambda m: say(f"leave-out {m}"))
-    stats = simulate_many(run_cases(table, s, res.fitted, held), None)
+    res = fit(subtable(table, chosen), s, progress=lambda m: say(f"leave-out {m}"), pool=pool)
+    stats = simulate_many(run_cases(table, s, res.fitted, held), pool)
     return {"fit_speeds": chosen, "held": held, "result": res, "stats": stats,
             "errors": holdout_errors(table, held, stats)}

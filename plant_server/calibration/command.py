@@ -24,6 +24,10 @@ from plant_server.calibration.settings import DEFAULT_FIT, THESIS_BOUNDS, catena
 from plant_server.calibration.report import command_line, write_param_file, write_report
 from plant_server.models.pantograph.params import load_params
 from plant_server.calibration.stat_table import TableError, load_table
+from plant_server.cluster.evaluations import EvaluationFailed, open_evaluations
+from plant_server.cluster.manifest import Manifest
+from plant_server.cluster.progress import RunsProgress
+from plant_server.cluster.spec import ClusterError, add_executor_arguments, parse_executor, stopped
 
 __all__ = ["register", "main", "settings_from", "write_param_file", "write_report"]
 
@@ -70,8 +74,15 @@ the fit set-up can also live in a [calibrate] section (of TABLE's file or --conf
   fit = {{ k1 = [1000, 10000], c2 = [20, 150, 90], catenary = {{ damping_factor = [0.25, 1.7] }} }}
   max_evals = 160                                     # [lo, hi] or [lo, hi, start]
 command-line options win over --config, which wins over TABLE's own [calibrate].
-exit status: 0 fitted; 1 no simulation could be made; 2 bad TABLE, bad options (every problem
-listed); 3 fitted, but a parameter ended on a bound (see the report; --allow-bounds: 0).
+
+where the runs go: --executor local (--workers processes here, the default), dask://HOST:PORT
+or dask-local:N (every run of one speed of one parameter set a Dask task; docs/cluster.md).
+Every run is recorded in FILE.runs.jsonl (--manifest); after a crash, a killed worker or
+Ctrl-C the same command with --reuse takes the runs recorded there and simulates only the
+rest (the fit and the leave-out check are deterministic: they walk the same path).
+exit status: 0 fitted; 1 a simulation failed; 2 bad TABLE, bad options (every problem listed),
+or a Dask cluster that cannot be used; 3 fitted, but a parameter ended on a bound (see the
+report; --allow-bounds: 0); 130 interrupted (--reuse goes on).
 """
 
 
@@ -104,6 +115,11 @@ def register(sub) -> None:
     p.add_argument("--no-holdout", action="store_true", help="skip the leave-speeds-out check")
     p.add_argument("--allow-bounds", action="store_true",
                    help="exit 0 even when a fitted parameter ends on a bound (the report says so anyway)")
+    add_executor_arguments(p, "run")
+    p.add_argument("--manifest", type=Path, metavar="JSONL", help="the record of every run (default: FILE with "
+                   ".runs.jsonl)")
+    p.add_argument("--reuse", action="store_true", help="take the runs the manifest has instead of running them "
+                   "again (resume an interrupted fit)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=main)
 
@@ -243,11 +259,12 @@ def settings_from(args, table) -> FitSettings:
 
 
 def main(args) -> int:
-    say = (lambda msg: None) if args.quiet else (lambda msg: print(f"calibrate: {msg}", file=sys.stderr,
-                                                                   flush=True))
     try:
         table = load_table(args.table)
         settings = settings_from(args, table)
+        executor = parse_executor(args.executor)
+        if args.retries < 0:
+            raise UsageError("--retries must be >= 0")
     except TableError as exc:
         print(f"plant-server calibrate: bad TABLE {exc.source}:", file=sys.stderr)
         for p in exc.problems:
@@ -256,9 +273,15 @@ def main(args) -> int:
     except UsageError as exc:
         print(f"plant-server calibrate: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except ValueError as exc:  # the --executor value
+        print(f"plant-server calibrate: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    bar = None if args.quiet else RunsProgress(settings.max_evals * len(table.speed), label="runs (at most)")
+    say = (lambda msg: None) if args.quiet else (lambda msg: bar.say(f"calibrate: {msg}"))
+    where = f"{settings.workers} process(es)" if not executor.is_dask else executor.text
     say(f"{table.name}: {table.catenary}, {table.direction} knee, {table.preload:g} N; fitting "
         + ", ".join(f"{p.name} in [{p.lo:g}, {p.hi:g}]" for p in settings.params)
-        + f"; at most {settings.max_evals} sets on {settings.workers} process(es)")
+        + f"; at most {settings.max_evals} sets on {where}")
     if args.holdout is not None and args.no_holdout:
         print("plant-server calibrate: --holdout and --no-holdout: give one", file=sys.stderr)
         return EXIT_USAGE
@@ -268,14 +291,23 @@ def main(args) -> int:
     except ValueError as exc:
         print(f"plant-server calibrate: --{exc}", file=sys.stderr)
         return EXIT_USAGE
+    manifest = Manifest(args.manifest or args.out.with_suffix(".runs.jsonl"))
     try:
-        res = fit(table, settings, progress=say)
-        held = None if args.no_holdout else holdout(table, settings, args.holdout, progress=say)
-        if held is not None:
-            held["full_fitted"] = res.fitted
-        checks = run_checks(table, settings, res.fitted, res.stats)
-    except (ValueError, ArithmeticError, RuntimeError) as exc:
-        print(f"plant-server calibrate: {exc}", file=sys.stderr)
+        with open_evaluations(executor, workers=settings.workers, retries=args.retries, manifest=manifest,
+                              reuse=args.reuse, progress=bar) as pool:
+            res = fit(table, settings, progress=say, pool=pool)
+            held = None if args.no_holdout else holdout(table, settings, args.holdout, progress=say, pool=pool)
+            if held is not None:
+                held["full_fitted"] = res.fitted
+            checks = run_checks(table, settings, res.fitted, res.stats)
+            if bar:
+                bar.close()
+                reused = f", {pool.reused} taken from {manifest.path}" if pool.reused else ""
+                say(f"{pool.ran} runs on {pool.label}{reused} ({bar.rate():.1f} per minute)")
+    except (KeyboardInterrupt, ClusterError) as exc:
+        return stopped("calibrate", exc, manifest.path, "simulates only the others")
+    except (ValueError, ArithmeticError, RuntimeError, EvaluationFailed) as exc:
+        print(f"plant-server calibrate: a simulation failed: {exc}", file=sys.stderr)
         return EXIT_FAILED
     report = args.report or args.out.with_suffix(".md")
     cmd = command_line(args.table, args.out, settings, args.report,

@@ -1,4 +1,4 @@
-"""Scenario files: TOML -> frozen dataclasses. The key names are a contract (DESIGN.md §5):
+"""Scenario files: TOML -> frozen dataclasses. The key names are a contract (docs/scenarios.md):
 tools and CI scripts set them with --set. Every problem is collected with its key path
 and reported at once, with what is allowed.
 """
@@ -13,14 +13,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from protocol.errors import ScenarioError
+from protocol.errors import ConfigError
+from protocol.raw_format import RawSettings
+
+from plant_server.config.errors import ScenarioError
 
 from plant_server.config.schema import Checker
 
 LOSS_POLICIES = ("abort", "hold", "fallback")
 ACTUATORS = ("none", "head", "frame", "air-spring")
 DIRECTIONS = ("open", "closed")
-TRANSPORTS = ("tcp", "zenoh", "memory")
+TRANSPORTS = ("tcp", "zenoh", "memory", "raw")
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,7 @@ class TransportCfg:
     endpoint: str
     max_frame: int
     pin: bool
+    raw: RawSettings = field(default_factory=RawSettings)  # [transport.raw]: raw+tcp:// (Simulink)
 
 
 @dataclass(frozen=True)
@@ -91,6 +95,8 @@ class OutputCfg:
     dir: str
     flush_every: float
     plots: bool
+    recording: bool = True   # write recording.msgpack (every frame of the wire)
+    trace_every: int = 1     # write every N-th step's row to trace.csv (large grids)
 
 
 @dataclass(frozen=True)
@@ -182,6 +188,18 @@ def apply_sets(raw: dict, sets: list[str]) -> list[str]:
     return problems
 
 
+def _check_trace_every(c: Checker, output: OutputCfg, analysis: AnalysisCfg, dt) -> None:
+    """The statistics come from the rows written: every N-th step must still sample the
+    filtered force above twice the filter's corner (no anti-alias filter runs before)."""
+    n, f = output.trace_every, analysis.filter_hz
+    if isinstance(n, int) and n > 1 and isinstance(dt, (int, float)) and f:
+        nyquist = 1.0 / (2.0 * n * dt)
+        if nyquist <= f:
+            c.problem(f"output.trace_every: {n} steps of {dt:g} s sample at {1 / (n * dt):g} Hz, whose Nyquist "
+                      f"frequency {nyquist:g} Hz is not above analysis.filter_hz = {f:g} Hz; use "
+                      f"trace_every < {1.0 / (2.0 * dt * f):g}")
+
+
 # --- loading ----------------------------------------------------------------------------
 
 
@@ -266,21 +284,29 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         if sw and sw.step is not None and duration is not None and sw.step >= round(duration / (dt or 0.001)):
             c.problem(f"swap[{i}].step: {sw.step} is beyond the run's last step")
 
-    t = c.section("transport", ("kind", "endpoint", "max_frame", "pin"))
+    t = c.section("transport", ("kind", "endpoint", "max_frame", "pin", "raw"))
     kind = t.choice("kind", "tcp", TRANSPORTS)
-    default_ep = {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0", "memory": "memory://run"}[kind or "tcp"]
+    default_ep = {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0", "memory": "memory://run",
+                  "raw": "raw+tcp://127.0.0.1:0"}[kind or "tcp"]
+    try:
+        raw_settings = RawSettings.from_table(t.table("raw"))
+    except (ConfigError, TypeError) as e:
+        c.problem(str(e))
+        raw_settings = RawSettings()
     transport = TransportCfg(kind=kind, endpoint=t.string("endpoint", default_ep),
                              max_frame=t.integer("max_frame", 1 << 20, lo=1024, hi=1 << 30),
-                             pin=t.boolean("pin", True))
+                             pin=t.boolean("pin", True), raw=raw_settings)
 
-    o = c.section("output", ("dir", "flush_every", "plots"))
+    o = c.section("output", ("dir", "flush_every", "plots", "recording", "trace_every"))
     output = OutputCfg(dir=o.string("dir", "results/{scenario}"),
                        flush_every=o.number("flush_every", 1.0, lo=0.0, lo_open=True, unit="s"),
-                       plots=o.boolean("plots", True))
+                       plots=o.boolean("plots", True), recording=o.boolean("recording", True),
+                       trace_every=o.integer("trace_every", 1, lo=1))
 
     a = c.section("analysis", ("skip_spans", "filter_hz"))
     analysis = AnalysisCfg(skip_spans=a.integer("skip_spans", 2, lo=0),
                            filter_hz=a.number("filter_hz", 20.0, lo=0.0, unit="Hz"))
+    _check_trace_every(c, output, analysis, dt)
 
     expect = tuple(_expectation(c, k, v) for k, v in c.table_at("expect").items())
     return Scenario(name=name, source=source, run=run, plant=plant, controller=controller, swaps=swaps,

@@ -15,30 +15,14 @@ import threading
 import time
 from array import array
 from pathlib import Path
-from typing import Any
 
 import msgpack
 
 from plant_server.results.format import (EVENTS_FILE, RECORDING_KIND, RECORDING_VERSION, RESULT_FILES, RUN_FILE,
                                          SUMMARY_FILE, TAG_FRAMES, TAG_HEADER, TAG_NAMES, TAG_ROWS, TAG_SHADOWS,
                                          TRACE_FILE, trace_header)
+from plant_server.results.json_file import json_default, write_json_atomic
 from protocol.framing import frame
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=2, sort_keys=False, default=_jsonable)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _jsonable(o):
-    if hasattr(o, "tolist"):
-        return o.tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
 class Recorder:
@@ -46,13 +30,15 @@ class Recorder:
     formatted by the trace-writer process (trace_writer.py) chunk by chunk."""
 
     def __init__(self, out_dir: str | Path, *, measurements, controls, dt: float, t0: float = 0.0,
-                 flush_every: int = 1000, run_meta: dict | None = None, recording: bool = True):
+                 flush_every: int = 1000, run_meta: dict | None = None, recording: bool = True,
+                 trace_every: int = 1):
         self.dir = Path(out_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         for stale in RESULT_FILES:  # a previous run's files in this folder would pass for ours
             (self.dir / stale).unlink(missing_ok=True)
         self.dt, self.t0 = dt, t0
         self.flush_every = max(1, int(flush_every))
+        self.trace_every = max(1, int(trace_every))  # only steps k % trace_every == 0 get a row
         self.ncols = 1 + len(measurements) + len(controls) + 1  # k, y, u, controller index
         self._rows = array("d")
         self._frames: list = []       # wire recording records, handed over at flush
@@ -78,7 +64,7 @@ class Recorder:
         self._send(TAG_HEADER + json.dumps({
             "dir": str(self.dir.resolve()), "header": ",".join(header), "ncols": self.ncols, "t0": t0,
             "dt": dt, "cpus": _other_cpus(), "recording": recording, "recording_header": rec_header,
-            "controls": [c[0] for c in controls]}, default=_jsonable).encode())
+            "controls": [c[0] for c in controls]}, default=json_default).encode())
         self._events = open(self.dir / EVENTS_FILE, "a")
 
     def _send(self, payload: bytes) -> None:
@@ -87,12 +73,14 @@ class Recorder:
 
     def step(self, k: int, y, u) -> None:
         """One row: k, y_k, u_k (the writer adds t_k = t0 + k*dt, computed, never accumulated)."""
+        self.last_step = k
+        if k % self.trace_every:
+            return
         rows = self._rows
         rows.append(k)
         rows.extend(y)
         rows.extend(u)
         rows.append(self._ctrl)
-        self.last_step = k
         self._pending += 1
         if self._pending >= self.flush_every:
             self.flush()

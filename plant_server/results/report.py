@@ -15,15 +15,16 @@ from pathlib import Path
 from typing import Any
 
 from plant_server.analysis.summary import analyse, jsonable
-from plant_server.results.format import RUN_FILE, SUMMARY_FILE, TRACE_FILE
-from plant_server.results.trace import read_trace
+from plant_server.results.format import RUN_FILE, SHADOW_FILE, SUMMARY_FILE, TRACE_FILE
+from plant_server.results.json_file import write_json_atomic
+from plant_server.results.trace import read_shadows, read_trace, trace_names
 
 __all__ = ["build_report", "trace_sha256", "ANALYSIS_KEYS"]
 
 ANALYSIS_KEYS = ("contact_force", "contact_force_unfiltered", "head", "roll", "catenary", "bands",
-                 "passing", "window", "en50318", "periods", "notes")
+                 "passing", "window", "en50318", "periods", "notes", "segments", "shadows")
 TRACE_COLUMNS = ("k", "t", "x", "v", "contact_force", "in_contact", "z_head", "roll",
-                 "z_frame", "control_force", "uplift_support")
+                 "z_frame", "control_force", "uplift_support", "controller")
 
 
 def trace_sha256(path, nbytes: int | None = None) -> str:
@@ -53,12 +54,6 @@ def _read_json(path: Path) -> dict | None:
     return data
 
 
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def build_report(results_dir, *, plots: bool = True) -> dict:
     """Statistics + plots for one results folder; returns the summary written."""
     rdir = Path(results_dir)
@@ -72,8 +67,9 @@ def build_report(results_dir, *, plots: bool = True) -> dict:
         notes_extra.append("no run.json: span, droppers and analysis settings unknown")
     old = _read_json(rdir / SUMMARY_FILE)
 
-    trace = read_trace(trace_path, columns=TRACE_COLUMNS)
-    result = analyse(trace, meta, None)
+    controls = [n for n in trace_names(trace_path) if n.startswith("u_")]
+    trace = read_trace(trace_path, columns=TRACE_COLUMNS + tuple(controls))
+    result = analyse(trace, meta, None, shadows=read_shadows(rdir / SHADOW_FILE))
     result["notes"] = notes_extra + result.get("notes", [])
 
     summary: dict[str, Any] = dict(old or {})
@@ -99,7 +95,7 @@ def build_report(results_dir, *, plots: bool = True) -> dict:
 
     summary_path = rdir / SUMMARY_FILE
     summary = jsonable(summary)
-    _write_json(summary_path, summary)
+    write_json_atomic(summary_path, summary, allow_nan=False)
     if plots:
         from plant_server.results.plots import make_plots  # matplotlib: ~0.8 s a --no-plots run need not pay
         try:
@@ -108,5 +104,5 @@ def build_report(results_dir, *, plots: bool = True) -> dict:
         except Exception as exc:  # a plotting failure must not lose the statistics
             summary["plots"] = []
             summary.setdefault("notes", []).append(f"plots failed: {type(exc).__name__}: {exc}")
-        _write_json(summary_path, summary)
+        write_json_atomic(summary_path, summary, allow_nan=False)
     return summary

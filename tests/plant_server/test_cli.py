@@ -3,12 +3,12 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from conftest import ROOT, wait_for_rows
+from plant_server.run import SUMMARY_KEYS
 
 QUICK = str(ROOT / "scenarios" / "quickstart.toml")
 PD = str(ROOT / "scenarios" / "pd.toml")
@@ -28,6 +28,7 @@ def test_run_over_tcp_equals_memory_bit_for_bit(run_cli, tmp_path):
     assert s_tcp["transport"] == "tcp" and s_mem["transport"] == "memory"
     assert s_tcp["trace_sha256"] == s_mem["trace_sha256"]
     assert s_tcp["steps"] == 2500 and s_tcp["complete"] is True
+    assert set(SUMMARY_KEYS) <= set(s_tcp) and s_tcp["scenario_hash"] and s_tcp["error"] is None  # + analysis
     for key in ("mean", "std", "max", "min", "stat_max", "stat_min", "loss_pct"):
         assert isinstance(s_tcp["contact_force"][key], float)
     assert "contact force: mean" in tcp.stdout
@@ -78,13 +79,13 @@ def test_killed_controller_process_fails_the_run_fast_and_keeps_the_trace(tmp_pa
     client = subprocess.Popen([sys.executable, "-m", "controller_client", "passive", "--endpoint", endpoint])
     wait_for_rows(out / "trace.csv", 2000, timeout=30)
     client.send_signal(signal.SIGKILL)
-    t_kill = time.time()
     rc = serve.wait(60)
     err = serve.stderr.read()
     assert rc == 1
     lost = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()
             if '"controller_lost"' in line]
-    assert len(lost) == 1 and lost[0]["wall"] - t_kill < 1.0  # noticed at once, far inside the deadline
+    # noticed at once: by the closed connection, not at the step deadline
+    assert len(lost) == 1 and lost[0]["error_code"] == "closed", lost
     assert "controller 'passive' lost at step" in err and "partial results" in err
     step = int(err.split("lost at step ")[1].split()[0])
     rows = (out / "trace.csv").read_text().splitlines()

@@ -24,16 +24,15 @@ import json
 import math
 import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from plant_server.data import CATENARIES_FILE
 from plant_server.models.fe import static_cache as fe_static_cache
 from plant_server.models.fe.stitched import solve_static_catenary
 from plant_server.models.presag import DESIGN_FORCE, presag_for_design_force
 
 MODEL_VERSION = "fe_static/2"  # 2: presag in metres (was a fraction of the span)
-DATA_FILE = Path(__file__).resolve().parents[2] / "data" / "catenaries.toml"
 
 # keys of a catenary table that only the lumped plant reads (its catenary damper): not static
 LUMPED_KEYS = ("damping", "damping_factor", "damper_length")
@@ -99,7 +98,7 @@ class StaticCatenary:
 
 @functools.lru_cache(maxsize=1)
 def _read_data_cached() -> dict:
-    with open(DATA_FILE, "rb") as fh:
+    with open(CATENARIES_FILE, "rb") as fh:
         data = tomllib.load(fh)
     return {name: table for name, table in data.items() if isinstance(table, dict) and "span" in table}
 

@@ -5,6 +5,7 @@ every default controller beating passive on each case it is made for (at 250 km/
 study file; the sign convention of the std reduction."""
 
 import csv
+import json
 import math
 import os
 import subprocess
@@ -203,7 +204,7 @@ def test_a_study_file_expands_into_its_cartesian_product(tmp_path):
     with_set = load_study([study], sets=["run.duration=0.5"])
     assert all(c.raw["run"]["duration"] == 0.5 for c in with_set.cases)
     study.write_text('[study]\nbogus = 1\n[[study.case]]\nmodel = "x"\n')
-    from protocol.errors import ScenarioError
+    from plant_server.config.errors import ScenarioError
     with pytest.raises(ScenarioError) as err:
         load_study([study])
     assert "study.bogus" in str(err.value) and "controller" in str(err.value)
@@ -234,3 +235,17 @@ def test_update_doc_appends_when_there_are_no_markers(tmp_path):
     update_doc(doc, "table 2")
     text = doc.read_text()
     assert "table 2" in text and "table 1" not in text and text.count("<!-- study:end -->") == 1
+
+
+def test_a_scheduled_swap_is_an_ab_case_with_one_std_per_controller(tmp_path):
+    """scenarios/ci/swap.toml as a study case: its row gives the std of each segment."""
+    out, runs = tmp_path / "out", tmp_path / "runs"
+    proc = subprocess.run([sys.executable, "-m", "plant_server", "study", str(ROOT / "scenarios" / "ci" / "swap.toml"),
+                           "--out", str(out), "--runs", str(runs), "--transport", "memory", "--no-plots"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (row,) = [r for r in csv.DictReader((out / "table.csv").open()) if r["scenario"] == "swap"]
+    summary = json.loads((runs / "swap" / "summary.json").read_text())
+    stds = [g["contact_force"]["std"] for g in summary["segments"]]
+    assert row["segments_std_N"] == f"passive {stds[0]:.2f} → pd {stds[1]:.2f}"
+    assert "std per controller [N]" in (out / "table.md").read_text()

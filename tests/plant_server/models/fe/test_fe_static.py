@@ -4,7 +4,6 @@ statements, the data file's geometry."""
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -182,7 +181,7 @@ def test_bad_parameters_are_rejected():
 def test_disk_cache_is_bit_identical_and_a_corrupt_file_is_recomputed(tmp_path, monkeypatch):
     monkeypatch.setenv("PANTOCOSIM_CACHE", str(tmp_path))
     fe_static.clear_memory_cache()
-    first = static_catenary("SYT 15/15")
+    first = static_catenary("SYT 15/15")  # its cost: python bench/fe_static.py
     # two models: the level wire (its k(x) sets the pre-sag of the design rule) and the sagged one
     files = sorted(tmp_path.glob("fe_static-*.npz"), key=lambda f: f.stat().st_mtime_ns)
     assert len(files) == 2 and not list(tmp_path.glob("*.tmp"))
