@@ -16,6 +16,8 @@ THESIS = ROOT / "scenarios" / "thesis" / "syt7-open-50N.toml"
 # The thesis case with an ideal force at the frame; 4 spans keep it short, 1 skipped at each end.
 THESIS_SETS = ["plant.actuator=frame", "run.distance=245.0", "analysis.skip_spans=1"]
 GAINS = {"kp": 1500.0, "kd": 120.0}
+# The FMU PD holds the first head position as its reference; the Python pd does so with mean_tau = 0.
+PYTHON_PD = {**GAINS, "mean_tau": 0.0}
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +38,7 @@ def rows_without_controller(out: Path) -> list[str]:
 
 
 def test_pd_fmu_gives_the_python_pd_trace_bit_for_bit(tmp_path, fmus):
-    python = run(tmp_path, "python", "pd", GAINS)
+    python = run(tmp_path, "python", "pd", PYTHON_PD)
     fmu = run(tmp_path, "fmu", f"fmu:{fmus['pd']}", GAINS)
     assert python.ok and fmu.ok, (python.error, fmu.error)
     a, b = rows_without_controller(python.out_dir), rows_without_controller(fmu.out_dir)
@@ -60,7 +62,7 @@ def test_the_fmu_over_tcp_in_its_own_process_gives_the_same_trace(tmp_path, fmus
 def test_an_explicit_mapping_binds_other_names(tmp_path, fmus):
     params = dict(GAINS, inputs={"head_position": "z_head", "frame_velocity": "vz_frame"},
                   outputs={"u": "force"})
-    python = run(tmp_path, "python", "pd", GAINS, sets=["run.distance=125.0"])
+    python = run(tmp_path, "python", "pd", PYTHON_PD, sets=["run.distance=125.0"])
     fmu = run(tmp_path, "renamed", f"fmu:{fmus['renamed']}", params, sets=["run.distance=125.0"])
     assert fmu.ok, fmu.error
     assert rows_without_controller(python.out_dir) == rows_without_controller(fmu.out_dir)
@@ -89,7 +91,7 @@ def test_an_fmi3_fmu_gives_the_python_pd_trace_bit_for_bit(tmp_path):
     from fmu_kit import build_fmi3
     fmu = build_fmi3(tmp_path / "fmi3", fixed_internal_step=0.0005)
     sets = ["run.distance=125.0"]
-    python = run(tmp_path, "python", "pd", GAINS, sets=sets)
+    python = run(tmp_path, "python", "pd", PYTHON_PD, sets=sets)
     fmi3 = run(tmp_path, "fmi3", f"fmu:{fmu}", GAINS, sets=sets)
     assert fmi3.ok, fmi3.error
     assert rows_without_controller(python.out_dir) == rows_without_controller(fmi3.out_dir)
