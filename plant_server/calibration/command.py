@@ -49,8 +49,9 @@ catenary.presag_design_force [N] (the pre-sag that levels the path under that fo
 absolute catenary.damping [N s/m], catenary.presag [m] (these two do not transfer to another
 catenary). Fitted catenary rules go to the runs' catenary_params and into FILE's [catenary]
 table, so plant.model = "FILE" reproduces the fit on the named catenaries.
-Default fit for the thesis sets (why each bound: plant_server/calibration/settings.py):
-  {_DEFAULTS}
+Default fit for the thesis sets (why each bound, and why c2 stays at 90 N s/m:
+plant_server/calibration/settings.py):
+  {_DEFAULTS}   (c2 20-150 on a table of the analytic catenary)
 
 the report checks whether the fit means something:
   bounds       a fitted value within 1e-3 of its range from a bound: reported, exit 3
@@ -95,7 +96,7 @@ def register(sub) -> None:
     p.add_argument("--config", type=Path, metavar="FILE", help="TOML file with a [calibrate] section")
     p.add_argument("--model", help="parameter set to start from (default thesis-2mass)")
     p.add_argument("--fit", action="append", default=[], metavar="NAME=LO:HI[:START]",
-                   help="a parameter to fit with its bounds (repeatable; default m1, k1, c1, c2)")
+                   help="a parameter to fit with its bounds (repeatable; default below)")
     p.add_argument("--override", action="append", default=[], metavar="NAME=VALUE",
                    help="fix another parameter of the set (repeatable)")
     p.add_argument("--weight", action="append", default=[], metavar="std|max|min=W", help="residual weight")

@@ -23,13 +23,16 @@ Default bounds for the thesis sets, each physical (why):
 - c2 20..150 N s/m, frame damper (reference 90): it sets the damping of the low
   (pantograph-catenary) mode; below ~20 N s/m that mode is barely damped, which no
   pantograph maker ships.
-The default fit is DEFAULT_FIT: the two catenary rules and c2. A table of six std values is
-~6 numbers, and the leave-speeds-out check fits on three: so three parameters. The std's
-rise over 175-300 km/h is set by the path the head is made to follow (pre-sag against the
-stiffness variation, the damper force of the wire profile moving under the head) and by the
-pantograph-catenary mode, which sits in the span-passing band and whose damping c2 sets (with
-the catenary damper); the head's own values (m1, k1, c1: the public EN 50318 reference head)
-act above the band. Not fitted by default: m1 (4..12 kg when asked for), k1, c1 (0..100), the
+The default fit is DEFAULT_FIT: the two catenary rules; c2 stays at the reference 90 N s/m.
+Fitted with them (Table 3.2, the bay-averaged catenary damper), c2 ran to its upper bound
+150 for a cost 6 % lower (1.998 against 2.131 at 90): the table does not determine it, so
+it is not fitted. A table of six std values is ~6 numbers, and the leave-speeds-out check
+fits on three: two parameters leave room to be wrong. The std's rise over 175-300 km/h is
+set by the path the head is made to follow (pre-sag against the stiffness variation, the
+damper force of the wire profile moving under the head); the head's own values (m1, k1,
+c1: the public EN 50318 reference head) act above the span-passing band. On a table of the
+analytic catenary (no rules to fit) the default is the frame damper c2, which sets the
+damping of the pantograph-catenary mode in that band. act above the band. Not fitted by default: m1 (4..12 kg when asked for), k1, c1 (0..100), the
 frame mass m2 and the roof spring k2 (the near-constant-force air spring), the roll inertia j1
 and the unit half-distance b (public head geometry).
 """
@@ -55,7 +58,8 @@ TRANSFERABLE = ("damping_factor", "presag_design_force")
 CATENARY_BOUNDS = {"catenary.damping_factor": (0.25, 1.7), "catenary.presag_design_force": (0.0, 150.0)}
 PANTOGRAPH_BOUNDS = {"m1": (4.0, 12.0), "k1": (1000.0, 10000.0), "c1": (0.0, 100.0), "c2": (20.0, 150.0)}
 THESIS_BOUNDS = {**CATENARY_BOUNDS, **PANTOGRAPH_BOUNDS}
-DEFAULT_FIT = ("catenary.damping_factor", "catenary.presag_design_force", "c2")
+DEFAULT_FIT = ("catenary.damping_factor", "catenary.presag_design_force")
+ANALYTIC_FIT = ("c2",)  # a table on the analytic catenary: no catenary rule applies
 THESIS_SETS = ("thesis-2mass", "thesis-3mass")
 
 
@@ -124,20 +128,21 @@ def catenary_start(table: StatTable, model: str, name: str, values: dict | None 
 
 def default_fit_params(model: str, overrides: dict | None = None,
                        table: StatTable | None = None) -> tuple[FitParam, ...]:
-    """The physical defaults (module docstring): the catenary's damping factor and pre-sag
-    design force and the set's k1 and c2 (its roof damper for sets other than the thesis's,
-    bounds scaled from the set's values)."""
+    """The physical defaults (module docstring): for the thesis sets the catenary's damping
+    factor and pre-sag design force (c2 on the analytic catenary); for other sets also k1 and
+    the roof damper, bounds scaled from the set's values."""
     overrides = dict(overrides or {})
     pan_over, _ = split_values(overrides)
     p = load_params(model, pan_over)
     values = dict(p.values)
+    no_rules = table is None or table.catenary == "analytic"  # rules apply to the named catenaries only
     if model in THESIS_SETS:
-        bounds = {k: THESIS_BOUNDS[k] for k in DEFAULT_FIT}
+        bounds = {k: THESIS_BOUNDS[k] for k in (ANALYTIC_FIT if no_rules else DEFAULT_FIT)}
     else:
         roof_c = f"c{p.n_bodies}"
         bounds = {**CATENARY_BOUNDS, "k1": (0.25 * values["k1"], 2.5 * values["k1"]),
                   roof_c: (0.2 * values[roof_c], max(150.0, 2.0 * values[roof_c]))}
-    if table is None or table.catenary == "analytic":  # rules apply to the named catenaries only
+    if no_rules:
         bounds = {k: v for k, v in bounds.items() if not is_catenary(k)}
     out = []
     for k, (lo, hi) in bounds.items():

@@ -122,10 +122,9 @@ def test_default_parameters_are_the_physical_ones():
     from plant_server.calibration.fit import default_fit_params
     table = load_table(f"{THESIS_TABLES}#table_3_2")
     got = {p.name: (p.lo, p.hi, p.start) for p in default_fit_params("thesis-2mass", table=table)}
-    # the catenary's transferable rules and the frame damper; starts = the data's values
-    assert got == {"catenary.damping_factor": (0.25, 1.7, 1.0), "catenary.presag_design_force": (0.0, 150.0, 100.0),
-                   "c2": (20.0, 150.0, 90.0)}
-    # no catenary rule to fit on the analytic catenary
+    # the catenary's transferable rules; starts = the data's values
+    assert got == {"catenary.damping_factor": (0.25, 1.7, 1.0), "catenary.presag_design_force": (0.0, 150.0, 100.0)}
+    # no catenary rule to fit on the analytic catenary: the frame damper
     assert {p.name for p in default_fit_params("thesis-2mass")} == {"c2"}
 
 
