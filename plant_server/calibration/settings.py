@@ -24,17 +24,17 @@ Default bounds for the thesis sets, each physical (why):
   (pantograph-catenary) mode; below ~20 N s/m that mode is barely damped, which no
   pantograph maker ships.
 The default fit is DEFAULT_FIT: the two catenary rules; c2 stays at the reference 90 N s/m.
-Fitted with them (Table 3.2, the bay-averaged catenary damper), c2 ran to its upper bound
-150 for a cost 6 % lower (1.998 against 2.131 at 90): the table does not determine it, so
-it is not fitted. A table of six std values is ~6 numbers, and the leave-speeds-out check
-fits on three: two parameters leave room to be wrong. The std's rise over 175-300 km/h is
-set by the path the head is made to follow (pre-sag against the stiffness variation, the
-damper force of the wire profile moving under the head); the head's own values (m1, k1,
-c1: the public EN 50318 reference head) act above the span-passing band. On a table of the
-analytic catenary (no rules to fit) the default is the frame damper c2, which sets the
-damping of the pantograph-catenary mode in that band. act above the band. Not fitted by default: m1 (4..12 kg when asked for), k1, c1 (0..100), the
-frame mass m2 and the roof spring k2 (the near-constant-force air spring), the roll inertia j1
-and the unit half-distance b (public head geometry).
+Fitted with them on Table 3.2, c2 went to 112 N s/m for no lower cost (3.45 against 3.29
+with c2 at 90): the table does not determine it, so it is not fitted. A table of six std
+values is ~6 numbers, and the leave-speeds-out check fits on three: two parameters leave
+room to be wrong. The std's rise over 175-300 km/h is set by the path the head is made to
+follow (pre-sag against the stiffness variation, the damper force of the wire profile moving
+under the head); the head's own values (m1, k1, c1: the public EN 50318 reference head) act
+above the span-passing band. On a table of the analytic catenary (no rules to fit) the
+default is the frame damper c2, which sets the damping of the pantograph-catenary mode in
+that band. Not fitted by default: m1 (4..12 kg when asked for), k1, c1 (0..100), the frame
+mass m2 and the roof spring k2 (the near-constant-force air spring), the roll inertia j1 and
+the unit half-distance b (public head geometry).
 """
 from __future__ import annotations
 

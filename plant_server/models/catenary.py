@@ -9,13 +9,11 @@ waves; its order is the impedance a tensioned wire offers a point force, 2 sqrt(
 (waves leave both ways), which is the default for the FE-tabulated catenaries (contact
 wire only: the messenger follows through the droppers with a delay); `damping_factor`
 scales that default (so that one fitted factor means the same on every catenary), or
-`damping` gives the damper in N s/m. The damper sees the wire profile's slope averaged over
-`damper_length` (default: one dropper bay, the longest): the scallops the wire's weight
-hangs between droppers are kinks in w(x) at every dropper, which a dashpot on -w' v would
-turn into force steps of c dw' v (~100 N at 250 km/h), while under a lifted wire the
-droppers next to the head slacken and the tension spreads the wire's motion over the bay;
-the spring still follows the full w(x). The analytic catenary's parabola has no scallops
-(damper_length 0 there: its exact slope).
+`damping` gives the damper in N s/m. It acts on the full slope of w(x), the kinks the
+scallops make at every dropper included: the finite-element plant (fe:SYT 7.0/9.8, thesis-2mass,
+140 km/h) has 10.0 N RMS above 3.5 span harmonics against 6.4 N below, this model 8.8 and 7.9 N;
+a slope averaged over a dropper bay (tried) left 2.9 N above
+(tests/plant_server/validation/test_lumped_dropper_content.py).
 
 Pre-sag `presag` is always metres (the wire's depth at mid-span below the supports). Or
 it follows a design rule: `presag_design_force` F_d [N] gives the pre-sag that makes the
@@ -23,10 +21,9 @@ static uplift under F_d level along the span, p = F_d (1/k_mid - 1/k_support) (t
 thesis, 2.2.2: pre-sag is put in to reduce the stiffness variation at mid-span).
 
 describe() carries k(x) and w(x) on the same points over one span (x, k, w), for the
-controllers' designs. `at(x)` gives (k, w, y) in one call and `at_with_slopes(x)` adds the
-slope the damper sees (dw/dx, averaged over damper_length) and dy/dx (the wire's vertical
-speed under a moving head is -dw/dx v): they run in the integrator's inner loop, so they
-are plain float arithmetic, no numpy.
+controllers' designs. `at(x)` gives (k, w, y) in one call and `at_with_slopes(x)` adds dw/dx and dy/dx (the
+wire's vertical speed under a moving head is -dw/dx v): they run in the integrator's inner
+loop, so they are plain float arithmetic, no numpy.
 """
 
 from __future__ import annotations
@@ -113,20 +110,14 @@ class AnalyticCatenary:
     def at(self, x: float) -> tuple[float, float, float]:
         L = self.span
         s = (x % L) / L
-        p = (x / L) % 2.0
-        y = self.zigzag * (1.0 - 2.0 * p) if p < 1.0 else self.zigzag * (2.0 * p - 3.0)
+        y = stagger(x, L, self.zigzag)[0]
         return (self.k0 * (1.0 + self.alpha * math.cos(2.0 * math.pi * s)),
                 -4.0 * self.presag * s * (1.0 - s), y)
 
     def at_with_slopes(self, x: float) -> tuple[float, float, float, float, float]:
         L = self.span
         s = (x % L) / L
-        p = (x / L) % 2.0
-        zz = self.zigzag
-        if p < 1.0:
-            y, dy = zz * (1.0 - 2.0 * p), -2.0 * zz / L
-        else:
-            y, dy = zz * (2.0 * p - 3.0), 2.0 * zz / L
+        y, dy = stagger(x, L, self.zigzag)
         return (self.k0 * (1.0 + self.alpha * math.cos(2.0 * math.pi * s)),
                 -4.0 * self.presag * s * (1.0 - s), y, -4.0 * self.presag * (1.0 - 2.0 * s) / L, dy)
 
@@ -152,7 +143,7 @@ class TabulatedCatenary:
     kind = "tabulated"
 
     def __init__(self, span, x, k, w, zigzag: float = 0.3, name: str = "tabulated", damping: float = 0.0,
-                 presag_design_force: float | None = None, damper_length: float = 0.0):
+                 presag_design_force: float | None = None):
         x, k, w = (np.asarray(a, dtype=float) for a in (x, k, w))
         span, zigzag = float(span), float(zigzag)
         if not (x.ndim == 1 and x.shape == k.shape == w.shape and x.size >= 2):
@@ -165,19 +156,14 @@ class TabulatedCatenary:
             raise ValueError("tabulated catenary: k must be positive")
         if not (math.isfinite(damping) and damping >= 0.0):
             raise ValueError(f"tabulated catenary: damping must be >= 0 N s/m, got {damping!r}")
-        if not (math.isfinite(damper_length) and 0.0 <= damper_length < span):
-            raise ValueError(f"tabulated catenary: damper_length must be in [0, span), got {damper_length!r}")
         if x[-1] < span:  # close the period: the value at x0 + span is the value at x0
             x, k, w = np.r_[x, x[0] + span], np.r_[k, k[0]], np.r_[w, w[0]]
         if x[0] > 0.0:  # the value at 0 is the value at span
             x, k, w = np.r_[0.0, x], np.r_[np.interp(span, x, k), k], np.r_[np.interp(span, x, w), w]
         self.span, self.zigzag, self.name = span, zigzag, name
         self.damping, self.presag_design_force = float(damping), presag_design_force
-        self.damper_length = float(damper_length)
         self.x, self.k, self.w = x, k, w
         self._xs, self._ks, self._ws = x.tolist(), k.tolist(), w.tolist()
-        # the slope the damper sees: w averaged over damper_length (0: w's own piecewise slope)
-        self._ss = _averaged_slope(x, w, span, self.damper_length).tolist() if damper_length else None
         dx = np.diff(x)
         self._uniform = bool(x[0] == 0.0 and x[-1] == span and np.allclose(dx, dx[0], rtol=1e-9, atol=0.0))
         self._inv_dx = (len(x) - 1) / span
@@ -203,24 +189,16 @@ class TabulatedCatenary:
         L = self.span
         i, f = self._segment(x % L)
         ks, ws = self._ks, self._ws
-        p = (x / L) % 2.0
-        y = self.zigzag * (1.0 - 2.0 * p) if p < 1.0 else self.zigzag * (2.0 * p - 3.0)
+        y = stagger(x, L, self.zigzag)[0]
         return ks[i] + f * (ks[i + 1] - ks[i]), ws[i] + f * (ws[i + 1] - ws[i]), y
 
     def at_with_slopes(self, x: float) -> tuple[float, float, float, float, float]:
         L = self.span
         i, f = self._segment(x % L)
         ks, ws, xs = self._ks, self._ws, self._xs
-        p = (x / L) % 2.0
-        zz = self.zigzag
-        if p < 1.0:
-            y, dy = zz * (1.0 - 2.0 * p), -2.0 * zz / L
-        else:
-            y, dy = zz * (2.0 * p - 3.0), 2.0 * zz / L
+        y, dy = stagger(x, L, self.zigzag)
         dw = ws[i + 1] - ws[i]
-        ss = self._ss
-        slope = dw / (xs[i + 1] - xs[i]) if ss is None else ss[i] + f * (ss[i + 1] - ss[i])
-        return ks[i] + f * (ks[i + 1] - ks[i]), ws[i] + f * dw, y, slope, dy
+        return ks[i] + f * (ks[i + 1] - ks[i]), ws[i] + f * dw, y, dw / (xs[i + 1] - xs[i]), dy
 
     def table(self, points: int = TABLE_POINTS) -> tuple[list[float], list[float]]:
         if len(self._xs) <= points:
@@ -232,18 +210,9 @@ class TabulatedCatenary:
         xs, ks = self.table()
         return {"kind": self.kind, "name": self.name, "span": self.span, "k_mean": self.k_mean,
                 "zigzag": self.zigzag, "k_min": float(self.k.min()), "k_max": float(self.k.max()),
-                "presag_max": float(-self.w.min()), "damping": self.damping, "damper_length": self.damper_length,
+                "presag_max": float(-self.w.min()), "damping": self.damping,
                 "presag_design_force": self.presag_design_force, "x": xs, "k": ks,
                 "w": [self.at(x)[1] for x in xs]}
-
-
-def _averaged_slope(x: np.ndarray, w: np.ndarray, span: float, length: float) -> np.ndarray:
-    """d/dx of w averaged over `length`, (w(x + l/2) - w(x - l/2)) / l, at the nodes x
-    (w periodic in the span, linearly interpolated): a continuous slope."""
-    def w_at(q):
-        return np.interp(np.mod(q, span), x, w)
-
-    return (w_at(x + 0.5 * length) - w_at(x - 0.5 * length)) / length
 
 
 def catenary_from_name(name: str, params_override: dict | None = None):
@@ -268,7 +237,6 @@ def catenary_from_name(name: str, params_override: dict | None = None):
 
     table = merge_params(fe_static.load_catenary_params(fe_name), params)
     damping, factor = table.pop("damping", None), table.pop("damping_factor", None)
-    length = table.pop("damper_length", None)
     table, design_force = fe_static.resolve_presag(table)
     static = fe_static.static_catenary(table)
     if damping is not None and factor is not None:
@@ -279,12 +247,8 @@ def catenary_from_name(name: str, params_override: dict | None = None):
             raise ValueError(f"catenary {name!r}: damping_factor must be a number >= 0, got {factor!r}")
         damping = factor * wire_impedance(static.params["contact_tension"], static.params["contact_mass"])
     zigzag = float(static.params.get("zigzag", 0.3))
-    if length is None:  # one dropper bay, the longest
-        drops = [0.0, *static.params["dropper_positions"], static.span]
-        length = max(b - a for a, b in zip(drops, drops[1:]))
     try:
         return TabulatedCatenary(static.span, static.x, static.k, static.w, zigzag, name=name,
-                                 damping=float(damping), presag_design_force=design_force,
-                                 damper_length=float(length))
+                                 damping=float(damping), presag_design_force=design_force)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"catenary {name!r}: {exc}") from None

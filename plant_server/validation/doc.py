@@ -204,7 +204,7 @@ def _plausibility(data: dict) -> list[str]:
 
 def _diagnosis(data: dict) -> list[str]:
     r, v, t = data["res"], data["speeds"], data["table"]
-    std = {k: [s["std"] for s in r[k]] for k in ("rep", "rep_b03", "rep_nodamp", "rep_b03_nodamp", "rep_fullslope")}
+    std = {k: [s["std"] for s in r[k]] for k in ("rep", "rep_b03", "rep_nodamp", "rep_b03_nodamp")}
     ratio = {k: x[-1] / x[0] for k, x in std.items()}
     L = ["## Why the std used to be flat", "",
          "Before issue 13 our Table 3.2 std was flat, 5.75–6.49 N over 175–300 km/h, a quarter of the "
@@ -220,8 +220,7 @@ def _diagnosis(data: dict) -> list[str]:
          "contact spring-damper, pre-sag rule: not the old plant, so not the old numbers):", ""]
     L += _hdr("representative set", *[f"{x:g} km/h" for x in v], f"{v[-1]:g}/{v[0]:g}")
     rows = [("as shipped (b 0.6 m, catenary damper)", "rep"), ("b = 0.3 m", "rep_b03"),
-            ("no catenary damper", "rep_nodamp"), ("b = 0.3 m and no catenary damper", "rep_b03_nodamp"),
-            ("damper on the full wire profile (damper_length 0)", "rep_fullslope")]
+            ("no catenary damper", "rep_nodamp"), ("b = 0.3 m and no catenary damper", "rep_b03_nodamp")]
     for label, key in rows:
         L.append(_row([label, *[f"{x:.2f}" for x in std[key]], f"{ratio[key]:.2f}"]))
     L.append(_row(["thesis Table 3.2", *[f"{x:.2f}" for x in t.std], f"{t.std[-1] / t.std[0]:.2f}"]))
@@ -232,11 +231,9 @@ def _diagnosis(data: dict) -> list[str]:
           "std only where the damper is missing (as in the old plant, whose smaller pre-sag also left more of "
           "the stiffness contrast to the roll: the issue's audit found 5.1 → 18.8 N with b = 0.6 m there), "
           "while the damper, whose force grows with the speed, is what makes today's std rise like the "
-          "thesis's. Its size is therefore the first thing the calibration fits. The damper sees the wire's "
-          "slope averaged over a dropper bay (plant_server/models/catenary.py): on the full profile the "
-          "scallops' kinks at the droppers turn into force steps of ~100 N at 250 km/h, and the std rises to "
-          f"{min(std['rep_fullslope']):.1f}–{max(std['rep_fullslope']):.1f} N, most of it dropper-passing "
-          "content the thesis's lumped catenary (a smooth k(x)) does not have.", ""]
+          "thesis's. Its size is therefore the first thing the calibration fits. It acts on the full slope "
+          "of the wire profile, whose scallops kink at every dropper: that is the dropper-passing content the "
+          "finite-element plant has too (tests/plant_server/validation/test_lumped_dropper_content.py).", ""]
     return L
 
 

@@ -125,7 +125,6 @@ def build(params_path: Path, workers: int = 2) -> dict:
         "rep_b03": ("syt7-open-50N", ["plant.overrides.b=0.3"]),
         "rep_nodamp": ("syt7-open-50N", ["plant.catenary_params.damping=0.0"]),
         "rep_b03_nodamp": ("syt7-open-50N", ["plant.overrides.b=0.3", "plant.catenary_params.damping=0.0"]),
-        "rep_fullslope": ("syt7-open-50N", ["plant.catenary_params.damper_length=0.0"]),
     }
     for tab, scen in CASES.items():
         if tab != "3.2":

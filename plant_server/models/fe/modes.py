@@ -33,7 +33,7 @@ MODES_VERSION = "fe_modes/1"
 CACHE_KIND, CACHE_NAMES = "fe_modes", ("f",)
 # lumped-plant catenary keys the FE modal model has no use for: the lumped dashpot and the
 # pre-sag (it shapes the design state, not the linear K and M)
-NOT_MODAL = ("damping", "damping_factor", "damper_length", "presag", "presag_design_force")
+NOT_MODAL = ("damping", "damping_factor", "presag", "presag_design_force")
 
 __all__ = ["eigenfrequencies", "lowest_mode_hz", "band", "string_rule_hz", "MODES_VERSION"]
 

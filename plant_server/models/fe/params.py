@@ -89,7 +89,7 @@ def _syt(name: str, overrides: dict) -> dict:
     static_keys = {k: v for k, v in overrides.items() if k in table or k in fe_static.DEFAULTS
                    or k in ("steady_arm_stiffness", "presag", DESIGN_FORCE)}
     table, _ = fe_static.resolve_presag(merge_params(table, static_keys))
-    for key in fe_static.LUMPED_KEYS:  # the lumped model's catenary damper: the FE model has its own
+    for key in ("damping", "damping_factor"):  # the lumped model's catenary damper: the FE model has its own
         table.pop(key, None)
     q = fe_static.normalise_params(table)  # droppers, steady arm, dropper/support stiffness as static.py
     cm, mm = float(q["contact_mass"]), float(q.get("messenger_mass", 0.6))

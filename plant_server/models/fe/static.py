@@ -34,9 +34,6 @@ from plant_server.models.presag import DESIGN_FORCE, presag_for_design_force
 
 MODEL_VERSION = "fe_static/2"  # 2: presag in metres (was a fraction of the span)
 
-# keys of a catenary table that only the lumped plant reads (its catenary damper): not static
-LUMPED_KEYS = ("damping", "damping_factor", "damper_length")
-
 DEFAULTS = {
     "dropper_stiffness": 1.0e6,  # N/m, EA/l of a ~10 mm2 bronze dropper ~1 m long
     "steady_arm_length": 1.0,  # m, hinge to contact wire (only for the default steady-arm stiffness)
@@ -258,7 +255,7 @@ def static_catenary(name_or_params: str | dict, *, spans: int = 5, points: int =
     if not (isinstance(points, int) and points >= 3):
         raise ValueError(f"points must be an integer >= 3, got {points!r}")
     params, design_force = resolve_presag(params)
-    for key in LUMPED_KEYS:
+    for key in ("damping", "damping_factor"):  # the lumped plant's catenary damper: not static
         params.pop(key, None)
     p = normalise_params(params)
     x, k, w = _arrays(_canonical_key(p, spans, points))

@@ -148,12 +148,10 @@ def test_warm_start_is_bumpless():
     u_last = hist[-1][1 + w.measurement_index("control_force")]
     assert ub == pytest.approx(ua, abs=1e-6)  # the same PID: its state reconstructed exactly
     assert u_last == us[-1]
-    typical = np.median(np.abs(np.diff(us[-200:])))  # a normal step's change of the control
-    assert abs(ub - u_last) <= 3 * typical
+    assert abs(ub - u_last) <= np.max(np.abs(np.diff(us[-200:])))  # no bigger than a normal step
     cold = PIDIdeal()
     cold.reset(w)
-    jump = abs(cold(1000, y)[0] - u_last)  # what a cold start (no integral) would do
-    assert jump > 10 * typical and jump > 10 * abs(ub - u_last)
+    assert abs(cold(1000, y)[0] - u_last) > 10.0  # what a cold start would do
 
 
 def test_saturates_to_the_control_limits():

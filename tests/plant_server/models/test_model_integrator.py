@@ -6,32 +6,13 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
-from plant_server.models.pantograph.dynamics import rhs
-from plant_server.plants.lumped import make_plant
+from model_kit import kicked_plant, reference as _reference
 
 T_END = 0.8  # s: at 250 km/h from x0 = 1 m the head stays inside the first span (65 m)
 
 
-def kicked_plant(model, dt, substeps):
-    plant = make_plant(model=model, catenary="analytic", catenary_params={"alpha": 0.3, "zigzag": 0.3},
-                       speed_kmh=250.0, x0=1.0, dt=dt, substeps=substeps, preload=None if "dsa" in model else 60.0)
-    plant.reset()
-    state, names = list(plant.state), plant.chain.state_names
-    state[names.index("vz_head")] += 0.05
-    if "roll_rate" in names:
-        state[names.index("roll_rate")] += 0.1
-    plant.state = state
-    return plant
-
-
 def reference(plant):
-    chain, cat, speed = plant.chain, plant.catenary, plant.speed
-    sol = solve_ivp(lambda t, s: rhs(t, s, 0.0, chain, cat, speed), (plant.t0, T_END), list(plant.state),
-                    method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True)
-    assert sol.success
-    return sol.sol
+    return _reference(plant, T_END)
 
 
 def max_error(plant, ref):
@@ -54,7 +35,7 @@ BOUNDS = {"thesis-2mass": 3e-8, "en50318-2mass": 1e-8, "dsa380-3mass": 2e-7, "th
 
 @pytest.mark.parametrize("model", sorted(BOUNDS))
 def test_rk4_matches_solve_ivp_at_the_working_step(model):
-    plant = kicked_plant(model, dt=1e-3, substeps=1)
+    plant = kicked_plant(model, dt=1e-3, substeps=1, preload=None if "dsa" in model else 60.0)
     assert max_error(plant, reference(plant)) < BOUNDS[model]
 
 

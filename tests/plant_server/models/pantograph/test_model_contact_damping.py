@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from model_kit import kicked_plant, reference
 
 from plant_server.models.pantograph.chain import series_damping
 from plant_server.models.pantograph.dynamics import evaluate, rhs
@@ -115,23 +115,14 @@ T_END = 0.8
 
 @pytest.mark.parametrize("model", ["thesis-2mass", "en50318-2mass", "thesis-3mass"])
 def test_rk4_with_the_damped_contact_matches_solve_ivp(model):
-    plant = make_plant(model=model, catenary="analytic", catenary_params=DAMPED, speed_kmh=250.0,
-                       preload=60.0, x0=1.0)
-    plant.reset()
-    state, names = list(plant.state), plant.chain.state_names
-    state[names.index("vz_head")] += 0.05
-    if "roll_rate" in names:
-        state[names.index("roll_rate")] += 0.1
-    plant.state = state
+    plant = kicked_plant(model, catenary_params=DAMPED)
     chain, cat, speed = plant.chain, plant.catenary, plant.speed
-    sol = solve_ivp(lambda t, s: rhs(t, s, 0.0, chain, cat, speed), (plant.t0, T_END), state,
-                    method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True)
-    assert sol.success
+    ref = reference(plant, T_END)
     error, damper_work = 0.0, 0.0
     for _ in range(round(T_END / plant.dt)):
         y = plant.step([0.0])
         assert y[3] == 1.0 and y[-3] == 0.0  # in contact, stops idle: a smooth case
-        error = max(error, float(np.max(np.abs(np.array(plant.state) - sol.sol(plant.t)))))
+        error = max(error, float(np.max(np.abs(np.array(plant.state) - ref(plant.t)))))
     assert speed.position(plant.t) < 60.0  # inside one span: no stagger kink
     # the bounds of test_model_integrator.py: RK4's (omega_max h)^4, the thesis head's roll included
     assert error < {"thesis-3mass": 5e-6, "thesis-2mass": 3e-8}.get(model, 1e-8)
@@ -154,42 +145,3 @@ def test_each_suspension_unit_has_its_own_stop_and_the_roll_is_bounded():
     assert one_engaged.sum() > 20  # the stagger tips the head: one unit reaches its stop first
     # the stops hold the roll near ds / b + what the stops' own compliance allows
     assert np.max(np.abs(y["roll"])) < 2.0 * ds / b + 0.02
-
-
-def test_the_damper_sees_the_profile_averaged_over_a_dropper_bay():
-    from plant_server.models.catenary import TabulatedCatenary, catenary_from_name
-
-    # a parabola: its slope averaged symmetrically is its own slope (exact for a quadratic),
-    # away from the supports, where the averaging rounds the kink
-    L, p, ell = 60.0, 0.05, 9.0
-    x = np.linspace(0.0, L, 601)
-    w = -4.0 * p * (x / L) * (1.0 - x / L)
-    tab = TabulatedCatenary(L, x, np.full_like(x, 1500.0), w, damper_length=ell)
-    for q in (10.0, 20.0, 30.0, 47.3):
-        assert tab.at_with_slopes(q)[3] == pytest.approx(-4.0 * p * (1.0 - 2.0 * q / L) / L, rel=1e-9, abs=1e-12)
-    # at a support the slope turns from +4p/L to -4p/L over one bay, continuously
-    s = np.array([tab.at_with_slopes(q)[3] for q in np.linspace(-6.0, 6.0, 241)])
-    assert np.max(np.abs(np.diff(s))) < 8.0 * p / L / 40
-    # on a named catenary the scallops between droppers vanish from the damper's slope: no
-    # force steps at the droppers (the spring keeps the full profile)
-    cat = catenary_from_name("SYT 15/15")
-    assert cat.damper_length == pytest.approx(9.2)
-    raw = catenary_from_name("SYT 15/15", {"damper_length": 0.0})
-    xs = np.linspace(0.0, cat.span, 2601)
-    jump = lambda c: np.max(np.abs(np.diff([c.at_with_slopes(float(q))[3] for q in xs])))
-    assert jump(raw) > 30 * jump(cat)
-    assert [cat.at(float(q))[1] for q in xs] == [raw.at(float(q))[1] for q in xs]
-
-
-def test_no_force_step_at_the_droppers():
-    # thesis head at 250 km/h on SYT 15/15: with the scallops' kinks in the damper the force
-    # jumped by ~100 N in one step at every dropper (measured 102 N); the bay-averaged slope
-    # leaves the steps of k(x) and the stagger alone
-    def max_step(params):
-        plant = make_plant(model="thesis-2mass", catenary="SYT 15/15", catenary_params=params,
-                           speed_kmh=250.0, actuator="none", preload=60.0)
-        f = [plant.reset()[2]] + [plant.step([0.0])[2] for _ in range(3000)]
-        return float(np.max(np.abs(np.diff(f[500:]))))
-
-    assert max_step({"damper_length": 0.0}) > 60.0
-    assert max_step({}) < 15.0
