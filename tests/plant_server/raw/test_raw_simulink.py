@@ -20,10 +20,11 @@ GAINS = ["--kp", "1500", "--kd", "120"]
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    """The thesis case with the msgpack PD in memory: the trace a raw run must reproduce."""
+    """The thesis case with the msgpack PD in memory: the trace a raw run must reproduce (the
+    Simulink-like PD holds the first head position as its reference: pd with mean_tau = 0)."""
     out = tmp_path_factory.mktemp("raw") / "memory"
     sc = load_scenario(THESIS, [*THESIS_SETS, 'controller.name="pd"', "controller.params.kp=1500.0",
-                                "controller.params.kd=120.0"])
+                                "controller.params.kd=120.0", "controller.params.mean_tau=0.0"])
     res = run_scenario(sc, out_dir=out, transport="memory", pin=False, plots=False)
     assert res.ok
     names = wire_order(out / "trace.csv")
