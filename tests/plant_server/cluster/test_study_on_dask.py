@@ -78,7 +78,7 @@ def test_a_case_lost_more_often_than_allowed_is_a_failed_row_with_the_reason(tmp
     man = tmp_path / "runs" / "manifest.jsonl"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                       scheduler_kwargs={"allowed_failures": 0}) as cluster, Client(cluster) as client:
-        proc = start(*_study(tmp_path, "--only", "lqr-tv*", "--executor",
+        proc = start(*_study(tmp_path, "--only", "lqr-tv_thesis-2mass*", "--executor",
                              cluster.scheduler_address.replace("tcp://", "dask://")), cwd=tmp_path)
         victim = wait_for(lambda: next((e for e in entries(man) if e["status"] == "running"
                                         and e["id"].startswith("lqr-tv")), None), 600, proc)
