@@ -4,11 +4,15 @@ It looks like a connected peer to the serving loop: its `channel` takes STATE an
 answers CONTROL by calling the controller directly, so the loop has no special case.
 The controller is any object with the controller contract (controller_client/controller.py:
 reset(welcome), __call__(k, y) -> u); its answers obey the same vector rule as a remote one's.
+Nothing stands behind the fallback: when it fails (an exception, a NaN) the run fails, as a
+RunFailed like any other loss, so that the summary is written.
 """
 from __future__ import annotations
 
 from protocol.messages import PROTOCOL, Hello, Step, Welcome
-from protocol.vectors import bad_answer, fits
+from protocol.vectors import fits
+
+from plant_server.serving.options import RunFailed
 
 
 class _DirectChannel:
@@ -24,9 +28,14 @@ class _DirectChannel:
 
     def recv_step(self, timeout: float, code: int, *, step=None) -> Step:
         k, y = self._pending
-        u = [float(v) for v in self.controller(k, y)]
+        try:
+            u = [float(v) for v in self.controller(k, y)]
+        except Exception as e:  # its own bug: there is no one left to take over
+            raise RunFailed(f"the fallback controller {self.name!r} failed at step {k}: "
+                            f"{type(e).__name__}: {e}", step=k) from None
         if not fits(u, self.n_controls):
-            raise bad_answer(self.name, u, k, self.n_controls)
+            raise RunFailed(f"the fallback controller {self.name!r} returned {u!r} for step {k}: it must "
+                            f"return {self.n_controls} finite value(s)", step=k)
         return Step(k, u)
 
     def send(self, message) -> None:  # BYE, DEACTIVATE: nothing to tell a function
@@ -47,7 +56,11 @@ class InProcessPeer:
 
     def __init__(self, controller, welcome: Welcome, k: int, name: str | None = None):
         self.name = name or f"fallback:{type(controller).__name__.lower()}"
-        controller.reset(welcome)
+        try:
+            controller.reset(welcome)
+        except Exception as e:
+            raise RunFailed(f"the fallback controller {self.name!r} failed to start at step {k}: "
+                            f"{type(e).__name__}: {e}", step=k) from None
         self.channel = _DirectChannel(controller, self.name, len(welcome.controls))
         self.hello = Hello(PROTOCOL, "controller", self.name)
 

@@ -1,0 +1,58 @@
+"""Shared by the tests of issue 14's promises: a plant (`serve` or `run`) and its controllers as
+real processes, and what they leave in the results folder."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from conftest import ROOT
+
+CI = ROOT / "scenarios" / "ci"
+
+
+def py(*args):
+    return [sys.executable, "-m", *args]
+
+
+def serve(out: Path, *sets: str, env=None, scenario=CI / "passive.toml"):
+    p = subprocess.Popen(py("plant_server", "serve", str(scenario), "--endpoint", "tcp://127.0.0.1:0",
+                            "--out", str(out), "--no-plots", "--quiet", "--set", "output.flush_every=0.02", *sets),
+                         stderr=subprocess.PIPE, text=True, env=env)
+    line = p.stderr.readline()
+    assert "listening on" in line, line + p.stderr.read()
+    return p, line.split("listening on ")[1].split()[0]
+
+
+def controller(name, ep, *extra, env=None):
+    return subprocess.Popen(py("controller_client", name, "--endpoint", ep, "--quiet", *extra),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def events(out: Path) -> list[dict]:
+    return [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+
+
+def summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def children_of(pid: int) -> list[int]:
+    """The processes whose parent is `pid` (from /proc)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def cmdline(pid: int) -> list[str]:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")
+    except OSError:
+        return []
