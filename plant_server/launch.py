@@ -224,17 +224,22 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
 
 
 def _controller_problems(sc: Scenario) -> list[str]:
-    """Every controller the run starts must exist before anything is started."""
-    from controller_client.controllers import REGISTRY
+    """Every controller the run starts must load, with its parameters, before anything is
+    started (its class is imported here, not called: the same check the controller's process makes)."""
+    from controller_client.controllers import ControllerLoadError, check_controller
     problems = []
-    paths = [("controller.name", sc.controller.name)] + \
-            [(f"standby[{i}].controller", s.controller) for i, s in enumerate(sc.standby)] + \
-            [(f"swap[{i}].to", s.to) for i, s in enumerate(sc.swaps)
-             if s.to not in {x.name for x in sc.standby}]
-    for path, spec in paths:
-        if ":" not in spec and spec not in REGISTRY:
-            problems.append(f"{path}: unknown controller {spec!r}; registered: {', '.join(sorted(REGISTRY))}, "
-                            "or 'path/file.py:Class' / 'package.module:Class'")
+    declared = {x.name for x in sc.standby}
+    entries = [("controller", sc.controller.name, sc.controller.params)] + \
+              [(f"standby[{i}]", s.controller, s.params) for i, s in enumerate(sc.standby)] + \
+              [(f"swap[{i}]", s.to, {}) for i, s in enumerate(sc.swaps) if s.to not in declared
+               and s.to != sc.controller.name]
+    for path, spec, params in entries:
+        try:
+            check_controller(spec, params)
+        except ControllerLoadError as e:
+            key = f"{path}.params" if "bad parameters" in str(e) else \
+                f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'name'}"
+            problems.append(f"{key}: {e}")
     return problems
 
 

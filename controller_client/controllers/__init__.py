@@ -2,6 +2,11 @@
 
 A controller is a small object with reset(welcome) and __call__(k, y) -> u. It learns
 everything about the plant from the WELCOME message, never from plant code.
+
+Naming 'file.py:Class' or 'pkg.mod:Class' imports that file or module, which runs its code:
+a scenario that names one is code, not data. Only a class with the controller contract
+(controller.Controller) is accepted, so that a scenario cannot call any other function of an
+importable module ('os:system') with its parameters.
 """
 from __future__ import annotations
 
@@ -9,6 +14,8 @@ import importlib
 import importlib.util
 import inspect
 from pathlib import Path
+
+from controller_client.controller import Controller
 
 from .inertia import Inertia
 from .lqr import LQR
@@ -53,7 +60,40 @@ def _load_class(spec: str) -> type:
     cls = getattr(module, cls_name, None)
     if cls is None:
         raise ControllerLoadError(f"controller {spec!r}: {target} has no {cls_name!r}")
+    if not (inspect.isclass(cls) and issubclass(cls, Controller)):
+        raise ControllerLoadError(f"controller {spec!r}: {cls_name!r} is not a controller class (a class with "
+                                  "reset(welcome) and __call__(k, y) -> u); nothing of it was called")
     return cls
+
+
+def controller_class(spec: str) -> type:
+    """The class a registered name, 'file.py:Class' or 'pkg.mod:Class' names (not 'fmu:')."""
+    if ":" in spec:
+        return _load_class(spec)
+    if spec in REGISTRY:
+        return REGISTRY[spec]
+    raise ControllerLoadError(f"unknown controller {spec!r}; registered: {', '.join(sorted(REGISTRY))}, "
+                              "or give 'path/file.py:Class' / 'package.module:Class' / 'fmu:path/ctrl.fmu'")
+
+
+def _bind(spec: str, cls: type, params: dict) -> None:
+    try:
+        inspect.signature(cls).bind(**params)
+    except TypeError as e:
+        known = [n for n in inspect.signature(cls).parameters if n not in ("self", "args", "kwargs")]
+        raise ControllerLoadError(f"controller {spec!r}: bad parameters {sorted(params)}: {e}; "
+                                  f"it takes: {', '.join(known) or 'none'}") from None
+
+
+def check_controller(spec: str, params: dict | None = None) -> None:
+    """Raise ControllerLoadError when `spec` with `params` could not be built; builds nothing
+    (an FMU: only that its file is there; its parameters are checked against the FMU when built)."""
+    params = dict(params or {})
+    if spec.startswith("fmu:"):
+        if not Path(spec.removeprefix("fmu:")).is_file():
+            raise ControllerLoadError(f"controller {spec!r}: no file {spec.removeprefix('fmu:')}")
+        return
+    _bind(spec, controller_class(spec), params)
 
 
 def make_controller(spec: str, params: dict | None = None):
@@ -62,17 +102,8 @@ def make_controller(spec: str, params: dict | None = None):
     params = dict(params or {})
     if spec.startswith("fmu:"):
         return _make_fmu(spec, params)
-    if ":" in spec:
-        cls = _load_class(spec)
-    elif spec in REGISTRY:
-        cls = REGISTRY[spec]
-    else:
-        raise ControllerLoadError(f"unknown controller {spec!r}; registered: {', '.join(sorted(REGISTRY))}, "
-                                  "or give 'path/file.py:Class' / 'package.module:Class' / 'fmu:path/ctrl.fmu'")
-    try:
-        inspect.signature(cls).bind(**params)
-    except TypeError as e:
-        raise ControllerLoadError(f"controller {spec!r}: bad parameters {sorted(params)}: {e}") from None
+    cls = controller_class(spec)
+    _bind(spec, cls, params)
     ctl = cls(**params)
     for method in ("reset", "__call__"):
         if not callable(getattr(ctl, method, None)):

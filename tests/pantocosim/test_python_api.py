@@ -58,12 +58,22 @@ def test_run_takes_a_dict_and_overrides(tmp_path):
         pantocosim.run(raw, set={"plant.speed": -3}, out=tmp_path / "bad")
 
 
-def test_a_failed_run_raises_with_its_result_or_returns_it(tmp_path):
+def test_a_missing_controller_file_is_a_scenario_problem_before_the_run(tmp_path):
     sets = {"run.duration": 0.5, "controller.name": "examples/no_such_file.py:Nope"}
+    with pytest.raises(ScenarioError, match="controller.name: .*no_such_file.py"):
+        pantocosim.run(PD, set=sets, out=tmp_path / "f")
+    assert not (tmp_path / "f").exists()
+
+
+def test_a_failed_run_raises_with_its_result_or_returns_it(tmp_path):
+    bad = tmp_path / "boom.py"
+    bad.write_text("class Boom:\n    def __init__(self, **gains):\n        pass\n    def reset(self, welcome):\n        raise RuntimeError('no gains for you')\n"
+                   "    def __call__(self, k, y):\n        return [0.0]\n")
+    sets = {"run.duration": 0.5, "controller.name": f"{bad}:Boom"}
     with pytest.raises(pantocosim.RunError) as err:  # at once, not after run.connect_timeout
         pantocosim.run(PD, set=sets, out=tmp_path / "f")
     assert not err.value.result.ok and "the controller thread failed" in err.value.result.error
-    assert "no_such_file.py" in err.value.result.error
+    assert "no gains for you" in err.value.result.error
 
 
 def test_load_results_of_a_crashed_folder_computes_its_statistics_in_memory(tmp_path):

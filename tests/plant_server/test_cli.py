@@ -118,7 +118,8 @@ def test_unknown_controller_fails_clearly(run_cli, tmp_path):
 
 def test_a_controller_that_dies_before_connecting_fails_the_run_with_its_words(run_cli, tmp_path):
     bad = tmp_path / "boom.py"
-    bad.write_text("class Boom:\n    def __init__(self):\n        raise RuntimeError('no gains for you')\n")
+    bad.write_text("class Boom:\n    def __init__(self):\n        raise RuntimeError('no gains for you')\n"
+                   "    def reset(self, welcome): pass\n    def __call__(self, k, y): return [0.0]\n")
     r = run_cli("plant_server", "run", QUICK, "--set", f"controller.name={bad}:Boom")
     assert r.returncode in (1, 2) and "no gains for you" in r.stderr, r.stderr
 
