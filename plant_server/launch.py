@@ -9,6 +9,7 @@ imports controller_client lazily; controllers still learn the plant only from WE
 from __future__ import annotations
 
 import os
+import secrets
 import subprocess
 import sys
 import threading
@@ -104,7 +105,8 @@ def controllers_of(sc: Scenario) -> list[ControllerSpec]:
 class _ControllerProcess:
     """A controller as a child process: `controller-client SPEC --endpoint … --name NAME`."""
 
-    def __init__(self, c: ControllerSpec, endpoint: str, log_path: Path, connect_timeout: float):
+    def __init__(self, c: ControllerSpec, endpoint: str, log_path: Path, connect_timeout: float,
+                 secret: bytes | None):
         cmd = [sys.executable, "-m", "controller_client", c.spec, "--endpoint", endpoint, "--name", c.name,
                "--quiet", "--connect-timeout", str(connect_timeout)]
         cmd += ["--standby"] * c.standby + ["--shadow"] * c.shadow
@@ -113,7 +115,8 @@ class _ControllerProcess:
         self.name = c.name
         self.log_path = log_path
         self._log = open(log_path, "w")
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT,
+                                     env=_child_env(secret))
 
     def dead(self) -> str | None:
         rc = self.proc.poll()
@@ -164,6 +167,8 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     if problems:
         raise ScenarioError(sc.source, problems)
     n = sc.n_steps
+    # The controllers run starts are the only ones it admits: each proves a secret made for this run.
+    secret = secrets.token_urlsafe(32).encode() if spawn_controller and kind != "memory" else None
     out = Path(out_dir) if out_dir else sc.results_dir()
     swaps = tuple(ScheduledSwap(sw.step if sw.step is not None else int(round(sw.at / sc.run.dt)), sw.to)
                   for sw in sc.swaps)
@@ -173,7 +178,8 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                         controller_params=sc.controller.params, transport=kind, swaps=swaps,
                         history=sc.run.swap_history, on_controller_loss=sc.run.on_controller_loss,
                         hold_timeout=sc.run.hold_timeout, start_deadline=sc.run.start_deadline,
-                        wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else ())
+                        wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else (),
+                        controller_token=secret)
     fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
     children: list[_ControllerProcess] = []
     threads: list[threading.Thread] = []
@@ -190,7 +196,7 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                                                           thread_errors))
                     else:
                         children.append(_ControllerProcess(c, run.address, out / f"controller-{_safe(c.name)}.log",
-                                                           sc.run.connect_timeout))
+                                                           sc.run.connect_timeout, secret))
                 if children:
                     run.server.peer_alive = lambda: children[0].dead()
                 elif threads:  # a controller that failed to start in-process (bad parameter): say so at once
@@ -221,6 +227,15 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     from .results.report import build_report
     summary = build_report(out, plots=sc.output.plots if plots is None else plots)
     return RunResult(ok=error is None, summary=summary, out_dir=out, error=error)
+
+
+def _child_env(secret: bytes | None) -> dict:
+    """A spawned controller's environment: the run's one-time secret as its token (never on the
+    command line, which every local user can read; /proc/PID/environ is the owner's only)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PANTOCOSIM_TOKEN", "PANTOCOSIM_TOKEN_FILE")}
+    if secret is not None:
+        env["PANTOCOSIM_TOKEN"] = secret.decode()
+    return env
 
 
 def _controller_problems(sc: Scenario) -> list[str]:

@@ -30,10 +30,11 @@ class Admission:
     def __init__(self, listener, *, server_name: str, token: bytes | None, handshake_timeout: float,
                  make_welcome: Callable[[Hello], Welcome | Reject], on_admit: Callable[[Admitted], None],
                  on_event: Callable[..., None], tap_for: Callable[[str], object] | None = None,
-                 on_lost: Callable[[Hello], None] = lambda hello: None):
+                 on_lost: Callable[[Hello], None] = lambda hello: None, controller_token: bytes | None = None):
         self.listener = listener
         self.server_name = server_name
         self.token = token
+        self.controller_token = controller_token  # plant-server run: only the controllers it started know it
         self.handshake_timeout = handshake_timeout
         self.make_welcome = make_welcome
         self.on_admit = on_admit
@@ -82,9 +83,12 @@ class Admission:
             self.on_event("bad_handshake", peer=ch.peer, error=str(e))
             ch.give_up(e)
             return
-        if not verify(self.token, nonce, hello.auth):
+        own = self.controller_token is not None and hello.role == "controller"
+        if not verify(self.controller_token if own else self.token, nonce, hello.auth):
             what = "no auth" if hello.auth is None else "wrong auth"
-            self._refuse(ch, "auth", f"{what}: this server needs HMAC-SHA256(token, nonce); "
+            self._refuse(ch, "auth", f"{what}: this run admits only the controllers it started (plant-server "
+                         "run gives them a one-time secret); to bring your own, use plant-server serve" if own else
+                         f"{what}: this server needs HMAC-SHA256(token, nonce); "
                          "set PANTOCOSIM_TOKEN (or PANTOCOSIM_TOKEN_FILE) to the server's token")
             return
         ch.peer = f"{hello.role} {hello.name!r} ({conn.peer})"

@@ -35,6 +35,7 @@ class ServeOptions:
     hold_timeout: float = 60.0
     wait_for: tuple[str, ...] = ()    # controllers started with the run: all there before step 0
     start_deadline: float = 60.0      # s for the first CONTROL of a newly active controller (gain design)
+    controller_token: bytes | None = None  # what controllers must prove instead of `token` (run's secret)
 
 
 class RunFailed(E.PantocosimError):

@@ -55,7 +55,7 @@ class PlantServer:
             listener, server_name=options.server_name, token=options.token,
             handshake_timeout=options.handshake_timeout, make_welcome=self._welcome_for,
             on_admit=self._admit, on_event=recorder.event, on_lost=self.roster.welcome_lost,
-            tap_for=recorder.tap_for)
+            tap_for=recorder.tap_for, controller_token=options.controller_token)
 
     # --- admission (handshake threads) -------------------------------------------------
 
