@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import secrets
-import subprocess
 import sys
 import threading
 import time
@@ -23,10 +22,11 @@ from protocol.transports.token import load_token
 
 from .config.checks import plant_problems
 from .config.errors import ScenarioError
-from .config.scenario import Scenario, toml_value
+from .config.scenario import Scenario
 from .run import PlantRun
 from .serving.options import ScheduledSwap, ServeOptions
 from .serving.security import check_bind, check_raw_bind
+from .spawned import ControllerProcess, Spawned
 
 
 @dataclass
@@ -102,46 +102,6 @@ def controllers_of(sc: Scenario) -> list[ControllerSpec]:
     return out
 
 
-class _ControllerProcess:
-    """A controller as a child process: `controller-client SPEC --endpoint … --name NAME`."""
-
-    def __init__(self, c: ControllerSpec, endpoint: str, log_path: Path, connect_timeout: float,
-                 secret: bytes | None):
-        cmd = [sys.executable, "-m", "controller_client", c.spec, "--endpoint", endpoint, "--name", c.name,
-               "--quiet", "--connect-timeout", str(connect_timeout)]
-        cmd += ["--standby"] * c.standby + ["--shadow"] * c.shadow
-        for key, value in c.params.items():
-            cmd += ["--set", f"{key}={toml_value(value)}"]
-        self.name = c.name
-        self.log_path = log_path
-        self._log = open(log_path, "w")
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT,
-                                     env=_child_env(secret))
-
-    def dead(self) -> str | None:
-        rc = self.proc.poll()
-        if rc is None:
-            return None
-        return f"the controller process {self.name!r} exited with status {rc}: {self.tail()}"
-
-    def tail(self) -> str:
-        self._log.flush()
-        try:
-            text = self.log_path.read_text().strip().splitlines()
-        except OSError:
-            return ""
-        return " | ".join(text[-3:]) if text else "(no output)"
-
-    def finish(self, timeout: float = 5.0) -> int | None:
-        try:
-            return self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            return self.proc.wait(1.0)
-        finally:
-            self._log.close()
-
-
 def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | None = None,
                  pin: bool | None = None, progress=None, plots: bool | None = None,
                  endpoint: str | None = None, spawn_controller: bool = True) -> RunResult:
@@ -181,13 +141,13 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                         wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else (),
                         controller_token=secret)
     fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
-    children: list[_ControllerProcess] = []
     threads: list[threading.Thread] = []
     thread_errors: list[BaseException] = []
     with PlantRun(plant, ep, opts, out, run_meta=scenario_meta(sc, plant), max_frame=sc.transport.max_frame,
                   flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback,
                   progress=progress, recording=sc.output.recording, trace_every=sc.output.trace_every,
                   raw=sc.transport.raw) as run:
+        children = Spawned(sc.run.max_restarts if sc.run.on_controller_loss == "hold" else 0, run.recorder.event)
         try:
             if spawn_controller:
                 for c in controllers_of(sc):
@@ -195,10 +155,10 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                         threads.append(_controller_thread(c, run.address, token, sc.run.connect_timeout,
                                                           thread_errors))
                     else:
-                        children.append(_ControllerProcess(c, run.address, out / f"controller-{_safe(c.name)}.log",
-                                                           sc.run.connect_timeout, secret))
-                if children:
-                    run.server.peer_alive = lambda: children[0].dead()
+                        children.add(ControllerProcess(c, run.address, out, sc.run.connect_timeout, secret))
+                if children.procs:
+                    run.server.peer_alive = children.why_dead
+                    run.server.on_hold = children.on_hold
                 elif threads:  # a controller that failed to start in-process (bad parameter): say so at once
                     run.server.peer_alive = lambda: (f"the controller thread failed: {thread_errors[0]}"
                                                      if thread_errors else None)
@@ -212,14 +172,13 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
             error = None
             if failed is not None:
                 error = str(failed)
-                dead = [why for c in children if (why := c.dead())]
+                dead = children.dead()
                 if dead:
                     error += " [" + "; ".join(dead) + "]"
         finally:
             for t in threads:
                 t.join(timeout=sc.run.step_deadline + 1.0)
-            for c in children:
-                c.finish()
+            children.finish()
         why = [f"the controller thread failed: {e}" for e in thread_errors if error and str(e) not in error]
         if why:  # in-process controllers: their own words (the plant may only have seen them go)
             error += " [" + "; ".join(why) + "]"
@@ -227,15 +186,6 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     from .results.report import build_report
     summary = build_report(out, plots=sc.output.plots if plots is None else plots)
     return RunResult(ok=error is None, summary=summary, out_dir=out, error=error)
-
-
-def _child_env(secret: bytes | None) -> dict:
-    """A spawned controller's environment: the run's one-time secret as its token (never on the
-    command line, which every local user can read; /proc/PID/environ is the owner's only)."""
-    env = {k: v for k, v in os.environ.items() if k not in ("PANTOCOSIM_TOKEN", "PANTOCOSIM_TOKEN_FILE")}
-    if secret is not None:
-        env["PANTOCOSIM_TOKEN"] = secret.decode()
-    return env
 
 
 def _controller_problems(sc: Scenario) -> list[str]:
@@ -256,10 +206,6 @@ def _controller_problems(sc: Scenario) -> list[str]:
                 f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'name'}"
             problems.append(f"{key}: {e}")
     return problems
-
-
-def _safe(name: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
 
 
 def _fallback_controller(sc: Scenario):

@@ -45,6 +45,7 @@ class PlantServer:
         self.model = plant.describe()
         self.roster = Roster()
         self.peer_alive: Callable[[], str | None] | None = None  # says why a spawned controller died
+        self.on_hold: Callable[[str, int], None] | None = None  # run: may restart the lost one's process
         self._pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
         self._shadows: list[Peer] = []
@@ -325,11 +326,15 @@ class PlantServer:
     def _hold(self, lost: Peer, k: int, detail: str):
         self.roster.open_vacancy(k)  # before the event: whoever it wakes finds the vacancy open
         self.rec.event("hold", lost=lost.name, step=k, timeout_s=self.opts.hold_timeout)
+        if self.on_hold is not None:
+            self.on_hold(lost.name, k)
+        t0 = time.monotonic()
         try:
             self._await_active(k, self.opts.hold_timeout)
-        except RunFailed:
-            raise RunFailed(f"controller {lost.name!r} lost at step {k} ({detail}); held for "
-                            f"{self.opts.hold_timeout:g} s and no controller came back", step=k) from None
+        except RunFailed as e:  # what ended the wait: the timeout, or the process it waited for
+            raise RunFailed(f"controller {lost.name!r} lost at step {k} ({detail}); held "
+                            f"{time.monotonic() - t0:.1f} s (run.hold_timeout = {self.opts.hold_timeout:g} s) "
+                            f"and no controller came back: {e.message}", step=k) from None
         self.rec.event("resume", name=self.roster.active.name, step=k)
         return None
 
