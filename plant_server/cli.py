@@ -195,6 +195,10 @@ def _run(args, serve: bool) -> int:
     res = run_scenario(sc, out_dir=args.out, transport=getattr(args, "transport", None),
                        pin=False if args.no_pin else None, progress=bar, plots=False if args.no_plots else None,
                        endpoint=getattr(args, "endpoint", None), spawn_controller=not serve)
+    if res.exit_status is not None:
+        print(f"plant-server: {res.error}; results so far in {res.out_dir}/ (last complete step "
+              f"{res.summary.get('last_complete_step')})", file=sys.stderr)
+        return res.exit_status
     if not res.ok:
         print(f"plant-server: run failed: {res.error}", file=sys.stderr)
         print(f"plant-server: partial results in {res.out_dir}/ (last complete step "

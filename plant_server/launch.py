@@ -24,9 +24,10 @@ from .config.checks import plant_problems
 from .config.errors import ScenarioError
 from .config.scenario import Scenario
 from .run import PlantRun
-from .serving.options import ScheduledSwap, ServeOptions
+from .serving.options import RunStopped, ScheduledSwap, ServeOptions
 from .serving.security import check_bind, check_raw_bind
 from .spawned import ControllerProcess, Spawned
+from .stopping import stop_on_signals
 
 
 @dataclass
@@ -35,6 +36,7 @@ class RunResult:
     summary: dict
     out_dir: Path
     error: str | None = None
+    exit_status: int | None = None  # a run a signal stopped: 128 + the signal
 
 
 def build_plant(sc: Scenario):
@@ -143,10 +145,11 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
     threads: list[threading.Thread] = []
     thread_errors: list[BaseException] = []
-    with PlantRun(plant, ep, opts, out, run_meta=scenario_meta(sc, plant), max_frame=sc.transport.max_frame,
-                  flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback,
-                  progress=progress, recording=sc.output.recording, trace_every=sc.output.trace_every,
-                  raw=sc.transport.raw) as run:
+    with stop_on_signals() as stops, PlantRun(
+            plant, ep, opts, out, run_meta=scenario_meta(sc, plant), max_frame=sc.transport.max_frame,
+            flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback, progress=progress,
+            recording=sc.output.recording, trace_every=sc.output.trace_every, raw=sc.transport.raw) as run:
+        stops.watch(run.server)
         children = Spawned(sc.run.max_restarts if sc.run.on_controller_loss == "hold" else 0, run.recorder.event)
         try:
             if spawn_controller:
@@ -172,20 +175,23 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
             error = None
             if failed is not None:
                 error = str(failed)
-                dead = children.dead()
+                dead = [] if isinstance(failed, RunStopped) else children.dead()
                 if dead:
                     error += " [" + "; ".join(dead) + "]"
         finally:
+            if stops.signum is not None:
+                children.stop()
             for t in threads:
                 t.join(timeout=sc.run.step_deadline + 1.0)
             children.finish()
         why = [f"the controller thread failed: {e}" for e in thread_errors if error and str(e) not in error]
         if why:  # in-process controllers: their own words (the plant may only have seen them go)
             error += " [" + "; ".join(why) + "]"
-        run.finish(outcome, error)
+        error = run.finish(outcome, error)["error"]  # with what could not be written (disk full)
     from .results.report import build_report
-    summary = build_report(out, plots=sc.output.plots if plots is None else plots)
-    return RunResult(ok=error is None, summary=summary, out_dir=out, error=error)
+    # stopped by a signal: the statistics, not the plots (whoever stopped it wants it to end)
+    summary = build_report(out, plots=False if stops.signum else sc.output.plots if plots is None else plots)
+    return RunResult(ok=error is None, summary=summary, out_dir=out, error=error, exit_status=stops.exit_status)
 
 
 def _controller_problems(sc: Scenario) -> list[str]:

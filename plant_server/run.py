@@ -88,10 +88,16 @@ class PlantRun:
             self.listener.close()
 
     def finish(self, outcome: RunOutcome | None, error: str | None) -> dict:
-        """Close the results and write summary.json (SUMMARY_KEYS); returns it."""
+        """Close the results and write summary.json (SUMMARY_KEYS); returns it. A results file
+        that could not be written (disk full) makes the run incomplete, with that error."""
         self.close()
+        if (lost := self.recorder.write_error) is not None:
+            error = f"{error}; {lost}" if error else lost
         summary = run_summary(self.options, self.recorder, outcome, error)
-        self.recorder.write_summary(summary)
+        try:
+            self.recorder.write_summary(summary)
+        except OSError as e:
+            summary["error"] = f"{summary['error']}; writing summary.json failed ({e.strerror})"
         return summary
 
     def close(self) -> None:
@@ -111,7 +117,7 @@ def run_summary(options: ServeOptions, rec: Recorder, outcome: RunOutcome | None
     wall = outcome.wall_s if outcome else None
     summary = {
         "complete": error is None and outcome is not None, "steps": steps, "n_steps": options.n_steps,
-        "last_complete_step": rec.last_step, "wall_s": wall, "steps_per_s": steps / wall if wall else None,
+        "last_complete_step": rec.written_last_step, "wall_s": wall, "steps_per_s": steps / wall if wall else None,
         "transport": options.transport, "controllers": outcome.controllers if outcome else [],
         "trace_sha256": rec.trace_sha256, "scenario_hash": options.scenario_hash or None, "error": error,
         "step_time_us": None,

@@ -123,6 +123,10 @@ class Spawned:
     def dead(self) -> list[str]:
         return [why for p in self.procs if (why := p.dead())]
 
+    def stop(self) -> None:
+        for p in self.procs:
+            p.stop()
+
     def finish(self) -> None:
         for p in self.procs:
             p.finish()

@@ -48,6 +48,7 @@ class Recorder:
         self.recording = recording
         self._pending = 0
         self._lock = threading.Lock()  # events arrive from handshake threads too
+        self.events_error: str | None = None
         self.rows_written = 0
         self.last_step: int | None = None
         self._result: dict | None = None
@@ -128,8 +129,11 @@ class Recorder:
         rec = {"wall": round(time.time(), 6), "event": kind, "last_step": self.last_step, **fields}
         with self._lock:
             if not self._events.closed:
-                self._events.write(json.dumps(rec, default=str) + "\n")
-                self._events.flush()
+                try:
+                    self._events.write(json.dumps(rec, default=str) + "\n")
+                    self._events.flush()
+                except OSError as e:  # disk full: the run goes on, its summary says so
+                    self.events_error = self.events_error or f"writing {EVENTS_FILE} failed ({e.strerror})"
 
     @property
     def trace_sha256(self) -> str:
@@ -142,13 +146,26 @@ class Recorder:
             return
         self.flush()
         with self._lock:
-            self._events.close()
+            try:
+                self._events.close()
+            except OSError:
+                pass
             out, _ = self._writer.communicate(timeout=120)
         try:
             self._result = json.loads(out.decode().strip().splitlines()[-1])
         except (ValueError, IndexError):
             raise RuntimeError(f"the trace writer failed (exit {self._writer.returncode}); "
                                f"{self.dir / TRACE_FILE} may be incomplete") from None
+
+    @property
+    def write_error(self) -> str | None:
+        """What could not be written (disk full, a size limit), once closed; None: everything was."""
+        return (self._result or {}).get("error") or self.events_error
+
+    @property
+    def written_last_step(self) -> int | None:
+        """The last step trace.csv holds, once closed (before `last_step` when writing failed)."""
+        return (self._result or {}).get("last_step", self.last_step)
 
     def write_summary(self, summary: dict) -> None:
         write_json_atomic(self.dir / SUMMARY_FILE, summary)

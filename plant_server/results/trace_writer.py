@@ -12,13 +12,18 @@ Wire (stdin): frames of protocol.framing, each starting with a tag byte (format.
   F  msgpack array of recording records [t_mono, dir, conn, k, payload]
   S  msgpack array of shadow answers [k, name, u...]
 EOF ends it, also when the parent dies (even kill -9): everything received is written.
-On exit it prints {"rows", "sha256", "last_step"} as JSON on stdout.
+It ignores SIGINT, SIGTERM and SIGHUP: a Ctrl-C reaches the whole process group, and the
+plant, which stops at a step boundary, still has rows to hand over; EOF is its end.
+A file that cannot be written (disk full: ENOSPC; a size limit: EFBIG) is cut back to its
+last whole chunk, so no row is torn, and left alone from then on; the others go on.
+On exit it prints {"rows", "sha256", "last_step", "error"} as JSON on stdout.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+import signal
 import sys
 from array import array
 from pathlib import Path
@@ -47,7 +52,11 @@ class Writer:
         self.names: list[str] = []
         self.rows = 0
         self.last = None
-        self._text(header["header"] + "\n")
+        self.error: str | None = None  # the first write that failed
+        try:
+            self._text(header["header"] + "\n")
+        except _TraceStopped:
+            pass
         self.recording = open(d / RECORDING_FILE, "ab") if header.get("recording") else None
         if self.recording is not None and header.get("recording_header") is not None:
             self.recording.write(msgpack.packb(header["recording_header"], use_bin_type=True))
@@ -55,10 +64,30 @@ class Writer:
         self.shadow = None
         self._dir = d
 
+    def _write(self, f, data) -> bool:
+        """Write one whole chunk to `f`, or nothing of it (cut back); False once `f` has failed."""
+        if f is None or getattr(f, "failed", False):
+            return False
+        start = f.tell()
+        try:
+            f.write(data)
+            f.flush()
+            return True
+        except OSError as e:
+            f.failed = True  # type: ignore[attr-defined]
+            if self.error is None:
+                self.error = f"writing {f.name} failed ({e.strerror}); it holds the whole chunks before that"
+            try:
+                f.truncate(start)  # a torn last row would pass for data
+            except (OSError, ValueError):
+                pass
+            return False
+
     def _text(self, text: str) -> None:
-        self.trace.write(text)
-        self.trace.flush()
-        self.sha.update(text.encode())
+        if self._write(self.trace, text):
+            self.sha.update(text.encode())
+            return
+        raise _TraceStopped
 
     def rows_chunk(self, chunk: bytes) -> None:
         values = array("d")
@@ -69,32 +98,47 @@ class Writer:
             k = int(values[i])
             who = names[int(values[i + ncols - 1])] if names else ""
             lines.append(f"{k},{t0 + k * dt!r},{','.join(map(repr, values[i + 1:i + ncols - 1]))},{who}\n")
-            self.last = k
+        try:
+            self._text("".join(lines))
+        except _TraceStopped:
+            return
         self.rows += len(lines)
-        self._text("".join(lines))
+        self.last = k
 
     def frames_chunk(self, chunk: bytes) -> None:
         if self.recording is None:
             return
         pack = msgpack.Packer(use_bin_type=True).pack
-        self.recording.write(b"".join(pack(r) for r in msgpack.unpackb(chunk, raw=False)))
-        self.recording.flush()
+        self._write(self.recording, b"".join(pack(r) for r in msgpack.unpackb(chunk, raw=False)))
 
     def shadow_chunk(self, chunk: bytes) -> None:
         if self.shadow is None:
             self.shadow = open(self._dir / SHADOW_FILE, "w", newline="")
-            self.shadow.write(shadow_header(self.h.get("controls", [])) + "\n")
-        self.shadow.write("".join(f"{r[0]},{r[1]},{','.join(map(repr, r[2:]))}\n"
-                                  for r in msgpack.unpackb(chunk, raw=False)))
-        self.shadow.flush()
+            self._write(self.shadow, shadow_header(self.h.get("controls", [])) + "\n")
+        self._write(self.shadow, "".join(f"{r[0]},{r[1]},{','.join(map(repr, r[2:]))}\n"
+                                         for r in msgpack.unpackb(chunk, raw=False)))
 
     def close(self) -> None:
         for f in (self.trace, self.recording, self.shadow):
             if f is not None:
-                f.close()
+                try:
+                    f.close()
+                except OSError:  # its last flush: what it could not write was cut back before
+                    pass
+
+
+class _TraceStopped(Exception):
+    """trace.csv can no longer be written."""
+
+
+def _ignore_stop_signals() -> None:
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
 
 
 def main() -> int:
+    _ignore_stop_signals()
     stdin = sys.stdin.buffer
     buf = FrameBuffer(max_frame=1 << 30)
     w = None
@@ -118,10 +162,10 @@ def main() -> int:
                 w.shadow_chunk(body)
         if not data:
             break
-    result = {"rows": 0, "sha256": hashlib.sha256().hexdigest(), "last_step": None}
+    result = {"rows": 0, "sha256": hashlib.sha256().hexdigest(), "last_step": None, "error": None}
     if w is not None:
         w.close()
-        result = {"rows": w.rows, "sha256": w.sha.hexdigest(), "last_step": w.last}
+        result = {"rows": w.rows, "sha256": w.sha.hexdigest(), "last_step": w.last, "error": w.error}
     try:
         sys.stdout.write(json.dumps(result) + "\n")
         sys.stdout.flush()

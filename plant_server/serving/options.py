@@ -47,6 +47,16 @@ class RunFailed(E.PantocosimError):
         return self.message
 
 
+class RunStopped(RunFailed):
+    """The run was told to stop (a signal: Ctrl-C, SIGTERM, SIGHUP) and stopped at a step boundary."""
+
+    code = "stopped"
+
+    def __init__(self, message: str, *, reason: str, step: int | None = None):
+        super().__init__(message, step=step)
+        self.reason = reason
+
+
 @dataclass
 class RunOutcome:
     steps: int

@@ -19,7 +19,7 @@ from protocol.transports.base import Listener
 
 from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
-from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, ServeOptions
+from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
 from plant_server.serving.roster import Peer, Roster, SwapRequest
 
 if TYPE_CHECKING:  # the contract only: plants/ imports the models, which serving does not need
@@ -46,6 +46,7 @@ class PlantServer:
         self.roster = Roster()
         self.peer_alive: Callable[[], str | None] | None = None  # says why a spawned controller died
         self.on_hold: Callable[[str, int], None] | None = None  # run: may restart the lost one's process
+        self.stop_reason: str | None = None  # set (by a signal handler) to end the run at the next step boundary
         self._pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
         self._shadows: list[Peer] = []
@@ -107,6 +108,8 @@ class PlantServer:
         deadline = time.monotonic() + timeout
         wanted = set(self.opts.wait_for) if k == 0 else set()
         while self.roster.active is None or not wanted <= set(self.roster.peers):
+            if self.stop_reason is not None:
+                self._stop(k)
             self.roster.arrived.clear()  # before draining: a later arrival sets it again
             self._boundary(k)
             if self.roster.active is not None and wanted <= set(self.roster.peers):
@@ -133,6 +136,8 @@ class PlantServer:
         warm = None  # the active peer that has answered at least once
         while k < n:
             self._k = k
+            if self.stop_reason is not None:
+                self._stop(k)
             if roster.inbox or (self._pending and self._due(k)):
                 self._boundary(k)
             t_start = clock()
@@ -337,6 +342,18 @@ class PlantServer:
                             f"and no controller came back: {e.message}", step=k) from None
         self.rec.event("resume", name=self.roster.active.name, step=k)
         return None
+
+    def _stop(self, k: int):
+        """Told to stop: every row before step k is recorded; tell the controllers and end."""
+        why = f"stopped by {self.stop_reason} before step {k}"
+        self.rec.event("interrupted", signal=self.stop_reason, step=k)
+        self._close_timeline(k - 1)
+        for peer in list(self.roster.peers.values()):
+            try:
+                peer.channel.send(Bye("stopped", {"steps": k, "reason": why}))
+            except E.PantocosimError:
+                pass
+        raise RunStopped(why, reason=self.stop_reason, step=k)
 
     def _plant_failed(self, k: int, e: Exception):
         why = e.message if isinstance(e, E.PantocosimError) else f"{type(e).__name__}: {e}"
