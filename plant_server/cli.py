@@ -201,8 +201,9 @@ def _run(args, serve: bool) -> int:
         return res.exit_status
     if not res.ok:
         print(f"plant-server: run failed: {res.error}", file=sys.stderr)
-        print(f"plant-server: partial results in {res.out_dir}/ (last complete step "
-              f"{res.summary.get('last_complete_step')})", file=sys.stderr)
+        if res.summary.get("last_complete_step") is not None:
+            print(f"plant-server: partial results in {res.out_dir}/ (last complete step "
+                  f"{res.summary.get('last_complete_step')})", file=sys.stderr)
         return EXIT_FAILED
     if not args.quiet:
         _print_summary(res, sc.name)

@@ -187,7 +187,10 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
         why = [f"the controller thread failed: {e}" for e in thread_errors if error and str(e) not in error]
         if why:  # in-process controllers: their own words (the plant may only have seen them go)
             error += " [" + "; ".join(why) + "]"
-        error = run.finish(outcome, error)["error"]  # with what could not be written (disk full)
+        final = run.finish(outcome, error)
+        error = final["error"]  # with what could not be written (disk full)
+    if run.kept_previous:  # nothing ran: the folder holds the previous run, not a report of this one
+        return RunResult(ok=False, summary=final, out_dir=out, error=error, exit_status=stops.exit_status)
     from .results.report import build_report
     # stopped by a signal: the statistics, not the plots (whoever stopped it wants it to end)
     summary = build_report(out, plots=False if stops.signum else sc.output.plots if plots is None else plots)

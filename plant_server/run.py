@@ -22,6 +22,7 @@ from protocol.raw_format import RawSettings
 from protocol.transports import listen
 
 from plant_server.plants.base import Plant
+from plant_server.results.previous import PreviousRun
 from plant_server.results.recorder import Recorder
 from plant_server.serving.options import RunFailed, RunOutcome, ServeOptions
 from plant_server.serving.security import check_bind, check_listening, check_raw_bind
@@ -56,6 +57,8 @@ class PlantRun:
             check_bind(endpoint, options.token)
         self.options = options
         self.out_dir = Path(out_dir)
+        self.previous = PreviousRun(self.out_dir)  # back in place when this run never starts
+        self.kept_previous = False
         meta = {**plant_meta(plant, options.n_steps, options.t0), **(run_meta or {})}
         self.recorder = Recorder(self.out_dir, measurements=plant.measurements, controls=plant.controls,
                                  dt=plant.dt, t0=options.t0, run_meta=meta,
@@ -69,8 +72,14 @@ class PlantRun:
                 check_listening(self.listener, options.token)
         except BaseException:
             self.recorder.close()
+            self.previous.restore()
             raise
-        self.server = PlantServer(plant, self.listener, options, self.recorder, progress=progress,
+
+        def started(k: int) -> None:  # called at step 0 (then now and then): the previous run goes
+            self.previous.drop()
+            if progress is not None:
+                progress(k)
+        self.server = PlantServer(plant, self.listener, options, self.recorder, progress=started,
                                   fallback=fallback)
 
     @property
@@ -94,6 +103,9 @@ class PlantRun:
         if (lost := self.recorder.write_error) is not None:
             error = f"{error}; {lost}" if error else lost
         summary = run_summary(self.options, self.recorder, outcome, error)
+        if self.kept_previous:
+            summary["error"] = f"{summary['error']} (nothing was run: the previous results in {self.out_dir} are kept)"
+            return summary
         try:
             self.recorder.write_summary(summary)
         except OSError as e:
@@ -103,6 +115,8 @@ class PlantRun:
     def close(self) -> None:
         self.listener.close()
         self.recorder.close()
+        if not self.previous.settled:  # never reached step 0: as if it had not been tried
+            self.kept_previous = self.previous.restore()
 
     def __enter__(self) -> PlantRun:
         return self

@@ -40,6 +40,7 @@ def test_a_rerun_into_the_same_folder_leaves_nothing_of_the_old_run(run_cli, tmp
     out = tmp_path / "again"
     out.mkdir()
     (out / "shadow.csv").write_text("k,controller,u_force\n0,old,1.0\n")  # a shadow of an earlier run
+    (out / "run.json").write_text('{"n_steps": 1, "dt": 0.001, "measurements": [], "controls": []}')  # its run.json
     r = run_cli("plant_server", "run", QUICK, "--out", str(out), *SHORT)
     assert r.returncode == 0, r.stderr
     assert not (out / "shadow.csv").exists() and "shadow.csv" not in r.stdout
