@@ -182,10 +182,28 @@ def _vector(obj: list, name: str) -> Message:
     return (State if obj[0] == _STATE else Control)(obj[1], tuple(values))
 
 
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _unique_map(pairs: list) -> dict:
+    """A map whose keys are all different (SPEC §3.1): a doubled key would let two readers of
+    the same bytes see different messages (msgpack keeps the last, another library the first)."""
+    d = dict(pairs)
+    if len(d) != len(pairs):
+        seen = set()
+        twice = next(k for k, _ in pairs if k in seen or seen.add(k))
+        raise _DuplicateKey(twice)
+    return d
+
+
 def decode(payload: bytes) -> Message:
     """Payload bytes to a message; MalformedMessage / UnknownMessageType on bad input."""
     try:
-        obj = msgpack.unpackb(payload, raw=False, use_list=True, strict_map_key=True)
+        obj = msgpack.unpackb(payload, raw=False, use_list=True, strict_map_key=True,
+                              object_pairs_hook=_unique_map)
+    except _DuplicateKey as e:
+        raise MalformedMessage(f"a map holds the key {e.args[0]!r} twice; every key must be unique") from None
     except Exception as e:  # msgpack raises a zoo of types on garbage
         raise MalformedMessage(f"payload is not valid msgpack ({type(e).__name__}: {e})") from None
     if not isinstance(obj, list) or not obj or type(obj[0]) is not int:

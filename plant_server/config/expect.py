@@ -1,7 +1,51 @@
-"""Checking a run's summary against a scenario's [expect] table. Pure."""
+"""Checking a run's summary against a scenario's [expect] table, and knowing before the run
+which keys a summary will have (SUMMARY_SHAPE: an [expect] key that can never match is a
+typo, refused with a suggestion). Pure."""
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
+
+# summary.json's keys: a tuple names a table's keys, LEAF a value, OPEN a list or a table whose
+# keys depend on the run (controllers, segments, bands by name). tests/plant_server/promises
+# checks real summaries against it, so that it cannot go stale.
+LEAF, OPEN = (), None
+_STATS = ("mean", "std", "max", "min", "stat_max", "stat_min", "loss_pct", "n", "filter_hz", "error")
+SUMMARY_SHAPE: dict = {
+    **{k: LEAF for k in ("complete", "steps", "n_steps", "last_complete_step", "wall_s", "steps_per_s", "transport",
+                         "trace_sha256", "scenario_hash", "error", "rows", "trace_truncated")},
+    **{k: OPEN for k in ("controllers", "segments", "periods", "shadows", "plots", "notes", "bands", "roll")},
+    "step_time_us": ("p50", "p99", "max"),
+    "contact_force": _STATS, "contact_force_unfiltered": _STATS,
+    "head": ("span_index", "pp_per_span", "pp_max", "pp_mean", "mean", "std", "max", "min"),
+    "passing": ("speed_m_s", "speed_kmh", "span_m", "span_hz", "harmonics_hz", "n_droppers", "dropper_spacing_m",
+                "dropper_hz", "speed_varies"),
+    "window": ("skip_spans", "span_m", "spans", "reduced", "x_start", "x_end", "first_span", "n", "t_start", "t_end",
+               "reason"),
+}
+
+
+def key_problem(dotted: str) -> str | None:
+    """Why `dotted` can never be a key of summary.json (with the nearest one), or None."""
+    top, _, rest = dotted.partition(".")
+    if top not in SUMMARY_SHAPE:
+        return f"summary.json has no key {top!r}{_nearest(top, SUMMARY_SHAPE, '')}"
+    shape = SUMMARY_SHAPE[top]
+    if not rest or shape is OPEN:
+        return None
+    second = rest.split(".")[0]
+    if shape == LEAF:
+        return f"summary.json's {top!r} is a value, it has no {second!r}"
+    if second not in shape:
+        return f"summary.json's {top!r} has no key {second!r}{_nearest(second, shape, top + '.')}"
+    if "." in rest:
+        return f"summary.json's {top}.{second} is a value, it has no {rest.split('.', 1)[1]!r}"
+    return None
+
+
+def _nearest(key: str, allowed, prefix: str) -> str:
+    close = difflib.get_close_matches(key, list(allowed), n=1)
+    return f" (did you mean {prefix + close[0]!r}?)" if close else f"; it has: {', '.join(allowed)}"
 
 
 @dataclass(frozen=True)

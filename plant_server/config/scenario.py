@@ -5,6 +5,7 @@ and reported at once, with what is allowed.
 from __future__ import annotations
 
 import copy
+import datetime
 import hashlib
 import json
 import math
@@ -18,8 +19,10 @@ from protocol.raw_format import RawSettings
 
 from plant_server.config.errors import ScenarioError
 
+from plant_server.config.expect import key_problem
 from plant_server.config.schema import Checker
 
+MAX_STEPS = 10**10  # 116 days of 1 ms steps: beyond it a number is a typo, not a run
 LOSS_POLICIES = ("abort", "hold", "fallback")
 ACTUATORS = ("none", "head", "frame", "air-spring")
 DIRECTIONS = ("open", "closed")
@@ -228,6 +231,43 @@ def scenario_from_dict(raw: dict, *, name: str = "scenario", source: str = "<sce
     return sc
 
 
+def _dates(node, path: str = ""):
+    """Key paths of TOML dates and times: no key takes one (they would pass for strings)."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _dates(v, f"{path}.{k}" if path else str(k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _dates(v, f"{path}[{i}]")
+    elif isinstance(node, (datetime.date, datetime.time)):
+        yield path, node
+
+
+def _check_length(c: Checker, duration, distance, dt, speed) -> None:
+    """The run has between 1 and MAX_STEPS steps, and a distance is covered at a speed."""
+    if distance is not None and speed is not None and speed <= 0:
+        c.problem(f"run.distance: {distance:g} m is never covered at plant.speed = {speed:g} km/h; "
+                  "give plant.speed > 0 or run.duration")
+        return
+    if not dt or (duration is None and (distance is None or speed is None)):
+        return
+    n = duration / dt if duration is not None else distance / (speed / 3.6) / dt
+    key, what = ("run.duration", f"{duration:g} s") if duration is not None else ("run.distance", f"{distance:g} m")
+    if round(n) < 1 if duration is not None else n <= 0:
+        c.problem(f"{key}: {what} is less than one step of run.dt = {dt:g} s: the run would have no step")
+    elif n > MAX_STEPS:
+        c.problem(f"{key}: {what} is {n:.3g} steps of {dt:g} s; at most {MAX_STEPS:.0e} steps")
+
+
+def _check_dates(c: Checker, raw: dict) -> None:
+    """After the typed checks (which name a date where a number or string belongs): the dates
+    left are in free tables (controller parameters, [expect] values), which would pass them on."""
+    for path, value in _dates(raw):
+        if not any(p.startswith(f"{path}:") for p in c.problems):
+            c.problem(f"{path}: a TOML date/time ({value}) is not a value any key takes; write a number or "
+                      "a quoted string")
+
+
 def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
     c.allow_sections("run", "plant", "controller", "swap", "standby", "transport", "output", "analysis",
                      "expect")
@@ -265,6 +305,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         c.problem("plant: give plant.speed (km/h) or plant.speed_profile = [[t_s, v_kmh], ...]")
     if distance is not None and profile is not None:
         c.problem("run.distance needs a constant plant.speed; with a speed profile give run.duration")
+    _check_length(c, duration, distance, dt, speed)
     plant = PlantCfg(
         model=p.string("model", "en50318-2mass"), catenary=p.string("catenary", "analytic"),
         catenary_params=p.number_table("catenary_params"),
@@ -311,6 +352,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
     _check_trace_every(c, output, analysis, dt)
 
     expect = tuple(_expectation(c, k, v) for k, v in c.table_at("expect").items())
+    _check_dates(c, raw)
     return Scenario(name=name, source=source, run=run, plant=plant, controller=controller, swaps=swaps,
                     standby=standby,
                     transport=transport, output=output, analysis=analysis, expect=expect, raw=raw)
@@ -339,7 +381,11 @@ def _expectation(c: Checker, key: str, spec: Any) -> Expectation | None:
         return None
     e = c.entry(path, spec, ("value", "rel", "abs"))
     rel, ab = e.number("rel", None, lo=0.0), e.number("abs", None, lo=0.0)
-    if "value" not in spec:
+    if (why := key_problem(key)) is not None:
+        c.problem(f"{path}: {why}")
+    if isinstance(spec.get("value"), float) and not math.isfinite(spec["value"]):
+        c.problem(f"{path}.value: {spec['value']} can never be matched; expect a finite number")
+    elif "value" not in spec:
         c.problem(f"{path}.value: missing (the expected value)")
     elif isinstance(spec["value"], (int, float)) and not isinstance(spec["value"], bool) \
             and rel is None and ab is None:

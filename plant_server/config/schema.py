@@ -5,11 +5,14 @@ scenario finds all of its problems, each reported with its dotted key path.
 """
 from __future__ import annotations
 
+import datetime
 import difflib
 from typing import Any
 
 
 def _kind(v: Any) -> str:
+    if isinstance(v, (datetime.date, datetime.time)):
+        return "a TOML date/time"
     return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
             list: "an array", dict: "a table"}.get(type(v), type(v).__name__)
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from plant_server.config.errors import ScenarioError
+from plant_server.studies.paths import resolve, resolve_sections
 
 __all__ = ["Case", "Study", "load_study", "slug", "STUDY_KEYS", "CASE_KEYS", "FACTORS"]
 
@@ -132,7 +133,9 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
                 base = _read_toml(bp)
             except ScenarioError as e:
                 problems.append(f"study.base: {bp}: " + "; ".join(getattr(e, "problems", [str(e)])))
-    base = _merge(base, {k: v for k, v in raw.items() if k != "study"})
+    own = copy.deepcopy({k: v for k, v in raw.items() if k != "study"})
+    resolve_sections(own, path.parent)  # the study file's paths are its folder's
+    base = _merge(base, own)
     common_sets = st.get("set", {})
     params_by_ctl = st.get("params", {})
     for key, tbl in (("set", common_sets), ("params", params_by_ctl)):
@@ -174,12 +177,12 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
             sc.setdefault("controller", {})
             if not isinstance(sc["controller"], dict):
                 sc["controller"] = {}
-            sc["controller"]["name"] = ctl
+            sc["controller"]["name"] = resolve(ctl, path.parent)
             sc["controller"]["params"] = ctl_params
             plant = sc.setdefault("plant", {})
             for k in ("model", "actuator", "catenary"):
                 if k in labels:
-                    plant[k] = labels[k]
+                    plant[k] = resolve(labels[k], path.parent)
             if "speed" in labels:
                 plant.pop("speed_profile", None)
                 plant["speed"] = labels["speed"]
