@@ -39,15 +39,19 @@ def check_raw_bind(endpoint: Endpoint, allow) -> None:
 
 def check_listening(listener: Listener, token: bytes | None) -> None:
     """What the listener really listens on (its locators: a Zenoh config file may add
-    endpoints the endpoint string does not show) must be loopback too, unless there is a token."""
+    endpoints the endpoint string does not show), and what it connects to (a Zenoh session's
+    connect endpoints: a router elsewhere lets everyone who reaches the router in), must be
+    loopback too, unless there is a token."""
     if token is not None:
         return
-    for loc in listener.locators:
+    links = [("listen on", loc) for loc in listener.locators] + \
+            [("connect to", loc) for loc in getattr(listener, "connects", ())]  # only a Zenoh session links out
+    for verb, loc in links:
         proto, _, rest = loc.partition("/")
-        host = rest.rsplit(":", 1)[0].strip("[]") if rest else ""
+        host = rest.split("?")[0].split("#")[0].rsplit(":", 1)[0].strip("[]") if rest else ""
         if host and not is_loopback(host):
             listener.close()
             raise ConfigError(
-                f"refusing to listen on {loc} (from the Zenoh configuration) without a token: set "
-                "PANTOCOSIM_TOKEN=<secret> (or PANTOCOSIM_TOKEN_FILE=<file>) here and on every controller, "
-                "or listen on 127.0.0.1 only")
+                f"refusing to {verb} {loc} (from the Zenoh configuration) without a token: whoever reaches "
+                f"it could drive the plant. Set PANTOCOSIM_TOKEN=<secret> (or PANTOCOSIM_TOKEN_FILE=<file>) "
+                "here and on every controller, or keep to 127.0.0.1")

@@ -87,6 +87,9 @@ class ZenohListener:
         # the endpoint's HOST): for a bind check that cannot be fooled by the file.
         listening = _get(conf, "listen/endpoints")
         self.locators: list[str] = listening if isinstance(listening, list) else [_locator(endpoint.host, port)]
+        # ...and where it links out to (routers, other peers): the way in of the router set-up.
+        connecting = _get(conf, "connect/endpoints")
+        self.connects: list[str] = [c for c in connecting if isinstance(c, str)] if isinstance(connecting, list) else []
         self.prefix = zenoh_prefix or f"pantocosim/{port}"
         self._cond = threading.Condition()
         self._pending: list = []
