@@ -1,16 +1,21 @@
 """One Zenoh connection: whole payloads as samples (large ones in pieces), recv()
-deadlines through the session's watchdog, in-band close and liveliness loss. Part of
-the zenoh transport (listener.py, whose docstring describes the protocol)."""
+deadlines through the session's watchdog, in-band close and liveliness loss, and every
+sample sealed with the connection's key (keys.py): what does not open is dropped and
+counted (`forged`). Part of the zenoh transport (listener.py, whose docstring describes the
+protocol)."""
 from __future__ import annotations
 
 import threading
 import time
 from protocol.errors import FrameTooLarge, LocalProtocolError, MalformedMessage, PeerClosed, PeerTimeout
 from protocol.transports.zenoh.config import _z
+from protocol.transports.zenoh.keys import opened, seal
 from protocol.transports.zenoh.session import _Session
 
 CHUNK = 16 * 1024       # largest sample we publish; larger payloads go in pieces
-WAKE, CLOSE, MORE = b"w", b"c", b"m"  # attachments of our control samples
+WAKE = b"w"             # attachment of the session-local wake sample (never sealed, never sent out)
+LAST, CLOSE, MORE = b"d", b"c", b"m"  # kinds of sealed samples: a whole message or its last piece,
+                                      # the in-band close, a piece with more to come
 
 
 class ZenohConnection:
@@ -24,6 +29,12 @@ class ZenohConnection:
         self._s = session
         self._owns = owns_session
         self._in_key = in_key
+        self._tx_dir, self._rx_dir = (b"c", b"s") if in_key.endswith("/s2c") else (b"s", b"c")
+        self.key: bytes | None = None  # set once agreed (the announce and its reply), before any payload
+        self._tx_seq = 0
+        self._rx_seq = 0
+        self.forged = 0  # samples dropped because they did not open with the key
+        self._client_x = self._server_x = b""  # the public values the key came from (listener side)
         self.peer = peer
         self._max_frame = max_frame
         self._deadline: float | None = None  # of the recv() waiting now, for the watchdog
@@ -67,15 +78,36 @@ class ZenohConnection:
                 raise PeerClosed("connection closed", peer=self.peer)
             try:
                 if n <= CHUNK:
-                    pub.put(payload)
+                    self._put(pub, payload, LAST)
                 else:
                     view = memoryview(payload)
                     last = (n - 1) // CHUNK * CHUNK
                     for off in range(0, last, CHUNK):
-                        pub.put(bytes(view[off:off + CHUNK]), attachment=MORE)
-                    pub.put(bytes(view[last:]))
+                        self._put(pub, bytes(view[off:off + CHUNK]), MORE)
+                    self._put(pub, bytes(view[last:]), LAST)
             except Exception as e:
                 raise PeerClosed(f"zenoh could not send ({e})", peer=self.peer) from None
+
+    def _put(self, pub, data: bytes, kind: bytes) -> None:
+        """One sealed sample (the caller holds _tx_lock)."""
+        pub.put(data, attachment=seal(self.key, self._tx_dir, kind, self._tx_seq, data))
+        self._tx_seq += 1
+
+    def _open(self, s) -> bytes | None:
+        """The kind of sample `s` if it is this connection's next one, else None (dropped)."""
+        att = s.attachment
+        if att is None:
+            self.forged += 1
+            return None
+        att = att.to_bytes()
+        if att == WAKE:
+            return WAKE
+        kind = opened(self.key, self._rx_dir, att, s.payload.to_bytes(), self._rx_seq)
+        if kind is None:
+            self.forged += 1
+            return None
+        self._rx_seq += 1
+        return kind
 
     def recv(self, timeout: float) -> bytes:
         with self._rx_lock:
@@ -111,8 +143,8 @@ class ZenohConnection:
                     raise PeerClosed("the zenoh session was closed", peer=self.peer) from None
                 finally:
                     self._deadline = None
-            att = s.attachment
-            if att is None:  # a whole message, or the last piece of one
+            tag = self._open(s)
+            if tag == LAST:  # a whole message, or the last piece of one
                 data = s.payload.to_bytes()
                 parts = self._parts
                 if parts is None:
@@ -126,7 +158,6 @@ class ZenohConnection:
                 self._parts = None
                 parts.append(data)
                 return b"".join(parts)
-            tag = att.to_bytes()
             if tag == MORE:
                 data = s.payload.to_bytes()
                 self._add_piece(data)
@@ -138,7 +169,7 @@ class ZenohConnection:
                 self._gone = "peer closed the connection" + (
                     f" in the middle of a message ({pending} bytes pending)" if pending else "")
                 raise PeerClosed(self._gone, peer=self.peer)
-            # WAKE (or anything unknown): loop; the checks above decide whether to raise
+            # WAKE, or a sample that did not open: loop; the checks above decide whether to raise
 
     def _pending(self) -> int:
         return sum(map(len, self._parts)) if self._parts else 0
@@ -172,9 +203,9 @@ class ZenohConnection:
             try:
                 pub, self._pub = self._pub, None
                 if pub is not None:
-                    if self._gone is None:
+                    if self._gone is None and self.key is not None:
                         try:  # in band, so it arrives after everything we sent
-                            pub.put(b"", attachment=CLOSE)
+                            self._put(pub, b"", CLOSE)
                         except Exception:
                             pass
                     try:

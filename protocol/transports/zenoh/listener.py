@@ -9,7 +9,7 @@ user/password. docs/zenoh.md has the design, the measurements behind it and the 
 Key expressions, all under one prefix P = pantocosim/<PORT> (PORT from the endpoint;
 `zenoh_prefix=` overrides it; Zenoh's own `namespace` setting isolates whole networks):
 
-    P/accept                 queryable of the listener: a client's announce {v, cid, zid}
+    P/accept                 queryable of the listener: a client's announce {v, cid, zid, x}
     P/<cid>/c2s              client -> server payloads (one sample per message)
     P/<cid>/s2c              server -> client payloads
     P/<cid>/alive/client     liveliness token of the client's connection
@@ -28,14 +28,17 @@ registered its deadline with the session's watchdog thread; when a deadline pass
 watchdog publishes a session-local wake sample (empty payload, attachment b"w") into
 that connection's own subscription and recv() raises PeerTimeout. A peer that dies (its
 liveliness token disappears: process killed, link lost) or closes (an in-band close
-sample, attachment b"c") wakes the receiver the same way: PeerClosed, after any message
-that arrived before it. Payloads above 16 KiB go as several samples (attachment b"m" on
+sample, kind c) wakes the receiver the same way: PeerClosed, after any message
+that arrived before it. Payloads above 16 KiB go as several samples (kind m on
 all but the last): the low-latency Zenoh transport has no fragmentation and was measured
-to drop single samples of 40 KiB and more.
+to drop single samples of 40 KiB and more. Every sample of a connection is sealed with a
+key the announce and its reply agree (X25519, keys.py): a session that did not make the
+connection can read it but not speak in it (SPEC §2.3).
 
 The code, by idea: config.py builds the config (defaults, file, runtime settings),
-session.py holds a session and its watchdog, link.py one connection
-(pieces, deadlines, liveliness); this file the handshake (ZenohListener, connect).
+session.py holds a session and its watchdog, keys.py the connection key and the seal,
+link.py one connection (pieces, deadlines, liveliness); this file the handshake
+(ZenohListener, connect).
 """
 from __future__ import annotations
 
@@ -51,10 +54,11 @@ from protocol.errors import ConnectError, PeerClosed, PeerTimeout
 from protocol.framing import DEFAULT_MAX_FRAME
 # Re-exported: tests and bench/ reach these through this module.
 from protocol.transports.zenoh.config import CONFIG_ENV, _free_port, _get, _locator, _z, make_config
+from protocol.transports.zenoh.keys import Ephemeral
 from protocol.transports.zenoh.link import ZenohConnection
 from protocol.transports.zenoh.session import _Session
 
-ANNOUNCE_VERSION = 1
+ANNOUNCE_VERSION = 2  # 2: the announce and its reply carry X25519 public values ("x"), samples are sealed
 _ACCEPT_MATCH_WAIT = 2.0   # s the listener waits for a fresh client's subscriber to be visible
 _CONNECT_RETRY = 0.005     # s between two announces that nobody answered
 
@@ -143,17 +147,25 @@ class ZenohListener:
         try:
             try:
                 hello = msgpack.unpackb(query.payload.to_bytes() if query.payload is not None else b"\xc0")
-                cid, zid = hello["cid"], str(hello.get("zid", "?"))
+                cid, zid, client_x = hello["cid"], str(hello.get("zid", "?")), hello.get("x")
                 if not (isinstance(cid, str) and 8 <= len(cid) <= 64 and cid.isalnum()):
                     raise ValueError(cid)
             except Exception:
                 _reply_err(query, "malformed announce: expected a msgpack map with a 'cid'")
                 return None
+            if hello.get("v") != ANNOUNCE_VERSION or not (isinstance(client_x, bytes) and len(client_x) == 32):
+                _reply_err(query, f"announce version {hello.get('v')!r} without a 32-byte 'x': this plant speaks "
+                                  f"version {ANNOUNCE_VERSION} (sealed connections, SPEC §2.3); update the client")
+                return None
             with self._cond:
                 known = self._conns.get(cid)
-            if known is not None:  # the client repeated its announce: same answer again
-                _reply(query, self.prefix, cid, self._s.zid)
+            if known is not None:  # the client repeated its announce: same answer again, to it only
+                if known._client_x != client_x:
+                    _reply_err(query, "this connection id is in use")
+                else:
+                    _reply(query, self.prefix, cid, self._s.zid, known._server_x)
                 return None
+            mine = Ephemeral()
 
             def forget() -> None:
                 with self._cond:
@@ -163,7 +175,9 @@ class ZenohListener:
                                        out_key=f"{self.prefix}/{cid}/s2c", token_key=f"{self.prefix}/{cid}/alive/plant",
                                        peer=f"zenoh peer {zid[:8]} (conn {cid})", max_frame=self._max_frame,
                                        owns_session=False, on_close=forget)
-            except Exception as e:  # the session is closing under us
+                conn.key = mine.key(client_x, cid, client_x, mine.public)
+                conn._client_x, conn._server_x = client_x, mine.public
+            except Exception as e:  # the session is closing under us, or a bad public value
                 _reply_err(query, f"the plant could not open the connection: {e}")
                 return None
             end = time.monotonic() + _ACCEPT_MATCH_WAIT
@@ -178,7 +192,7 @@ class ZenohListener:
                 conn.close()            # may announce again, and its s2c must stay clean
                 _reply_err(query, "the client's subscriber or liveliness token is not visible to the plant")
                 return None
-            _reply(query, self.prefix, cid, self._s.zid)
+            _reply(query, self.prefix, cid, self._s.zid, mine.public)
             return conn
         finally:
             query.drop()
@@ -204,9 +218,10 @@ class ZenohListener:
 
 
 
-def _reply(query, prefix: str, cid: str, zid: str) -> None:
+def _reply(query, prefix: str, cid: str, zid: str, server_x: bytes) -> None:
     try:
-        query.reply(f"{prefix}/accept", msgpack.packb({"v": ANNOUNCE_VERSION, "cid": cid, "zid": zid}))
+        query.reply(f"{prefix}/accept", msgpack.packb({"v": ANNOUNCE_VERSION, "cid": cid, "zid": zid,
+                                                       "x": server_x}))
     except Exception:
         pass  # the client gave up on this announce; it repeats it
 
@@ -259,7 +274,8 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
                 seen.clear()
         conn._watch = session.z.liveliness().declare_subscriber(
             f"{prefix}/{cid}/alive/plant", z.handlers.Callback(on_plant_token, indirect=False), history=True)
-        announce = msgpack.packb({"v": ANNOUNCE_VERSION, "cid": cid, "zid": session.zid})
+        mine = Ephemeral()
+        announce = msgpack.packb({"v": ANNOUNCE_VERSION, "cid": cid, "zid": session.zid, "x": mine.public})
         why = "no pantocosim plant answered"
         while True:
             remaining = deadline - time.monotonic()
@@ -285,6 +301,12 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
                 elif reply.err is not None and reply.err.payload is not None:
                     why = f"the plant refused: {reply.err.payload.to_bytes().decode(errors='replace')}"
             if answer is not None:
+                try:
+                    conn.key = mine.key(answer.get("x"), cid, mine.public, answer.get("x"))
+                    conn._client_x, conn._server_x = mine.public, answer["x"]
+                except ValueError as e:
+                    raise ConnectError(f"{endpoint}: the plant's reply cannot be used ({e}); is it a "
+                                       f"pantocosim plant of announce version {ANNOUNCE_VERSION}?") from None
                 break
             time.sleep(min(_CONNECT_RETRY, max(0.0, deadline - time.monotonic())))
         if not (_wait_matched(conn._pub, deadline) and seen.wait(max(0.0, deadline - time.monotonic()))):

@@ -18,7 +18,7 @@ from conftest import LOAD_SLACK
 from protocol import errors as E
 from protocol.endpoints import parse_endpoint
 from protocol.transports import connect, listen
-from protocol.transports.zenoh.link import CHUNK, MORE
+from protocol.transports.zenoh.link import CHUNK, LAST, MORE
 from protocol.transports.zenoh.config import _free_port, _z
 from transport_kit import ROOT
 from zenoh_kit import LISTEN, every_zenoh_session_is_closed, my_sockets, pair  # noqa: F401 (autouse fixture)
@@ -72,10 +72,10 @@ def test_a_message_in_pieces_survives_a_timeout_in_its_middle():
     lst, s, c = pair()
     try:
         first, last = b"a" * CHUNK, b"b" * 100
-        c._pub.put(first, attachment=MORE)  # as send() does, but stopping after one piece
+        c._put(c._pub, first, MORE)  # as send() does, but stopping after one piece
         with pytest.raises(E.PeerTimeout, match=f"{CHUNK} bytes of an unfinished message"):
             s.recv(0.2)
-        c._pub.put(last)
+        c._put(c._pub, last, LAST)
         assert s.recv(5.0) == first + last
         c.send(b"next")
         assert s.recv(5.0) == b"next"
@@ -126,7 +126,7 @@ def test_a_repeated_announce_gets_the_same_answer_and_no_second_connection():
     lst, s, c = pair()
     try:
         cid = c._in_key.split("/")[-2]
-        announce = msgpack.packb({"v": 1, "cid": cid, "zid": c._s.zid})
+        announce = msgpack.packb({"v": 2, "cid": cid, "zid": c._s.zid, "x": c._client_x})
         box: dict = {}
         t = threading.Thread(target=lambda: box.setdefault("e", pytest.raises(E.PeerTimeout, lst.accept, 1.0)))
         t.start()
@@ -134,6 +134,7 @@ def test_a_repeated_announce_gets_the_same_answer_and_no_second_connection():
                                   consolidation=_z().ConsolidationMode.NONE))
         t.join(5.0)
         assert [msgpack.unpackb(r.ok.payload.to_bytes())["cid"] for r in replies] == [cid]
+        assert msgpack.unpackb(replies[0].ok.payload.to_bytes())["x"] == c._server_x == s._server_x
         assert box["e"]  # accept() saw no new connection
         c.send(b"same connection")
         assert s.recv(5.0) == b"same connection"
