@@ -21,6 +21,7 @@ sys.path.insert(0, str(ROOT / "examples"))
 sys.path.insert(0, str(ROOT / "tests" / "controller_client"))
 sys.path.insert(0, str(ROOT / "tests" / "protocol" / "transports"))  # transport_kit: TinyPlant, Gain
 sys.path.insert(0, str(ROOT / "tests" / "plant_server" / "models"))  # model_kit: kicked_plant, reference
+sys.path.insert(0, str(ROOT / "tests" / "plant_server"))  # run_kit: serve, controller, events, summary
 
 # What a loaded 2-core machine may add to a wait that honours its timeout. An upper bound in a
 # test is `timeout + LOAD_SLACK`: it tells a wait that honours its timeout from one that ignores

@@ -13,7 +13,7 @@ import msgpack
 import pytest
 
 from conftest import ROOT
-from promises_kit import CI, py, serve
+from run_kit import CI, py, serve
 from protocol.codec import encode
 from protocol.framing import FrameBuffer, frame
 from protocol.messages import PROTOCOL, Hello

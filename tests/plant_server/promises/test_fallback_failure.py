@@ -2,7 +2,7 @@
 import signal
 
 from conftest import wait_for_rows
-from promises_kit import controller, events, serve, summary
+from run_kit import controller, events, serve, summary
 
 from pathlib import Path
 

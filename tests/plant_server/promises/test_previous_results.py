@@ -2,7 +2,7 @@
 replaces them all (no stale plots); only files pantocosim wrote are ever removed."""
 import subprocess
 
-from promises_kit import CI, py
+from run_kit import CI, py
 
 FILES = ("trace.csv", "summary.json", "events.jsonl", "recording.msgpack", "run.json")
 

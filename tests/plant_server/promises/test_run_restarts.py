@@ -7,7 +7,7 @@ import subprocess
 import time
 
 from conftest import wait_for_rows
-from promises_kit import CI, children_of, cmdline, events, py, summary
+from run_kit import CI, children_of, cmdline, events, py, summary
 
 
 def _controllers(pid: int) -> list[int]:

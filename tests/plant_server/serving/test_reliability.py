@@ -5,7 +5,6 @@ import random
 import signal
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -13,41 +12,12 @@ import msgpack
 import pytest
 
 from conftest import LOAD_SLACK, ROOT, wait_for_rows
+from run_kit import controller, events, py, serve, summary, trace_steps
 from protocol.auth import auth_tag
 from protocol.framing import FrameBuffer, frame
 
 CI = ROOT / "scenarios" / "ci"
 CORPUS = json.loads((Path(__file__).parent / "corpus" / "bad_frames.json").read_text())
-
-
-def py(*args):
-    return [sys.executable, "-m", *args]
-
-
-def serve(out: Path, *sets: str, env=None, scenario=CI / "passive.toml"):
-    p = subprocess.Popen(py("plant_server", "serve", str(scenario), "--endpoint", "tcp://127.0.0.1:0",
-                            "--out", str(out), "--no-plots", "--quiet", "--set", "output.flush_every=0.02", *sets),
-                         stderr=subprocess.PIPE, text=True, env=env)
-    line = p.stderr.readline()
-    assert "listening on" in line, line + p.stderr.read()
-    return p, line.split("listening on ")[1].split()[0]
-
-
-def controller(name, ep, *extra, env=None):
-    return subprocess.Popen(py("controller_client", name, "--endpoint", ep, "--quiet", *extra),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-
-
-def events(out: Path) -> list[dict]:
-    return [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
-
-
-def trace_steps(out: Path) -> list[int]:
-    return [int(r.split(",", 1)[0]) for r in (out / "trace.csv").read_text().splitlines()[1:]]
-
-
-def summary(out: Path) -> dict:
-    return json.loads((out / "summary.json").read_text())
 
 
 @pytest.fixture(scope="module")

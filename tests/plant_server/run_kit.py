@@ -1,5 +1,6 @@
-"""Shared by the tests of issue 14's promises: a plant (`serve` or `run`) and its controllers as
-real processes, and what they leave in the results folder."""
+"""Real runs for the tests: a plant (`serve`) and its controllers as processes, what they leave in
+the results folder, and the processes a plant started (from /proc). Shared by
+serving/test_reliability.py and promises/ (conftest puts this folder on sys.path)."""
 import json
 import os
 import subprocess
@@ -31,6 +32,10 @@ def controller(name, ep, *extra, env=None):
 
 def events(out: Path) -> list[dict]:
     return [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+
+
+def trace_steps(out: Path) -> list[int]:
+    return [int(r.split(",", 1)[0]) for r in (out / "trace.csv").read_text().splitlines()[1:]]
 
 
 def summary(out: Path) -> dict:
