@@ -1,10 +1,9 @@
 """Item 7: a fallback controller that fails (a NaN answer) ends the run as a failure, summary written."""
 import signal
+from pathlib import Path
 
 from conftest import wait_for_rows
 from run_kit import controller, events, serve, summary
-
-from pathlib import Path
 
 NAN = Path(__file__).parent / "nan_controller.py"
 
