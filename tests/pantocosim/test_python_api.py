@@ -72,8 +72,8 @@ def test_a_failed_run_raises_with_its_result_or_returns_it(tmp_path):
     sets = {"run.duration": 0.5, "controller.name": f"{bad}:Boom"}
     with pytest.raises(pantocosim.RunError) as err:  # at once, not after run.connect_timeout
         pantocosim.run(PD, set=sets, out=tmp_path / "f")
-    assert not err.value.result.ok and "the controller thread failed" in err.value.result.error
-    assert "no gains for you" in err.value.result.error
+    # in the controller's own words, whether the plant heard its ERROR first or the thread's exception
+    assert not err.value.result.ok and "no gains for you" in err.value.result.error
 
 
 def test_load_results_of_a_crashed_folder_computes_its_statistics_in_memory(tmp_path):
