@@ -1,7 +1,7 @@
 """Lockstep throughput and per-step latency: memory and TCP on the quickstart, next to a
 bare TCP ping-pong of the same payload sizes, all in one run on one pinned CPU.
 
-    python bench/lockstep.py [--steps 20000] [--no-pin]
+    python bench/lockstep.py [--steps 20000] [--no-pin] [--profile tcp|memory]
 
 Prints a table; docs/benchmarks.md quotes it. Numbers, not assertions: this is not a test.
 """
@@ -42,17 +42,30 @@ def plant_cost(sc, n: int) -> list[float]:
     return out
 
 
+def profile(sc, kind: str) -> None:
+    import cProfile
+    import pstats
+    with tempfile.TemporaryDirectory() as tmp:
+        prof = cProfile.Profile()
+        prof.runcall(run_scenario, sc, out_dir=Path(tmp), transport=kind, pin=False, plots=False)
+    pstats.Stats(prof).strip_dirs().sort_stats("tottime").print_stats(30)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "quickstart.toml"))
     ap.add_argument("--no-pin", action="store_true")
+    ap.add_argument("--profile", choices=("tcp", "memory"), help="one run under cProfile, the plant's process")
     args = ap.parse_args()
     if not args.no_pin:
         cpu = pin_to_one_cpu()
         print(f"pinned to CPU {cpu}")
     dur = args.steps * 0.001
     sc = load_scenario(args.scenario, [f"run.duration={dur}", "controller.name=passive", "output.plots=false"])
+    if args.profile:
+        profile(sc, args.profile)
+        return
     plant = build_plant(sc)
     y0 = plant.reset()
     ping, pong = len(encode_state(0, y0)) + 4, len(encode_control(0, [0.0] * len(plant.controls))) + 4
