@@ -1,7 +1,8 @@
-"""Lockstep throughput and per-step latency: memory and TCP on the quickstart, next to a
-bare TCP ping-pong of the same payload sizes, all in one run on one pinned CPU.
+"""Lockstep throughput and per-step latency: inline, memory and TCP on the quickstart, next to
+a bare TCP ping-pong of the same payload sizes, all in one run on one pinned CPU (inline runs
+unpinned, as `plant-server run` runs it: one thread, nothing to keep together).
 
-    python bench/lockstep.py [--steps 20000] [--no-pin] [--profile tcp|memory]
+    python bench/lockstep.py [--steps 20000] [--no-pin] [--profile tcp|memory|inline]
 
 Prints a table; docs/benchmarks.md quotes it. Numbers, not assertions: this is not a test.
 """
@@ -56,8 +57,10 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "quickstart.toml"))
     ap.add_argument("--no-pin", action="store_true")
-    ap.add_argument("--profile", choices=("tcp", "memory"), help="one run under cProfile, the plant's process")
+    ap.add_argument("--profile", choices=("tcp", "memory", "inline"), help="one run under cProfile, the plant's process")
     args = ap.parse_args()
+    every_cpu = os.sched_getaffinity(0)
+    cpu = None
     if not args.no_pin:
         cpu = pin_to_one_cpu()
         print(f"pinned to CPU {cpu}")
@@ -73,7 +76,8 @@ def main() -> None:
     cost = plant_cost(sc, args.steps)
     rows.append(("plant.step alone", None, pct(cost, 0.5), pct(cost, 0.99)))
     with tempfile.TemporaryDirectory() as tmp:
-        for kind in ("memory", "tcp"):
+        for kind in ("inline", "memory", "tcp"):
+            os.sched_setaffinity(0, every_cpu if kind == "inline" or cpu is None else {cpu})
             res = run_scenario(sc, out_dir=Path(tmp) / kind, transport=kind, pin=False, plots=False)
             s = res.summary
             rows.append((f"lockstep {kind}", s["steps_per_s"], s["step_time_us"]["p50"] / 1e6,
@@ -83,8 +87,9 @@ def main() -> None:
     print(f"\n{'':38s} {'steps/s':>10s} {'p50 µs':>8s} {'p99 µs':>8s}")
     for name, rate, p50, p99 in rows:
         print(f"{name:38s} {rate and f'{rate:,.0f}' or '-':>10s} {p50 * 1e6:8.1f} {p99 * 1e6:8.1f}")
-    tcp_p50, plant_p50, pp_p50 = rows[2][2], rows[0][2], rows[3][2]
+    tcp_p50, plant_p50, pp_p50 = rows[3][2], rows[0][2], rows[4][2]
     overhead = tcp_p50 - plant_p50
+    print(f"inline / tcp steps/s: {rows[1][1] / rows[3][1]:.2f}x; load average {os.getloadavg()[0]:.2f}")
     print(f"\nframework overhead over TCP (tcp p50 - plant p50): {overhead * 1e6:.1f} µs = "
           f"{overhead / pp_p50:.2f}x the bare ping-pong p50")
 

@@ -1,5 +1,9 @@
 """The controller side of the lockstep: connect, handshake, then answer every STATE with
-one CONTROL until the plant says BYE. The mirror of plant_server/serving/server.py."""
+one CONTROL until the plant says BYE. The mirror of plant_server/serving/server.py.
+
+`Session` is what a controller does with each message once welcomed; `run_controller` waits
+for the messages, the inline transport (inline.py) is handed them by the plant's own thread.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -7,7 +11,7 @@ from dataclasses import dataclass
 from protocol import errors as E
 from protocol.channel import Channel, NotAStep
 from protocol.handshake import client_handshake as handshake
-from protocol.messages import Activate, Bye, Deactivate, MsgType, Welcome
+from protocol.messages import Activate, Bye, Deactivate, Message, MsgType, Welcome
 from protocol.transports import connect
 from protocol.vectors import bad_answer
 
@@ -23,67 +27,82 @@ class ClientResult:
     welcome: Welcome
 
 
+class Session:
+    """One welcomed controller: answers STATEs, follows ACTIVATE / DEACTIVATE, ends at BYE.
+    `wait` is the deadline for the next message: the step deadline while active (a plant that
+    stops talking mid-run is dead), `idle_timeout` while standby."""
+
+    def __init__(self, controller: Controller, ch: Channel, welcome: Welcome, name: str, connect_timeout: float,
+                 idle_timeout: float):
+        self.controller, self.ch, self.welcome, self.name = controller, ch, welcome, name
+        self.idle_timeout = idle_timeout
+        self.answered = 0
+        self.active = welcome.active
+        controller.reset(welcome)
+        # The plant may take a moment between WELCOME and step 0 (other peers, plots).
+        self.wait = max(welcome.step_deadline, connect_timeout) if self.active else idle_timeout
+
+    def answer(self, k: int, y) -> None:
+        u = self.controller(k, y)
+        try:
+            self.ch.send_control(k, u)  # the lockstep checks u (length, finite) before sending
+        except E.LocalProtocolError:
+            raise bad_answer(self.name, u, k, len(self.welcome.controls)) from None
+        self.answered += 1
+        self.wait = self.welcome.step_deadline if self.active else self.idle_timeout
+
+    def other(self, m: Message) -> ClientResult | None:
+        """A message between steps; the result when it ends the session."""
+        if isinstance(m, Bye):
+            self.ch.close()
+            return ClientResult(self.answered, m, self.welcome)
+        if isinstance(m, Activate):
+            # Bumpless transfer: a controller with memory starts from the recent past.
+            if isinstance(self.controller, WarmStart):
+                self.controller.warm_start(m.k, m.history)
+            self.active, self.wait = True, self.welcome.step_deadline
+        elif isinstance(m, Deactivate):
+            if m.leave:
+                self.ch.close()
+                return ClientResult(self.answered, None, self.welcome)
+            self.active, self.wait = False, self.idle_timeout
+        return None
+
+
 def run_controller(controller: Controller, endpoint: str, *, name: str = "controller", token: bytes | None = None,
                    connect_timeout: float = 10.0, idle_timeout: float = 3600.0, standby: bool = False,
                    shadow: bool = False, takeover: bool = False,
                    transport_options: dict | None = None) -> ClientResult:
     """Serve `controller` (see controller_client/controller.py) to the plant at `endpoint`
-    until the run ends, then close it when it has a close() (Closes).
-
-    The wait for each STATE has a deadline: the plant's step deadline while active (a
-    plant that stops talking mid-run is dead), `idle_timeout` while standby.
-    """
+    until the run ends, then close it when it has a close() (Closes). Every wait for a STATE
+    has a deadline (Session.wait)."""
     conn = connect(endpoint, connect_timeout, **(transport_options or {}))
     ch = None
-    answered = 0
     try:
         ch, welcome = handshake(conn, name=name, role="controller", token=token, timeout=connect_timeout,
                                 standby=standby, shadow=shadow, takeover=takeover)
-        controller.reset(welcome)
-        active = welcome.active
-        # The plant may take a moment between WELCOME and step 0 (other peers, plots).
-        wait = max(welcome.step_deadline, connect_timeout) if active else idle_timeout
+        session = Session(controller, ch, welcome, name, connect_timeout, idle_timeout)
         while True:
             try:
-                k, y = ch.recv_step(wait, STATE)
+                k, y = ch.recv_step(session.wait, STATE)
             except NotAStep as other:
-                m = other.message
-                if isinstance(m, Bye):
-                    ch.close()
-                    return ClientResult(answered, m, welcome)
-                if isinstance(m, Activate):
-                    # Bumpless transfer: a controller with memory starts from the recent past.
-                    if isinstance(controller, WarmStart):
-                        controller.warm_start(m.k, m.history)
-                    active, wait = True, welcome.step_deadline
-                elif isinstance(m, Deactivate):
-                    if m.leave:
-                        ch.close()
-                        return ClientResult(answered, None, welcome)
-                    active, wait = False, idle_timeout
+                if (done := session.other(other.message)) is not None:
+                    return done
                 continue
-            u = controller(k, y)
-            try:
-                ch.send_control(k, u)  # the lockstep checks u (length, finite) before sending
-            except E.LocalProtocolError:
-                raise bad_answer(name, u, k, len(welcome.controls)) from None
-            answered += 1
-            wait = welcome.step_deadline if active else idle_timeout
+            session.answer(k, y)
     except E.Rejected:
         raise
-    except E.PantocosimError as e:
-        _give_up(ch, conn, e)
-        raise
     except BaseException as e:
-        _give_up(ch, conn, E.LocalProtocolError(f"controller {name!r} crashed: {e!r}"))
+        give_up(ch, conn, e, name)
         raise
     finally:
         if isinstance(controller, Closes):  # e.g. an FMU: terminate and free it
             controller.close()
 
 
-def _give_up(ch: Channel | None, conn, error: E.PantocosimError) -> None:
+def give_up(ch: Channel | None, conn, e: BaseException, name: str) -> None:
     """Tell the plant why (ERROR) when the connection still allows it, then close."""
+    error = e if isinstance(e, E.PantocosimError) else E.LocalProtocolError(f"controller {name!r} crashed: {e!r}")
     if ch is not None:
         ch.fail(error)
     else:

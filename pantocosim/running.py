@@ -17,14 +17,15 @@ class RunError(RuntimeError):
         self.result = result
 
 
-def run(scenario: str | Path | Mapping, set: Mapping | None = None, *, transport: str = "memory",
+def run(scenario: str | Path | Mapping, set: Mapping | None = None, *, transport: str = "inline",
         out: str | Path | None = None, plots: bool = False, name: str | None = None,
         check: bool = True) -> Result:
     """Run `scenario` (a TOML file, or a dict of the same tables) and return its Result.
 
     `set`: overrides by dotted key, {"plant.speed": 300, "controller.params.kp": 1500}.
-    `transport`: "memory" (plant and controller threads in this process: the reference
-    trace) or "tcp" / "zenoh" (the controller as its own process). `out`: the results
+    `transport`: "inline" (the controller called in the plant's thread, in this process:
+    the fastest), "memory" (a controller thread) or "tcp" / "zenoh" (the controller as its own
+    process); all give the same trace bit for bit. `out`: the results
     folder (default: the scenario's output.dir, as `plant-server run`). `plots`: also write
     plots/*.png. `check`: raise RunError when the run fails (else return the Result, `.ok` False).
     A bad scenario raises plant_server.config.errors.ScenarioError listing every problem.

@@ -40,7 +40,7 @@ def _plug(name: str):
 EPILOG = """\
 examples:
   plant-server run scenarios/quickstart.toml                 plant + controller, two processes over TCP
-  plant-server run scenarios/quickstart.toml --transport memory   one process (the reference trace)
+  plant-server run scenarios/quickstart.toml --transport inline   one process, the fastest (same trace)
   plant-server run scenarios/pd.toml --set plant.speed=300 --set controller.params.kp=1500
   plant-server serve scenarios/quickstart.toml --endpoint tcp://127.0.0.1:7447
       then, in another terminal or on another host:
@@ -95,7 +95,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                   "  plant-server run scenarios/quickstart.toml --transport memory   # one process, reference trace")
     run.formatter_class = argparse.RawDescriptionHelpFormatter
     _add_scenario_args(run)
-    run.add_argument("--transport", choices=("tcp", "zenoh", "memory", "raw"),
+    run.add_argument("--transport", choices=("tcp", "zenoh", "memory", "inline", "raw"),
                      help="override transport.kind (raw: raw doubles for Simulink's TCP/IP blocks on a free "
                           "loopback port; the run waits for that peer)")
 

@@ -1,10 +1,11 @@
 """Running a scenario: build the plant, check it and the controllers, build the run (run.py:
 results folder, listener, serving loop), start the scenario's controllers at its address
-(other OS processes over TCP or Zenoh, threads for --transport memory), serve it, and add the
+(other OS processes over TCP or Zenoh, threads for --transport memory, called in the plant's
+own thread for --transport inline), serve it, and add the
 EN 50317 analysis and plots to its summary (results/report.py).
 
-This is the one module that starts both sides of a run. The in-process (memory) run
-imports controller_client lazily; controllers still learn the plant only from WELCOME.
+This is the one module that starts both sides of a run. The in-process (memory, inline) runs
+import controller_client lazily; controllers still learn the plant only from WELCOME.
 """
 from __future__ import annotations
 
@@ -113,8 +114,8 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     ep_text = endpoint or (sc.transport.endpoint if kind == sc.transport.kind else
                            {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0",
                             "raw": "raw+tcp://127.0.0.1:0"}.get(kind, ""))
-    if kind == "memory":
-        ep_text = f"memory://run-{uuid.uuid4().hex[:8]}"
+    if kind in ("memory", "inline"):
+        ep_text = f"{kind}://run-{uuid.uuid4().hex[:8]}"
     ep = parse_endpoint(ep_text)
     token = load_token()
     if kind == "raw":  # the raw peer (Simulink) is started by its user: run waits for it, as serve does
@@ -122,7 +123,7 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
         spawn_controller = False
     else:
         check_bind(ep, token)
-    if pin if pin is not None else sc.transport.pin:
+    if (pin if pin is not None else sc.transport.pin) and kind != "inline":  # one thread: nothing to pin together
         pin_to_one_cpu()
     plant = build_plant(sc)
     problems = plant_problems(sc, plant) + _controller_problems(sc) if spawn_controller else plant_problems(sc, plant)
@@ -154,7 +155,9 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
         try:
             if spawn_controller:
                 for c in controllers_of(sc):
-                    if kind == "memory":
+                    if kind == "inline":
+                        threads.append(_inline_controller(c, run.address, token, thread_errors))
+                    elif kind == "memory":
                         threads.append(_controller_thread(c, run.address, token, sc.run.connect_timeout,
                                                           thread_errors))
                     else:
@@ -163,8 +166,11 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                     run.server.peer_alive = children.why_dead
                     run.server.on_hold = children.on_hold
                 elif threads:  # a controller that failed to start in-process (bad parameter): say so at once
-                    run.server.peer_alive = lambda: (f"the controller thread failed: {thread_errors[0]}"
-                                                     if thread_errors else None)
+                    def failed():
+                        for t in threads:
+                            t.join(0.0)  # collects an inline controller's error; a thread's is there already
+                        return f"the controller thread failed: {thread_errors[0]}" if thread_errors else None
+                    run.server.peer_alive = failed
             else:
                 print(f"plant-server: listening on {run.address} (waiting up to "
                       f"{sc.run.connect_timeout:g} s for a controller)", file=sys.stderr, flush=True)
@@ -223,6 +229,31 @@ def _fallback_controller(sc: Scenario):
         return make_controller(sc.run.fallback)
     except ControllerLoadError as e:
         raise ScenarioError(sc.source, [f"run.fallback: {e}"]) from None
+
+
+class _Inline:
+    """An inline controller where launch keeps its threads: nothing to join, its error said."""
+
+    def __init__(self, client, errors: list):
+        self.client, self.errors = client, errors
+
+    def join(self, timeout: float = 0.0) -> None:
+        error = self.client.error if self.client is not None else None
+        if error is not None and error not in self.errors:
+            self.errors.append(error)
+
+
+def _inline_controller(c: ControllerSpec, endpoint, token, errors) -> _Inline:
+    """A controller the plant's own thread calls (protocol/transports/inline.py)."""
+    from controller_client.controllers import make_controller
+    from controller_client.inline import InlineController
+    try:
+        client = InlineController(make_controller(c.spec, c.params), endpoint, name=c.name, token=token,
+                                  standby=c.standby, shadow=c.shadow)
+    except BaseException as e:  # reported through the server's view of the run, as a thread's
+        errors.append(e)
+        return _Inline(None, errors)
+    return _Inline(client, errors)
 
 
 def _controller_thread(c: ControllerSpec, endpoint, token, connect_timeout, errors):

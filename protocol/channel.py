@@ -46,7 +46,7 @@ class Channel:
         self.conn = conn
         self.machine = Lockstep(side, peer or conn.peer)
         self.tap = tap
-        self.name = ""
+        self.name = ""  # the other side's own name, once it said it (SERVER_HELLO's `server`)
 
     @property
     def tap(self) -> Tap | None:

@@ -1,12 +1,13 @@
 """Endpoint strings: tcp://HOST:PORT, zenoh://HOST:PORT, raw+tcp://HOST:PORT (raw doubles, for
-Simulink's TCP/IP blocks), memory://NAME. Pure parsing."""
+Simulink's TCP/IP blocks), memory://NAME, inline://NAME (both in this process). Pure parsing."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from .errors import ConfigError
 
-KINDS = ("tcp", "zenoh", "memory", "raw+tcp")
+KINDS = ("tcp", "zenoh", "memory", "raw+tcp", "inline")
+IN_PROCESS = ("memory", "inline")
 
 
 @dataclass(frozen=True)
@@ -17,8 +18,8 @@ class Endpoint:
     name: str = ""
 
     def __str__(self) -> str:
-        if self.kind == "memory":
-            return f"memory://{self.name}"
+        if self.kind in IN_PROCESS:
+            return f"{self.kind}://{self.name}"
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"{self.kind}://{host}:{self.port}"
 
@@ -27,10 +28,10 @@ def parse_endpoint(text: str) -> Endpoint:
     kind, sep, rest = text.partition("://")
     if not sep or kind not in KINDS:
         raise ConfigError(f"endpoint {text!r}: expected tcp://HOST:PORT, zenoh://HOST:PORT, raw+tcp://HOST:PORT "
-                          "or memory://NAME")
-    if kind == "memory":
+                          "memory://NAME or inline://NAME")
+    if kind in IN_PROCESS:
         if not rest:
-            raise ConfigError(f"endpoint {text!r}: memory endpoints need a name, e.g. memory://run1")
+            raise ConfigError(f"endpoint {text!r}: {kind} endpoints need a name, e.g. {kind}://run1")
         return Endpoint(kind, name=rest)
     if rest.startswith("["):
         host, _, port = rest[1:].partition("]:")

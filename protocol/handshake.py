@@ -1,20 +1,26 @@
 """The client side of the handshake: read SERVER_HELLO, send HELLO (with the HMAC of the
 server's nonce when there is a token), read WELCOME or REJECT. Shared by controllers,
-the swap command and the conformance tests. Drives an injected connection; no I/O here."""
+the swap command and the conformance tests. Drives an injected connection; no I/O here.
+
+`answer_server_hello` and `take_welcome` are its two halves, for a client that is handed
+each message instead of waiting for it (the inline transport, controller_client/inline.py).
+"""
 from __future__ import annotations
 
 from . import errors as E
 from .auth import auth_tag
 from .channel import Channel
 from .lockstep import Side
-from .messages import PROTOCOL, Hello, Reject, ServerHello, Welcome
+from .messages import PROTOCOL, Hello, Message, Reject, ServerHello, Welcome
 
 
 def client_handshake(conn, *, name: str, role: str, token: bytes | None, timeout: float,
                      standby=False, shadow=False, takeover=False) -> tuple[Channel, Welcome]:
     ch = Channel(conn, Side.CLIENT)
     try:
-        return _handshake(ch, conn, name, role, token, timeout, standby, shadow, takeover)
+        answer_server_hello(ch, ch.recv(timeout), name=name, role=role, token=token,
+                            standby=standby, shadow=shadow, takeover=takeover)
+        return ch, take_welcome(ch, ch.recv(timeout))
     except E.Rejected:
         raise
     except E.PantocosimError as e:
@@ -22,8 +28,9 @@ def client_handshake(conn, *, name: str, role: str, token: bytes | None, timeout
         raise
 
 
-def _handshake(ch, conn, name, role, token, timeout, standby, shadow, takeover):
-    hello = ch.recv(timeout)
+def answer_server_hello(ch: Channel, hello: Message, *, name: str, role: str, token: bytes | None,
+                        standby=False, shadow=False, takeover=False) -> None:
+    """Check the server's first message and send our HELLO."""
     if not isinstance(hello, ServerHello):  # the table allows nothing else first
         raise E.UnexpectedMessage(f"expected SERVER_HELLO, got {hello.type.name}", peer=ch.peer)
     if hello.protocol != PROTOCOL:
@@ -31,9 +38,13 @@ def _handshake(ch, conn, name, role, token, timeout, standby, shadow, takeover):
                                 "upgrade one side", peer=ch.peer)
     tag = auth_tag(token, hello.nonce) if token is not None else None
     ch.send(Hello(PROTOCOL, role, name, tag, standby, shadow, takeover))
-    reply = ch.recv(timeout)
+    ch.name = hello.server  # remembered for the peer's name once welcomed
+
+
+def take_welcome(ch: Channel, reply: Message) -> Welcome:
+    """The server's answer to our HELLO: WELCOME, or REJECT raised as Rejected."""
     if isinstance(reply, Reject):
         ch.close()
         raise E.Rejected(f"rejected [{reply.code}]: {reply.reason}", peer=ch.peer)
-    ch.peer = f"plant {hello.server!r} ({conn.peer})"
-    return ch, reply
+    ch.peer = f"plant {ch.name!r} ({ch.conn.peer})"
+    return reply

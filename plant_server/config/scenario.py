@@ -26,7 +26,7 @@ MAX_STEPS = 10**10  # 116 days of 1 ms steps: beyond it a number is a typo, not 
 LOSS_POLICIES = ("abort", "hold", "fallback")
 ACTUATORS = ("none", "head", "frame", "air-spring")
 DIRECTIONS = ("open", "closed")
-TRANSPORTS = ("tcp", "zenoh", "memory", "raw")
+TRANSPORTS = ("tcp", "zenoh", "memory", "inline", "raw")
 
 
 @dataclass(frozen=True)
@@ -330,7 +330,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
     t = c.section("transport", ("kind", "endpoint", "max_frame", "pin", "raw"))
     kind = t.choice("kind", "tcp", TRANSPORTS)
     default_ep = {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0", "memory": "memory://run",
-                  "raw": "raw+tcp://127.0.0.1:0"}[kind or "tcp"]
+                  "inline": "inline://run", "raw": "raw+tcp://127.0.0.1:0"}[kind or "tcp"]
     try:
         raw_settings = RawSettings.from_table(t.table("raw"))
     except (ConfigError, TypeError) as e:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import ipaddress
 
-from protocol.endpoints import Endpoint
+from protocol.endpoints import IN_PROCESS, Endpoint
 from protocol.errors import ConfigError
 from protocol.transports.base import Listener
 
@@ -18,7 +18,7 @@ def is_loopback(host: str) -> bool:
 
 
 def check_bind(endpoint: Endpoint, token: bytes | None) -> None:
-    if endpoint.kind == "memory" or is_loopback(endpoint.host) or token is not None:
+    if endpoint.kind in IN_PROCESS or is_loopback(endpoint.host) or token is not None:
         return
     raise ConfigError(
         f"refusing to listen on {endpoint} without a token: anyone who can reach it could drive "

@@ -1,7 +1,8 @@
 """plant-server study FILE... : run a set of scenarios on all cores, write ONE comparison table.
 
 Every case is a normal run (`plant-server run` semantics: the plant here, the controller
-as a separate process over TCP, or a thread with --transport memory), run in a pool of
+as a separate process over TCP, a thread with --transport memory, or called in the plant's
+thread with --transport inline: the fastest), run in a pool of
 worker processes (--jobs, default 2; each worker pinned to its own CPU, and so are the
 plant and the controller it starts, when there are enough CPUs). A case that fails
 (bad scenario, unknown controller, lost controller, crash) is reported in the table's
@@ -117,7 +118,7 @@ def register(sub) -> None:
                    help="the runs' results folders (default results/study/<name>/runs)")
     p.add_argument("--jobs", type=int, metavar="N",
                    help="runs at a time with --executor local (default: the study's jobs, else 2)")
-    p.add_argument("--transport", choices=("tcp", "memory"), help="override transport.kind of every case")
+    p.add_argument("--transport", choices=("tcp", "memory", "inline"), help="override transport.kind of every case")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key in every case, e.g. run.distance=260; repeatable")
     p.add_argument("--only", metavar="GLOB", help="run only the cases whose name matches (plus their references)")

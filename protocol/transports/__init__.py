@@ -14,7 +14,7 @@ def listen(endpoint: str | Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, **op
     if ep.kind == "tcp":
         from .tcp import TcpListener
         return TcpListener(ep, max_frame=max_frame)
-    if ep.kind == "memory":
+    if ep.kind in ("memory", "inline"):  # inline: the client side connects with inline.connect
         from .memory import MemoryListener
         return MemoryListener(ep)
     if ep.kind == "zenoh":

@@ -92,9 +92,14 @@ class MemoryListener:
                 del _listeners[self.endpoint.name]
 
 
-def connect(endpoint: Endpoint, timeout: float) -> MemoryConnection:
+def find_listener(endpoint: Endpoint) -> MemoryListener | None:
+    """The listener of this process at `endpoint`'s name (memory:// and inline:// share them)."""
     with _registry_lock:
-        listener = _listeners.get(endpoint.name)
+        return _listeners.get(endpoint.name)
+
+
+def connect(endpoint: Endpoint, timeout: float) -> MemoryConnection:
+    listener = find_listener(endpoint)
     if listener is None:
         raise ConnectError(f"nothing listens on {endpoint} in this process")
     a, b = _Pipe(), _Pipe()

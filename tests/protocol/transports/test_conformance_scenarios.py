@@ -1,5 +1,6 @@
 """The conformance suite, whole scenarios: the quickstart, a scheduled swap, a shadow and a
-restarted controller give the same results over memory, TCP and Zenoh."""
+restarted controller give the same results over memory, TCP, Zenoh and inline (the
+controller called in the plant's thread)."""
 from __future__ import annotations
 
 import json
@@ -14,7 +15,7 @@ from conftest import wait_for_rows
 from plant_server.launch import run_scenario
 from plant_server.config.scenario import load_scenario
 from transport_kit import (KIT, ROOT, endpoint, every_zenoh_session_is_closed,  # noqa: F401 (fixtures)
-                           kind, process_kind, spawn)
+                           process_kind, run_kind, spawn)
 
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 CI = ROOT / "scenarios" / "ci"
@@ -40,28 +41,28 @@ def memory_runs(tmp_path_factory):
     return get
 
 
-def test_quickstart_trace_is_bit_identical_on_every_transport(kind, tmp_path, memory_runs):
-    s = scenario_run(kind, QUICK, tmp_path / kind, "run.duration=1.5")
-    assert s["steps"] == 1500 and s["complete"] and s["transport"] == kind
+def test_quickstart_trace_is_bit_identical_on_every_transport(run_kind, tmp_path, memory_runs):
+    s = scenario_run(run_kind, QUICK, tmp_path / run_kind, "run.duration=1.5")
+    assert s["steps"] == 1500 and s["complete"] and s["transport"] == run_kind
     assert s["trace_sha256"] == memory_runs("quick", QUICK, "run.duration=1.5")[0]["trace_sha256"]
 
 
-def test_a_scheduled_swap_is_identical_on_every_transport(kind, tmp_path, memory_runs):
+def test_a_scheduled_swap_is_identical_on_every_transport(run_kind, tmp_path, memory_runs):
     sets = ("run.duration=2.0",)
-    s = scenario_run(kind, CI / "swap.toml", tmp_path / kind, *sets)
+    s = scenario_run(run_kind, CI / "swap.toml", tmp_path / run_kind, *sets)
     assert s["controllers"] == [{"name": "passive", "from_step": 0, "to_step": 1499},
                                 {"name": "pd", "from_step": 1500, "to_step": 1999}]
     assert s["trace_sha256"] == memory_runs("swap", CI / "swap.toml", *sets)[0]["trace_sha256"]
 
 
-def test_a_shadow_is_recorded_identically_on_every_transport(kind, tmp_path, memory_runs):
+def test_a_shadow_is_recorded_identically_on_every_transport(run_kind, tmp_path, memory_runs):
     path = tmp_path / "shadowed.toml"
     path.write_text((CI / "pd.toml").read_text().replace(
         "[analysis]", '[[standby]]\ncontroller = "passive"\nname = "shadow-passive"\nshadow = true\n\n[analysis]'))
-    s = scenario_run(kind, path, tmp_path / kind, "run.duration=1.0")
+    s = scenario_run(run_kind, path, tmp_path / run_kind, "run.duration=1.0")
     ref, ref_dir = memory_runs("shadow", path, "run.duration=1.0")
     assert s["trace_sha256"] == ref["trace_sha256"]
-    shadow = (tmp_path / kind / "shadow.csv").read_text()
+    shadow = (tmp_path / run_kind / "shadow.csv").read_text()
     rows = shadow.splitlines()
     assert rows[0] == "k,controller,u_force" and len(rows) == 1001 and rows[1] == "0,shadow-passive,0.0"
     assert shadow == (ref_dir / "shadow.csv").read_text()

@@ -24,6 +24,7 @@ def spawn(spec: str, address: str, name: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
 KINDS = ("memory", "tcp", "zenoh")
 PROCESS_KINDS = ("tcp", "zenoh")  # transports that cross a process boundary
+RUN_KINDS = KINDS + ("inline",)  # what a whole run may use (inline: no Connection of its own to test alone)
 
 
 def endpoint(kind: str) -> str:
@@ -110,6 +111,11 @@ def every_zenoh_session_is_closed():
 
 @pytest.fixture(params=KINDS)
 def kind(request):
+    return request.param
+
+
+@pytest.fixture(params=RUN_KINDS)
+def run_kind(request):
     return request.param
 
 
