@@ -64,6 +64,10 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
                    help="do not pin plant and controller to one CPU (pinning is the default for local runs)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--realtime", nargs="?", const=1.0, type=float, metavar="FACTOR",
+                   help="pace the steps to the wall clock (hardware in the loop): step k starts at "
+                        "t0 + k*dt/FACTOR; FACTOR 1 (the default) is real time, 2 twice as fast; sets "
+                        "run.realtime (run.overrun = warn | abort says what a late step does)")
     p.add_argument("--zenoh-config", type=Path, metavar="FILE",
                    help="a Zenoh JSON5 config (routers, other hosts, TLS, user/password) for zenoh:// "
                         "endpoints; the controllers the run starts use it too")
@@ -149,6 +153,10 @@ def _print_summary(res, label: str) -> None:
     rate = f"{s['steps_per_s']:,.0f} steps/s" if s.get("steps_per_s") else "-"
     wall = f"{s['wall_s']:.2f} s" if s.get("wall_s") is not None else "-"
     print(f"{label}: {s.get('steps')} steps over {s.get('transport')} in {wall} ({rate})")
+    if rt := s.get("realtime"):
+        lat = rt["lateness_us"]
+        print(f"real time x{rt['factor']:g}: steps started late by p50 {_num(lat['p50'])} µs, p99 {_num(lat['p99'])} µs, "
+              f"max {_num(lat['max'])} µs; {rt['overruns']} overrun(s)")
     for line in _statistics_lines(s):
         print(line)
     _print_segments(s)
@@ -190,7 +198,8 @@ def _run(args, serve: bool) -> int:
         os.environ["PANTOCOSIM_ZENOH_CONFIG"] = str(args.zenoh_config.resolve())
     from .progress import ProgressBar
     from .config.scenario import load_scenario
-    sc = load_scenario(args.scenario, args.sets)
+    sets = args.sets + ([f"run.realtime={args.realtime!r}"] if args.realtime is not None else [])
+    sc = load_scenario(args.scenario, sets)
     bar = None if args.quiet else ProgressBar(sc.n_steps, label=sc.name)
     res = run_scenario(sc, out_dir=args.out, transport=getattr(args, "transport", None),
                        pin=False if args.no_pin else None, progress=bar, plots=False if args.no_plots else None,

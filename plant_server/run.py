@@ -31,7 +31,7 @@ from plant_server.serving.server import PlantServer
 # What every run's summary.json holds, whoever built the run (`plant-server report` adds the
 # analysis keys to a scenario run's; see results/report.py).
 SUMMARY_KEYS = ("complete", "steps", "n_steps", "last_complete_step", "wall_s", "steps_per_s", "transport",
-                "controllers", "trace_sha256", "scenario_hash", "error", "step_time_us")
+                "controllers", "trace_sha256", "scenario_hash", "error", "step_time_us", "realtime")
 
 
 def plant_meta(plant: Plant, n_steps: int, t0: float) -> dict:
@@ -134,7 +134,7 @@ def run_summary(options: ServeOptions, rec: Recorder, outcome: RunOutcome | None
         "last_complete_step": rec.written_last_step, "wall_s": wall, "steps_per_s": steps / wall if wall else None,
         "transport": options.transport, "controllers": outcome.controllers if outcome else [],
         "trace_sha256": rec.trace_sha256, "scenario_hash": options.scenario_hash or None, "error": error,
-        "step_time_us": None,
+        "step_time_us": None, "realtime": outcome.realtime if outcome else None,
     }
     if outcome and len(outcome.step_times):
         ts = sorted(outcome.step_times)

@@ -24,6 +24,7 @@ from plant_server.config.schema import Checker
 
 MAX_STEPS = 10**10  # 116 days of 1 ms steps: beyond it a number is a typo, not a run
 LOSS_POLICIES = ("abort", "hold", "fallback")
+OVERRUN_POLICIES = ("warn", "abort")  # run.overrun: a real-time step that lost its slot
 ACTUATORS = ("none", "head", "frame", "air-spring")
 DIRECTIONS = ("open", "closed")
 TRANSPORTS = ("tcp", "zenoh", "memory", "inline", "raw")
@@ -47,6 +48,8 @@ class RunCfg:
     swap_history: int
     start_deadline: float
     max_restarts: int = 3
+    realtime: float | None = None  # pace step k to t0 + k*dt/realtime of wall time (serving/pacing.py)
+    overrun: str = "warn"          # what a step that lost its real-time slot does: warn | abort
 
 
 @dataclass(frozen=True)
@@ -273,7 +276,8 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
                      "expect")
     r = c.section("run", ("duration", "distance", "dt", "substeps", "seed", "step_deadline",
                           "handshake_timeout", "connect_timeout", "on_controller_loss", "t0", "x0",
-                          "hold_timeout", "fallback", "swap_history", "start_deadline", "max_restarts"))
+                          "hold_timeout", "fallback", "swap_history", "start_deadline", "max_restarts",
+                          "realtime", "overrun"))
     duration = r.number("duration", None, lo=0.0, lo_open=True, unit="s")
     distance = r.number("distance", None, lo=0.0, lo_open=True, unit="m")
     if duration is not None and distance is not None:
@@ -293,7 +297,9 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         hold_timeout=r.number("hold_timeout", 60.0, lo=0.0, lo_open=True, unit="s"),
         fallback=r.string("fallback", "passive"), swap_history=r.integer("swap_history", 10, lo=1, hi=100000),
         start_deadline=r.number("start_deadline", 60.0, lo=0.0, lo_open=True, unit="s"),
-        max_restarts=r.integer("max_restarts", 3, lo=0, hi=1000))
+        max_restarts=r.integer("max_restarts", 3, lo=0, hi=1000),
+        realtime=r.number("realtime", None, lo=0.0, lo_open=True, hi=1000.0),
+        overrun=r.choice("overrun", "warn", OVERRUN_POLICIES))
 
     p = c.section("plant", ("model", "catenary", "catenary_params", "direction", "preload", "speed",
                             "speed_profile", "actuator", "actuator_params", "overrides"))

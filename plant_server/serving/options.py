@@ -36,6 +36,8 @@ class ServeOptions:
     wait_for: tuple[str, ...] = ()    # controllers started with the run: all there before step 0
     start_deadline: float = 60.0      # s for the first CONTROL of a newly active controller (gain design)
     controller_token: bytes | None = None  # what controllers must prove instead of `token` (run's secret)
+    realtime: float | None = None     # pace step k to t0 + k*dt/realtime of wall time (pacing.py)
+    overrun: str = "warn"             # a paced step that lost its slot: warn (event, counted) | abort
 
 
 class RunFailed(E.PantocosimError):
@@ -63,6 +65,7 @@ class RunOutcome:
     wall_s: float
     controllers: list[dict]
     step_times: array  # wall seconds per step, round trip + plant
+    realtime: dict | None = None  # pacing.Pacer.report() of a paced run
 
 
 @runtime_checkable

@@ -20,6 +20,7 @@ from protocol.transports.base import Listener
 from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
+from plant_server.serving.pacing import Pacer
 from plant_server.serving.roster import Peer, Roster, SwapRequest
 
 if TYPE_CHECKING:  # the contract only: plants/ imports the models, which serving does not need
@@ -130,6 +131,7 @@ class PlantServer:
         hist = self._history
         every = max(1, min(n // 200, 2000)) if n else 1
         clock = time.perf_counter
+        pacer = Pacer(self.opts.dt, self.opts.realtime, clock, time.sleep) if self.opts.realtime else None
         wall0 = clock()
         y = plant.reset()
         k = 0
@@ -140,6 +142,8 @@ class PlantServer:
                 self._stop(k)
             if roster.inbox or (self._pending and self._due(k)):
                 self._boundary(k)
+            if pacer is not None and pacer.overran(pacer.wait(k)):
+                self._overrun(k, pacer)
             t_start = clock()
             active = roster.active
             try:
@@ -172,7 +176,19 @@ class PlantServer:
         self._say_bye(n, wall)
         if self.progress is not None:
             self.progress(n)
-        return RunOutcome(steps=n, wall_s=wall, controllers=self._timeline, step_times=times)
+        return RunOutcome(steps=n, wall_s=wall, controllers=self._timeline, step_times=times,
+                          realtime=pacer.report() if pacer else None)
+
+    def _overrun(self, k: int, pacer: Pacer) -> None:
+        """A paced step started a period or more late: the first is an event; abort stops there."""
+        late_ms, period_ms = pacer.lateness[-1] * 1e3, pacer.period * 1e3
+        if pacer.overruns == 1:
+            self.rec.event("realtime_overrun", step=k, late_ms=round(late_ms, 3), period_ms=period_ms,
+                           policy=self.opts.overrun)
+        if self.opts.overrun == "abort":
+            raise RunFailed(f"real time lost at step {k}: it started {late_ms:.2f} ms late, the period is "
+                            f"{period_ms:g} ms (realtime factor {pacer.factor:g}); run.overrun = \"warn\" goes on, "
+                            "a smaller factor leaves each step more time", step=k)
 
     def _first_deadline(self) -> float:
         return max(self.opts.step_deadline, self.opts.start_deadline)
