@@ -18,7 +18,7 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 PLUGGED_COMMANDS = {"swap": "plant_server.swap_cmd", "replay": "plant_server.replay",
                     "calibrate": "plant_server.calibration.command", "study": "plant_server.studies.command",
                     "validate": "plant_server.validation.thesis", "export": "plant_server.export_cmd",
-                    "describe": "plant_server.describe_cmd"}
+                    "describe": "plant_server.describe_cmd", "watch": "plant_server.watch.command"}
 CORE_COMMANDS = ("run", "serve", "report")
 
 

@@ -13,7 +13,7 @@ import msgpack
 
 from .errors import MalformedMessage, UnknownMessageType
 from .messages import (
-    Activate, Bye, Control, ControlSignal, Deactivate, Error, Hello, Message, MsgType,
+    Activate, Bye, Control, ControlSignal, Deactivate, Error, Hello, Message, MsgType, Notice,
     Reject, ServerHello, Signal, State, Step, Swap, SwapResult, Welcome,
 )
 
@@ -48,6 +48,8 @@ def _as_map(m: Message) -> dict[str, Any]:
         return _welcome_map(m)
     if isinstance(m, Activate):
         return {"k": m.k, "history": [list(map(float, row)) for row in m.history]}
+    if isinstance(m, Hello) and not m.watch:  # a v1 HELLO stays what it was, byte for byte
+        return {name: getattr(m, name) for name in m.__dataclass_fields__ if name != "watch"}
     return {name: getattr(m, name) for name in m.__dataclass_fields__}
 
 
@@ -105,7 +107,7 @@ def _hello(d):
     return Hello(_field(d, "protocol", str, w), _field(d, "role", str, w), _field(d, "name", str, w),
                  _field(d, "auth", (bytes, type(None)), w, default=None),
                  _field(d, "standby", bool, w, default=False), _field(d, "shadow", bool, w, default=False),
-                 _field(d, "takeover", bool, w, default=False))
+                 _field(d, "takeover", bool, w, default=False), _field(d, "watch", bool, w, default=False))
 
 
 def _signals(rows, what, width):
@@ -168,6 +170,8 @@ _MAP_DECODERS: dict[int, Callable[[dict], Message]] = {
                                              _field(d, "leave", bool, "DEACTIVATE", default=False)),
     MsgType.BYE: lambda d: Bye(_field(d, "reason", str, "BYE"), _field(d, "summary", dict, "BYE", default={})),
     MsgType.ERROR: lambda d: Error(_field(d, "code", str, "ERROR"), _field(d, "message", str, "ERROR")),
+    MsgType.NOTICE: lambda d: Notice(_field(d, "dropped", int, "NOTICE"),
+                                     _field(d, "active", (str, type(None)), "NOTICE", default=None)),
 }
 
 

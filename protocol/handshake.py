@@ -15,11 +15,11 @@ from .messages import PROTOCOL, Hello, Message, Reject, ServerHello, Welcome
 
 
 def client_handshake(conn, *, name: str, role: str, token: bytes | None, timeout: float,
-                     standby=False, shadow=False, takeover=False) -> tuple[Channel, Welcome]:
+                     standby=False, shadow=False, takeover=False, watch=False) -> tuple[Channel, Welcome]:
     ch = Channel(conn, Side.CLIENT)
     try:
         answer_server_hello(ch, ch.recv(timeout), name=name, role=role, token=token,
-                            standby=standby, shadow=shadow, takeover=takeover)
+                            standby=standby, shadow=shadow, takeover=takeover, watch=watch)
         return ch, take_welcome(ch, ch.recv(timeout))
     except E.Rejected:
         raise
@@ -29,7 +29,7 @@ def client_handshake(conn, *, name: str, role: str, token: bytes | None, timeout
 
 
 def answer_server_hello(ch: Channel, hello: Message, *, name: str, role: str, token: bytes | None,
-                        standby=False, shadow=False, takeover=False) -> None:
+                        standby=False, shadow=False, takeover=False, watch=False) -> None:
     """Check the server's first message and send our HELLO."""
     if not isinstance(hello, ServerHello):  # the table allows nothing else first
         raise E.UnexpectedMessage(f"expected SERVER_HELLO, got {hello.type.name}", peer=ch.peer)
@@ -37,7 +37,7 @@ def answer_server_hello(ch: Channel, hello: Message, *, name: str, role: str, to
         raise E.VersionMismatch(f"server speaks {hello.protocol!r}, this client speaks {PROTOCOL!r}: "
                                 "upgrade one side", peer=ch.peer)
     tag = auth_tag(token, hello.nonce) if token is not None else None
-    ch.send(Hello(PROTOCOL, role, name, tag, standby, shadow, takeover))
+    ch.send(Hello(PROTOCOL, role, name, tag, standby, shadow, takeover, watch))
     ch.name = hello.server  # remembered for the peer's name once welcomed
 
 

@@ -49,6 +49,8 @@ TRANSITIONS: dict[tuple[St, Side, MsgType], St] = {
     (St.ADMIN_IDLE, C, T.SWAP): St.AWAIT_SWAP_RESULT,
     (St.AWAIT_SWAP_RESULT, S, T.SWAP_RESULT): St.ADMIN_IDLE,
     (St.OBSERVING, S, T.STATE): St.OBSERVING,
+    (St.OBSERVING, S, T.CONTROL): St.OBSERVING,  # the copy of the CONTROL the plant applied (HELLO watch)
+    (St.OBSERVING, S, T.NOTICE): St.OBSERVING,
 }
 # The step cycle, read off the table so the hot paths cannot drift from it.
 _STEP_IDLE = St.IDLE
@@ -176,6 +178,8 @@ class Lockstep:
         self.next_k = m.k + 1
 
     def _check_control(self, m: Control, remote: bool):
+        if self.state is St.OBSERVING and m.k == self.last_control_k:
+            self._fail(E.DuplicateControl, f"a second CONTROL copy for step {m.k}", remote, m.k)
         if m.k != self.last_state_k:
             self._fail(E.WrongStep, f"CONTROL for step {m.k}, but the open step is "
                        f"{self.last_state_k}", remote, self.last_state_k)
@@ -198,6 +202,12 @@ class Lockstep:
     def _check_deactivate(self, m: Deactivate, remote: bool):
         self.next_k = None
 
+    def _check_notice(self, m, remote: bool):
+        if m.dropped < 0:
+            self._fail(E.MalformedMessage, f"NOTICE.dropped is {m.dropped}: a count, never negative", remote)
+        if m.dropped:  # steps were left out: the next STATE may skip ahead (but never back)
+            self.next_k = None
+
 
 _CHECKS = {
     T.HELLO: Lockstep._check_hello,
@@ -206,4 +216,5 @@ _CHECKS = {
     T.CONTROL: Lockstep._check_control,
     T.ACTIVATE: Lockstep._check_activate,
     T.DEACTIVATE: Lockstep._check_deactivate,
+    T.NOTICE: Lockstep._check_notice,
 }

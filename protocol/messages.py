@@ -27,6 +27,7 @@ class MsgType(IntEnum):
     DEACTIVATE = 10
     BYE = 11
     ERROR = 12
+    NOTICE = 13  # to an observer that asked for it (HELLO watch): steps dropped, who is active
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +47,7 @@ class Hello:
     standby: bool = False   # connect without taking over; wait to be activated
     shadow: bool = False    # while standby, receive every STATE and answer it (recorded only)
     takeover: bool = False  # become the active controller at the next step boundary
+    watch: bool = False     # observer: also CONTROL copies and NOTICE; slow observers lose steps
     type = MsgType.HELLO
 
 
@@ -154,8 +156,15 @@ class Error:
     type = MsgType.ERROR
 
 
+@dataclass(frozen=True, slots=True)
+class Notice:
+    dropped: int               # steps not sent to this observer since the last NOTICE
+    active: str | None = None  # the active controller from the next STATE on
+    type = MsgType.NOTICE
+
+
 Message = (ServerHello | Hello | Welcome | Reject | State | Control | Swap | SwapResult
-           | Activate | Deactivate | Bye | Error)
+           | Activate | Deactivate | Bye | Error | Notice)
 
 
 class Step(NamedTuple):

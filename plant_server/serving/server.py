@@ -19,6 +19,7 @@ from protocol.transports.base import Listener
 
 from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
+from plant_server.serving.observers import ObserverFeed
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
 from plant_server.serving.pacing import Pacer
 from plant_server.serving.roster import Peer, Roster, SwapRequest
@@ -51,6 +52,7 @@ class PlantServer:
         self._pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
         self._shadows: list[Peer] = []
+        self._observers: tuple[ObserverFeed, ...] = ()  # replaced whole by the handshake threads
         self._history: deque = deque(maxlen=max(1, options.history))
         self._timeline: list[dict] = []
         self._k = 0
@@ -70,11 +72,11 @@ class PlantServer:
             step_deadline=self.opts.step_deadline, params=dict(self.opts.controller_params))
 
     def _welcome_for(self, hello: Hello) -> Welcome | Reject:
-        if hello.role == "admin":
+        if hello.role in ("admin", "observer"):
             return self.welcome(active=False)
         if hello.role != "controller":
             return Reject("role", f"role {hello.role!r} is not served by this plant; "
-                          "connect as a controller or an admin")
+                          "connect as a controller, an admin or an observer")
         decision = self.roster.decide(hello)
         if isinstance(decision, Reject):
             return decision
@@ -85,6 +87,9 @@ class PlantServer:
         if a.hello.role == "admin":
             serve_admin(a.channel, a.hello, self.roster, self.rec, self.opts.step_deadline,
                         lambda: self._k)
+            return
+        if a.hello.role == "observer":
+            self._observers = self._observers + (ObserverFeed(a.channel, a.hello, self.rec.event),)
             return
         peer = Peer(a.hello.name, a.channel, a.hello, shadow=a.hello.shadow)
         self.roster.admit(peer, active=a.active)
@@ -102,6 +107,8 @@ class PlantServer:
                 ch.close()  # wakes the admin threads so that admission can join them
             for peer in list(self.roster.peers.values()):
                 peer.channel.close()
+            for feed in self._observers:
+                feed.ch.close()
             self.admission.stop()
 
     def _await_active(self, k: int, timeout: float) -> None:
@@ -163,6 +170,9 @@ class PlantServer:
                 self._shadow_recv(k)
             rec.step(k, y, u)
             hist.append((k, y))
+            if self._observers:
+                for feed in self._observers:
+                    feed.put(k, y, u, roster.active.name)
             try:
                 y = plant.step(u)
             except Exception as e:  # the plant itself failed (e.g. a non-finite state)
@@ -379,6 +389,9 @@ class PlantServer:
         raise RunFailed(f"the plant failed at step {k}: {why}", step=k) from e
 
     def _say_bye(self, n: int, wall: float) -> None:
+        for feed in self._observers:
+            if not feed.gone:
+                feed.finish(Bye("finished", {"steps": n, "wall_s": wall}))
         for peer in list(self.roster.peers.values()):
             try:
                 peer.channel.send(Bye("finished", {"steps": n, "wall_s": wall}))

@@ -90,6 +90,14 @@ class TcpConnection:
             if remaining <= 0:
                 raise PeerTimeout(self._timeout_message(timeout), peer=self.peer)
 
+    def limit_send_buffer(self, nbytes: int) -> None:
+        """Keep at most about `nbytes` queued in the kernel for this peer (Linux doubles it):
+        a live view should lose old steps where they are counted, not lag behind in buffers."""
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, nbytes)
+        except OSError:
+            pass  # only the lag grows
+
     def _timeout_message(self, timeout: float) -> str:
         pending = self._buf.pending
         tail = (f"; {pending} bytes of an unfinished frame are pending (slow or stuck peer)"

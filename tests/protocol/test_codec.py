@@ -8,7 +8,7 @@ from hypothesis import given, strategies as st
 from protocol import errors as E
 from protocol.codec import decode, encode
 from protocol.messages import (
-    Activate, Bye, Control, ControlSignal, Deactivate, Error, Hello, MsgType, Reject, ServerHello,
+    Activate, Bye, Control, ControlSignal, Deactivate, Error, Hello, MsgType, Notice, Reject, ServerHello,
     Signal, State, Swap, SwapResult, Welcome,
 )
 
@@ -28,6 +28,7 @@ GOLDEN = [
     (Deactivate(3, False), "920a" "82" "a1" + b"k".hex() + "03" "a5" + b"leave".hex() + "c2"),
     (Bye("done", {}), "920b" "82" "a6" + b"reason".hex() + "a4" + b"done".hex() + "a7" + b"summary".hex() + "80"),
     (Error("wrong-step", "x"), "920c" "82" "a4" + b"code".hex() + "aa" + b"wrong-step".hex() + "a7" + b"message".hex() + "a178"),
+    (Notice(2, "pd"), "920d" "82" "a7" + b"dropped".hex() + "02" "a6" + b"active".hex() + "a27064"),  # revision 17
     # Frozen from the codec when protocol v1 was fixed (SPEC.md §9 annotates HELLO and WELCOME).
     (Hello("pantocosim/1", "controller", "pd"),
      "920287a870726f746f636f6cac70616e746f636f73696d2f31a4726f6c65aa636f6e74726f6c6c6572a46e616d65a27064"
@@ -65,6 +66,7 @@ ALL = [
     SwapResult(True, "lqr", 5, 5), SwapResult(False, "x", None, None, "unknown"),
     Activate(9, ((9.0, 1.0),)), Deactivate(9, True),
     Bye("finished", {"steps": 3}), Error("malformed", "bad"),
+    Hello("pantocosim/1", "observer", "eye", watch=True), Notice(0), Notice(12, "lqr"),
 ]
 
 

@@ -27,7 +27,7 @@ from protocol.codec import decode, encode
 from protocol.framing import FrameBuffer, frame
 from protocol.lockstep import TRANSITIONS, Side, St
 from protocol.messages import (
-    PROTOCOL, ROLES, Activate, Bye, ControlSignal, Deactivate, Error, Hello, MsgType, Reject,
+    PROTOCOL, ROLES, Activate, Bye, ControlSignal, Deactivate, Error, Hello, MsgType, Notice, Reject,
     ServerHello, Signal, Swap, SwapResult, Welcome,
 )
 
@@ -241,7 +241,7 @@ def test_every_state_is_described():
 # One full message of every map type: every optional field set away from its default.
 FULL = {
     MsgType.SERVER_HELLO: ServerHello(PROTOCOL, "p", b"n" * 16),
-    MsgType.HELLO: Hello(PROTOCOL, "controller", "pd", b"a" * 32, True, True, True),
+    MsgType.HELLO: Hello(PROTOCOL, "controller", "pd", b"a" * 32, True, True, True, True),
     MsgType.WELCOME: Welcome("s", 0.001, 0.5, 10, (Signal("x", "m"),), (ControlSignal("f", "N", -1.0, 1.0),),
                              {"m": 1.0}, "h", False, 3, 1.5, {"kp": 2.0}),
     MsgType.REJECT: Reject("busy", "r"),
@@ -251,6 +251,7 @@ FULL = {
     MsgType.DEACTIVATE: Deactivate(8, True),
     MsgType.BYE: Bye("finished", {"steps": 10}),
     MsgType.ERROR: Error("malformed", "m"),
+    MsgType.NOTICE: Notice(3, "pd"),
 }
 
 _LITERALS = {"nil": None, "true": True, "false": False, '""': "", "{}": {}, "[]": []}

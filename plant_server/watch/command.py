@@ -1,0 +1,168 @@
+"""plant-server watch ENDPOINT: connect to a running plant as an observer (HELLO watch) and
+show it live: on a terminal one line refreshed in place, piped one line per second, with
+--plot a matplotlib window of the signal's last seconds. The run never waits for the view:
+a view that falls behind loses steps and says how many (SPEC.md §4.13)."""
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+from collections import deque
+from typing import Callable
+
+from protocol import errors as E
+from protocol.handshake import client_handshake
+from protocol.messages import Bye, Control, Notice, State
+from protocol.transports import connect
+from protocol.transports.token import load_token
+
+from plant_server.watch.view import LiveView
+
+TTY_REFRESH_S = 0.25
+PIPE_REFRESH_S = 1.0
+PLOT_SECONDS = 10.0  # simulated seconds in the --plot window
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "watch", help="watch a running plant live (an observer: it never slows the run)",
+        description="Connect to a running plant as an observer and show the step, the time, a signal's "
+        "mean / std / min over the last second and the active controller, until the run ends. A view "
+        "slower than the run skips steps (and says how many); the run never waits for it.",
+        epilog="examples:\n  plant-server serve scenarios/pd.toml --endpoint tcp://127.0.0.1:7447 &\n"
+               "  plant-server watch tcp://127.0.0.1:7447\n"
+               "  plant-server watch tcp://127.0.0.1:7447 --plot --signal z_head\n"
+               "exit status: 0 the run finished; 1 the connection was lost or refused; 2 bad usage.",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("endpoint", metavar="ENDPOINT", help="the plant's endpoint, e.g. tcp://127.0.0.1:7447")
+    p.add_argument("--signal", default="contact_force", help="the measurement to summarize (default contact_force)")
+    p.add_argument("--plot", action="store_true", help="also a live matplotlib window of the signal")
+    p.add_argument("--name", default="watch", help="this observer's name in the plant's events")
+    p.add_argument("--timeout", type=float, default=3600.0, metavar="S",
+                   help="give up after S seconds without a message (default 3600: a plant may wait long "
+                        "for its controller)")
+    p.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config for zenoh:// endpoints")
+    p.set_defaults(func=main)
+
+
+def watch(endpoint: str, *, signal: str = "contact_force", name: str = "watch", token: bytes | None = None,
+          timeout: float = 3600.0, on_message: Callable[[LiveView, float], None] = lambda view, now: None,
+          zenoh_config: str | None = None) -> LiveView:
+    """Observe the run at `endpoint` until it ends; `on_message(view, now)` after each message.
+    Returns the view; `view.ended` says how it ended ("finished", or the error)."""
+    options = {"zenoh_config": zenoh_config} if zenoh_config and endpoint.startswith("zenoh://") else {}
+    conn = connect(endpoint, min(timeout, 10.0), **options)
+    ch, welcome = client_handshake(conn, name=name, role="observer", token=token, timeout=min(timeout, 10.0),
+                                   watch=True)
+    view = LiveView(welcome, signal)
+    try:
+        while view.ended is None:
+            m = ch.recv(timeout)
+            now = time.monotonic()
+            if isinstance(m, State):
+                view.state(m.k, m.y, now)
+            elif isinstance(m, Control):
+                view.control(m.k, m.u)
+            elif isinstance(m, Notice):
+                view.notice(m.dropped, m.active)
+            elif isinstance(m, Bye):
+                view.end(m.reason)
+            on_message(view, now)
+    except E.PantocosimError as e:
+        view.end(f"lost: {e}")
+    finally:
+        ch.close()
+    return view
+
+
+class _Printer:
+    """Prints the view's line: in place on a terminal, one line per period when piped."""
+
+    def __init__(self, stream, tty: bool):
+        self.stream, self.tty = stream, tty
+        self.period = TTY_REFRESH_S if tty else PIPE_REFRESH_S
+        self.last = -1e9
+
+    def __call__(self, view: LiveView, now: float) -> None:
+        if now - self.last < self.period and view.ended is None:
+            return
+        self.last = now
+        if self.tty:
+            self.stream.write("\r" + view.line(now) + "\x1b[K")
+        else:
+            self.stream.write(view.line(now) + "\n")
+        self.stream.flush()
+
+
+def main(args) -> int:
+    printer = _Printer(sys.stdout, sys.stdout.isatty())
+    kw = dict(signal=args.signal, name=args.name, token=load_token(), timeout=args.timeout,
+              zenoh_config=args.zenoh_config)
+    try:
+        if args.plot:
+            view = _watch_with_plot(args.endpoint, printer, kw)
+        else:
+            view = watch(args.endpoint, on_message=printer, **kw)
+    except KeyError as e:  # no such signal
+        print(f"plant-server watch: {e.args[0]}", file=sys.stderr)
+        return 2
+    except (E.ConnectError, E.Rejected, E.ConfigError) as e:
+        print(f"plant-server watch: {e}", file=sys.stderr)
+        return 1
+    if printer.tty:
+        sys.stdout.write("\n")
+    return 0 if view.ended in ("finished", "window closed") else 1
+
+
+def _watch_with_plot(endpoint: str, printer: _Printer, kw: dict) -> LiveView:
+    """The receive loop on a thread, the window on the main thread (matplotlib wants it)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation
+
+    points: deque = deque()
+    box: dict = {}
+
+    def on_message(view: LiveView, now: float) -> None:
+        printer(view, now)
+        if view.recent and (not points or points[-1][0] != view.recent[-1][1]):
+            k, value = view.recent[-1][1], view.recent[-1][2]
+            points.append((k, value))
+            while points and (k - points[0][0]) * view.dt > PLOT_SECONDS:
+                points.popleft()
+        box["view"] = view
+
+    def receive():
+        try:
+            box["result"] = watch(endpoint, on_message=on_message, **kw)
+        except BaseException as e:  # shown by main, after the window closes
+            box["error"] = e
+
+    t = threading.Thread(target=receive, name="pantocosim-watch", daemon=True)
+    t.start()
+    fig, ax = plt.subplots()
+    (line,) = ax.plot([], [])
+    ax.set_xlabel("t [s]")
+
+    def update(_frame):
+        view = box.get("view")
+        if view is not None and points:
+            ks, vs = zip(*list(points))
+            line.set_data([view.t0 + k * view.dt for k in ks], vs)
+            ax.set_ylabel(f"{view.signal} [{view.unit}]")
+            ax.set_title(view.line(time.monotonic())[:90], fontsize=8)
+            ax.relim()
+            ax.autoscale_view()
+        return (line,)
+
+    anim = FuncAnimation(fig, update, interval=200, cache_frame_data=False)  # noqa: F841 (kept alive)
+    plt.show()  # until the window is closed
+    if t.is_alive():  # closed before the run ended: the receiving thread ends with the process
+        view = box.get("view")
+        if view is None:
+            raise E.ConnectError("the window was closed before the plant sent anything")
+        view.end("window closed")
+        return view
+    if "error" in box:
+        raise box["error"]
+    return box["result"]

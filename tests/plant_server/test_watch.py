@@ -1,0 +1,60 @@
+"""plant-server watch: the live view's numbers (pure), and the command on a live run, all
+real processes (serve, a controller, watch piped: one line per second)."""
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, spawn_controller
+from plant_server.watch.view import LiveView
+from protocol.messages import ControlSignal, Signal, Welcome
+
+WELCOME = Welcome("s", 0.001, 0.5, 100, (Signal("x", "m"), Signal("contact_force", "N")),
+                  (ControlSignal("f", "N", -1.0, 1.0),), {}, "", False)
+
+
+def test_the_view_summarizes_the_last_second_of_the_signal():
+    v = LiveView(WELCOME)
+    for k, (now, fc) in enumerate([(0.0, 500.0), (1.5, 100.0), (1.8, 120.0), (2.2, 80.0)]):
+        v.state(k, [0.0, fc], now)
+    v.notice(7, "pd")
+    s = v.stats(2.2)  # the window is (1.2, 2.2]: 100, 120, 80
+    assert s["n"] == 3 and s["mean"] == pytest.approx(100.0) and s["min"] == 80.0
+    assert s["std"] == pytest.approx((800 / 3) ** 0.5) and s["k"] == 3 and s["t"] == pytest.approx(0.503)
+    assert s["active"] == "pd" and s["dropped"] == 7
+    line = v.line(2.2)
+    assert line.startswith("step 3/100  t 0.503 s  contact_force [N] last 1 s: mean 100.0 std 16.3 min 80.0")
+    assert "controller pd" in line and "7 steps not shown" in line
+
+
+def test_the_view_says_what_the_plant_offers_for_an_unknown_signal():
+    with pytest.raises(KeyError, match="no measurement 'z'; it offers: x, contact_force"):
+        LiveView(WELCOME, signal="z")
+
+
+def test_watch_shows_a_live_run_one_line_per_second_when_piped(tmp_path):
+    port_line = []
+    serve = subprocess.Popen([sys.executable, "-m", "plant_server", "serve", str(ROOT / "scenarios" / "pd.toml"),
+                              "--endpoint", "tcp://127.0.0.1:0", "--out", str(tmp_path / "run"), "--no-plots",
+                              "--quiet", "--set", "run.duration=3.0", "--realtime", "1"],
+                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    watch = ctl = None
+    try:
+        port_line.append(serve.stderr.readline())
+        endpoint = port_line[0].split("listening on ")[1].split()[0]
+        watch = subprocess.Popen([sys.executable, "-m", "plant_server", "watch", endpoint],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        # the controller starts the run; the observer may be admitted a little after step 0
+        ctl = spawn_controller("pd", endpoint, "--name", "pd")
+        out, err = watch.communicate(timeout=120)
+        assert watch.returncode == 0, err
+        assert serve.wait(60) == 0 and ctl.wait(60) == 0
+    finally:
+        for p in (serve, watch, ctl):
+            if p is not None and p.poll() is None:
+                p.kill()
+    lines = out.splitlines()
+    steps = [ln for ln in lines if ln.startswith("step ")]
+    assert len(steps) >= 2 and "contact_force [N] last 1 s: mean" in steps[0] and "controller pd" in steps[0]
+    assert steps[-1].startswith("step 2999/3000") and steps[-1].endswith("[finished]")
+    assert "\r" not in out  # piped: whole lines, no refresh in place
