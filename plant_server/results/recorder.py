@@ -22,7 +22,8 @@ from plant_server.results.format import (EVENTS_FILE, RECORDING_KIND, RECORDING_
                                          SUMMARY_FILE, TAG_FRAMES, TAG_HEADER, TAG_NAMES, TAG_ROWS, TAG_SHADOWS,
                                          TRACE_FILE, trace_header)
 from plant_server.results.json_file import json_default, write_json_atomic
-from protocol.framing import frame
+from plant_server.results.pipe_pump import PipePump
+from plant_server.results.wire_records import take, tap_into
 
 
 class Recorder:
@@ -41,7 +42,7 @@ class Recorder:
         self.trace_every = max(1, int(trace_every))  # only steps k % trace_every == 0 get a row
         self.ncols = 1 + len(measurements) + len(controls) + 1  # k, y, u, controller index
         self._rows = array("d")
-        self._frames: list = []       # wire recording records, handed over at flush
+        self._frames = bytearray()    # wire recording records (wire_records.py), handed over at flush
         self._shadows: list = []      # shadow controllers' answers
         self._names: list[str] = []   # controller names; the trace's last column indexes them
         self._ctrl = 0.0
@@ -59,6 +60,7 @@ class Recorder:
             [sys.executable, "-m", "plant_server.results.trace_writer"], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, cwd=os.getcwd(), env=_child_env())
         _widen_pipe(self._writer.stdin.fileno())
+        self._pump = PipePump(self._writer.stdin)
         rec_header = {"kind": RECORDING_KIND, "version": RECORDING_VERSION, "dt": dt, "t0": t0,
                       "measurements": [list(m) for m in measurements], "controls": [list(c) for c in controls],
                       "run": run_meta or {}}
@@ -68,9 +70,8 @@ class Recorder:
             "controls": [c[0] for c in controls]}, default=json_default).encode())
         self._events = open(self.dir / EVENTS_FILE, "a")
 
-    def _send(self, payload: bytes) -> None:
-        self._writer.stdin.write(frame(payload, 1 << 30))
-        self._writer.stdin.flush()
+    def _send(self, payload) -> None:
+        self._pump.send(payload)  # never blocks: a thread of its own writes to the pipe
 
     def step(self, k: int, y, u) -> None:
         """One row: k, y_k, u_k (the writer adds t_k = t0 + k*dt, computed, never accumulated)."""
@@ -98,11 +99,7 @@ class Recorder:
         """A channel tap that records every frame of connection `conn`, both ways."""
         if not self.recording:
             return None
-        frames, clock = self._frames, time.monotonic
-
-        def tap(direction: str, payload: bytes, k) -> None:
-            frames.append((clock(), direction, conn, k, payload))
-        return tap
+        return tap_into(self._frames, conn)
 
     def shadow(self, k: int, name: str, u) -> None:
         self._shadows.append([k, name, *u])
@@ -115,13 +112,14 @@ class Recorder:
                 rows, self._rows = self._rows, array("d")
                 self.rows_written += self._pending
                 self._pending = 0
-                self._send(TAG_ROWS + rows.tobytes())
-            for tag, items in ((TAG_FRAMES, self._frames), (TAG_SHADOWS, self._shadows)):
-                n = len(items)  # taken in place: taps on other threads keep appending
-                if n:
-                    chunk = items[:n]
-                    del items[:n]
-                    self._send(tag + msgpack.packb(chunk, use_bin_type=True))
+                self._send(lambda: TAG_ROWS + rows.tobytes())
+            if self._frames:
+                self._send(TAG_FRAMES + take(self._frames))
+            n = len(self._shadows)  # taken in place: the loop appends, only between flushes
+            if n:
+                chunk = self._shadows[:n]
+                del self._shadows[:n]
+                self._send(lambda: TAG_SHADOWS + msgpack.packb(chunk, use_bin_type=True))
 
     def event(self, kind: str, **fields) -> None:
         """Append one event, after handing the writer every row so far."""
@@ -145,6 +143,7 @@ class Recorder:
         if self._result is not None:
             return
         self.flush()
+        self._pump.close()
         with self._lock:
             try:
                 self._events.close()

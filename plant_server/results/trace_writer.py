@@ -9,7 +9,7 @@ Wire (stdin): frames of protocol.framing, each starting with a tag byte (format.
   H  JSON header {"dir", "header", "ncols", "t0", "dt", "cpus", "recording": bool}
   R  rows [k, y..., u..., controller index] as native float64
   N  JSON {"names": [...]}: controller names by index (the trace's controller column)
-  F  msgpack array of recording records [t_mono, dir, conn, k, payload]
+  F  recording records in wire_records.py's binary form; written as [t_mono, dir, conn, k, payload]
   S  msgpack array of shadow answers [k, name, u...]
 EOF ends it, also when the parent dies (even kill -9): everything received is written.
 It ignores SIGINT, SIGTERM and SIGHUP: a Ctrl-C reaches the whole process group, and the
@@ -32,6 +32,7 @@ import msgpack
 
 from plant_server.results.format import (RECORDING_FILE, SHADOW_FILE, TAG_FRAMES, TAG_HEADER, TAG_NAMES, TAG_ROWS,
                                          TAG_SHADOWS, TRACE_FILE, shadow_header)
+from plant_server.results.wire_records import records
 from protocol.framing import FrameBuffer
 
 
@@ -109,7 +110,7 @@ class Writer:
         if self.recording is None:
             return
         pack = msgpack.Packer(use_bin_type=True).pack
-        self._write(self.recording, b"".join(pack(r) for r in msgpack.unpackb(chunk, raw=False)))
+        self._write(self.recording, b"".join(pack(r) for r in records(chunk)))
 
     def shadow_chunk(self, chunk: bytes) -> None:
         if self.shadow is None:

@@ -89,6 +89,7 @@ class PlantServer:
                         lambda: self._k)
             return
         if a.hello.role == "observer":
+            a.channel.tap = None  # its handshake is in the wire recording; copies of steps are not
             self._observers = self._observers + (ObserverFeed(a.channel, a.hello, self.rec.event),)
             return
         peer = Peer(a.hello.name, a.channel, a.hello, shadow=a.hello.shadow)
