@@ -60,8 +60,10 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, e.g. plant.speed=300; repeatable")
     p.add_argument("--out", type=Path, metavar="DIR", help="results folder (default: the scenario's output.dir)")
-    p.add_argument("--no-pin", action="store_true",
-                   help="do not pin plant and controller to one CPU (pinning is the default for local runs)")
+    p.add_argument("--pin", metavar="auto|none|N",
+                   help="pin plant and controllers to one CPU: auto (the default for local runs: the least "
+                        "busy CPU), none, or the CPU number N (overrides transport.pin)")
+    p.add_argument("--no-pin", action="store_true", help="the same as --pin none")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.add_argument("--realtime", nargs="?", const=1.0, type=float, metavar="FACTOR",
@@ -202,7 +204,7 @@ def _run(args, serve: bool) -> int:
     sc = load_scenario(args.scenario, sets)
     bar = None if args.quiet else ProgressBar(sc.n_steps, label=sc.name)
     res = run_scenario(sc, out_dir=args.out, transport=getattr(args, "transport", None),
-                       pin=False if args.no_pin else None, progress=bar, plots=False if args.no_plots else None,
+                       pin="none" if args.no_pin else args.pin, progress=bar, plots=False if args.no_plots else None,
                        endpoint=getattr(args, "endpoint", None), spawn_controller=not serve)
     if res.exit_status is not None:
         print(f"plant-server: {res.error}; results so far in {res.out_dir}/ (last complete step "

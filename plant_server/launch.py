@@ -9,7 +9,6 @@ import controller_client lazily; controllers still learn the plant only from WEL
 """
 from __future__ import annotations
 
-import os
 import secrets
 import sys
 import threading
@@ -60,15 +59,11 @@ def build_plant(sc: Scenario):
         raise ScenarioError(sc.source, [f"plant: {e}"]) from None
 
 
-def pin_to_one_cpu() -> int | None:
-    """Pin this process (and so the controller it spawns) to one CPU: a lockstep round trip
-    between two processes costs ~11 µs on one CPU against ~85 µs across two here."""
-    try:
-        cpu = sorted(os.sched_getaffinity(0))[-1]
-        os.sched_setaffinity(0, {cpu})
-        return cpu
-    except (AttributeError, OSError):
-        return None
+def pin_to_one_cpu(choice: str | int = "auto") -> int | None:
+    """Pin this process (and so the controller it spawns) to one CPU (cpu_pin.py): a lockstep
+    round trip between two processes costs ~11 µs on one CPU against ~85 µs across two here."""
+    from .cpu_pin import pin
+    return pin(choice)
 
 
 def scenario_meta(sc: Scenario, plant) -> dict:
@@ -106,7 +101,7 @@ def controllers_of(sc: Scenario) -> list[ControllerSpec]:
 
 
 def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | None = None,
-                 pin: bool | None = None, progress=None, plots: bool | None = None,
+                 pin: bool | str | int | None = None, progress=None, plots: bool | None = None,
                  endpoint: str | None = None, spawn_controller: bool = True) -> RunResult:
     """The main job. `spawn_controller=False` is `serve`: wait for controllers from outside."""
     kind = parse_endpoint(endpoint).kind if endpoint else (transport or sc.transport.kind)
@@ -123,15 +118,17 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
         spawn_controller = False
     else:
         check_bind(ep, token)
-    if (pin if pin is not None else sc.transport.pin) and kind != "inline":  # one thread: nothing to pin together
-        pin_to_one_cpu()
+    from .cpu_pin import parse_pin
+    choice = parse_pin(pin if pin is not None else sc.transport.pin)
+    if choice != "none" and kind != "inline":  # inline: one thread, nothing to keep together
+        pin_to_one_cpu(choice)
     plant = build_plant(sc)
     problems = plant_problems(sc, plant) + _controller_problems(sc) if spawn_controller else plant_problems(sc, plant)
     if problems:
         raise ScenarioError(sc.source, problems)
     n = sc.n_steps
     # The controllers run starts are the only ones it admits: each proves a secret made for this run.
-    secret = secrets.token_urlsafe(32).encode() if spawn_controller and kind != "memory" else None
+    secret = secrets.token_urlsafe(32).encode() if spawn_controller and kind not in ("memory", "inline") else None
     out = Path(out_dir) if out_dir else sc.results_dir()
     swaps = tuple(ScheduledSwap(sw.step if sw.step is not None else int(round(sw.at / sc.run.dt)), sw.to)
                   for sw in sc.swaps)

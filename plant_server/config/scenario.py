@@ -93,7 +93,7 @@ class TransportCfg:
     kind: str
     endpoint: str
     max_frame: int
-    pin: bool
+    pin: str | int  # "auto" (true), "none" (false) or a CPU number: plant_server/cpu_pin.py
     raw: RawSettings = field(default_factory=RawSettings)  # [transport.raw]: raw+tcp:// (Simulink)
 
 
@@ -344,7 +344,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         raw_settings = RawSettings()
     transport = TransportCfg(kind=kind, endpoint=t.string("endpoint", default_ep),
                              max_frame=t.integer("max_frame", 1 << 20, lo=1024, hi=1 << 30),
-                             pin=t.boolean("pin", True), raw=raw_settings)
+                             pin=_pin(t), raw=raw_settings)
 
     o = c.section("output", ("dir", "flush_every", "plots", "recording", "trace_every"))
     output = OutputCfg(dir=o.string("dir", "results/{scenario}"),
@@ -397,3 +397,14 @@ def _expectation(c: Checker, key: str, spec: Any) -> Expectation | None:
             and rel is None and ab is None:
         c.problem(f"{path}: a number needs a tolerance, rel = … or abs = …")
     return Expectation(key=key, value=spec.get("value"), rel=rel, abs=ab)
+
+
+def _pin(t) -> str | int:
+    from plant_server.cpu_pin import parse_pin
+    value = t.t.get("pin", True)
+    try:
+        return parse_pin(value)
+    except ConfigError:
+        t.problems.append(f"{t._p('pin')}: expected auto, none, true, false or a CPU number, got {value!r}")
+        return "auto"
+
