@@ -19,6 +19,10 @@ from .messages import (
 
 _STATE = int(MsgType.STATE)
 _CONTROL = int(MsgType.CONTROL)
+# One Packer for the per-step messages: msgpack.packb builds a new one per call (~1 µs of a
+# step). Shared by every thread: packing a list of exact ints and floats runs in C from start
+# to end without calling back into Python, so no other thread can run in between.
+_pack_step = msgpack.Packer().pack
 
 
 # --- encoding ------------------------------------------------------------------------
@@ -26,11 +30,11 @@ _CONTROL = int(MsgType.CONTROL)
 
 def encode_state(k: int, y) -> bytes:
     """Hot path: STATE without building a dataclass first."""
-    return msgpack.packb([_STATE, k, *map(float, y)])
+    return _pack_step([_STATE, k, *map(float, y)])
 
 
 def encode_control(k: int, u) -> bytes:
-    return msgpack.packb([_CONTROL, k, *map(float, u)])
+    return _pack_step([_CONTROL, k, *map(float, u)])
 
 
 def _welcome_map(m: Welcome) -> dict[str, Any]:

@@ -46,8 +46,11 @@ class TcpConnection:
         self.closed = False
 
     def send(self, payload: bytes) -> None:
+        n = len(payload)
+        if n > self._max_frame:
+            frame(payload, self._max_frame)  # raises the LocalProtocolError that says so
         try:
-            self._sock.sendall(frame(payload, self._max_frame))
+            self._sock.sendall(n.to_bytes(4, "big") + payload)  # protocol.framing's header, inline
         except OSError as e:
             if e.errno in _WOULD_BLOCK:
                 raise PeerTimeout(f"peer has not read for {_SEND_TIMEOUT:g} s (send buffer full)",
@@ -56,9 +59,10 @@ class TcpConnection:
             raise PeerClosed(f"connection lost while sending ({e.strerror or e})", peer=self.peer) from None
 
     def recv(self, timeout: float) -> bytes:
-        payload = self._buf.next_frame()
-        if payload is not None:
-            return payload
+        if self._buf.pending:  # a frame may be buffered already (the lockstep: rarely)
+            payload = self._buf.next_frame()
+            if payload is not None:
+                return payload
         deadline = time.monotonic() + timeout
         remaining = timeout
         while True:
