@@ -3,7 +3,7 @@ the payload bytes as they went over the wire, appended to one bytearray by the t
 stepping loop's and the handshake threads'). Packing them into the recording's msgpack
 records (results/format.py) is the writer process's job, off the stepping loop.
 
-Record: >d t_monotonic, B direction (0 tx, 1 rx), q step (-1: none), I payload length,
+Record: >d t_monotonic, B direction (its index in DIRECTIONS), q step (-1: none), I payload length,
 B connection-name length, the name (UTF-8), the payload.
 """
 from __future__ import annotations
@@ -12,17 +12,19 @@ import struct
 import time
 
 HEADER = struct.Struct(">dBqIB")
-_DIRS = ("tx", "rx")
+# a Channel's taps say tx / rx; the raw transport's (transports/raw.py) the bare numbers' raw-tx / raw-rx
+DIRECTIONS = ("tx", "rx", "raw-tx", "raw-rx")
+_CODE = {d: i for i, d in enumerate(DIRECTIONS)}
 
 
 def tap_into(buf: bytearray, conn: str):
     """A channel tap (protocol.channel.Tap) that appends a record per payload to `buf`."""
     name = conn.encode()[:255]
-    pack, clock, n = HEADER.pack, time.monotonic, len(name)
+    pack, clock, n, code = HEADER.pack, time.monotonic, len(name), _CODE
 
     def tap(direction: str, payload: bytes, k) -> None:
         # one += per record: taps on other threads append whole records, never interleaved
-        buf.extend(pack(clock(), direction == "rx", -1 if k is None else k, len(payload), n) + name + payload)
+        buf.extend(pack(clock(), code[direction], -1 if k is None else k, len(payload), n) + name + payload)
     return tap
 
 
@@ -41,5 +43,5 @@ def records(chunk: bytes):
         pos += size
         conn = chunk[pos:pos + n].decode()
         pos += n
-        yield [t, _DIRS[d], conn, None if k < 0 else k, chunk[pos:pos + length]]
+        yield [t, DIRECTIONS[d], conn, None if k < 0 else k, chunk[pos:pos + length]]
         pos += length
