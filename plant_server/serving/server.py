@@ -171,9 +171,8 @@ class PlantServer:
                 self._shadow_recv(k)
             rec.step(k, y, u)
             hist.append((k, y))
-            if self._observers:
-                for feed in self._observers:
-                    feed.put(k, y, u, roster.active.name)
+            for feed in self._observers:  # copies to watchers (serving/observers.py), usually none
+                feed.put(k, y, u, roster.active.name)
             try:
                 y = plant.step(u)
             except Exception as e:  # the plant itself failed (e.g. a non-finite state)
