@@ -14,7 +14,8 @@ _STATS = ("mean", "std", "max", "min", "stat_max", "stat_min", "loss_pct", "n", 
 SUMMARY_SHAPE: dict = {
     **{k: LEAF for k in ("complete", "steps", "n_steps", "last_complete_step", "wall_s", "steps_per_s", "transport",
                          "trace_sha256", "scenario_hash", "error", "rows", "trace_truncated")},
-    **{k: OPEN for k in ("controllers", "segments", "periods", "shadows", "plots", "notes", "bands", "roll")},
+    **{k: OPEN for k in ("controllers", "segments", "periods", "shadows", "plots", "notes", "bands", "roll",
+                         "realtime")},  # realtime: {factor, lateness_us: {p50, p99, max}, overruns} or null
     "step_time_us": ("p50", "p99", "max"),
     "contact_force": _STATS, "contact_force_unfiltered": _STATS,
     "head": ("span_index", "pp_per_span", "pp_max", "pp_mean", "mean", "std", "max", "min"),
