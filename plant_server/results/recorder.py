@@ -47,7 +47,7 @@ class Recorder:
         self._ctrl = 0.0
         self.recording = recording
         self._pending = 0
-        self._lock = threading.Lock()  # events arrive from handshake threads too
+        self._lock = threading.Lock()  # rows, events and flushes: events arrive from handshake threads too
         self.rows_written = 0
         self.last_step: int | None = None
         self._result: dict | None = None
@@ -76,12 +76,13 @@ class Recorder:
         self.last_step = k
         if k % self.trace_every:
             return
-        rows = self._rows
-        rows.append(k)
-        rows.extend(y)
-        rows.extend(u)
-        rows.append(self._ctrl)
-        self._pending += 1
+        with self._lock:  # a handshake thread's event may flush right now: never half a row
+            rows = self._rows
+            rows.append(k)
+            rows.extend(y)
+            rows.extend(u)
+            rows.append(self._ctrl)
+            self._pending += 1
         if self._pending >= self.flush_every:
             self.flush()
 
