@@ -173,6 +173,7 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                         controller_params=sc.controller.params, transport=kind, swaps=swaps,
                         history=sc.run.swap_history, on_controller_loss=sc.run.on_controller_loss,
                         hold_timeout=sc.run.hold_timeout, start_deadline=sc.run.start_deadline,
+                        shadow_lag=sc.run.shadow_lag,
                         wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else ())
     fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
     children: list[_ControllerProcess] = []

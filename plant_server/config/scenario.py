@@ -43,6 +43,7 @@ class RunCfg:
     fallback: str
     swap_history: int
     start_deadline: float
+    shadow_lag: int
 
 
 @dataclass(frozen=True)
@@ -232,7 +233,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
                      "expect")
     r = c.section("run", ("duration", "distance", "dt", "substeps", "seed", "step_deadline",
                           "handshake_timeout", "connect_timeout", "on_controller_loss", "t0", "x0",
-                          "hold_timeout", "fallback", "swap_history", "start_deadline"))
+                          "hold_timeout", "fallback", "swap_history", "start_deadline", "shadow_lag"))
     duration = r.number("duration", None, lo=0.0, lo_open=True, unit="s")
     distance = r.number("distance", None, lo=0.0, lo_open=True, unit="m")
     if duration is not None and distance is not None:
@@ -251,7 +252,8 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         t0=r.number("t0", 0.0, unit="s"), x0=r.number("x0", 0.0, unit="m"),
         hold_timeout=r.number("hold_timeout", 60.0, lo=0.0, lo_open=True, unit="s"),
         fallback=r.string("fallback", "passive"), swap_history=r.integer("swap_history", 10, lo=1, hi=100000),
-        start_deadline=r.number("start_deadline", 60.0, lo=0.0, lo_open=True, unit="s"))
+        start_deadline=r.number("start_deadline", 60.0, lo=0.0, lo_open=True, unit="s"),
+        shadow_lag=r.integer("shadow_lag", 1000, lo=1))
 
     p = c.section("plant", ("model", "catenary", "catenary_params", "direction", "preload", "speed",
                             "speed_profile", "actuator", "actuator_params", "overrides"))

@@ -35,6 +35,7 @@ class ServeOptions:
     hold_timeout: float = 60.0
     wait_for: tuple[str, ...] = ()    # controllers started with the run: all there before step 0
     start_deadline: float = 60.0      # s for the first CONTROL of a newly active controller (gain design)
+    shadow_lag: int = 1000            # steps a shadow may fall behind before it is dropped
 
 
 class RunFailed(E.PantocosimError):
@@ -58,14 +59,15 @@ class RunOutcome:
 class RunRecorder(Protocol):
     """Where the serving loop puts what happens (plant_server/results/recorder.py's Recorder
     writes it to the results folder). The loop calls these from its own thread, except
-    `event` and `tap_for`'s taps, which the handshake threads call too: those must be
+    `event`, `shadow` and `tap_for`'s taps, which other threads call too: those must be
     thread-safe. None of them may block a step for long (the step deadline runs).
 
     `step(k, y, u)`: the row of step k: the measurements y the plant sent and the control u
     it applied; once per step, k increasing from 0, never twice (a held step is recorded
     when it is finally answered).
     `active_controller(name)`: from the next row on, controller `name` answers.
-    `shadow(k, name, u)`: shadow controller `name`'s answer to step k (recorded, not applied).
+    `shadow(k, name, u)`: shadow controller `name`'s answer to step k (recorded, not applied),
+    called from that shadow's own thread (serving/shadows.py): thread-safe too.
     `event(kind, **fields)`: one event (connected, swap, controller_lost, hold, ...), in order
     with the rows (every row before it is recorded first); fields are JSON-able.
     `tap_for(conn)`: a Tap that records every payload of connection `conn` both ways (the

@@ -21,6 +21,7 @@ from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, ServeOptions
 from plant_server.serving.roster import Peer, Roster, SwapRequest
+from plant_server.serving.shadows import ShadowFeed
 
 if TYPE_CHECKING:  # the contract only: plants/ imports the models, which serving does not need
     from plant_server.plants.base import Plant
@@ -47,7 +48,7 @@ class PlantServer:
         self.peer_alive: Callable[[], str | None] | None = None  # says why a spawned controller died
         self._pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
-        self._shadows: list[Peer] = []
+        self._shadows: list[ShadowFeed] = []
         self._history: deque = deque(maxlen=max(1, options.history))
         self._timeline: list[dict] = []
         self._k = 0
@@ -139,7 +140,7 @@ class PlantServer:
             try:
                 active.channel.send_state(k, y)
                 if self._shadows:
-                    self._shadow_send(k, y)
+                    self._feed_shadows(k, y)
                 # A controller's first answer may include its gain design (python-control, a
                 # Riccati sweep): it gets the start deadline, every later step the step deadline.
                 u = active.channel.recv_step(deadline if active is warm else self._first_deadline(),
@@ -149,8 +150,6 @@ class PlantServer:
                 u = self._lost(active, k, y, e, times)
                 if u is None:
                     continue  # a new controller takes step k again (hold)
-            if self._shadows:
-                self._shadow_recv(k)
             rec.step(k, y, u)
             hist.append((k, y))
             try:
@@ -203,7 +202,7 @@ class PlantServer:
             return
         self.roster.add_standby(peer)
         if peer.shadow:
-            self._shadows.append(peer)
+            self._shadow(peer)
         if peer.hello.takeover:
             self._queue_swap(SwapRequest(peer.name, None, f"takeover by {peer.name!r}"), k)
 
@@ -236,6 +235,11 @@ class PlantServer:
             req.finish(SwapResult(False, req.to, req.at_step, None, f"{req.to!r} left before step {k}"))
             return
         if new is not old:
+            if (feed := self._feed_of(new)) is not None and not self._unshadow(feed, k):
+                req.finish(SwapResult(False, req.to, req.at_step, None,
+                                      f"shadow {req.to!r} did not finish its last step within "
+                                      f"{self.opts.step_deadline:g} s"))
+                return
             try:
                 history = tuple((float(j), *row) for j, row in self._history)
                 new.channel.send(Activate(k, history))
@@ -248,10 +252,8 @@ class PlantServer:
                     old.channel.send(Deactivate(k))
                 except E.PantocosimError as e:
                     self._drop(old, k, e)
-            if new in self._shadows:
-                self._shadows.remove(new)
             if old is not None and old.shadow and old in self.roster.peers.values():
-                self._shadows.append(old)
+                self._shadow(old)
             self.roster.take_active(new)
             self._close_timeline(k - 1)
             self._open_timeline(new.name, k)
@@ -270,27 +272,61 @@ class PlantServer:
 
     # --- shadows ----------------------------------------------------------------------------
 
-    def _shadow_send(self, k: int, y) -> None:
-        for peer in list(self._shadows):
-            try:
-                peer.channel.send_state(k, y)
-            except E.PantocosimError as e:
-                self._drop(peer, k, e)
+    # A shadow answers on its own thread (shadows.py): the loop only hands it each STATE and
+    # drops it when it failed or fell more than run.shadow_lag steps behind.
+    def _shadow(self, peer: Peer) -> None:
+        self._shadows.append(ShadowFeed(peer, self.rec.shadow, self.opts.step_deadline, lambda: self._k))
 
-    def _shadow_recv(self, k: int) -> None:
-        for peer in list(self._shadows):
-            try:
-                u = peer.channel.recv_step(self.opts.step_deadline, CONTROL, step=k).values
-                self.rec.shadow(k, peer.name, u)
-            except E.PantocosimError as e:  # a bad shadow never disturbs the active run
-                self._drop(peer, k, e)
+    def _feed_shadows(self, k: int, y) -> None:
+        lag = self.opts.shadow_lag
+        for feed in self._shadows:
+            if feed.failure is not None:  # a bad shadow never disturbs the active run
+                self._drop(feed.peer, k, feed.failure)
+            elif feed.fed - feed.answered > lag:
+                self._drop(feed.peer, k, E.PeerTimeout(
+                    f"shadow fell {feed.behind} steps behind (run.shadow_lag = {lag}): it answers slower than "
+                    "the run steps; give it a faster controller or raise run.shadow_lag", peer=feed.peer.channel.peer))
+            else:
+                feed.feed(k, y)
+
+    def _feed_of(self, peer: Peer) -> ShadowFeed | None:
+        return next((f for f in self._shadows if f.peer is peer), None)
+
+    def _unshadow(self, feed: ShadowFeed, k: int) -> bool:
+        """The shadow stops to be activated: True once the step in hand is answered; a shadow
+        still busy after the step deadline is dropped (the swap fails)."""
+        ok = feed.stop(self.opts.step_deadline)
+        self.rec.event("shadow_stats", step=k, **feed.stats())
+        if not ok:
+            self._drop(feed.peer, k, feed.failure or E.PeerTimeout(
+                f"no answer to its last shadow step within {self.opts.step_deadline:g} s",
+                peer=feed.peer.channel.peer))
+        else:
+            self._shadows.remove(feed)
+        return ok
+
+    def _finish_shadows(self, k: int) -> None:
+        """The run is over: shadows get the step deadline to answer what they were handed;
+        one that cannot is closed without BYE (its shadow_stats say how much it left)."""
+        deadline = time.monotonic() + self.opts.step_deadline
+        for feed in self._shadows:
+            done = feed.stop(max(0.0, deadline - time.monotonic()), drain=True)
+            self.rec.event("shadow_stats", step=k, unanswered=feed.behind, **feed.stats())
+            if not done:
+                feed.abandon()
+                self.roster.drop(feed.peer)
+                feed.peer.channel.close()
+        self._shadows.clear()
 
     def _drop(self, peer: Peer, k: int, error: E.PantocosimError) -> None:
-        self.rec.event("controller_dropped", name=peer.name, step=k, error=str(error))
-        if peer in self._shadows:
-            self._shadows.remove(peer)
+        fields = {}
+        if (feed := self._feed_of(peer)) is not None:
+            self._shadows.remove(feed)
+            feed.abandon()
+            fields = {"behind": feed.behind, "answered": feed.answered, "late": feed.late}
+        self.rec.event("controller_dropped", name=peer.name, step=k, error=str(error), **fields)
         self.roster.drop(peer)
-        peer.channel.give_up(error)
+        peer.channel.give_up(error)  # ERROR only for a protocol error, and then its thread is gone
 
     # --- losing the active controller ---------------------------------------------------------
 
@@ -341,6 +377,7 @@ class PlantServer:
         raise RunFailed(f"the plant failed at step {k}: {why}", step=k) from e
 
     def _say_bye(self, n: int, wall: float) -> None:
+        self._finish_shadows(max(n - 1, 0))
         for peer in list(self.roster.peers.values()):
             try:
                 peer.channel.send(Bye("finished", {"steps": n, "wall_s": wall}))

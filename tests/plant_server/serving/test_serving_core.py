@@ -180,7 +180,9 @@ def test_a_shadow_that_breaks_is_dropped_and_the_run_goes_on(reference):
     assert run.trace() == reference and outcome.controllers[0]["to_step"] == N - 1
     assert [k for k, *_ in run.rec.shadows] == list(range(10))
     dropped = run.rec.first("controller_dropped")
-    assert dropped["name"] == "s" and dropped["step"] == 10 and "controller_lost" not in run.rec.kinds()
+    # noticed by the loop a few steps later (the shadow answers on its own thread); the error names step 10
+    assert dropped["name"] == "s" and dropped["step"] >= 10 and "step 10" in dropped["error"]
+    assert "controller_lost" not in run.rec.kinds()
 
 
 class Answers(Gain):

@@ -1,0 +1,63 @@
+"""Shadows never set the pace (issue 14, item 1): a shadow that answers after 0.5 s, or never,
+leaves the active run's speed within a range of the same run without it, the run completes,
+the shadow is dropped once it falls `run.shadow_lag` steps behind (an event says so), and
+nothing blames the good controller. Real plant and controller processes over TCP."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from conftest import LOAD_SLACK
+from test_reliability import CI, controller, events, serve, summary
+
+LAGGARD = Path(__file__).parent / "laggard.py"
+STEPS = 8000
+
+
+def _run(tmp_path: Path, shadow: str | None, *sets: str):
+    out = tmp_path / (shadow or "alone")
+    plant, ep = serve(out, "--set", f"run.duration={STEPS / 1000}", *sets)
+    procs = []
+    if shadow:
+        procs.append(controller(f"{LAGGARD}:{shadow}", ep, "--name", "laggard", "--shadow"))
+    procs.append(controller("passive", ep))
+    try:
+        code = plant.wait(120 + LOAD_SLACK)
+        err = plant.stderr.read()
+    finally:
+        for p in procs + [plant]:
+            p.kill()
+    return code, err, out
+
+
+@pytest.fixture(scope="module")
+def alone(tmp_path_factory):
+    code, err, out = _run(tmp_path_factory.mktemp("alone"), None)
+    assert code == 0, err
+    return summary(out)["steps_per_s"]
+
+
+@pytest.mark.parametrize("shadow", ["Slow", "Silent"])
+def test_a_laggard_shadow_is_dropped_and_never_slows_the_run(tmp_path, alone, shadow):
+    code, err, out = _run(tmp_path, shadow)
+    assert code == 0, err  # the run completes (a silent shadow used to abort it)
+    s = summary(out)
+    assert s["complete"] and s["steps"] == STEPS
+    assert s["steps_per_s"] > 0.5 * alone, (s["steps_per_s"], alone)  # a range, not a clock
+    ev = events(out)
+    dropped = [e for e in ev if e["event"] == "controller_dropped" and e["name"] == "laggard"]
+    assert dropped and "run.shadow_lag" in dropped[0]["error"], ev
+    assert dropped[0]["behind"] > 100  # the default lag: it fell that far behind first
+    assert not [e for e in ev if e["event"] == "controller_lost"]
+    assert "passive" not in dropped[0]["error"] and "'passive'" not in err
+
+
+def test_a_shadow_within_its_lag_is_kept_and_its_late_answers_counted(tmp_path):
+    code, err, out = _run(tmp_path, "Slow", "--set", "run.shadow_lag=100000")
+    # with a lag that allows it, even the slow one is never dropped: its answers are late
+    assert code == 0, err
+    ev = events(out)
+    assert not [e for e in ev if e["event"] == "controller_dropped"]
+    stats = [e for e in ev if e["event"] == "shadow_stats" and e["name"] == "laggard"]
+    assert stats and stats[0]["late"] >= 1 and stats[0]["answered"] >= 1
