@@ -120,6 +120,13 @@ class ConnectError(TransportError):
     code = "connect"
 
 
+class OutOfResources(TransportError):
+    """The listener could not take a connection now (no file descriptors, no buffers): the
+    listener itself is fine, accepting again later may work."""
+
+    code = "resources"
+
+
 # --- configuration -------------------------------------------------------------------
 
 

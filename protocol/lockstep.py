@@ -159,10 +159,14 @@ class Lockstep:
             self._fail(E.VersionMismatch, f"client speaks {m.protocol!r}, this server speaks "
                        f"{PROTOCOL!r}: upgrade one side", remote)
         if m.role not in ROLES:
+            if remote:  # the server answers REJECT role after its auth check (SPEC.md §6.4)
+                return
             self._fail(E.MalformedMessage, f"unknown role {m.role!r}; roles are {', '.join(ROLES)}", remote)
         self.role = m.role
 
     def _check_welcome(self, m: Welcome, remote: bool):
+        if self.role is None:
+            self._fail(E.UnexpectedMessage, "WELCOME for a HELLO of an unknown role: only REJECT may follow", remote)
         self.n_meas, self.n_ctrl = len(m.measurements), len(m.controls)
         self.next_k = m.start_step if m.active else None
 

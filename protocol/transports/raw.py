@@ -30,6 +30,7 @@ from ..endpoints import Endpoint
 from ..errors import ConfigError, ConnectError, PeerClosed, PeerTimeout, WrongLength
 from ..messages import PROTOCOL, Bye, Deactivate, Error, Hello, Reject, ServerHello, State, Welcome
 from ..raw_format import RawFormat, RawSettings
+from .tcp import accept_failure
 
 __all__ = ["RawListener", "RawConnection", "is_allowed"]
 
@@ -227,9 +228,11 @@ class RawListener:
                 if left <= 0 or not select.select([sock], [], [], left)[0]:
                     raise PeerTimeout(f"no connection within {timeout:g} s", peer=self.address)
                 conn, addr = sock.accept()
-            except (OSError, ValueError) as e:
-                if isinstance(e, PeerTimeout):
-                    raise
+            except PeerTimeout:
+                raise
+            except OSError as e:
+                raise accept_failure(e, self.address, timeout) from None
+            except ValueError as e:  # select() on a closed socket
                 raise PeerClosed(f"listener closed ({e})", peer=self.address) from None
             if is_allowed(addr[0], self.settings.allow):
                 return conn

@@ -8,13 +8,27 @@ import struct
 import time
 
 from ..endpoints import Endpoint
-from ..errors import ConnectError, PeerClosed, PeerTimeout
+from ..errors import ConnectError, OutOfResources, PeerClosed, PeerTimeout
 from ..framing import DEFAULT_MAX_FRAME, FrameBuffer, frame
 
 _RECV_CHUNK = 1 << 16
 _SEND_TIMEOUT = 30.0  # s a peer may leave our send buffer full before we call it dead
 _TIMEVAL = struct.Struct("@ll")
 _WOULD_BLOCK = (errno.EAGAIN, errno.EWOULDBLOCK)
+# accept() errors that say nothing about the listener: out of descriptors or buffers (try again
+# later), or a client that left before we took its connection (try again now).
+OUT_OF_RESOURCES = (errno.EMFILE, errno.ENFILE, errno.ENOBUFS, errno.ENOMEM)
+_CLIENT_GONE = (errno.ECONNABORTED, errno.EPROTO, errno.EPERM, errno.EINTR)
+
+
+def accept_failure(e: OSError, address: str, timeout: float):
+    """The error of protocol.errors an accept() OSError stands for (shared with raw.py)."""
+    if e.errno in OUT_OF_RESOURCES:
+        return OutOfResources(f"cannot accept a connection: {e.strerror} (errno {errno.errorcode.get(e.errno)}; "
+                              "the plant's file descriptors or buffers are used up)", peer=address)
+    if e.errno in _CLIENT_GONE:
+        return PeerTimeout(f"a client left before its connection was accepted ({e.strerror})", peer=address)
+    return PeerClosed(f"listener closed ({e.strerror or e})", peer=address)
 
 
 def _timeval(seconds: float) -> bytes:
@@ -37,13 +51,19 @@ class TcpConnection:
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, _timeval(_SEND_TIMEOUT))
         self._sock = sock
         self._buf = FrameBuffer(max_frame)
-        self._max_frame = max_frame
+        self._max_frame = max_frame   # what we send
+        self._recv_max = max_frame    # what we accept: limit_recv narrows it before authentication
         self._timeout: float | None = None
         try:
             self.peer = peer or _describe(sock.getpeername())
         except OSError:
             self.peer = peer or "tcp peer"
         self.closed = False
+
+    def limit_recv(self, limit: int | None) -> None:
+        """Accept frames of at most `limit` bytes from now on (None: the configured limit). A
+        server narrows it for the handshake: a stranger's HELLO is small."""
+        self._recv_max = self._buf.max_frame = self._max_frame if limit is None else min(limit, self._max_frame)
 
     def send(self, payload: bytes) -> None:
         try:
@@ -80,7 +100,7 @@ class TcpConnection:
                                  peer=self.peer)
             # The lockstep common case: exactly one whole frame arrived; skip the buffer.
             if not self._buf.pending and len(data) > 4 and \
-                    int.from_bytes(data[:4], "big") == len(data) - 4 <= self._max_frame:
+                    int.from_bytes(data[:4], "big") == len(data) - 4 <= self._recv_max:
                 return data[4:]
             self._buf.feed(data)
             payload = self._buf.next_frame()
@@ -129,7 +149,7 @@ class TcpListener:
         except socket.timeout:
             raise PeerTimeout(f"no connection within {timeout:g} s", peer=self.address) from None
         except OSError as e:
-            raise PeerClosed(f"listener closed ({e.strerror or e})", peer=self.address) from None
+            raise accept_failure(e, self.address, timeout) from None
         sock.settimeout(None)
         return TcpConnection(sock, max_frame=self._max_frame)
 

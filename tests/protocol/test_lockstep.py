@@ -101,10 +101,18 @@ def test_version_mismatch_names_both_versions():
 
 
 def test_unknown_role():
+    # received: a well-formed HELLO; the server answers REJECT role after its auth check (SPEC §6.4)
     srv = Lockstep(Side.SERVER)
     srv.send(ServerHello(PROTOCOL, "p", b"n"))
-    with pytest.raises(E.MalformedMessage, match="unknown role"):
-        srv.receive(Hello(PROTOCOL, "pilot", "x"))
+    srv.receive(Hello(PROTOCOL, "pilot", "x"))
+    assert srv.state is St.AWAIT_WELCOME  # only REJECT can follow
+    with pytest.raises(E.LocalProtocolError):
+        srv.send(Welcome("s", 0.001, 0.0, 1, (), (), {}, "", False))
+    # sent: our own bug, caught before it leaves
+    cli = Lockstep(Side.CLIENT)
+    cli.receive(ServerHello(PROTOCOL, "p", b"n"))
+    with pytest.raises(E.LocalProtocolError, match="unknown role"):
+        cli.send(Hello(PROTOCOL, "pilot", "x"))
 
 
 def test_messages_out_of_order():
