@@ -12,6 +12,9 @@ from protocol.transports import connect
 from protocol.transports.token import load_token
 
 
+ANSWER_GRACE = 10.0  # s beyond --timeout for the plant's answer (applied, refused or withdrawn) to arrive
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "swap", help="swap the active controller of a running plant",
@@ -28,7 +31,8 @@ def register(sub) -> None:
     p.add_argument("--at-step", type=int, metavar="K", help="the step the new controller answers first")
     p.add_argument("--name", default="swap-cli", help="this admin's name in the plant's events")
     p.add_argument("--timeout", type=float, default=30.0, metavar="S",
-                   help="seconds to wait for the plant to apply the swap (default 30)")
+                   help="seconds to wait for the plant to apply the swap (default 30); a swap not applied "
+                   "by then is withdrawn by the plant and never happens")
     p.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config for zenoh:// endpoints")
     p.set_defaults(func=main)
 
@@ -39,8 +43,8 @@ def request_swap(endpoint: str, to: str, at_step: int | None = None, *, name: st
     conn = connect(endpoint, min(timeout, 10.0), **options)
     ch, _ = client_handshake(conn, name=name, role="admin", token=token, timeout=min(timeout, 10.0))
     try:
-        ch.send(Swap(to, at_step))
-        result = ch.recv(timeout)
+        ch.send(Swap(to, at_step, timeout))  # the plant withdraws it when we stop waiting
+        result = ch.recv(timeout + ANSWER_GRACE)
         if not isinstance(result, SwapResult):
             raise E.UnexpectedMessage(f"expected SWAP_RESULT, got {result.type.name}", peer=ch.peer)
         return result
@@ -61,5 +65,5 @@ def main(args) -> int:
     if not r.ok:
         print(f"plant-server swap: refused: {r.reason}", file=sys.stderr)
         return 1
-    print(f"swapped to {r.to!r} at step {r.effective_step}")
+    print(f"swapped to {r.to!r} at step {r.effective_step}" + (f" ({r.reason})" if r.reason else ""))
     return 0

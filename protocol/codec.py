@@ -48,6 +48,8 @@ def _as_map(m: Message) -> dict[str, Any]:
         return _welcome_map(m)
     if isinstance(m, Activate):
         return {"k": m.k, "history": [list(map(float, row)) for row in m.history]}
+    if isinstance(m, Swap) and m.timeout is None:  # the optional key, sent only when it says something
+        return {"to": m.to, "at_step": m.at_step}
     return {name: getattr(m, name) for name in m.__dataclass_fields__}
 
 
@@ -93,6 +95,11 @@ _NUM = (int, float)
 
 def _number(d, key, what, **kw) -> float:
     return float(_field(d, key, _NUM, what, **kw))
+
+
+def _optional_number(d, key, what) -> float | None:
+    v = _field(d, key, (*_NUM, type(None)), what, default=None)
+    return None if v is None else float(v)
 
 
 def _server_hello(d):
@@ -161,7 +168,8 @@ _MAP_DECODERS: dict[int, Callable[[dict], Message]] = {
     MsgType.WELCOME: _welcome,
     MsgType.REJECT: lambda d: Reject(_field(d, "code", str, "REJECT"), _field(d, "reason", str, "REJECT")),
     MsgType.SWAP: lambda d: Swap(_field(d, "to", str, "SWAP"),
-                                 _field(d, "at_step", (int, type(None)), "SWAP", default=None)),
+                                 _field(d, "at_step", (int, type(None)), "SWAP", default=None),
+                                 _optional_number(d, "timeout", "SWAP")),
     MsgType.SWAP_RESULT: _swap_result,
     MsgType.ACTIVATE: _activate,
     MsgType.DEACTIVATE: lambda d: Deactivate(_field(d, "k", int, "DEACTIVATE"),

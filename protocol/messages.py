@@ -113,6 +113,7 @@ class Control:
 class Swap:
     to: str
     at_step: int | None = None
+    timeout: float | None = None  # s the admin waits: the server withdraws the swap after it
     type = MsgType.SWAP
 
 

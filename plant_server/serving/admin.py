@@ -1,6 +1,11 @@
 """Admin connections: SWAP requests from `plant-server swap`, answered with SWAP_RESULT
 once the stepping loop has applied (or refused) them. Runs on the connection's own
-handshake thread, so a slow admin never stalls a step."""
+handshake thread, so a slow admin never stalls a step.
+
+A SWAP may say how long its admin waits (`timeout`): when that passes before the swap took
+effect, it is withdrawn (SWAP_RESULT ok = false) and never applied, so an admin's answer is
+always the truth. Without one, the answer comes when the swap takes effect, is refused, or the
+run ends (SPEC.md §4.8)."""
 from __future__ import annotations
 
 from protocol import errors as E
@@ -22,15 +27,16 @@ def serve_admin(channel, hello, roster: Roster, rec, step_deadline: float, curre
             if not isinstance(m, Swap):  # the table lets an admin send nothing else
                 return
             req = SwapRequest(m.to, m.at_step, f"admin {hello.name!r}")
-            rec.event("swap_requested", by=hello.name, to=m.to, at_step=m.at_step, now=current_step())
+            rec.event("swap_requested", by=hello.name, to=m.to, at_step=m.at_step, now=current_step(),
+                      timeout=m.timeout)
             roster.request_swap(req)
-            wait = step_deadline * 4 + 60.0
-            if m.at_step is not None:
-                wait += max(0, m.at_step - current_step()) * 0.01  # generous for far-off steps
+            wait = ADMIN_IDLE_TIMEOUT if m.timeout is None else max(0.0, min(m.timeout, ADMIN_IDLE_TIMEOUT))
             if not req.done.wait(wait):
-                channel.send(SwapResult(False, m.to, m.at_step, None, "the plant did not apply the swap in time"))
-                continue
-            channel.send(req.result)
+                why = f"not applied within the admin's {m.timeout:g} s: withdrawn, it will not happen"
+                if req.withdraw(why if m.timeout is not None else "no decision within an hour: withdrawn"):
+                    rec.event("swap_withdrawn", by=hello.name, to=m.to, at_step=m.at_step, now=current_step())
+                req.done.wait(2 * step_deadline + 1.0)  # claimed by the loop: its answer is a moment away
+            channel.send(req.result or SwapResult(False, m.to, m.at_step, None, "the plant is stalled: no decision"))
     except E.PantocosimError as e:
         rec.event("admin_error", name=hello.name, error=str(e))
         channel.fail(e)

@@ -32,10 +32,30 @@ class SwapRequest:
     t_request: float = field(default_factory=time.perf_counter)
     done: threading.Event = field(default_factory=threading.Event)
     result: SwapResult | None = None
+    _claimed: bool = False
+    _withdrawn: bool = False
+    _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def finish(self, result: SwapResult) -> None:
-        self.result = result
+        if self.result is None:
+            self.result = result
         self.done.set()
+
+    def claim(self) -> bool:
+        """The loop is about to apply it: False when its admin withdrew it first."""
+        with self._lock:
+            self._claimed = not self._withdrawn
+            return self._claimed
+
+    def withdraw(self, why: str) -> bool:
+        """The admin stops waiting: True if the swap will now never be applied (else the loop
+        has it in hand, and `done` follows at once)."""
+        with self._lock:
+            if self._claimed:
+                return False
+            self._withdrawn = True
+        self.finish(SwapResult(False, self.to, self.at_step, None, why))
+        return True
 
 
 class Roster:

@@ -96,6 +96,7 @@ class PlantServer:
             self._await_active(0, self.opts.connect_timeout)
             return self._run()
         finally:
+            self._refuse_open_swaps()  # admins waiting for a far-off step get their answer now
             for ch in list(self.roster.admins):
                 ch.close()  # wakes the admin threads so that admission can join them
             for peer in list(self.roster.peers.values()):
@@ -192,7 +193,8 @@ class PlantServer:
             if req.to not in self.roster.peers and req.scheduled:
                 self._await_controller(req, k)
             self._pending.pop(0)
-            self._swap(req, k)
+            if req.claim():  # else its admin withdrew it: it never happens
+                self._swap(req, k)
 
     def _arrive(self, peer: Peer, active: bool, k: int) -> None:
         if active:
@@ -207,6 +209,10 @@ class PlantServer:
             self._queue_swap(SwapRequest(peer.name, None, f"takeover by {peer.name!r}"), k)
 
     def _queue_swap(self, req: SwapRequest, k: int) -> None:
+        if req.at_step is not None and req.at_step >= self.opts.n_steps:
+            req.finish(SwapResult(False, req.to, req.at_step, None, f"step {req.at_step} is beyond the run's "
+                                  f"last step {self.opts.n_steps - 1}"))
+            return
         if req.at_step is not None and req.at_step < k:
             req.finish(SwapResult(False, req.to, req.at_step, None, f"step {req.at_step} has passed (now {k})"))
             return
@@ -257,10 +263,19 @@ class PlantServer:
             self.roster.take_active(new)
             self._close_timeline(k - 1)
             self._open_timeline(new.name, k)
+        else:  # already the active one: nothing to send, and the answer says so
+            req.finish(SwapResult(True, req.to, req.at_step, k, f"{req.to!r} is already active"))
+            return
         took_ms = (time.perf_counter() - req.t_request) * 1e3
         self.rec.event("swap", requested_by=req.requested_by, to=req.to, previous=old.name if old else None,
                        requested_step=req.at_step, effective_step=k, took_ms=round(took_ms, 3))
         req.finish(SwapResult(True, req.to, req.at_step, k))
+
+    def _refuse_open_swaps(self) -> None:
+        reqs = self._pending + [item[1] for item in list(self.roster.inbox) if item[0] == "swap"]
+        for req in reqs:
+            req.finish(SwapResult(False, req.to, req.at_step, None, f"the run ended at step {self._k}"))
+        self._pending.clear()
 
     def _open_timeline(self, name: str, k: int) -> None:
         self._timeline.append({"name": name, "from_step": k, "to_step": None})
