@@ -43,9 +43,16 @@ def run_controller(controller: Controller, endpoint: str, *, name: str = "contro
         active = welcome.active
         # The plant may take a moment between WELCOME and step 0 (other peers, plots).
         wait = max(welcome.step_deadline, connect_timeout) if active else idle_timeout
+        last = None  # the step this controller answered last
         while True:
             try:
                 k, y = ch.recv_step(wait, STATE)
+            except E.PeerTimeout as e:
+                if not active:
+                    raise
+                since = f"CONTROL {last}" if last is not None else "WELCOME"
+                raise E.PeerTimeout(f"the plant went quiet: no STATE within {wait:g} s of {since} (the plant side "
+                                    "stalled, not this controller)", peer=e.peer) from None
             except NotAStep as other:
                 m = other.message
                 if isinstance(m, Bye):
@@ -68,6 +75,7 @@ def run_controller(controller: Controller, endpoint: str, *, name: str = "contro
             except E.LocalProtocolError:
                 raise bad_answer(name, u, k, len(welcome.controls)) from None
             answered += 1
+            last = k
             wait = welcome.step_deadline if active else idle_timeout
     except E.Rejected:
         raise

@@ -21,7 +21,7 @@ from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, ServeOptions
 from plant_server.serving.roster import Peer, Roster, SwapRequest
-from plant_server.serving.shadows import ShadowFeed
+from plant_server.serving.shadows import Shadows
 
 if TYPE_CHECKING:  # the contract only: plants/ imports the models, which serving does not need
     from plant_server.plants.base import Plant
@@ -48,7 +48,7 @@ class PlantServer:
         self.peer_alive: Callable[[], str | None] | None = None  # says why a spawned controller died
         self._pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
-        self._shadows: list[ShadowFeed] = []
+        self._shadows = Shadows(recorder, options.step_deadline, options.shadow_lag, lambda: self._k)
         self._history: deque = deque(maxlen=max(1, options.history))
         self._timeline: list[dict] = []
         self._k = 0
@@ -131,6 +131,7 @@ class PlantServer:
         wall0 = clock()
         y = plant.reset()
         k = 0
+        t_got = None  # when the last CONTROL came: the plant's own gap to the next STATE is on us
         warm = None  # the active peer that has answered at least once
         while k < n:
             self._k = k
@@ -141,14 +142,17 @@ class PlantServer:
             try:
                 active.channel.send_state(k, y)
                 if self._shadows:
-                    self._feed_shadows(k, y)
+                    for peer, why in self._shadows.feed(k, y):
+                        self._drop(peer, k, why)
                 # A controller's first answer may include its gain design (python-control, a
                 # Riccati sweep): it gets the start deadline, every later step the step deadline.
                 u = active.channel.recv_step(deadline if active is warm else self._first_deadline(),
                                              CONTROL, step=k).values
+                t_got = clock()
                 warm = active
             except (E.TransportError, E.RemoteProtocolError) as e:
-                u = self._lost(active, k, y, e, times)
+                quiet = t_start - t_got if active is warm and t_got is not None else 0.0  # its wait, not a newcomer's
+                u = self._lost(active, k, y, e, times, quiet)
                 if u is None:
                     continue  # a new controller takes step k again (hold)
             rec.step(k, y, u)
@@ -204,7 +208,7 @@ class PlantServer:
             return
         self.roster.add_standby(peer)
         if peer.shadow:
-            self._shadow(peer)
+            self._shadows.add(peer)
         if peer.hello.takeover:
             self._queue_swap(SwapRequest(peer.name, None, f"takeover by {peer.name!r}"), k)
 
@@ -241,7 +245,8 @@ class PlantServer:
             req.finish(SwapResult(False, req.to, req.at_step, None, f"{req.to!r} left before step {k}"))
             return
         if new is not old:
-            if (feed := self._feed_of(new)) is not None and not self._unshadow(feed, k):
+            if (why := self._shadows.activate(new, k)) is not None:
+                self._drop(new, k, why)
                 req.finish(SwapResult(False, req.to, req.at_step, None,
                                       f"shadow {req.to!r} did not finish its last step within "
                                       f"{self.opts.step_deadline:g} s"))
@@ -259,7 +264,7 @@ class PlantServer:
                 except E.PantocosimError as e:
                     self._drop(old, k, e)
             if old is not None and old.shadow and old in self.roster.peers.values():
-                self._shadow(old)
+                self._shadows.add(old)
             self.roster.take_active(new)
             self._close_timeline(k - 1)
             self._open_timeline(new.name, k)
@@ -285,75 +290,35 @@ class PlantServer:
         if self._timeline and self._timeline[-1]["to_step"] is None:
             self._timeline[-1]["to_step"] = k
 
-    # --- shadows ----------------------------------------------------------------------------
-
-    # A shadow answers on its own thread (shadows.py): the loop only hands it each STATE and
-    # drops it when it failed or fell more than run.shadow_lag steps behind.
-    def _shadow(self, peer: Peer) -> None:
-        self._shadows.append(ShadowFeed(peer, self.rec.shadow, self.opts.step_deadline, lambda: self._k))
-
-    def _feed_shadows(self, k: int, y) -> None:
-        lag = self.opts.shadow_lag
-        for feed in self._shadows:
-            if feed.failure is not None:  # a bad shadow never disturbs the active run
-                self._drop(feed.peer, k, feed.failure)
-            elif feed.fed - feed.answered > lag:
-                self._drop(feed.peer, k, E.PeerTimeout(
-                    f"shadow fell {feed.behind} steps behind (run.shadow_lag = {lag}): it answers slower than "
-                    "the run steps; give it a faster controller or raise run.shadow_lag", peer=feed.peer.channel.peer))
-            else:
-                feed.feed(k, y)
-
-    def _feed_of(self, peer: Peer) -> ShadowFeed | None:
-        return next((f for f in self._shadows if f.peer is peer), None)
-
-    def _unshadow(self, feed: ShadowFeed, k: int) -> bool:
-        """The shadow stops to be activated: True once the step in hand is answered; a shadow
-        still busy after the step deadline is dropped (the swap fails)."""
-        ok = feed.stop(self.opts.step_deadline)
-        self.rec.event("shadow_stats", step=k, **feed.stats())
-        if not ok:
-            self._drop(feed.peer, k, feed.failure or E.PeerTimeout(
-                f"no answer to its last shadow step within {self.opts.step_deadline:g} s",
-                peer=feed.peer.channel.peer))
-        else:
-            self._shadows.remove(feed)
-        return ok
-
-    def _finish_shadows(self, k: int) -> None:
-        """The run is over: shadows get the step deadline to answer what they were handed;
-        one that cannot is closed without BYE (its shadow_stats say how much it left)."""
-        deadline = time.monotonic() + self.opts.step_deadline
-        for feed in self._shadows:
-            done = feed.stop(max(0.0, deadline - time.monotonic()), drain=True)
-            self.rec.event("shadow_stats", step=k, unanswered=feed.behind, **feed.stats())
-            if not done:
-                feed.abandon()
-                self.roster.drop(feed.peer)
-                feed.peer.channel.close()
-        self._shadows.clear()
+    # --- shadows (shadows.py: each answers on its own thread) -------------------------------
 
     def _drop(self, peer: Peer, k: int, error: E.PantocosimError) -> None:
-        fields = {}
-        if (feed := self._feed_of(peer)) is not None:
-            self._shadows.remove(feed)
-            feed.abandon()
-            fields = {"behind": feed.behind, "answered": feed.answered, "late": feed.late}
+        fields = self._shadows.take(peer) or {}
         self.rec.event("controller_dropped", name=peer.name, step=k, error=str(error), **fields)
         self.roster.drop(peer)
         peer.channel.give_up(error)  # ERROR only for a protocol error, and then its thread is gone
 
     # --- losing the active controller ---------------------------------------------------------
 
-    def _lost(self, peer: Peer, k: int, y, error, times):
+    def _lost(self, peer: Peer, k: int, y, error, times, quiet: float = 0.0):
         """The active controller is gone or broke the protocol: record it, tell it, then apply
-        the loss policy. Returns the u for step k (fallback), None to redo step k (hold)."""
+        the loss policy. Returns the u for step k (fallback), None to redo step k (hold).
+        `quiet`: the plant's own time from the last CONTROL to STATE k; longer than the step
+        deadline (which the controller waits for each STATE), and the plant side is to blame."""
         detail = error.message
         if isinstance(error, E.PeerTimeout) and times:
             p99 = sorted(times)[int(0.99 * (len(times) - 1))]
             detail += f" (deadline {self.opts.step_deadline:g} s; p99 step time so far {p99 * 1e6:.0f} µs)"
+        blame = "plant" if quiet > self.opts.step_deadline else "controller"
         self.rec.event("controller_lost", peer=peer.channel.peer, name=peer.name, step=k, error=detail,
-                       error_code=error.code, error_type=type(error).__name__, policy=self.opts.on_controller_loss)
+                       error_code=error.code, error_type=type(error).__name__, policy=self.opts.on_controller_loss,
+                       blame=blame, plant_quiet_s=round(quiet, 6))
+        if blame == "plant":
+            detail = (f"the plant side stalled: {quiet:.3g} s passed between CONTROL {k - 1} and STATE {k} (a slow "
+                      f"plant step, the recording, or an overloaded machine), longer than the step deadline of "
+                      f"{self.opts.step_deadline:g} s that controller {peer.name!r} waits for each STATE, so it gave "
+                      f"up [{error.code}: {error.message}]. This is not the controller's fault: find what held the "
+                      "plant, or raise run.step_deadline")
         self.roster.drop(peer)
         peer.channel.give_up(error)
         self._close_timeline(k - 1)
@@ -362,6 +327,8 @@ class PlantServer:
             return self._fall_back(peer, k, y)
         if policy == "hold":
             return self._hold(peer, k, detail)
+        if blame == "plant":
+            raise RunFailed(f"run stopped at step {k}: {detail}", step=k) from None
         raise RunFailed(f"controller {peer.name!r} lost at step {k} [{error.code}]: {detail} "
                         f"({peer.channel.peer})", step=k) from None
 
@@ -392,7 +359,9 @@ class PlantServer:
         raise RunFailed(f"the plant failed at step {k}: {why}", step=k) from e
 
     def _say_bye(self, n: int, wall: float) -> None:
-        self._finish_shadows(max(n - 1, 0))
+        for peer in self._shadows.finish(max(n - 1, 0)):
+            self.roster.drop(peer)
+            peer.channel.close()
         for peer in list(self.roster.peers.values()):
             try:
                 peer.channel.send(Bye("finished", {"steps": n, "wall_s": wall}))

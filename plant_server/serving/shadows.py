@@ -11,6 +11,7 @@ the shadow's send and receive then run while the loop waits for the active contr
 from __future__ import annotations
 
 import threading
+import time
 from queue import SimpleQueue
 from typing import Callable
 
@@ -80,3 +81,68 @@ class ShadowFeed:
         except E.PantocosimError as e:
             if not self._stopping:  # a stop closes the channel under it: no failure of the shadow
                 self.failure = e
+
+
+class Shadows:
+    """Every shadow of a run (loop thread only). The loop drops what `feed` and `activate`
+    return as (peer, error): the loop owns the roster and the events of dropping."""
+
+    def __init__(self, rec, deadline: float, lag: int, current_step: Callable[[], int]):
+        self._rec, self._deadline, self._lag, self._now = rec, deadline, lag, current_step
+        self._feeds: list[ShadowFeed] = []
+
+    def __bool__(self) -> bool:
+        return bool(self._feeds)
+
+    def add(self, peer) -> None:
+        self._feeds.append(ShadowFeed(peer, self._rec.shadow, self._deadline, self._now))
+
+    def feed(self, k: int, y) -> list[tuple]:
+        """Hand STATE k to every shadow; returns those to drop (failed, or too far behind)."""
+        drop = []
+        for f in self._feeds:
+            if f.failure is not None:  # a bad shadow never disturbs the active run
+                drop.append((f.peer, f.failure))
+            elif f.fed - f.answered > self._lag:
+                drop.append((f.peer, E.PeerTimeout(
+                    f"shadow fell {f.behind} steps behind (run.shadow_lag = {self._lag}): it answers slower than "
+                    "the run steps; give it a faster controller or raise run.shadow_lag", peer=f.peer.channel.peer)))
+            else:
+                f.feed(k, y)
+        return drop
+
+    def take(self, peer) -> dict | None:
+        """`peer` stops shadowing now (dropped): its counters, or None if it was no shadow."""
+        f = next((f for f in self._feeds if f.peer is peer), None)
+        if f is None:
+            return None
+        self._feeds.remove(f)
+        f.abandon()
+        return {"behind": f.behind, "answered": f.answered, "late": f.late}
+
+    def activate(self, peer, k: int) -> E.PantocosimError | None:
+        """`peer` is to become active: it stops after the step in hand. None when its channel
+        is free for ACTIVATE (or it was no shadow), else why not (the loop drops it)."""
+        f = next((f for f in self._feeds if f.peer is peer), None)
+        if f is None:
+            return None
+        ok = f.stop(self._deadline)
+        self._rec.event("shadow_stats", step=k, **f.stats())
+        if ok:
+            self._feeds.remove(f)
+            return None
+        return f.failure or E.PeerTimeout(f"no answer to its last shadow step within {self._deadline:g} s",
+                                          peer=f.peer.channel.peer)
+
+    def finish(self, k: int) -> list:
+        """The run is over: shadows get the step deadline to answer what they were handed.
+        Returns the peers that could not (to be closed without BYE)."""
+        deadline, unfinished = time.monotonic() + self._deadline, []
+        for f in self._feeds:
+            done = f.stop(max(0.0, deadline - time.monotonic()), drain=True)
+            self._rec.event("shadow_stats", step=k, unanswered=f.behind, **f.stats())
+            if not done:
+                f.abandon()
+                unfinished.append(f.peer)
+        self._feeds.clear()
+        return unfinished
