@@ -5,6 +5,12 @@ import hashlib
 import hmac
 
 NONCE_SIZE = 16
+TOKEN_WHITESPACE = " \t\n\v\f\r"  # SPEC.md §6.1: only ASCII whitespace surrounds a token
+
+
+def strip_token(text: str) -> str:
+    """The token in `text` (a variable or a file's content): surrounding ASCII whitespace off."""
+    return text.strip(TOKEN_WHITESPACE)
 
 
 def auth_tag(token: bytes, nonce: bytes) -> bytes:

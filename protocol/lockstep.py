@@ -136,6 +136,8 @@ class Lockstep:
             check(self, m, remote)
         if t is T.WELCOME:
             nxt = _AFTER_WELCOME[self.role]
+        elif t is T.DEACTIVATE and m.leave:  # dismissed: nothing more on this connection (SPEC §4.10)
+            nxt = St.CLOSED
         self.state = nxt
 
     def _unexpected(self, m: Message, sender: Side, remote: bool):
@@ -180,6 +182,9 @@ class Lockstep:
         self.next_k = m.k + 1
 
     def _check_control(self, m: Control, remote: bool):
+        if m.k != self.last_state_k and m.k == self.last_control_k:  # e.g. after STATE k+1 went out
+            self._fail(E.DuplicateControl, f"a second CONTROL for step {m.k}: exactly one CONTROL answers "
+                       "each STATE", remote, m.k)
         if m.k != self.last_state_k:
             self._fail(E.WrongStep, f"CONTROL for step {m.k}, but the open step is "
                        f"{self.last_state_k}", remote, self.last_state_k)
@@ -196,6 +201,14 @@ class Lockstep:
         self._fail(cls, f"{name} value {i} is {v[i]!r}: values must be finite", remote, k)
 
     def _check_activate(self, m: Activate, remote: bool):
+        for row in m.history:  # [k_j, y_1 .. y_n], k_j before k (SPEC §4.9)
+            if len(row) != self.n_meas + 1:
+                self._fail(E.WrongLength, f"ACTIVATE history row has {len(row)} values, expected 1 + "
+                           f"{self.n_meas} (the step, then one per measurement)", remote, m.k)
+            if not all(map(_isfinite, row)):
+                self._fail(E.NonFiniteValue, "ACTIVATE history rows must be finite", remote, m.k)
+            if row[0] >= m.k:
+                self._fail(E.WrongStep, f"ACTIVATE history row of step {row[0]:g}, not before step {m.k}", remote, m.k)
         self.next_k = m.k
         self.last_state_k = None
 

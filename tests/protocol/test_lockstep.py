@@ -170,3 +170,38 @@ def test_admin_swap_exchange():
     assert cli.state is St.ADMIN_IDLE
     with pytest.raises(E.UnexpectedMessage):
         cli.receive(State(0, (1.0, 2.0)))
+
+
+# --- SPEC.md and the machine agree (issue 14, item 16) ------------------------------------
+
+
+def test_a_doubled_control_is_duplicate_control_also_after_the_next_state():
+    # the server sends STATE k+1 as soon as CONTROL k is in: a doubled CONTROL k arrives then
+    srv, cli = pair()
+    exchange(srv, cli, State(0, (1.0, 2.0)))
+    exchange(srv, cli, Control(0, (0.5,)))
+    exchange(srv, cli, State(1, (1.0, 2.0)))
+    with pytest.raises(E.DuplicateControl, match="second CONTROL for step 0"):
+        srv.receive(Control(0, (0.5,)))
+
+
+def test_deactivate_with_leave_ends_the_connection():
+    srv, cli = pair()
+    exchange(srv, cli, Deactivate(3, leave=True))
+    assert srv.state is St.CLOSED and cli.state is St.CLOSED
+    with pytest.raises(E.LocalProtocolError):
+        srv.send(State(3, (1.0, 2.0)))
+
+
+@pytest.mark.parametrize("row, error", [((7.0, 1.0), E.WrongLength), ((7.0, 1.0, 2.0, 3.0), E.WrongLength),
+                                        ((7.0, math.nan, 2.0), E.NonFiniteValue), ((9.0, 1.0, 2.0), E.WrongStep)])
+def test_activate_history_rows_are_k_and_one_value_per_measurement(row, error):
+    srv, cli = pair(active=False)
+    with pytest.raises(error):
+        cli.receive(Activate(8, ((6.0, 1.0, 2.0), row)))
+
+
+def test_good_activate_history_is_accepted():
+    srv, cli = pair(active=False)
+    exchange(srv, cli, Activate(8, ((6.0, 1.0, 2.0), (7.0, 1.5, 2.5))))
+    exchange(srv, cli, State(8, (1.0, 2.0)))

@@ -245,7 +245,7 @@ FULL = {
     MsgType.WELCOME: Welcome("s", 0.001, 0.5, 10, (Signal("x", "m"),), (ControlSignal("f", "N", -1.0, 1.0),),
                              {"m": 1.0}, "h", False, 3, 1.5, {"kp": 2.0}),
     MsgType.REJECT: Reject("busy", "r"),
-    MsgType.SWAP: Swap("lqr", 7),
+    MsgType.SWAP: Swap("lqr", 7, 3.0),
     MsgType.SWAP_RESULT: SwapResult(True, "lqr", 7, 8, "r"),
     MsgType.ACTIVATE: Activate(8, ((7.0, 1.0),)),
     MsgType.DEACTIVATE: Deactivate(8, True),
@@ -293,3 +293,12 @@ def test_field_table_matches_the_codec(mtype):
             got = getattr(decode(payload), key)
             assert _plain(got) == _literal(code(default)), \
                 f"{mtype.name}.{key}: SPEC.md says the default is {default}, the codec uses {got!r}"
+
+
+def test_token_whitespace_is_the_ascii_set_of_section_6_1():
+    from protocol.auth import TOKEN_WHITESPACE, strip_token
+    listed = re.search(r"Surrounding ASCII whitespace \(([^)]*)bytes\s+([0-9a-f, ]+)\)", SPEC)
+    assert listed, "SPEC.md §6.1 names the bytes it strips"
+    assert {int(b, 16) for b in listed.group(2).replace(",", " ").split()} == set(map(ord, TOKEN_WHITESPACE))
+    assert strip_token("\t secret \r\n") == "secret"
+    assert strip_token("\u00a0secret\u2003") == "\u00a0secret\u2003"  # not ASCII: part of the token
