@@ -122,7 +122,7 @@ class PlantServer:
             self.roster.arrived.wait(min(0.05, left))
 
     def _run(self) -> RunOutcome:
-        plant, rec, roster = self.plant, self.rec, self.roster
+        plant, rec, roster, shadows = self.plant, self.rec, self.roster, self._shadows
         n, deadline = self.opts.n_steps, self.opts.step_deadline
         times = array("d")
         hist = self._history
@@ -141,8 +141,8 @@ class PlantServer:
             active = roster.active
             try:
                 active.channel.send_state(k, y)
-                if self._shadows:
-                    for peer, why in self._shadows.feed(k, y):
+                if shadows.feeds:
+                    for peer, why in shadows.feed(k, y):
                         self._drop(peer, k, why)
                 # A controller's first answer may include its gain design (python-control, a
                 # Riccati sweep): it gets the start deadline, every later step the step deadline.

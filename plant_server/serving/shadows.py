@@ -89,18 +89,15 @@ class Shadows:
 
     def __init__(self, rec, deadline: float, lag: int, current_step: Callable[[], int]):
         self._rec, self._deadline, self._lag, self._now = rec, deadline, lag, current_step
-        self._feeds: list[ShadowFeed] = []
-
-    def __bool__(self) -> bool:
-        return bool(self._feeds)
+        self.feeds: list[ShadowFeed] = []  # the loop tests it every step: a list, no __bool__ call
 
     def add(self, peer) -> None:
-        self._feeds.append(ShadowFeed(peer, self._rec.shadow, self._deadline, self._now))
+        self.feeds.append(ShadowFeed(peer, self._rec.shadow, self._deadline, self._now))
 
     def feed(self, k: int, y) -> list[tuple]:
         """Hand STATE k to every shadow; returns those to drop (failed, or too far behind)."""
         drop = []
-        for f in self._feeds:
+        for f in self.feeds:
             if f.failure is not None:  # a bad shadow never disturbs the active run
                 drop.append((f.peer, f.failure))
             elif f.fed - f.answered > self._lag:
@@ -113,23 +110,23 @@ class Shadows:
 
     def take(self, peer) -> dict | None:
         """`peer` stops shadowing now (dropped): its counters, or None if it was no shadow."""
-        f = next((f for f in self._feeds if f.peer is peer), None)
+        f = next((f for f in self.feeds if f.peer is peer), None)
         if f is None:
             return None
-        self._feeds.remove(f)
+        self.feeds.remove(f)
         f.abandon()
         return {"behind": f.behind, "answered": f.answered, "late": f.late}
 
     def activate(self, peer, k: int) -> E.PantocosimError | None:
         """`peer` is to become active: it stops after the step in hand. None when its channel
         is free for ACTIVATE (or it was no shadow), else why not (the loop drops it)."""
-        f = next((f for f in self._feeds if f.peer is peer), None)
+        f = next((f for f in self.feeds if f.peer is peer), None)
         if f is None:
             return None
         ok = f.stop(self._deadline)
         self._rec.event("shadow_stats", step=k, **f.stats())
         if ok:
-            self._feeds.remove(f)
+            self.feeds.remove(f)
             return None
         return f.failure or E.PeerTimeout(f"no answer to its last shadow step within {self._deadline:g} s",
                                           peer=f.peer.channel.peer)
@@ -138,11 +135,11 @@ class Shadows:
         """The run is over: shadows get the step deadline to answer what they were handed.
         Returns the peers that could not (to be closed without BYE)."""
         deadline, unfinished = time.monotonic() + self._deadline, []
-        for f in self._feeds:
+        for f in self.feeds:
             done = f.stop(max(0.0, deadline - time.monotonic()), drain=True)
             self._rec.event("shadow_stats", step=k, unanswered=f.behind, **f.stats())
             if not done:
                 f.abandon()
                 unfinished.append(f.peer)
-        self._feeds.clear()
+        self.feeds.clear()
         return unfinished

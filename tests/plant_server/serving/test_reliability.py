@@ -197,15 +197,19 @@ def outcome(reply) -> str:
     return f"type {reply[0]}"
 
 
-@pytest.fixture(scope="module")
-def running_plant(tmp_path_factory):
-    """A plant in a long run with a real controller; bad peers must not disturb it."""
+def long_run(tmp_path_factory, handshake_timeout: float):
+    """A fixture's body: a plant in a long run with a real controller; bad peers must not disturb it."""
     out = tmp_path_factory.mktemp("victim") / "victim"
-    plant, ep = serve(out, "--set", "run.duration=600", "--set", "run.handshake_timeout=2.0")
+    plant, ep = serve(out, "--set", "run.duration=600", "--set", f"run.handshake_timeout={handshake_timeout}")
     c = controller("passive", ep)
     wait_for_rows(out / "trace.csv", 200, timeout=60)
     yield plant, ep, out
     plant.kill(), c.kill()
+
+
+@pytest.fixture(scope="module")
+def running_plant(tmp_path_factory):
+    yield from long_run(tmp_path_factory, 2.0)
 
 
 @pytest.mark.parametrize("case", [c for c in CORPUS if c["phase"] == "handshake"], ids=lambda c: c["name"])

@@ -16,7 +16,7 @@ import msgpack
 import pytest
 
 from conftest import LOAD_SLACK, wait_for_rows
-from test_reliability import CI, Raw, controller, events, outcome, py, serve, trace_steps
+from test_reliability import CI, Raw, controller, events, long_run, outcome, py, trace_steps
 from protocol.framing import frame
 
 
@@ -63,12 +63,7 @@ def test_running_out_of_file_descriptors_does_not_end_admission(tmp_path):
 
 @pytest.fixture(scope="module")
 def victim(tmp_path_factory):
-    out = tmp_path_factory.mktemp("victim") / "victim"
-    plant, ep = serve(out, "--set", "run.duration=600", "--set", "run.handshake_timeout=5.0")
-    c = controller("passive", ep)
-    wait_for_rows(out / "trace.csv", 200, timeout=60)
-    yield plant, ep, out
-    plant.kill(), c.kill()
+    yield from long_run(tmp_path_factory, 5.0)
 
 
 def _fds(pid: int) -> int:
