@@ -155,6 +155,8 @@ class PlantServer:
                 u = self._lost(active, k, y, e, times, quiet)
                 if u is None:
                     continue  # a new controller takes step k again (hold)
+                for peer, why in shadows.feed(k, y):  # fallback: shadows still get step k (once)
+                    self._drop(peer, k, why)
             rec.step(k, y, u)
             hist.append((k, y))
             try:

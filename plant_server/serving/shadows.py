@@ -32,6 +32,7 @@ class ShadowFeed:
         self._queue: SimpleQueue = SimpleQueue()
         self._stopping = False
         self.fed = 0                   # STATEs handed over (loop thread)
+        self.last_k = -1               # the last step handed over: a held step redone is not sent twice
         self.answered = 0              # answers recorded (shadow thread)
         self.late = 0                  # answers that came after the plant had left their step
         self.failure: E.PantocosimError | None = None
@@ -39,6 +40,7 @@ class ShadowFeed:
         self._thread.start()
 
     def feed(self, k: int, y) -> None:
+        self.last_k = k
         self.fed += 1
         self._queue.put((k, y))
 
@@ -104,7 +106,7 @@ class Shadows:
                 drop.append((f.peer, E.PeerTimeout(
                     f"shadow fell {f.behind} steps behind (run.shadow_lag = {self._lag}): it answers slower than "
                     "the run steps; give it a faster controller or raise run.shadow_lag", peer=f.peer.channel.peer)))
-            else:
+            elif k > f.last_k:
                 f.feed(k, y)
         return drop
 

@@ -205,3 +205,15 @@ def test_a_controller_that_answers_wrong_is_stopped_on_its_side_and_named(bad):
     assert f"controller 'a' returned {bad!r} for step 5: it must return 1 finite value(s)" in str(c.error)
     assert isinstance(failed, RunFailed) and failed.step == 5 and "[peer-error]" in str(failed)
     assert [r[0] for r in run.rec.rows] == list(range(5))  # nothing of the bad answer reached the plant
+
+
+@pytest.mark.parametrize("policy", ["hold", "fallback"])
+def test_a_shadow_gets_every_step_once_across_a_loss(policy):
+    run = Run(N, {"wait_for": ("a", "s"), "on_controller_loss": policy}, fallback=Gain() if policy == "fallback" else None)
+    run.controller("a", Gain(crash_at=30))
+    run.controller("s", Gain(bias=1.0), shadow=True)
+    if policy == "hold":
+        run.rec.hooks["hold"] = lambda f: run.controller("a")
+    outcome = run.serve()
+    assert outcome.steps == N and "controller_dropped" not in run.rec.kinds(), run.rec.events
+    assert [k for k, name, _ in run.rec.shadows if name == "s"] == list(range(N))  # step 30 once, not twice or never
