@@ -25,6 +25,10 @@ class Connection(Protocol):
     PeerClosed as soon as the transport can tell, not at the deadline. A frame above the
     limit is FrameTooLarge, raised without reading the announced body.
 
+    Optional: `limit_recv(n)` narrows the frame limit of recv to n bytes (None: back to the
+    configured one); the plant's admission uses it before WELCOME, where a HELLO is small
+    (tcp.py has it; a transport without it keeps its configured limit for strangers too).
+
     `close()` may be called any number of times, from any thread, and never raises; a recv
     blocked on another thread wakes with a TransportError. Every error is one of
     protocol.errors (no socket or zenoh exception ever escapes)."""
