@@ -9,7 +9,7 @@ imports controller_client lazily; controllers still learn the plant only from WE
 from __future__ import annotations
 
 import os
-import subprocess
+import secrets
 import sys
 import threading
 import time
@@ -22,10 +22,12 @@ from protocol.transports.token import load_token
 
 from .config.checks import plant_problems
 from .config.errors import ScenarioError
-from .config.scenario import Scenario, toml_value
+from .config.scenario import Scenario
 from .run import PlantRun
-from .serving.options import ScheduledSwap, ServeOptions
+from .serving.options import RunStopped, ScheduledSwap, ServeOptions
 from .serving.security import check_bind, check_raw_bind
+from .spawned import ControllerProcess, Spawned
+from .stopping import stop_on_signals
 
 
 @dataclass
@@ -34,6 +36,7 @@ class RunResult:
     summary: dict
     out_dir: Path
     error: str | None = None
+    exit_status: int | None = None  # a run a signal stopped: 128 + the signal
 
 
 def build_plant(sc: Scenario):
@@ -101,44 +104,6 @@ def controllers_of(sc: Scenario) -> list[ControllerSpec]:
     return out
 
 
-class _ControllerProcess:
-    """A controller as a child process: `controller-client SPEC --endpoint … --name NAME`."""
-
-    def __init__(self, c: ControllerSpec, endpoint: str, log_path: Path, connect_timeout: float):
-        cmd = [sys.executable, "-m", "controller_client", c.spec, "--endpoint", endpoint, "--name", c.name,
-               "--quiet", "--connect-timeout", str(connect_timeout)]
-        cmd += ["--standby"] * c.standby + ["--shadow"] * c.shadow
-        for key, value in c.params.items():
-            cmd += ["--set", f"{key}={toml_value(value)}"]
-        self.name = c.name
-        self.log_path = log_path
-        self._log = open(log_path, "w")
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT)
-
-    def dead(self) -> str | None:
-        rc = self.proc.poll()
-        if rc is None:
-            return None
-        return f"the controller process {self.name!r} exited with status {rc}: {self.tail()}"
-
-    def tail(self) -> str:
-        self._log.flush()
-        try:
-            text = self.log_path.read_text().strip().splitlines()
-        except OSError:
-            return ""
-        return " | ".join(text[-3:]) if text else "(no output)"
-
-    def finish(self, timeout: float = 5.0) -> int | None:
-        try:
-            return self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            return self.proc.wait(1.0)
-        finally:
-            self._log.close()
-
-
 def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | None = None,
                  pin: bool | None = None, progress=None, plots: bool | None = None,
                  endpoint: str | None = None, spawn_controller: bool = True) -> RunResult:
@@ -164,6 +129,8 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     if problems:
         raise ScenarioError(sc.source, problems)
     n = sc.n_steps
+    # The controllers run starts are the only ones it admits: each proves a secret made for this run.
+    secret = secrets.token_urlsafe(32).encode() if spawn_controller and kind != "memory" else None
     out = Path(out_dir) if out_dir else sc.results_dir()
     swaps = tuple(ScheduledSwap(sw.step if sw.step is not None else int(round(sw.at / sc.run.dt)), sw.to)
                   for sw in sc.swaps)
@@ -174,15 +141,17 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                         history=sc.run.swap_history, on_controller_loss=sc.run.on_controller_loss,
                         hold_timeout=sc.run.hold_timeout, start_deadline=sc.run.start_deadline,
                         shadow_lag=sc.run.shadow_lag,
-                        wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else ())
+                        wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else (),
+                        controller_token=secret)
     fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
-    children: list[_ControllerProcess] = []
     threads: list[threading.Thread] = []
     thread_errors: list[BaseException] = []
-    with PlantRun(plant, ep, opts, out, run_meta=scenario_meta(sc, plant), max_frame=sc.transport.max_frame,
-                  flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback,
-                  progress=progress, recording=sc.output.recording, trace_every=sc.output.trace_every,
-                  raw=sc.transport.raw) as run:
+    with stop_on_signals() as stops, PlantRun(
+            plant, ep, opts, out, run_meta=scenario_meta(sc, plant), max_frame=sc.transport.max_frame,
+            flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback, progress=progress,
+            recording=sc.output.recording, trace_every=sc.output.trace_every, raw=sc.transport.raw) as run:
+        stops.watch(run.server)
+        children = Spawned(sc.run.max_restarts if sc.run.on_controller_loss == "hold" else 0, run.recorder.event)
         try:
             if spawn_controller:
                 for c in controllers_of(sc):
@@ -190,10 +159,10 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                         threads.append(_controller_thread(c, run.address, token, sc.run.connect_timeout,
                                                           thread_errors))
                     else:
-                        children.append(_ControllerProcess(c, run.address, out / f"controller-{_safe(c.name)}.log",
-                                                           sc.run.connect_timeout))
-                if children:
-                    run.server.peer_alive = lambda: children[0].dead()
+                        children.add(ControllerProcess(c, run.address, out, sc.run.connect_timeout, secret))
+                if children.procs:
+                    run.server.peer_alive = children.why_dead
+                    run.server.on_hold = children.on_hold
                 elif threads:  # a controller that failed to start in-process (bad parameter): say so at once
                     run.server.peer_alive = lambda: (f"the controller thread failed: {thread_errors[0]}"
                                                      if thread_errors else None)
@@ -207,40 +176,46 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
             error = None
             if failed is not None:
                 error = str(failed)
-                dead = [why for c in children if (why := c.dead())]
+                dead = [] if isinstance(failed, RunStopped) else children.dead()
                 if dead:
                     error += " [" + "; ".join(dead) + "]"
         finally:
+            if stops.signum is not None:
+                children.stop()
             for t in threads:
                 t.join(timeout=sc.run.step_deadline + 1.0)
-            for c in children:
-                c.finish()
+            children.finish()
         why = [f"the controller thread failed: {e}" for e in thread_errors if error and str(e) not in error]
         if why:  # in-process controllers: their own words (the plant may only have seen them go)
             error += " [" + "; ".join(why) + "]"
-        run.finish(outcome, error)
+        final = run.finish(outcome, error)
+        error = final["error"]  # with what could not be written (disk full)
+    if run.kept_previous:  # nothing ran: the folder holds the previous run, not a report of this one
+        return RunResult(ok=False, summary=final, out_dir=out, error=error, exit_status=stops.exit_status)
     from .results.report import build_report
-    summary = build_report(out, plots=sc.output.plots if plots is None else plots)
-    return RunResult(ok=error is None, summary=summary, out_dir=out, error=error)
+    # stopped by a signal: the statistics, not the plots (whoever stopped it wants it to end)
+    summary = build_report(out, plots=False if stops.signum else sc.output.plots if plots is None else plots)
+    return RunResult(ok=error is None, summary=summary, out_dir=out, error=error, exit_status=stops.exit_status)
 
 
 def _controller_problems(sc: Scenario) -> list[str]:
-    """Every controller the run starts must exist before anything is started."""
-    from controller_client.controllers import REGISTRY
+    """Every controller the run starts must load, with its parameters, before anything is
+    started (its class is imported here, not called: the same check the controller's process makes)."""
+    from controller_client.controllers import ControllerLoadError, check_controller
     problems = []
-    paths = [("controller.name", sc.controller.name)] + \
-            [(f"standby[{i}].controller", s.controller) for i, s in enumerate(sc.standby)] + \
-            [(f"swap[{i}].to", s.to) for i, s in enumerate(sc.swaps)
-             if s.to not in {x.name for x in sc.standby}]
-    for path, spec in paths:
-        if ":" not in spec and spec not in REGISTRY:
-            problems.append(f"{path}: unknown controller {spec!r}; registered: {', '.join(sorted(REGISTRY))}, "
-                            "or 'path/file.py:Class' / 'package.module:Class'")
+    declared = {x.name for x in sc.standby}
+    entries = [("controller", sc.controller.name, sc.controller.params)] + \
+              [(f"standby[{i}]", s.controller, s.params) for i, s in enumerate(sc.standby)] + \
+              [(f"swap[{i}]", s.to, {}) for i, s in enumerate(sc.swaps) if s.to not in declared
+               and s.to != sc.controller.name]
+    for path, spec, params in entries:
+        try:
+            check_controller(spec, params)
+        except ControllerLoadError as e:
+            key = f"{path}.params" if "bad parameters" in str(e) else \
+                f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'name'}"
+            problems.append(f"{key}: {e}")
     return problems
-
-
-def _safe(name: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
 
 
 def _fallback_controller(sc: Scenario):

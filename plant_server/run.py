@@ -22,6 +22,7 @@ from protocol.raw_format import RawSettings
 from protocol.transports import listen
 
 from plant_server.plants.base import Plant
+from plant_server.results.previous import PreviousRun
 from plant_server.results.recorder import Recorder
 from plant_server.serving.options import RunFailed, RunOutcome, ServeOptions
 from plant_server.serving.security import check_bind, check_listening, check_raw_bind
@@ -56,6 +57,8 @@ class PlantRun:
             check_bind(endpoint, options.token)
         self.options = options
         self.out_dir = Path(out_dir)
+        self.previous = PreviousRun(self.out_dir)  # back in place when this run never starts
+        self.kept_previous = False
         meta = {**plant_meta(plant, options.n_steps, options.t0), **(run_meta or {})}
         self.recorder = Recorder(self.out_dir, measurements=plant.measurements, controls=plant.controls,
                                  dt=plant.dt, t0=options.t0, run_meta=meta,
@@ -69,8 +72,14 @@ class PlantRun:
                 check_listening(self.listener, options.token)
         except BaseException:
             self.recorder.close()
+            self.previous.restore()
             raise
-        self.server = PlantServer(plant, self.listener, options, self.recorder, progress=progress,
+
+        def started(k: int) -> None:  # called at step 0 (then now and then): the previous run goes
+            self.previous.drop()
+            if progress is not None:
+                progress(k)
+        self.server = PlantServer(plant, self.listener, options, self.recorder, progress=started,
                                   fallback=fallback)
 
     @property
@@ -88,15 +97,26 @@ class PlantRun:
             self.listener.close()
 
     def finish(self, outcome: RunOutcome | None, error: str | None) -> dict:
-        """Close the results and write summary.json (SUMMARY_KEYS); returns it."""
+        """Close the results and write summary.json (SUMMARY_KEYS); returns it. A results file
+        that could not be written (disk full) makes the run incomplete, with that error."""
         self.close()
+        if (lost := self.recorder.write_error) is not None:
+            error = f"{error}; {lost}" if error else lost
         summary = run_summary(self.options, self.recorder, outcome, error)
-        self.recorder.write_summary(summary)
+        if self.kept_previous:
+            summary["error"] = f"{summary['error']} (nothing was run: the previous results in {self.out_dir} are kept)"
+            return summary
+        try:
+            self.recorder.write_summary(summary)
+        except OSError as e:
+            summary["error"] = f"{summary['error']}; writing summary.json failed ({e.strerror})"
         return summary
 
     def close(self) -> None:
         self.listener.close()
         self.recorder.close()
+        if not self.previous.settled:  # never reached step 0: as if it had not been tried
+            self.kept_previous = self.previous.restore()
 
     def __enter__(self) -> PlantRun:
         return self
@@ -111,7 +131,7 @@ def run_summary(options: ServeOptions, rec: Recorder, outcome: RunOutcome | None
     wall = outcome.wall_s if outcome else None
     summary = {
         "complete": error is None and outcome is not None, "steps": steps, "n_steps": options.n_steps,
-        "last_complete_step": rec.last_step, "wall_s": wall, "steps_per_s": steps / wall if wall else None,
+        "last_complete_step": rec.written_last_step, "wall_s": wall, "steps_per_s": steps / wall if wall else None,
         "transport": options.transport, "controllers": outcome.controllers if outcome else [],
         "trace_sha256": rec.trace_sha256, "scenario_hash": options.scenario_hash or None, "error": error,
         "step_time_us": None,

@@ -36,6 +36,7 @@ class ServeOptions:
     wait_for: tuple[str, ...] = ()    # controllers started with the run: all there before step 0
     start_deadline: float = 60.0      # s for the first CONTROL of a newly active controller (gain design)
     shadow_lag: int = 1000            # steps a shadow may fall behind before it is dropped
+    controller_token: bytes | None = None  # what controllers must prove instead of `token` (run's secret)
 
 
 class RunFailed(E.PantocosimError):
@@ -45,6 +46,16 @@ class RunFailed(E.PantocosimError):
 
     def _render(self) -> str:  # the message already names the controller and the step
         return self.message
+
+
+class RunStopped(RunFailed):
+    """The run was told to stop (a signal: Ctrl-C, SIGTERM, SIGHUP) and stopped at a step boundary."""
+
+    code = "stopped"
+
+    def __init__(self, message: str, *, reason: str, step: int | None = None):
+        super().__init__(message, step=step)
+        self.reason = reason
 
 
 @dataclass

@@ -40,6 +40,7 @@ def test_a_rerun_into_the_same_folder_leaves_nothing_of_the_old_run(run_cli, tmp
     out = tmp_path / "again"
     out.mkdir()
     (out / "shadow.csv").write_text("k,controller,u_force\n0,old,1.0\n")  # a shadow of an earlier run
+    (out / "run.json").write_text('{"n_steps": 1, "dt": 0.001, "measurements": [], "controls": []}')  # its run.json
     r = run_cli("plant_server", "run", QUICK, "--out", str(out), *SHORT)
     assert r.returncode == 0, r.stderr
     assert not (out / "shadow.csv").exists() and "shadow.csv" not in r.stdout
@@ -118,7 +119,8 @@ def test_unknown_controller_fails_clearly(run_cli, tmp_path):
 
 def test_a_controller_that_dies_before_connecting_fails_the_run_with_its_words(run_cli, tmp_path):
     bad = tmp_path / "boom.py"
-    bad.write_text("class Boom:\n    def __init__(self):\n        raise RuntimeError('no gains for you')\n")
+    bad.write_text("class Boom:\n    def __init__(self):\n        raise RuntimeError('no gains for you')\n"
+                   "    def reset(self, welcome): pass\n    def __call__(self, k, y): return [0.0]\n")
     r = run_cli("plant_server", "run", QUICK, "--set", f"controller.name={bad}:Boom")
     assert r.returncode in (1, 2) and "no gains for you" in r.stderr, r.stderr
 
