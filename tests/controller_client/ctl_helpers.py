@@ -68,3 +68,15 @@ def stats(p, Y, filter_hz: float = 20.0) -> dict:
     return contact_statistics(t, Y[:, names.index("x")], Y[:, names.index("contact_force")],
                               span=p.describe()["catenary"]["span"], filter_hz=filter_hz)
 
+
+
+def run_with_history(p, ctl, steps: int):
+    """ctl (reset already) on p for `steps` steps: the last measurements, the history rows a swap
+    hands over ([k, y...] after each step) and the control force of each step."""
+    y, hist, us = p.reset(), [], []
+    for k in range(steps):
+        u = ctl(k, y)
+        us.append(u[0])
+        y = p.step(u)
+        hist.append([k + 1, *y])
+    return y, hist, us

@@ -3,7 +3,7 @@ the actuator, on the plant's air spring (3 poles, 50-160 N total, 500 N/s valve 
 import numpy as np
 import pytest
 
-from ctl_helpers import plant, run, stats, welcome_for
+from ctl_helpers import plant, run, run_with_history, stats, welcome_for
 from controller_client.controllers import make_controller
 from controller_client.controllers.lqr import LQR
 from controller_client.controllers.lqr_actuator import LQRActuator
@@ -101,12 +101,7 @@ def test_warm_start_is_bumpless(designed):
     p, w, c = designed
     a = LQRActuator()
     a.reset(w)
-    y, hist, us = p.reset(), [], []
-    for k in range(1500):
-        u = a(k, y)
-        us.append(u[0])
-        y = p.step(u)
-        hist.append([k + 1, *y])
+    y, hist, us = run_with_history(p, a, 1500)
     b = LQRActuator()
     b.reset(w)
     b.warm_start(1500, hist[-100:])  # the row of step 1500 itself is left for __call__

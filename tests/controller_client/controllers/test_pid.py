@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import control as ct
-from ctl_helpers import plant, run, stats, welcome_for
+from ctl_helpers import plant, run, run_with_history, stats, welcome_for
 from controller_client.controllers import make_controller
 from controller_client.controllers.pid import DiscretePID, PIDIdeal
 from controller_client.design.model import DesignError, linear_plant
@@ -135,12 +135,7 @@ def test_warm_start_is_bumpless():
     w = welcome_for(p)
     a = PIDIdeal()
     a.reset(w)
-    y, hist, us = p.reset(), [], []
-    for k in range(1000):
-        u = a(k, y)
-        us.append(u[0])
-        y = p.step(u)
-        hist.append([k + 1, *y])
+    y, hist, us = run_with_history(p, a, 1000)
     b = PIDIdeal()
     b.reset(w)
     b.warm_start(1000, hist[-50:])
