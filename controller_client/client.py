@@ -37,6 +37,7 @@ class Session:
         self.controller, self.ch, self.welcome, self.name = controller, ch, welcome, name
         self.idle_timeout = idle_timeout
         self.answered = 0
+        self.last = None  # the step this controller answered last
         self.active = welcome.active
         controller.reset(welcome)
         # The plant may take a moment between WELCOME and step 0 (other peers, plots).
@@ -49,7 +50,14 @@ class Session:
         except E.LocalProtocolError:
             raise bad_answer(self.name, u, k, len(self.welcome.controls)) from None
         self.answered += 1
+        self.last = k
         self.wait = self.welcome.step_deadline if self.active else self.idle_timeout
+
+    def plant_quiet(self, e: E.PeerTimeout) -> E.PeerTimeout:
+        """The timeout an active controller reports: the plant side went quiet, not this one."""
+        since = f"CONTROL {self.last}" if self.last is not None else "WELCOME"
+        return E.PeerTimeout(f"the plant went quiet: no STATE within {self.wait:g} s of {since} (the plant side "
+                             "stalled, not this controller)", peer=e.peer)
 
     def other(self, m: Message) -> ClientResult | None:
         """A message between steps; the result when it ends the session."""
@@ -85,6 +93,10 @@ def run_controller(controller: Controller, endpoint: str, *, name: str = "contro
         while True:
             try:
                 k, y = ch.recv_step(session.wait, STATE)
+            except E.PeerTimeout as e:
+                if not session.active:
+                    raise
+                raise session.plant_quiet(e) from None
             except NotAStep as other:
                 if (done := session.other(other.message)) is not None:
                     return done

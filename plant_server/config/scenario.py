@@ -47,6 +47,7 @@ class RunCfg:
     fallback: str
     swap_history: int
     start_deadline: float
+    shadow_lag: int
     max_restarts: int = 3
     realtime: float | None = None  # pace step k to t0 + k*dt/realtime of wall time (serving/pacing.py)
     overrun: str = "warn"          # what a step that lost its real-time slot does: warn | abort
@@ -276,8 +277,8 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
                      "expect")
     r = c.section("run", ("duration", "distance", "dt", "substeps", "seed", "step_deadline",
                           "handshake_timeout", "connect_timeout", "on_controller_loss", "t0", "x0",
-                          "hold_timeout", "fallback", "swap_history", "start_deadline", "max_restarts",
-                          "realtime", "overrun"))
+                          "hold_timeout", "fallback", "swap_history", "start_deadline", "shadow_lag",
+                          "max_restarts", "realtime", "overrun"))
     duration = r.number("duration", None, lo=0.0, lo_open=True, unit="s")
     distance = r.number("distance", None, lo=0.0, lo_open=True, unit="m")
     if duration is not None and distance is not None:
@@ -297,6 +298,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         hold_timeout=r.number("hold_timeout", 60.0, lo=0.0, lo_open=True, unit="s"),
         fallback=r.string("fallback", "passive"), swap_history=r.integer("swap_history", 10, lo=1, hi=100000),
         start_deadline=r.number("start_deadline", 60.0, lo=0.0, lo_open=True, unit="s"),
+        shadow_lag=r.integer("shadow_lag", 1000, lo=1),
         max_restarts=r.integer("max_restarts", 3, lo=0, hi=1000),
         realtime=r.number("realtime", None, lo=0.0, lo_open=True, hi=1000.0),
         overrun=r.choice("overrun", "warn", OVERRUN_POLICIES))

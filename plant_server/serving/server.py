@@ -23,6 +23,7 @@ from plant_server.serving.observers import ObserverFeed
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
 from plant_server.serving.pacing import Pacer
 from plant_server.serving.roster import Peer, Roster, SwapRequest
+from plant_server.serving.shadows import Shadows
 
 if TYPE_CHECKING:  # the contract only: plants/ imports the models, which serving does not need
     from plant_server.plants.base import Plant
@@ -51,7 +52,7 @@ class PlantServer:
         self.stop_reason: str | None = None  # set (by a signal handler) to end the run at the next step boundary
         self._pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
-        self._shadows: list[Peer] = []
+        self._shadows = Shadows(recorder, options.step_deadline, options.shadow_lag, lambda: self._k)
         self._observers: tuple[ObserverFeed, ...] = ()  # replaced whole by the handshake threads
         self._history: deque = deque(maxlen=max(1, options.history))
         self._timeline: list[dict] = []
@@ -104,6 +105,7 @@ class PlantServer:
             self._await_active(0, self.opts.connect_timeout)
             return self._run()
         finally:
+            self._refuse_open_swaps()  # admins waiting for a far-off step get their answer now
             for ch in list(self.roster.admins):
                 ch.close()  # wakes the admin threads so that admission can join them
             for peer in list(self.roster.peers.values()):
@@ -133,7 +135,7 @@ class PlantServer:
             self.roster.arrived.wait(min(0.05, left))
 
     def _run(self) -> RunOutcome:
-        plant, rec, roster = self.plant, self.rec, self.roster
+        plant, rec, roster, shadows = self.plant, self.rec, self.roster, self._shadows
         n, deadline = self.opts.n_steps, self.opts.step_deadline
         times = array("d")
         hist = self._history
@@ -143,6 +145,7 @@ class PlantServer:
         wall0 = clock()
         y = plant.reset()
         k = 0
+        t_got = None  # when the last CONTROL came: the plant's own gap to the next STATE is on us
         warm = None  # the active peer that has answered at least once
         while k < n:
             self._k = k
@@ -156,19 +159,22 @@ class PlantServer:
             active = roster.active
             try:
                 active.channel.send_state(k, y)
-                if self._shadows:
-                    self._shadow_send(k, y)
+                if shadows.feeds:
+                    for peer, why in shadows.feed(k, y):
+                        self._drop(peer, k, why)
                 # A controller's first answer may include its gain design (python-control, a
                 # Riccati sweep): it gets the start deadline, every later step the step deadline.
                 u = active.channel.recv_step(deadline if active is warm else self._first_deadline(),
                                              CONTROL, step=k).values
+                t_got = clock()
                 warm = active
             except (E.TransportError, E.RemoteProtocolError) as e:
-                u = self._lost(active, k, y, e, times)
+                quiet = t_start - t_got if active is warm and t_got is not None else 0.0  # its wait, not a newcomer's
+                u = self._lost(active, k, y, e, times, quiet)
                 if u is None:
                     continue  # a new controller takes step k again (hold)
-            if self._shadows:
-                self._shadow_recv(k)
+                for peer, why in shadows.feed(k, y):  # fallback: shadows still get step k (once)
+                    self._drop(peer, k, why)
             rec.step(k, y, u)
             hist.append((k, y))
             for feed in self._observers:  # copies to watchers (serving/observers.py), usually none
@@ -225,7 +231,8 @@ class PlantServer:
             if req.to not in self.roster.peers and req.scheduled:
                 self._await_controller(req, k)
             self._pending.pop(0)
-            self._swap(req, k)
+            if req.claim():  # else its admin withdrew it: it never happens
+                self._swap(req, k)
 
     def _arrive(self, peer: Peer, active: bool, k: int) -> None:
         if active:
@@ -235,11 +242,15 @@ class PlantServer:
             return
         self.roster.add_standby(peer)
         if peer.shadow:
-            self._shadows.append(peer)
+            self._shadows.add(peer)
         if peer.hello.takeover:
             self._queue_swap(SwapRequest(peer.name, None, f"takeover by {peer.name!r}"), k)
 
     def _queue_swap(self, req: SwapRequest, k: int) -> None:
+        if req.at_step is not None and req.at_step >= self.opts.n_steps:
+            req.finish(SwapResult(False, req.to, req.at_step, None, f"step {req.at_step} is beyond the run's "
+                                  f"last step {self.opts.n_steps - 1}"))
+            return
         if req.at_step is not None and req.at_step < k:
             req.finish(SwapResult(False, req.to, req.at_step, None, f"step {req.at_step} has passed (now {k})"))
             return
@@ -268,6 +279,12 @@ class PlantServer:
             req.finish(SwapResult(False, req.to, req.at_step, None, f"{req.to!r} left before step {k}"))
             return
         if new is not old:
+            if (why := self._shadows.activate(new, k)) is not None:
+                self._drop(new, k, why)
+                req.finish(SwapResult(False, req.to, req.at_step, None,
+                                      f"shadow {req.to!r} did not finish its last step within "
+                                      f"{self.opts.step_deadline:g} s"))
+                return
             try:
                 history = tuple((float(j), *row) for j, row in self._history)
                 new.channel.send(Activate(k, history))
@@ -280,17 +297,24 @@ class PlantServer:
                     old.channel.send(Deactivate(k))
                 except E.PantocosimError as e:
                     self._drop(old, k, e)
-            if new in self._shadows:
-                self._shadows.remove(new)
             if old is not None and old.shadow and old in self.roster.peers.values():
-                self._shadows.append(old)
+                self._shadows.add(old)
             self.roster.take_active(new)
             self._close_timeline(k - 1)
             self._open_timeline(new.name, k)
+        else:  # already the active one: nothing to send, and the answer says so
+            req.finish(SwapResult(True, req.to, req.at_step, k, f"{req.to!r} is already active"))
+            return
         took_ms = (time.perf_counter() - req.t_request) * 1e3
         self.rec.event("swap", requested_by=req.requested_by, to=req.to, previous=old.name if old else None,
                        requested_step=req.at_step, effective_step=k, took_ms=round(took_ms, 3))
         req.finish(SwapResult(True, req.to, req.at_step, k))
+
+    def _refuse_open_swaps(self) -> None:
+        reqs = self._pending + [item[1] for item in list(self.roster.inbox) if item[0] == "swap"]
+        for req in reqs:
+            req.finish(SwapResult(False, req.to, req.at_step, None, f"the run ended at step {self._k}"))
+        self._pending.clear()
 
     def _open_timeline(self, name: str, k: int) -> None:
         self._timeline.append({"name": name, "from_step": k, "to_step": None})
@@ -300,41 +324,35 @@ class PlantServer:
         if self._timeline and self._timeline[-1]["to_step"] is None:
             self._timeline[-1]["to_step"] = k
 
-    # --- shadows ----------------------------------------------------------------------------
-
-    def _shadow_send(self, k: int, y) -> None:
-        for peer in list(self._shadows):
-            try:
-                peer.channel.send_state(k, y)
-            except E.PantocosimError as e:
-                self._drop(peer, k, e)
-
-    def _shadow_recv(self, k: int) -> None:
-        for peer in list(self._shadows):
-            try:
-                u = peer.channel.recv_step(self.opts.step_deadline, CONTROL, step=k).values
-                self.rec.shadow(k, peer.name, u)
-            except E.PantocosimError as e:  # a bad shadow never disturbs the active run
-                self._drop(peer, k, e)
+    # --- shadows (shadows.py: each answers on its own thread) -------------------------------
 
     def _drop(self, peer: Peer, k: int, error: E.PantocosimError) -> None:
-        self.rec.event("controller_dropped", name=peer.name, step=k, error=str(error))
-        if peer in self._shadows:
-            self._shadows.remove(peer)
+        fields = self._shadows.take(peer) or {}
+        self.rec.event("controller_dropped", name=peer.name, step=k, error=str(error), **fields)
         self.roster.drop(peer)
-        peer.channel.give_up(error)
+        peer.channel.give_up(error)  # ERROR only for a protocol error, and then its thread is gone
 
     # --- losing the active controller ---------------------------------------------------------
 
-    def _lost(self, peer: Peer, k: int, y, error, times):
+    def _lost(self, peer: Peer, k: int, y, error, times, quiet: float = 0.0):
         """The active controller is gone or broke the protocol: record it, tell it, then apply
-        the loss policy. Returns the u for step k (fallback), None to redo step k (hold)."""
+        the loss policy. Returns the u for step k (fallback), None to redo step k (hold).
+        `quiet`: the plant's own time from the last CONTROL to STATE k; longer than the step
+        deadline (which the controller waits for each STATE), and the plant side is to blame."""
         detail = error.message
         if isinstance(error, E.PeerTimeout) and times:
             p99 = sorted(times)[int(0.99 * (len(times) - 1))]
             detail += f" (deadline {self.opts.step_deadline:g} s; p99 step time so far {p99 * 1e6:.0f} µs)"
+        blame = "plant" if quiet > self.opts.step_deadline else "controller"
         self.rec.event("controller_lost", peer=peer.channel.peer, name=peer.name, step=k, error=detail,
-                       error_code=error.code, error_type=type(error).__name__, policy=self.opts.on_controller_loss)
+                       error_code=error.code, error_type=type(error).__name__, policy=self.opts.on_controller_loss,
+                       blame=blame, plant_quiet_s=round(quiet, 6))
+        if blame == "plant":
+            detail = (f"the plant side stalled: {quiet:.3g} s passed between CONTROL {k - 1} and STATE {k} (a slow "
+                      f"plant step, the recording, or an overloaded machine), longer than the step deadline of "
+                      f"{self.opts.step_deadline:g} s that controller {peer.name!r} waits for each STATE, so it gave "
+                      f"up [{error.code}: {error.message}]. This is not the controller's fault: find what held the "
+                      "plant, or raise run.step_deadline")
         self.roster.drop(peer)
         peer.channel.give_up(error)
         self._close_timeline(k - 1)
@@ -343,6 +361,8 @@ class PlantServer:
             return self._fall_back(peer, k, y)
         if policy == "hold":
             return self._hold(peer, k, detail)
+        if blame == "plant":
+            raise RunFailed(f"run stopped at step {k}: {detail}", step=k) from None
         raise RunFailed(f"controller {peer.name!r} lost at step {k} [{error.code}]: {detail} "
                         f"({peer.channel.peer})", step=k) from None
 
@@ -392,6 +412,9 @@ class PlantServer:
         for feed in self._observers:
             if not feed.gone:
                 feed.finish(Bye("finished", {"steps": n, "wall_s": wall}))
+        for peer in self._shadows.finish(max(n - 1, 0)):
+            self.roster.drop(peer)
+            peer.channel.close()
         for peer in list(self.roster.peers.values()):
             try:
                 peer.channel.send(Bye("finished", {"steps": n, "wall_s": wall}))

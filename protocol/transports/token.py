@@ -1,5 +1,5 @@
 """Where the shared token comes from: PANTOCOSIM_TOKEN, or the file named by
-PANTOCOSIM_TOKEN_FILE (surrounding whitespace ignored). Never from the command line,
+PANTOCOSIM_TOKEN_FILE (surrounding ASCII whitespace ignored). Never from the command line,
 where other users of the machine could read it in the process list. A token file that
 others may read is worth a warning: it is the secret."""
 from __future__ import annotations
@@ -8,6 +8,7 @@ import os
 import stat
 import sys
 
+from ..auth import strip_token
 from ..errors import ConfigError
 
 
@@ -24,7 +25,7 @@ def load_token(environ=os.environ, warn=_say) -> bytes | None:
         value = _read_token_file(path, warn)
     if value is None:
         return None
-    value = value.strip()
+    value = strip_token(value)  # ASCII whitespace only (SPEC.md §6.1): what a C client strips too
     if not value:
         raise ConfigError("the token is empty: set PANTOCOSIM_TOKEN (or its file) to a secret string")
     return value.encode("utf-8")

@@ -180,7 +180,9 @@ def test_a_shadow_that_breaks_is_dropped_and_the_run_goes_on(reference):
     assert run.trace() == reference and outcome.controllers[0]["to_step"] == N - 1
     assert [k for k, *_ in run.rec.shadows] == list(range(10))
     dropped = run.rec.first("controller_dropped")
-    assert dropped["name"] == "s" and dropped["step"] == 10 and "controller_lost" not in run.rec.kinds()
+    # noticed by the loop a few steps later (the shadow answers on its own thread); the error names step 10
+    assert dropped["name"] == "s" and dropped["step"] >= 10 and "step 10" in dropped["error"]
+    assert "controller_lost" not in run.rec.kinds()
 
 
 class Answers(Gain):
@@ -203,3 +205,15 @@ def test_a_controller_that_answers_wrong_is_stopped_on_its_side_and_named(bad):
     assert f"controller 'a' returned {bad!r} for step 5: it must return 1 finite value(s)" in str(c.error)
     assert isinstance(failed, RunFailed) and failed.step == 5 and "[peer-error]" in str(failed)
     assert [r[0] for r in run.rec.rows] == list(range(5))  # nothing of the bad answer reached the plant
+
+
+@pytest.mark.parametrize("policy", ["hold", "fallback"])
+def test_a_shadow_gets_every_step_once_across_a_loss(policy):
+    run = Run(N, {"wait_for": ("a", "s"), "on_controller_loss": policy}, fallback=Gain() if policy == "fallback" else None)
+    run.controller("a", Gain(crash_at=30))
+    run.controller("s", Gain(bias=1.0), shadow=True)
+    if policy == "hold":
+        run.rec.hooks["hold"] = lambda f: run.controller("a")
+    outcome = run.serve()
+    assert outcome.steps == N and "controller_dropped" not in run.rec.kinds(), run.rec.events
+    assert [k for k, name, _ in run.rec.shadows if name == "s"] == list(range(N))  # step 30 once, not twice or never

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 from conftest import ROOT
+from protocol.transports.token import load_token
 
 PASSIVE = ROOT / "scenarios" / "ci" / "passive.toml"
 
@@ -39,3 +40,12 @@ def test_a_token_file_that_is_not_utf8_is_a_clear_error(tmp_path):
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
     assert f"PANTOCOSIM_TOKEN_FILE={f}" in r.stderr and "UTF-8" in r.stderr, r.stderr
+
+
+def test_only_ascii_whitespace_is_stripped_from_a_token(tmp_path):
+    """SPEC.md §6.1: what a client in any language strips; a no-break space is part of the token."""
+    f = tmp_path / "token"
+    f.write_text("\n  s3cret \t\r\n", encoding="utf-8")
+    f.chmod(0o600)
+    assert load_token({"PANTOCOSIM_TOKEN_FILE": str(f)}, warn=lambda text: None) == b"s3cret"
+    assert load_token({"PANTOCOSIM_TOKEN": "\u00a0s3cret\u2003"}) == "\u00a0s3cret\u2003".encode()
