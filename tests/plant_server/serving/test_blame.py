@@ -1,8 +1,8 @@
 """Blame the side that went quiet (issue 14, item 9): when the plant stalls — a step that takes
-seconds, a trace writer that stops reading — the controller's message says the plant went quiet
+seconds, a plant process frozen — the controller's message says the plant went quiet
 and the plant's says the plant side stalled, never "controller lost" as if the controller were
 at fault. Real controller processes over TCP; the plant in this process (a step made slow on
-purpose) and in its own process (its trace writer stopped with SIGSTOP)."""
+purpose) and in its own process (the plant process stopped with SIGSTOP)."""
 from __future__ import annotations
 
 import os
@@ -66,19 +66,23 @@ def _children(pid: int) -> list[int]:
         return [int(x) for x in f.read().split()]
 
 
-def test_a_stopped_trace_writer_is_blamed_on_the_plant(tmp_path):
-    out = tmp_path / "writer"
+def test_a_stopped_plant_process_is_blamed_on_the_plant(tmp_path):
+    """The plant process frozen (SIGSTOP) past the step deadline: the controller says the plant
+    went quiet, the plant, woken, says it stalled itself. (A stopped trace writer no longer
+    stalls the loop: a pump thread feeds its pipe, issue 17.)"""
+    out = tmp_path / "frozen"
     plant, ep = serve(out, "--set", "run.duration=600", "--set", "run.step_deadline=1.0")
     c = spawn_controller("passive", ep)
     try:
         wait_for_rows(out / "trace.csv", 500, timeout=60)
-        writer = next(p for p in _children(plant.pid) if b"trace_writer" in open(f"/proc/{p}/cmdline", "rb").read())
-        os.kill(writer, signal.SIGSTOP)  # it stops reading: the pipe fills, the loop blocks in a flush
+        os.kill(plant.pid, signal.SIGSTOP)
         assert c.wait(60 + LOAD_SLACK) == 1
-        os.kill(writer, signal.SIGCONT)
+        os.kill(plant.pid, signal.SIGCONT)
         assert plant.wait(60 + LOAD_SLACK) == 1
         err = plant.stderr.read()
-        assert "plant side stalled" in err and "not the controller" in err, err
+        # by its own clock (frozen between a CONTROL and the next STATE) or in the controller's words
+        # (frozen after taking the time for the next step), relayed: the plant side stalled
+        assert "plant side stalled" in err and ("not the controller" in err or "not this controller" in err), err
         assert "plant went quiet" in c.stderr.read()
     finally:
         for p in (c, plant):

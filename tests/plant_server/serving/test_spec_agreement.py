@@ -14,7 +14,7 @@ from serving_kit import WAIT, Gain, Run, wait_until
 
 from protocol.auth import auth_tag
 from protocol.handshake import client_handshake
-from protocol.messages import Swap, SwapResult
+from protocol.messages import MsgType, Swap, SwapResult
 from protocol.transports import connect
 
 N = 200
@@ -87,7 +87,7 @@ def test_a_stranger_without_the_token_hears_auth_before_anything_about_its_role_
         assert _hello(run)[1]["code"] == "auth"  # a bad role and a bad name, but first: no token
         assert _hello(run, auth=b"secret")[1]["code"] == "role"  # then the role
         assert _hello(run, auth=b"secret", role="controller")[1]["code"] == "name"  # then the name
-        assert _hello(run, auth=b"secret", role="observer", name="x")[1]["code"] == "role"  # not served
+        assert _hello(run, auth=b"secret", role="observer", name="x")[0] == MsgType.WELCOME  # served (§4.13)
     finally:
         run.server.admission.stop()
         run.listener.close()
