@@ -95,4 +95,5 @@ def test_a_restarted_controller_rejoins_a_holding_plant(process_kind, tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["complete"] and s["steps"] == 20000
     tl = s["controllers"]
-    assert [c["name"] for c in tl] == ["ctl", "ctl"] and tl[1]["from_step"] == tl[0]["to_step"] + 1 > 300
+    # 300 rows were in the trace (steps 0..299) when the first was killed: the second takes over at 300 or later
+    assert [c["name"] for c in tl] == ["ctl", "ctl"] and tl[1]["from_step"] == tl[0]["to_step"] + 1 >= 300
