@@ -3,7 +3,7 @@ to a PD controller in another process (controller_client.client.run_controller) 
 beside the same job written by hand (TCP, the same framing and msgpack payloads, the same
 plant and PD, no framework), in one run, both pinned to one CPU.
 
-    python bench/peers_job.py [--steps 20000] [--repeat 3] [--no-pin] [--profile plant|controller]
+    python bench/peers_job.py [--steps 20000] [--repeat 6] [--no-pin] [--profile plant|controller]
 
 `--profile plant` runs the library job once under cProfile (the plant's process) and prints
 where its time goes; `--profile controller` does the same for the controller's process.
@@ -29,6 +29,7 @@ sys.path.insert(0, str(ROOT / "examples"))
 
 import msgpack  # noqa: E402
 from mass_spring import MassSpring, PDController  # noqa: E402
+from protocol.step_codec import IMPLEMENTATION  # noqa: E402
 
 HDR = struct.Struct(">I")
 
@@ -152,7 +153,7 @@ def print_profile(path: str, title: str) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20000)
-    ap.add_argument("--repeat", type=int, default=3, help="interleaved runs of each job")
+    ap.add_argument("--repeat", type=int, default=6, help="runs of each job, in ABBA order")
     ap.add_argument("--no-pin", action="store_true")
     ap.add_argument("--profile", choices=("plant", "controller"))
     args = ap.parse_args()
@@ -169,8 +170,14 @@ def main() -> None:
             return
         rows, cpus = [], []
         for i in range(args.repeat):
-            bare, bare_cpu = bare_job(args.steps)
-            s = library_job(args.steps, Path(tmp) / f"run{i}")
+            # ABBA: this machine's speed drifts by tens of percent over seconds; each pair's
+            # ratio compares neighbours in time, and the median of the pairs is the figure.
+            if i % 2:
+                s = library_job(args.steps, Path(tmp) / f"run{i}")
+                bare, bare_cpu = bare_job(args.steps)
+            else:
+                bare, bare_cpu = bare_job(args.steps)
+                s = library_job(args.steps, Path(tmp) / f"run{i}")
             lib_mean = 1 / s["steps_per_s"]
             rows.append((statistics.mean(bare), pct(bare, 0.5), pct(bare, 0.99),
                          lib_mean, s["step_time_us"]["p50"] / 1e6, s["step_time_us"]["p99"] / 1e6))
@@ -179,6 +186,8 @@ def main() -> None:
     for i, (bm, b50, b99, lm, l50, l99) in enumerate(rows):
         print(f"{i:4d} {bm * 1e6:8.1f}{b50 * 1e6:8.1f}{b99 * 1e6:8.1f} {lm * 1e6:10.1f}{l50 * 1e6:8.1f}{l99 * 1e6:8.1f}"
               f" {lm / bm:10.2f}x {l50 / b50:9.2f}x")
+    print(f"median of {len(rows)} pairs: {statistics.median(r[3] / r[0] for r in rows):.2f}x mean, "
+          f"{statistics.median(r[4] / r[1] for r in rows):.2f}x p50 (codec: {IMPLEMENTATION})")
     n = args.steps
     print(f"\nCPU µs per step (from the connection on; the writer's start-up included): bare plant / controller; library plant / "
           "controller / trace writer")

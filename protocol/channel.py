@@ -10,13 +10,15 @@ from __future__ import annotations
 from typing import Callable
 
 from . import errors as E
-from .codec import decode, encode, encode_control, encode_state, peek_vector
+from .codec import decode, encode
 from .lockstep import Lockstep, Side
-from .messages import Error, Message, State, Step
+from .messages import Control, Error, Message, MsgType, State, Step
+from .step_codec import pack_step, unpack_step
 from .transports.base import Connection
 
 Tap = Callable[[str, bytes, "int | None"], None]  # (direction "tx"|"rx", payload, step)
 _step = Step._make
+_STATE, _CONTROL = int(MsgType.STATE), int(MsgType.CONTROL)
 
 
 class NotAStep(Exception):
@@ -74,13 +76,20 @@ class Channel:
 
     def send_state(self, k: int, y) -> None:
         """Hot path for the plant: one STATE."""
-        self.machine.send_state(k, y)
-        self._send_payload(encode_state(k, y), k)
+        self._send_step(_STATE, k, y, self.machine.n_meas)
 
     def send_control(self, k: int, u) -> None:
         """Hot path for the controller: one CONTROL."""
-        self.machine.send_control(k, u)
-        self._send_payload(encode_control(k, u), k)
+        self._send_step(_CONTROL, k, u, self.machine.n_ctrl)
+
+    def _send_step(self, code: int, k: int, values, n: int) -> None:
+        m = self.machine
+        payload = pack_step(code, k, values, n)
+        if payload is None or not m.advance(code, k, m.side):
+            message = State(k, tuple(values)) if code == _STATE else Control(k, tuple(values))
+            m.send(message)            # the table and the vector rule: raises what is wrong
+            payload = encode(message)  # or it fits after all (values the hot path does not take)
+        self._send_payload(payload, k)
 
     def _send_payload(self, payload: bytes, k) -> None:
         if self._tap:
@@ -90,15 +99,16 @@ class Channel:
     def recv_step(self, timeout: float, code: int, *, step: int | None = None) -> Step:
         """The next step: the STATE (code STATE, controller side) or CONTROL (code CONTROL,
         plant side) the table expects, as a Step. The common case takes the hot path
-        (peek_vector + accept_vector); anything else gets `recv`'s full checks and either
+        (step_codec.unpack_step + Lockstep.advance); anything else gets `recv`'s full checks and either
         raises (a protocol error, PeerError, PeerClosed, PeerTimeout), is still the expected
         step (a Step), or is another message the table allows here: NotAStep carries it."""
         try:
             payload = self.conn.recv(timeout)
         except E.PantocosimError as e:
             raise _with_context(e, self.peer, step) from None
-        hit = peek_vector(payload, code)
-        if hit is not None and self.machine.accept_vector(code, hit[0], hit[1]):
+        m = self.machine
+        hit = unpack_step(payload, code, m.n_meas if code == _STATE else m.n_ctrl)
+        if hit is not None and m.advance(code, hit[0], m.peer_side):
             if self._tap:
                 self._tap("rx", payload, hit[0])
             return hit

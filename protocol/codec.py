@@ -14,7 +14,7 @@ import msgpack
 from .errors import MalformedMessage, UnknownMessageType
 from .messages import (
     Activate, Bye, Control, ControlSignal, Deactivate, Error, Hello, Message, MsgType, Notice,
-    Reject, ServerHello, Signal, State, Step, Swap, SwapResult, Welcome,
+    Reject, ServerHello, Signal, State, Swap, SwapResult, Welcome,
 )
 
 _STATE = int(MsgType.STATE)
@@ -22,7 +22,7 @@ _CONTROL = int(MsgType.CONTROL)
 # One Packer for the per-step messages: msgpack.packb builds a new one per call (~1 µs of a
 # step). Shared by every thread: packing a list of exact ints and floats runs in C from start
 # to end without calling back into Python, so no other thread can run in between.
-_pack_step = msgpack.Packer().pack
+pack_flat = msgpack.Packer().pack
 
 
 # --- encoding ------------------------------------------------------------------------
@@ -30,11 +30,11 @@ _pack_step = msgpack.Packer().pack
 
 def encode_state(k: int, y) -> bytes:
     """Hot path: STATE without building a dataclass first."""
-    return _pack_step([_STATE, k, *map(float, y)])
+    return pack_flat([_STATE, k, *map(float, y)])
 
 
 def encode_control(k: int, u) -> bytes:
-    return _pack_step([_CONTROL, k, *map(float, u)])
+    return pack_flat([_CONTROL, k, *map(float, u)])
 
 
 def _welcome_map(m: Welcome) -> dict[str, Any]:
@@ -236,24 +236,3 @@ def decode(payload: bytes) -> Message:
     if len(obj) != 2 or not isinstance(obj[1], dict):
         raise MalformedMessage(f"{MsgType(t).name} must be [type, map]")
     return decoder(obj[1])
-
-
-_FLOAT = {float}
-_step = tuple.__new__  # Step._make without its Python-level length check: _step(Step, (k, values))
-
-
-def peek_vector(payload: bytes, code: int) -> Step | None:
-    """Hot path: the Step if `payload` is a well-formed per-step message of type `code`, else
-    None, and the caller falls back to `decode` for the full diagnosis. Accepts only what
-    `decode` accepts too, so the two paths cannot disagree on what is valid. (Structure only:
-    the lockstep machine checks the step, the length and finiteness.)"""
-    try:
-        obj = msgpack.unpackb(payload)
-    except Exception:
-        return None
-    if type(obj) is list and len(obj) >= 2 and type(obj[0]) is int and obj[0] == code \
-            and type(obj[1]) is int and obj[1] >= 0:
-        values = obj[2:]
-        if _FLOAT.issuperset(map(type, values)):
-            return _step(Step, (obj[1], values))
-    return None

@@ -63,11 +63,12 @@ _AFTER_WELCOME = {"controller": St.IDLE, "admin": St.ADMIN_IDLE, "observer": St.
 class Lockstep:
     """Tracks one connection. `peer` names the other side in every error message."""
 
-    __slots__ = ("side", "peer", "state", "role", "n_meas", "n_ctrl", "last_state_k",
+    __slots__ = ("side", "peer_side", "peer", "state", "role", "n_meas", "n_ctrl", "last_state_k",
                  "next_k", "last_control_k")
 
     def __init__(self, side: Side, peer: str = "peer"):
         self.side = side
+        self.peer_side = C if side is S else S  # the sender of what this machine receives
         self.peer = peer
         self.state = St.AWAIT_SERVER_HELLO
         self.role: str | None = None
@@ -83,34 +84,19 @@ class Lockstep:
     def receive(self, m: Message) -> None:
         self._apply(m, sender=C if self.side is S else S, remote=True)
 
-    # Hot paths: the common step, same rules as `_apply`; anything unusual returns False
-    # (or takes the general path) so that the table and its checks give the verdict. The
-    # vector test is protocol.vectors.fits written out (a call costs ~0.1 µs, four per step);
-    # tests/protocol/test_vectors.py and test_fuzz.py hold it to the rule and the full path.
-    def send_state(self, k: int, y) -> None:
-        if (self.state is _STEP_IDLE and k == self.next_k and len(y) == self.n_meas
-                and all(map(_isfinite, y))):
-            self.state, self.last_state_k, self.next_k = _STEP_OPEN, k, k + 1
-        else:
-            self.send(State(k, tuple(y)))
-
-    def send_control(self, k: int, u) -> None:
-        if (self.state is _STEP_OPEN and k == self.last_state_k and len(u) == self.n_ctrl
-                and all(map(_isfinite, u))):
-            self.state, self.last_control_k = _STEP_IDLE, k
-        else:
-            self.send(Control(k, tuple(u)))
-
-    def accept_vector(self, code: int, k: int, values) -> bool:
-        """True if the peer's STATE/CONTROL (already structurally valid) is the expected one."""
-        if self.side is S:
-            if (code == _CONTROL and self.state is _STEP_OPEN and k == self.last_state_k
-                    and len(values) == self.n_ctrl and all(map(_isfinite, values))):
-                self.state, self.last_control_k = _STEP_IDLE, k
+    # The hot path: the common step, by the same table. The caller has checked the vector
+    # (protocol/step_codec.py: n values, all finite); anything unusual returns False and the
+    # caller takes `send` / `receive`, whose verdict and message count (tests/protocol/test_fuzz.py
+    # holds the two paths to each other).
+    def advance(self, code: int, k: int, sender: Side) -> bool:
+        """True, and the step cycle moves on, if `sender` may send the per-step message `code`
+        for step k here; False, and nothing changes, otherwise."""
+        if code == _STATE:
+            if sender is S and self.state is _STEP_IDLE and k == self.next_k:
+                self.state, self.last_state_k, self.next_k = _STEP_OPEN, k, k + 1
                 return True
-        elif (code == _STATE and self.state is _STEP_IDLE and k == self.next_k
-                and len(values) == self.n_meas and all(map(_isfinite, values))):
-            self.state, self.last_state_k, self.next_k = _STEP_OPEN, k, k + 1
+        elif code == _CONTROL and sender is C and self.state is _STEP_OPEN and k == self.last_state_k:
+            self.state, self.last_control_k = _STEP_IDLE, k
             return True
         return False
 

@@ -20,6 +20,7 @@ sys.path.insert(0, str(ROOT / "examples"))
 # Helper modules the tests of a folder and its subfolders import by name (no __init__.py here).
 sys.path.insert(0, str(ROOT / "tests" / "controller_client"))
 sys.path.insert(0, str(ROOT / "tests" / "protocol" / "transports"))  # transport_kit: TinyPlant, Gain
+sys.path.insert(0, str(ROOT / "tests" / "protocol"))  # codec_kit: both step codecs
 sys.path.insert(0, str(ROOT / "tests" / "plant_server" / "models"))  # model_kit: kicked_plant, reference
 sys.path.insert(0, str(ROOT / "tests" / "plant_server"))  # run_kit: serve, controller, events, summary
 

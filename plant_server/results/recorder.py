@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 import subprocess
 import sys
 import threading
 import time
-from array import array
 from pathlib import Path
 
 import msgpack
@@ -27,8 +27,9 @@ from plant_server.results.wire_records import take, tap_into
 
 
 class Recorder:
-    """Results of one run. The hot path, `step`, only appends floats to an array; rows are
-    formatted by the trace-writer process (trace_writer.py) chunk by chunk."""
+    """Results of one run. The hot path, `step`, only packs a row's floats into bytes (one C
+    call, no lock); rows are formatted by the trace-writer process (trace_writer.py) chunk by
+    chunk."""
 
     def __init__(self, out_dir: str | Path, *, measurements, controls, dt: float, t0: float = 0.0,
                  flush_every: int = 1000, run_meta: dict | None = None, recording: bool = True,
@@ -41,14 +42,17 @@ class Recorder:
         self.flush_every = max(1, int(flush_every))
         self.trace_every = max(1, int(trace_every))  # only steps k % trace_every == 0 get a row
         self.ncols = 1 + len(measurements) + len(controls) + 1  # k, y, u, controller index
-        self._rows = array("d")
+        # A row is one bytes object of native float64 (what the writer reads): packing it is one
+        # call, and appending it to the list is atomic, so `step` needs no lock against a flush
+        # on a handshake thread (which takes rows in place, as for shadows).
+        self._row = struct.Struct(f"={self.ncols}d").pack
+        self._rows: list[bytes] = []
         self._frames = bytearray()    # wire recording records (wire_records.py), handed over at flush
         self._shadows: list = []      # shadow controllers' answers
         self._names: list[str] = []   # controller names; the trace's last column indexes them
         self._ctrl = 0.0
         self.recording = recording
-        self._pending = 0
-        self._lock = threading.Lock()  # rows, events and flushes: events arrive from handshake threads too
+        self._lock = threading.Lock()  # flushes and events: events arrive from handshake threads too
         self.events_error: str | None = None
         self.rows_written = 0
         self.last_step: int | None = None
@@ -78,14 +82,9 @@ class Recorder:
         self.last_step = k
         if k % self.trace_every:
             return
-        with self._lock:  # a handshake thread's event may flush right now: never half a row
-            rows = self._rows
-            rows.append(k)
-            rows.extend(y)
-            rows.extend(u)
-            rows.append(self._ctrl)
-            self._pending += 1
-        if self._pending >= self.flush_every:
+        rows = self._rows
+        rows.append(self._row(k, *y, *u, self._ctrl))
+        if len(rows) >= self.flush_every:
             self.flush()
 
     def active_controller(self, name: str) -> None:
@@ -109,11 +108,12 @@ class Recorder:
         with self._lock:
             if not (self._writer.stdin and not self._writer.stdin.closed):
                 return
-            if self._pending:
-                rows, self._rows = self._rows, array("d")
-                self.rows_written += self._pending
-                self._pending = 0
-                self._send(lambda: TAG_ROWS + rows.tobytes())
+            n = len(self._rows)  # taken in place: the loop may append meanwhile, never half a row
+            if n:
+                rows = self._rows[:n]
+                del self._rows[:n]
+                self.rows_written += n
+                self._send(lambda: TAG_ROWS + b"".join(rows))
             if self._frames:
                 self._send(TAG_FRAMES + take(self._frames))
             n = len(self._shadows)  # taken in place: the loop appends, only between flushes

@@ -79,8 +79,10 @@ class TcpConnection:
             raise PeerClosed(f"connection lost while sending ({e.strerror or e})", peer=self.peer) from None
 
     def recv(self, timeout: float) -> bytes:
-        if self._buf.pending:  # a frame may be buffered already (the lockstep: rarely)
-            payload = self._buf.next_frame()
+        buf = self._buf
+        held = buf.pending  # a frame may be buffered already (the lockstep: rarely)
+        if held:
+            payload = buf.next_frame()
             if payload is not None:
                 return payload
         deadline = time.monotonic() + timeout
@@ -98,18 +100,17 @@ class TcpConnection:
                 raise PeerClosed(f"connection lost ({e.strerror or e})", peer=self.peer) from None
             if not data:
                 self.closed = True
-                pending = self._buf.pending
                 raise PeerClosed("peer closed the connection" +
-                                 (f" in the middle of a frame ({pending} bytes pending)" if pending else ""),
+                                 (f" in the middle of a frame ({held} bytes pending)" if held else ""),
                                  peer=self.peer)
             # The lockstep common case: exactly one whole frame arrived; skip the buffer.
-            if not self._buf.pending and len(data) > 4 and \
-                    int.from_bytes(data[:4], "big") == len(data) - 4 <= self._recv_max:
+            if not held and int.from_bytes(data[:4], "big") == len(data) - 4 and 4 < len(data) <= self._recv_max + 4:
                 return data[4:]
-            self._buf.feed(data)
-            payload = self._buf.next_frame()
+            buf.feed(data)
+            payload = buf.next_frame()
             if payload is not None:
                 return payload
+            held = buf.pending
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise PeerTimeout(self._timeout_message(timeout), peer=self.peer)

@@ -7,16 +7,19 @@ A longer run of the same properties (documented in the issue notes):
 import math
 
 import msgpack
+import pytest
 from hypothesis import given, strategies as st
 
 from protocol import errors as E
-from protocol.codec import decode, encode, peek_vector
+from protocol.codec import decode, encode
 from protocol.framing import FrameBuffer, frame
 from protocol.lockstep import Lockstep, Side
 from protocol.messages import (
     PROTOCOL, Activate, Bye, Control, ControlSignal, Deactivate, Error, Hello, MsgType, ServerHello,
     Signal, State, Swap, Welcome,
 )
+
+from codec_kit import UNPACKERS
 
 # msgpack values of every kind, nested a little: what a hostile peer could send.
 leaf = st.one_of(st.none(), st.booleans(), st.integers(-2**64, 2**64 - 1), st.floats(), st.text(max_size=8),
@@ -89,11 +92,12 @@ def test_the_state_machine_only_ever_raises_protocol_errors(script):
             pass
 
 
-@given(st.lists(st.tuples(st.sampled_from([MsgType.STATE, MsgType.CONTROL]), steps,
-                          st.lists(st.one_of(st.floats(), st.integers(-3, 3)), max_size=3)), max_size=12))
-def test_hot_path_accepts_exactly_what_the_full_checks_accept(script):
-    """peek_vector + accept_vector must never accept what decode + receive would refuse,
-    and must leave the machine where the full path would."""
+@pytest.mark.parametrize("unpack_step", UNPACKERS)
+@given(script=st.lists(st.tuples(st.sampled_from([MsgType.STATE, MsgType.CONTROL]), steps,
+                                 st.lists(st.one_of(st.floats(), st.integers(-3, 3)), max_size=3)), max_size=12))
+def test_hot_path_accepts_exactly_what_the_full_checks_accept(unpack_step, script):
+    """unpack_step + advance (both codecs) must never accept what decode + receive would
+    refuse, and must leave the machine where the full path would."""
     fast_srv, fast_cli = machine_pair()
     slow_srv, slow_cli = machine_pair()
     for code, k, values in script:
@@ -105,8 +109,9 @@ def test_hot_path_accepts_exactly_what_the_full_checks_accept(script):
             slow_ok = True
         except E.RemoteProtocolError:
             slow_ok = False
-        hit = peek_vector(payload, int(code))
-        fast_ok = hit is not None and fast.accept_vector(int(code), hit[0], hit[1])
+        n = fast.n_meas if code == MsgType.STATE else fast.n_ctrl
+        hit = unpack_step(payload, int(code), n) if payload is not None else None
+        fast_ok = hit is not None and fast.advance(int(code), hit[0], fast.peer_side)
         if fast_ok:
             assert slow_ok
         elif slow_ok:  # the hot path may decline; the caller then takes the full path

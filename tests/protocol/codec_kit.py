@@ -1,0 +1,21 @@
+"""Both implementations of the per-step codec (protocol/step_codec.py), for tests that hold
+each of them to the same rules: the compiled one when this install built it, and the Python
+twin always."""
+import shutil
+
+import pytest
+
+from protocol import step_codec
+
+try:
+    from protocol import _stepcodec as compiled
+    compiled.bind(step_codec.Step)
+except ImportError:  # no C compiler where this was installed
+    compiled = None
+
+NEEDS_BUILD = shutil.which("cc") is not None or shutil.which("gcc") is not None
+_skip = pytest.mark.skipif(compiled is None, reason="protocol._stepcodec was not built (no C compiler)")
+PACKERS = [pytest.param(step_codec.py_pack_step, id="python"),
+           pytest.param(getattr(compiled, "pack_step", None), id="compiled", marks=_skip)]
+UNPACKERS = [pytest.param(step_codec.py_unpack_step, id="python"),
+             pytest.param(getattr(compiled, "unpack_step", None), id="compiled", marks=_skip)]
