@@ -1,7 +1,8 @@
 """The largest steps of a run, with their step index: where a run stalls. The quickstart over
 TCP (the passive controller as its own process), the serving loop's own step times.
 
-    taskset -c 0 python bench/stalls.py [--duration 20] [--repeat 1] [--top 6]
+    python bench/stalls.py [--duration 20] [--repeat 1] [--top 6] [--no-pin]
+    taskset -c 0 python bench/stalls.py --no-pin   # plant, controller and trace writer on one CPU
 
 Under `taskset -c 0` plant, controller and trace writer share one CPU: a stall of the loop
 behind the writer shows as a step k = 999 (mod 1000), the recorder's flush (flush_every 1 s).
@@ -20,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from plant_server.config.scenario import load_scenario  # noqa: E402
-from plant_server.launch import build_plant  # noqa: E402
+from plant_server.launch import build_plant, pin_to_one_cpu  # noqa: E402
 from plant_server.run import PlantRun  # noqa: E402
 from plant_server.serving.options import ServeOptions  # noqa: E402
 from protocol.endpoints import parse_endpoint  # noqa: E402
@@ -46,13 +47,19 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--top", type=int, default=6)
+    ap.add_argument("--no-pin", action="store_true", help="leave plant and controller where the OS puts them")
     args = ap.parse_args()
+    if not args.no_pin:  # as `plant-server run` does (--pin auto): plant and controller on one CPU
+        print(f"pinned to CPU {pin_to_one_cpu()}")
     print(f"load average {os.getloadavg()[0]:.2f}, CPUs {sorted(os.sched_getaffinity(0))}")
     for _ in range(args.repeat):
         t = step_times(args.duration)
         top = sorted(range(len(t)), key=lambda k: -t[k])[:args.top]
-        p50 = sorted(t)[len(t) // 2]
-        print("largest steps (k: ms):", ", ".join(f"{k}: {t[k] * 1e3:.1f}" for k in top), f"| p50 {p50 * 1e6:.0f} µs")
+        ordered = sorted(t)
+        p50, p99 = ordered[len(t) // 2], ordered[int(0.99 * (len(t) - 1))]
+        print("largest steps (k: ms):", ", ".join(f"{k}: {t[k] * 1e3:.1f}" for k in top),
+              f"| p50 {p50 * 1e6:.0f} µs, p99 {p99 * 1e6:.0f} µs = {p99 / p50:.1f}x p50, "
+              f"{sum(x > 0.020 for x in t)} steps over 20 ms")
 
 
 if __name__ == "__main__":

@@ -20,11 +20,12 @@ _CODE = {d: i for i, d in enumerate(DIRECTIONS)}
 def tap_into(buf: bytearray, conn: str):
     """A channel tap (protocol.channel.Tap) that appends a record per payload to `buf`."""
     name = conn.encode()[:255]
-    pack, clock, n, code = HEADER.pack, time.monotonic, len(name), _CODE
+    n, clock, code = len(name), time.monotonic, _CODE
+    pack = struct.Struct(HEADER.format + f"{n}s").pack  # the header and the name in one call
 
     def tap(direction: str, payload: bytes, k) -> None:
         # one += per record: taps on other threads append whole records, never interleaved
-        buf.extend(pack(clock(), code[direction], -1 if k is None else k, len(payload), n) + name + payload)
+        buf.extend(pack(clock(), code[direction], -1 if k is None else k, len(payload), n, name) + payload)
     return tap
 
 

@@ -6,9 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-import threading
 import time
-from collections import deque
 from typing import Callable
 
 from protocol import errors as E
@@ -21,7 +19,6 @@ from plant_server.watch.view import LiveView
 
 TTY_REFRESH_S = 0.25
 PIPE_REFRESH_S = 1.0
-PLOT_SECONDS = 10.0  # simulated seconds in the --plot window
 
 
 def register(sub) -> None:
@@ -100,10 +97,7 @@ def main(args) -> int:
     kw = dict(signal=args.signal, name=args.name, token=load_token(), timeout=args.timeout,
               zenoh_config=args.zenoh_config)
     try:
-        if args.plot:
-            view = _watch_with_plot(args.endpoint, printer, kw)
-        else:
-            view = watch(args.endpoint, on_message=printer, **kw)
+        view = _watch(args, printer, kw)
     except KeyError as e:  # no such signal
         print(f"plant-server watch: {e.args[0]}", file=sys.stderr)
         return 2
@@ -115,54 +109,11 @@ def main(args) -> int:
     return 0 if view.ended in ("finished", "window closed") else 1
 
 
-def _watch_with_plot(endpoint: str, printer: _Printer, kw: dict) -> LiveView:
-    """The receive loop on a thread, the window on the main thread (matplotlib wants it)."""
-    import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation
-
-    points: deque = deque()
-    box: dict = {}
-
-    def on_message(view: LiveView, now: float) -> None:
-        printer(view, now)
-        if view.recent and (not points or points[-1][0] != view.recent[-1][1]):
-            k, value = view.recent[-1][1], view.recent[-1][2]
-            points.append((k, value))
-            while points and (k - points[0][0]) * view.dt > PLOT_SECONDS:
-                points.popleft()
-        box["view"] = view
-
-    def receive():
-        try:
-            box["result"] = watch(endpoint, on_message=on_message, **kw)
-        except BaseException as e:  # shown by main, after the window closes
-            box["error"] = e
-
-    t = threading.Thread(target=receive, name="pantocosim-watch", daemon=True)
-    t.start()
-    fig, ax = plt.subplots()
-    (line,) = ax.plot([], [])
-    ax.set_xlabel("t [s]")
-
-    def update(_frame):
-        view = box.get("view")
-        if view is not None and points:
-            ks, vs = zip(*list(points))
-            line.set_data([view.t0 + k * view.dt for k in ks], vs)
-            ax.set_ylabel(f"{view.signal} [{view.unit}]")
-            ax.set_title(view.line(time.monotonic())[:90], fontsize=8)
-            ax.relim()
-            ax.autoscale_view()
-        return (line,)
-
-    anim = FuncAnimation(fig, update, interval=200, cache_frame_data=False)  # noqa: F841 (kept alive)
-    plt.show()  # until the window is closed
-    if t.is_alive():  # closed before the run ended: the receiving thread ends with the process
-        view = box.get("view")
-        if view is None:
-            raise E.ConnectError("the window was closed before the plant sent anything")
-        view.end("window closed")
-        return view
-    if "error" in box:
-        raise box["error"]
-    return box["result"]
+def _watch(args, printer: _Printer, kw: dict) -> LiveView:
+    if args.plot:
+        from plant_server.watch.plot import can_show, watch_with_plot  # matplotlib only when asked
+        why = can_show()
+        if why is None:
+            return watch_with_plot(args.endpoint, printer, kw)
+        print(f"plant-server watch: no --plot window: {why}; showing the text view only", file=sys.stderr)
+    return watch(args.endpoint, on_message=printer, **kw)

@@ -58,3 +58,68 @@ def test_watch_shows_a_live_run_one_line_per_second_when_piped(tmp_path):
     assert len(steps) >= 2 and "contact_force [N] last 1 s: mean" in steps[0] and "controller pd" in steps[0]
     assert steps[-1].startswith("step 2999/3000") and steps[-1].endswith("[finished]")
     assert "\r" not in out  # piped: whole lines, no refresh in place
+
+
+def _serve(tmp_path, duration: float):
+    """A served pd run paced to the wall clock (so that it is still running when watched)."""
+    serve = subprocess.Popen([sys.executable, "-m", "plant_server", "serve", str(ROOT / "scenarios" / "pd.toml"),
+                              "--endpoint", "tcp://127.0.0.1:0", "--out", str(tmp_path / "run"), "--no-plots",
+                              "--quiet", "--set", f"run.duration={duration}", "--realtime", "1"],
+                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    endpoint = serve.stderr.readline().split("listening on ")[1].split()[0]
+    return serve, endpoint
+
+
+def test_the_plot_shows_the_last_seconds_of_the_watched_signal_as_the_trace_has_them(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from plant_server.results.trace import read_trace
+    from plant_server.watch.command import watch
+    from plant_server.watch.plot import SignalTrace
+    serve, endpoint = _serve(tmp_path, 2.0)
+    ctl = None
+    try:
+        feed = SignalTrace(seconds=1.0)
+        ctl = spawn_controller("pd", endpoint, "--name", "pd")
+        view = watch(endpoint, on_message=feed.on_message, timeout=60)
+        assert serve.wait(60) == 0 and ctl.wait(60) == 0
+    finally:
+        for p in (serve, ctl):
+            if p is not None and p.poll() is None:
+                p.kill()
+    assert view.ended == "finished"
+    fig, ax = plt.subplots()
+    (line,) = ax.plot([], [])
+    assert feed.draw(ax, line, now=0.0)
+    t, values = line.get_xdata(), line.get_ydata()
+    trace = read_trace(tmp_path / "run" / "trace.csv")
+    force = dict(zip(trace.k.astype(int), trace["contact_force"]))
+    dt = view.dt
+    # the window: the last second of simulated time, up to the run's last step, each point the trace's
+    assert t[-1] == pytest.approx(view.t0 + 1999 * dt) and t[-1] - t[0] <= 1.0 + 1e-9
+    assert t[-1] - t[0] > 0.5  # a live view at real time keeps up: most of the second is there
+    ks = [round((x - view.t0) / dt) for x in t]
+    assert list(values) == [force[k] for k in ks]
+    assert ax.get_ylabel() == "contact_force [N]" and ax.get_title().startswith("step 1999/2000")
+    plt.close(fig)
+
+
+def test_watch_plot_without_a_display_says_so_and_shows_the_text_view(tmp_path):
+    serve, endpoint = _serve(tmp_path, 1.0)
+    ctl = watch = None
+    try:
+        env = {**__import__("os").environ, "MPLBACKEND": "Agg"}
+        watch = subprocess.Popen([sys.executable, "-m", "plant_server", "watch", endpoint, "--plot"],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+        ctl = spawn_controller("pd", endpoint, "--name", "pd")
+        out, err = watch.communicate(timeout=120)
+        assert serve.wait(60) == 0 and ctl.wait(60) == 0
+    finally:
+        for p in (serve, watch, ctl):
+            if p is not None and p.poll() is None:
+                p.kill()
+    assert watch.returncode == 0, err
+    assert "no --plot window: matplotlib's backend here is 'agg'" in err
+    assert out.splitlines()[-1].startswith("step 999/1000") and out.splitlines()[-1].endswith("[finished]")
