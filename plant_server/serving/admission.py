@@ -14,7 +14,7 @@ from typing import Callable
 from protocol import errors as E
 from protocol.auth import NONCE_SIZE, verify
 from protocol.channel import Channel
-from protocol.lockstep import Side, St
+from protocol.lockstep import Side
 from protocol.messages import PROTOCOL, ROLES, Hello, Reject, ServerHello, Welcome
 
 from plant_server.serving.limits import MAX_HANDSHAKES, PRE_AUTH_FRAME, RateLimit, name_problem, shown

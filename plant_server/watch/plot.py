@@ -10,6 +10,7 @@ from collections import deque
 
 from protocol import errors as E
 
+from plant_server.watch.observer import watch
 from plant_server.watch.view import LiveView
 
 PLOT_SECONDS = 10.0  # simulated seconds in the window
@@ -67,7 +68,6 @@ def watch_with_plot(endpoint: str, on_message, kw: dict) -> LiveView:
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation
 
-    from plant_server.watch.command import watch
 
     trace, box = SignalTrace(), {}
 
@@ -90,7 +90,7 @@ def watch_with_plot(endpoint: str, on_message, kw: dict) -> LiveView:
         trace.draw(ax, line, time.monotonic())
         return (line,)
 
-    anim = FuncAnimation(fig, redraw, interval=REDRAW_MS, cache_frame_data=False)  # noqa: F841 (kept alive)
+    fig._pantocosim_animation = FuncAnimation(fig, redraw, interval=REDRAW_MS, cache_frame_data=False)  # kept alive
     plt.show()  # until the window is closed
     if t.is_alive():  # closed before the run ended: the receiving thread ends with the process
         if trace.view is None:

@@ -76,7 +76,7 @@ def test_the_plot_shows_the_last_seconds_of_the_watched_signal_as_the_trace_has_
     import matplotlib.pyplot as plt
 
     from plant_server.results.trace import read_trace
-    from plant_server.watch.command import watch
+    from plant_server.watch.observer import watch
     from plant_server.watch.plot import SignalTrace
     serve, endpoint = _serve(tmp_path, 2.0)
     ctl = None

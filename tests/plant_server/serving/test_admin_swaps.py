@@ -38,7 +38,8 @@ def test_a_swap_beyond_the_run_is_refused_and_admins_never_delay_the_exit(tmp_pa
 
 def test_the_cli_reports_success_exactly_when_the_swap_took_effect(tmp_path):
     out = tmp_path / "cli"
-    plant, ep = serve(out, "--set", "run.duration=600")
+    # paced to 5,000 steps/s at most: "60,000 steps ahead" is then 12 s or more however fast the machine
+    plant, ep = serve(out, "--set", "run.duration=600", "--realtime", "5")
     a = controller("passive", ep)
     b = controller("passive", ep, "--name", "other", "--standby")
     try:
