@@ -140,3 +140,25 @@ def test_unpack_step_declines_what_is_not_bytes(unpack_step):
     for payload in ("text", None, 5, [1]):
         assert unpack_step(payload, STATE, 0) is None
     assert unpack_step(memoryview(msgpack.packb([STATE, 3, 1.5])), STATE, 1) == Step(3, [1.5])
+
+
+def test_a_run_gives_the_same_trace_with_either_codec(tmp_path):
+    """The quickstart with a PD controller over real TCP, once on each codec: the same bytes
+    on the wire make the same trace, bit for bit."""
+    if compiled is None:
+        pytest.skip("protocol._stepcodec was not built: only one codec here")
+    import json
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+    hashes = {}
+    for codec, pure in (("compiled", "0"), ("python", "1")):
+        out = tmp_path / codec
+        r = subprocess.run([sys.executable, "-m", "plant_server", "run", str(ROOT / "scenarios" / "quickstart.toml"),
+                            "--set", "run.duration=0.5", "--set", "controller.name=pd", "--out", str(out),
+                            "--no-plots", "--quiet"], capture_output=True, text=True, cwd=ROOT, timeout=300,
+                           env={**os.environ, "PANTOCOSIM_PURE_PYTHON": pure})
+        assert r.returncode == 0, r.stderr
+        hashes[codec] = json.loads((out / "summary.json").read_text())["trace_sha256"]
+    assert hashes["compiled"] == hashes["python"]
