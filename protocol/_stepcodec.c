@@ -172,6 +172,7 @@ static PyObject *unpack_step(PyObject *self, PyObject *const *args, Py_ssize_t n
     long code = PyLong_AsLong(args[1]);
     Py_ssize_t n = PyLong_AsSsize_t(args[2]);
     if ((code == -1 || n == -1) && PyErr_Occurred()) { PyBuffer_Release(&view); return NULL; }
+    if (n < 0) { PyBuffer_Release(&view); Py_RETURN_NONE; }
     reader r = {(const unsigned char *)view.buf, (const unsigned char *)view.buf + view.len};
     PyObject *values = NULL, *kobj = NULL, *step = NULL;
     const unsigned char *b;

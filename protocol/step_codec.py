@@ -43,6 +43,8 @@ def py_pack_step(code: int, k: int, values, n: int) -> bytes | None:
 
 
 def py_unpack_step(payload, code: int, n: int) -> Step | None:
+    if n < 0:
+        return None
     try:
         obj = msgpack.unpackb(payload)
     except Exception:

@@ -1,9 +1,10 @@
 """The one rule for a per-step vector (a STATE's measurements, a CONTROL's controls, a
 controller's answer, a plant's control input): exactly n values, every one finite.
 
-`fits` is the yes/no (the client's fallback, and what lockstep's hot paths write out inline:
-they run four times a step); `misfit` says what is wrong, for the error message (lockstep's
-full path). tests/protocol/test_vectors.py holds all of them to this one rule.
+`fits` is the yes/no (the client's fallback; the step codec, step_codec.py and its compiled
+twin, applies the same rule on the hot path, four times a step); `misfit` says what is wrong,
+for the error message (lockstep's full path). tests/protocol/test_vectors.py holds all of
+them to this one rule.
 """
 from __future__ import annotations
 

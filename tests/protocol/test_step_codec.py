@@ -139,6 +139,7 @@ def test_the_two_unpackers_agree_on_any_bytes(payload, code, n, case, n_asked):
 def test_unpack_step_declines_what_is_not_bytes(unpack_step):
     for payload in ("text", None, 5, [1]):
         assert unpack_step(payload, STATE, 0) is None
+    assert unpack_step(msgpack.packb([STATE]), STATE, -1) is None
     assert unpack_step(memoryview(msgpack.packb([STATE, 3, 1.5])), STATE, 1) == Step(3, [1.5])
 
 
