@@ -1,7 +1,10 @@
 """plant-server watch: the live view's numbers (pure), and the command on a live run, all
 real processes (serve, a controller, watch piped: one line per second)."""
+import json
+import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -106,13 +109,27 @@ def test_the_plot_shows_the_last_seconds_of_the_watched_signal_as_the_trace_has_
     plt.close(fig)
 
 
+def _await_observer(run_dir, timeout: float = 60.0) -> None:
+    """Until the plant has admitted an observer (its `connected` event): a watch that imports
+    matplotlib first could otherwise connect after a short run has ended."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        path = run_dir / "events.jsonl"
+        if path.exists() and any(json.loads(line).get("role") == "observer"
+                                 for line in path.read_text().splitlines() if line.strip()):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no observer connected within {timeout:g} s")
+
+
 def test_watch_plot_without_a_display_says_so_and_shows_the_text_view(tmp_path):
     serve, endpoint = _serve(tmp_path, 1.0)
     ctl = watch = None
     try:
-        env = {**__import__("os").environ, "MPLBACKEND": "Agg"}
+        env = {**os.environ, "MPLBACKEND": "Agg"}
         watch = subprocess.Popen([sys.executable, "-m", "plant_server", "watch", endpoint, "--plot"],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+        _await_observer(tmp_path / "run")  # the run starts with the controller: the watch sees all of it
         ctl = spawn_controller("pd", endpoint, "--name", "pd")
         out, err = watch.communicate(timeout=120)
         assert serve.wait(60) == 0 and ctl.wait(60) == 0
