@@ -24,6 +24,11 @@ def make_two_body_stepper(chain: Chain, catenary, speed):
     if chain.n_bodies != 2 or chain.modal or not speed.constant or chain.air is not None:
         return None  # the air spring's states take the generic path
     at = catenary.at_with_slopes
+    # The catenary is a pure function of x, and a step asks it at only three positions: RK4's
+    # stages 2 and 3 share t + h/2, stage 4 and `observe` share t + h (often the next step's
+    # stage 1 too). Remembering the last few answers, by the exact x, halves the lookups and
+    # changes no bit (tests/plant_server/models/pantograph/test_fast_path.py).
+    seen: dict = {}
     x0, v_train, t0 = speed.x0, speed.v, speed.t0
     k0, k1 = chain.stiffness
     c0, c1 = chain.damping
@@ -61,7 +66,12 @@ def make_two_body_stepper(chain: Chain, catenary, speed):
                 f_stop = -ks * (rel + ds)
             f1 += f_stop
             f0 -= f_stop
-        k_cat, w, y, dw_dx, dy_dx = at(x)
+        wire = seen.get(x)
+        if wire is None:
+            if len(seen) > 4:
+                seen.clear()
+            wire = seen[x] = at(x)
+        k_cat, w, y, dw_dx, dy_dx = wire
         pen = z1 + y * th - w + pen_ref
         f_c = 0.0
         if pen > 0.0:
