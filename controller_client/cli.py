@@ -6,6 +6,7 @@ import sys
 import tomllib
 
 from protocol import errors as E
+from protocol.about import version_line
 from protocol.transports.token import load_token
 
 from .client import run_controller
@@ -44,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="controller-client", description="Connect a controller to a pantocosim plant server and "
         "answer every step until the run ends.", epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=version_line("controller-client"))
     p.add_argument("controller", metavar="NAME", help="registered name, or file.py:Class / pkg.mod:Class")
     p.add_argument("--endpoint", required=True, help="the plant's endpoint, e.g. tcp://127.0.0.1:7447")
     p.add_argument("--name", help="the name this controller shows to the plant (default: NAME)")

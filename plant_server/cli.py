@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from protocol import errors as E
+from protocol.about import version_line
 
 from .config.errors import ScenarioError
 
@@ -90,6 +91,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The parser for `argv` (default sys.argv[1:]): only the subcommands it can need."""
     p = argparse.ArgumentParser(prog="plant-server", description=__doc__, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=version_line("plant-server"))
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="run a scenario: plant + its controller as a separate process",

@@ -139,6 +139,15 @@ def test_help_teaches(run_cli, cmd):
     assert r.returncode == 0 and "example" in r.stdout
 
 
+def test_version_says_which_step_codec_runs(run_cli):
+    from protocol import step_codec
+    for cmd, prog in (("plant_server", "plant-server"), ("controller_client", "controller-client")):
+        r = run_cli(cmd, "--version")
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.startswith(f"{prog} ") and "protocol pantocosim/1" in r.stdout
+        assert f"step codec: {step_codec.IMPLEMENTATION}" in r.stdout
+
+
 def test_a_command_imports_only_its_own_module_and_help_lists_them_all(run_cli):
     probe = ("import sys; from plant_server.cli import build_parser; build_parser(['run', 'x.toml']); "
              "print(sorted(m for m in ('plant_server.calibration.command', 'plant_server.validation.thesis', 'scipy.optimize') "
