@@ -82,7 +82,7 @@ class Lockstep:
         self._apply(m, sender=self.side, remote=False)
 
     def receive(self, m: Message) -> None:
-        self._apply(m, sender=C if self.side is S else S, remote=True)
+        self._apply(m, sender=self.peer_side, remote=True)
 
     # The hot path: the common step, by the same table. The caller has checked the vector
     # (protocol/step_codec.py: n values, all finite); anything unusual returns False and the

@@ -16,12 +16,12 @@ side (docs/benchmarks.md).
 from __future__ import annotations
 
 import os
-from math import isfinite
 
 import msgpack
 
 from .codec import pack_flat
 from .messages import Step
+from .vectors import fits
 
 _FLOAT = {float}
 _step = tuple.__new__  # Step._make without its Python-level length check: _step(Step, (k, values))
@@ -32,14 +32,12 @@ def py_pack_step(code: int, k: int, values, n: int) -> bytes | None:
     if type(k) is not int or not 0 <= k < _K_LIMIT or not 0 <= code < 128:
         return None
     try:
-        if len(values) != n:
+        if len(values) != n:  # before converting, as the compiled one does
             return None
         floats = [float(v) for v in values]
     except Exception:  # not a sequence of numbers: the full path says what it is
         return None
-    if not all(map(isfinite, floats)):
-        return None
-    return pack_flat([code, k, *floats])
+    return pack_flat([code, k, *floats]) if fits(floats, n) else None
 
 
 def py_unpack_step(payload, code: int, n: int) -> Step | None:
@@ -52,7 +50,7 @@ def py_unpack_step(payload, code: int, n: int) -> Step | None:
     if type(obj) is list and len(obj) == n + 2 and type(obj[0]) is int and obj[0] == code \
             and type(obj[1]) is int and obj[1] >= 0:
         values = obj[2:]
-        if _FLOAT.issuperset(map(type, values)) and all(map(isfinite, values)):
+        if _FLOAT.issuperset(map(type, values)) and fits(values, n):
             return _step(Step, (obj[1], values))
     return None
 

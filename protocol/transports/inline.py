@@ -18,71 +18,48 @@ from ..errors import ConnectError, PeerClosed, PeerTimeout
 from .memory import find_listener
 
 
-class InlinePlantEnd:
-    """The plant's end: `send` runs the client's reaction, `recv` takes what it answered."""
+class InlineEnd:
+    """One end of an inline connection. `send` appends to the other end's inbox and, when that
+    end reacts to what it is handed (the controller's: `on_payload`), calls it at once; `recv`
+    takes from this end's inbox and never waits."""
 
-    __slots__ = ("client", "inbox", "closed", "peer")
+    __slots__ = ("other", "inbox", "on_payload", "closed", "peer", "_nothing")
 
-    def __init__(self, peer: str):
-        self.client: InlineClientEnd | None = None
+    def __init__(self, peer: str, nothing: str, on_payload: Callable[[], None] | None = None):
+        self.other: InlineEnd | None = None
         self.inbox: deque[bytes] = deque()
+        self.on_payload = on_payload
         self.closed = False
         self.peer = peer
+        self._nothing = nothing  # what an empty inbox means, for PeerTimeout
 
     def send(self, payload: bytes) -> None:
-        client = self.client
-        if self.closed or client.closed:
+        other = self.other
+        if self.closed or other.closed:
             raise PeerClosed("peer closed the connection", peer=self.peer)
-        client.slot.append(payload)
-        client.on_payload()
+        other.inbox.append(payload)
+        if other.on_payload is not None:
+            other.on_payload()
 
     def recv(self, timeout: float) -> bytes:
         if self.inbox:
             return self.inbox.popleft()
-        if self.closed or self.client.closed:
+        if self.closed or self.other.closed:
             raise PeerClosed("peer closed the connection", peer=self.peer)
-        raise PeerTimeout("no answer: an inline controller answers while the plant sends", peer=self.peer)
+        raise PeerTimeout(self._nothing, peer=self.peer)
 
     def close(self) -> None:
         self.closed = True
 
 
-class InlineClientEnd:
-    """The controller's end: `on_payload()` is called with each payload waiting in `slot`."""
-
-    __slots__ = ("plant", "slot", "on_payload", "closed", "peer")
-
-    def __init__(self, plant: InlinePlantEnd, on_payload: Callable[[], None], peer: str):
-        self.plant = plant
-        self.slot: deque[bytes] = deque()
-        self.on_payload = on_payload
-        self.closed = False
-        self.peer = peer
-
-    def send(self, payload: bytes) -> None:
-        if self.closed or self.plant.closed:
-            raise PeerClosed("peer closed the connection", peer=self.peer)
-        self.plant.inbox.append(payload)
-
-    def recv(self, timeout: float) -> bytes:
-        if self.slot:
-            return self.slot.popleft()
-        if self.closed or self.plant.closed:
-            raise PeerClosed("peer closed the connection", peer=self.peer)
-        raise PeerTimeout("nothing was handed to this inline client", peer=self.peer)
-
-    def close(self) -> None:
-        self.closed = True
-
-
-def connect(endpoint: Endpoint, on_payload: Callable[[], None]) -> InlineClientEnd:
+def connect(endpoint: Endpoint, on_payload: Callable[[], None]) -> InlineEnd:
     """Offer a connection to the plant listening at `endpoint` in this process; its handshake
     starts when the plant accepts it (on_payload is then called with SERVER_HELLO)."""
     listener = find_listener(endpoint)
     if listener is None:
         raise ConnectError(f"nothing listens on {endpoint} in this process")
-    plant = InlinePlantEnd(peer=f"inline client of {endpoint}")
-    client = InlineClientEnd(plant, on_payload, peer=f"server {endpoint}")
-    plant.client = client
+    plant = InlineEnd(f"inline client of {endpoint}", "no answer: an inline controller answers while the plant sends")
+    client = InlineEnd(f"server {endpoint}", "nothing was handed to this inline client", on_payload)
+    plant.other, client.other = client, plant
     listener._offer(plant)
     return client

@@ -14,8 +14,10 @@ except ImportError:  # no C compiler where this was installed
     compiled = None
 
 NEEDS_BUILD = shutil.which("cc") is not None or shutil.which("gcc") is not None
-_skip = pytest.mark.skipif(compiled is None, reason="protocol._stepcodec was not built (no C compiler)")
+# Only where no C compiler was there to build it (test_step_codec.py fails a machine that had one
+# and did not build it).
+NEEDS_COMPILED = pytest.mark.skipif(compiled is None, reason="protocol._stepcodec was not built (no C compiler)")
 PACKERS = [pytest.param(step_codec.py_pack_step, id="python"),
-           pytest.param(getattr(compiled, "pack_step", None), id="compiled", marks=_skip)]
+           pytest.param(getattr(compiled, "pack_step", None), id="compiled", marks=NEEDS_COMPILED)]
 UNPACKERS = [pytest.param(step_codec.py_unpack_step, id="python"),
-             pytest.param(getattr(compiled, "unpack_step", None), id="compiled", marks=_skip)]
+             pytest.param(getattr(compiled, "unpack_step", None), id="compiled", marks=NEEDS_COMPILED)]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from codec_kit import NEEDS_BUILD, PACKERS, UNPACKERS, compiled
+from codec_kit import NEEDS_BUILD, NEEDS_COMPILED, PACKERS, UNPACKERS, compiled
 from protocol import step_codec
 from protocol.codec import decode
 from protocol.messages import Control, MsgType, State, Step
@@ -56,7 +56,7 @@ def test_pack_step_declines_what_is_not_a_step_index_or_a_sequence_of_numbers(pa
         assert pack_step(STATE, 0, values, 1) == msgpack.packb([STATE, 0, float(values[0])]), values
 
 
-@pytest.mark.skipif(compiled is None, reason="protocol._stepcodec was not built")
+@NEEDS_COMPILED
 @given(values=st.lists(st.one_of(numbers, st.text(max_size=3), st.none()), max_size=6), n=st.integers(0, 6),
        k=st.one_of(st.integers(-3, 2**64), st.floats()))
 def test_the_two_packers_agree_on_anything(values, n, k):
@@ -125,7 +125,7 @@ def test_unpack_step_takes_only_what_decode_reads_as_that_step_with_a_fitting_ve
         assert type(got) is Step and type(got.values) is list and all(type(v) is float for v in got.values)
 
 
-@pytest.mark.skipif(compiled is None, reason="protocol._stepcodec was not built")
+@NEEDS_COMPILED
 @given(payload=st.binary(max_size=40), code=st.integers(0, 20), n=st.integers(0, 4),
        case=step_payloads(codes=(0, 5, 6, 127)), n_asked=st.integers(0, 21))
 def test_the_two_unpackers_agree_on_any_bytes(payload, code, n, case, n_asked):
@@ -143,11 +143,10 @@ def test_unpack_step_declines_what_is_not_bytes(unpack_step):
     assert unpack_step(memoryview(msgpack.packb([STATE, 3, 1.5])), STATE, 1) == Step(3, [1.5])
 
 
+@NEEDS_COMPILED
 def test_a_run_gives_the_same_trace_with_either_codec(tmp_path):
     """The quickstart with a PD controller over real TCP, once on each codec: the same bytes
     on the wire make the same trace, bit for bit."""
-    if compiled is None:
-        pytest.skip("protocol._stepcodec was not built: only one codec here")
     import json
     import subprocess
     import sys
