@@ -4,11 +4,10 @@ without roll keeps its one stop on the head's stroke, bit for bit as before the 
 
 Truths from outside the code: the closed-form static equilibrium of the head on its two units
 (solved here with numpy for every combination of stop sides), the lumped plant's static
-equilibrium, and traces recorded at commit 729105f (before the per-unit stops)."""
+equilibrium, and the single stop of commit 729105f (before the per-unit stops), written out here."""
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 
 import numpy as np
@@ -94,28 +93,47 @@ def test_one_units_stop_bounds_the_roll_that_a_centre_stop_would_leave_free():
     assert abs(stopped.q[chain.i_roll]) < abs(free.q[chain.i_roll]) - 1e-3
 
 
-# sha256 of the float64 measurement rows of run_without_roll(model, overrides) as commit 729105f
-# (the head-centre stop) computed them on this machine kind.
-BEFORE_UNITS = {
-    "en50318-2mass": "6ff4539ffa1aaa94b48a74f3c9af665f7e1094a68dad4f3c686f745da8ab5dd8",
-    "dsa380-3mass": "7a7c34a8dea9990c616a817dd010f8151fe9572c7025fad284cec69f6be0956c",
-}
+def one_stop_on_the_stroke(stepper) -> None:
+    """Give `stepper` the head-centre stop as commit 729105f wrote it (before the per-unit
+    stops): one spring ks on the head's stroke d.q beyond +-ds, its side a plain number. The
+    generalised code must reduce to exactly these operations for a head without roll."""
+    ks, ds, d = stepper.chain.ks, stepper.chain.ds, stepper.d
+    dd = np.outer(d, d)
+
+    def stop_terms(sigma):
+        (side,) = sigma
+        return (ks * dd if side else 0.0), (side * ks * ds) * d
+
+    def stop_sides(q):
+        rel = float(d @ q)
+        return (1 if rel > ds else (-1 if rel < -ds else 0),)
+
+    def stop_force(q, sigma):
+        (side,) = sigma
+        return -ks * (float(d @ q) - side * ds) if side else 0.0
+
+    stepper._stop_terms, stepper._stop_sides, stepper._stop_force = stop_terms, stop_sides, stop_force
 
 
-def run_without_roll(model: str) -> tuple[str, float]:
+def run_without_roll(model: str, one_stop: bool = False) -> np.ndarray:
     """A head without roll driven onto both sides of its stop (frame force +-400 N every 0.2 s)."""
     p = make_fe_plant(model=model, catenary="fe:en50318", catenary_params={**SHORT, "presag": 0.03},
                       speed_kmh=300.0, overrides={"ks": 1e5, "ds": 0.01})
+    assert p.chain.i_roll < 0 and len(p.stepper.stops) == 1
+    if one_stop:
+        one_stop_on_the_stroke(p.stepper)
     rows = [p.reset()]
     for k in range(800):
         rows.append(p.step([400.0 if (k // 200) % 2 else -400.0]))
-    a = np.array(rows)
-    i_stop = [n for n, _ in p.measurements].index("stop_force")
-    return hashlib.sha256(a.tobytes()).hexdigest(), float(np.abs(a[:, i_stop]).max())
+    return np.array(rows), [n for n, _ in p.measurements].index("stop_force")
 
 
-@pytest.mark.parametrize("model", sorted(BEFORE_UNITS))
+@pytest.mark.parametrize("model", ["en50318-2mass", "dsa380-3mass"])
 def test_a_head_without_roll_is_unchanged_bit_for_bit(model):
-    digest, stop_max = run_without_roll(model)
-    assert stop_max > 100.0  # the stop did act
-    assert digest == BEFORE_UNITS[model]
+    """Both code paths in one run, on this machine's numpy: the per-unit stops and the single
+    stop they replaced give the same bits (a digest recorded elsewhere would pin a platform)."""
+    units, i_stop = run_without_roll(model)
+    single, _ = run_without_roll(model, one_stop=True)
+    assert np.abs(units[:, i_stop]).max() > 100.0  # the stop did act, on both sides
+    assert units[:, i_stop].min() < -100.0 < 100.0 < units[:, i_stop].max()
+    assert np.array_equal(units, single)
