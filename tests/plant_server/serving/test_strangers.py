@@ -1,8 +1,8 @@
 """What strangers can take before they authenticate (issue 14, item 2), against a real plant
 process over TCP: an accept() that fails for lack of file descriptors (RLIMIT_NOFILE lowered in
 the plant's own process) does not end admission; a HELLO is small, so a long frame, a long role
-or a long name is refused at once, and the events stay short; handshake churn leaves the active
-run its pace."""
+or a long name is refused at once, and the events stay short; handshake churn does not stop the
+active run (how much it slows it: bench/churn.py)."""
 from __future__ import annotations
 
 import json
@@ -122,34 +122,38 @@ def test_idle_strangers_hold_a_bounded_number_of_connections(victim):
     wait_for_rows(out / "trace.csv", n + 200, timeout=30)
 
 
-def _rate(out, seconds: float) -> float:
-    n0, t0 = len(trace_steps(out)), time.monotonic()
-    time.sleep(seconds)
-    return (len(trace_steps(out)) - n0) / (time.monotonic() - t0)
-
-
 def test_handshake_churn_does_not_starve_the_loop(victim):
+    """Four threads open and refuse handshakes as fast as they can: the active run goes on stepping
+    while the churn goes on (200 steps and 20 refused handshakes in the same window, on any
+    load), and no step is blamed on its controller. How much the churn slows the loop is a
+    number for bench/churn.py, not a test."""
     plant, ep, out = victim
-    quiet = _rate(out, 2.0)
-    stop = threading.Event()
+    stop, refused = threading.Event(), [0] * 4
 
-    def churn():
+    def churn(i):
         while not stop.is_set():
             try:
                 Raw(ep).hello(name="churn", role="nobody")
+                refused[i] += 1
             except OSError:
                 pass
 
-    threads = [threading.Thread(target=churn, daemon=True) for _ in range(4)]
+    threads = [threading.Thread(target=churn, args=(i,), daemon=True) for i in range(4)]
+    n0 = len(trace_steps(out))
     for t in threads:
         t.start()
     try:
-        time.sleep(0.5)
-        busy = _rate(out, 2.0)
+        deadline = time.monotonic() + 30 + LOAD_SLACK
+        while not (len(trace_steps(out)) >= n0 + 200 and sum(refused) >= 20):
+            assert time.monotonic() < deadline, (len(trace_steps(out)) - n0, sum(refused))
+            time.sleep(0.05)
+        assert all(t.is_alive() for t in threads)  # the churn went on all through the window
     finally:
         stop.set()
         for t in threads:
             t.join(10)
-    assert busy > 0.5 * quiet, (busy, quiet)  # a range, not a clock
+    assert plant.poll() is None
+    blamed = [e for e in events(out) if e["event"] in ("controller_lost", "controller_dropped", "hold", "fallback")]
+    assert not blamed, blamed
     rejected = [e for e in events(out) if e["event"] == "rejected"]
     assert rejected and all(len(json.dumps(e)) < 600 for e in rejected)
