@@ -1,6 +1,6 @@
 """No import cycles among our modules: lazy imports inside functions and imports for type
 hints count too, so every module can be read (and imported) after the modules it uses."""
-from import_graph import cycles, import_graph
+from tests.import_graph import cycles, import_graph
 
 
 def test_our_packages_have_no_import_cycle():

@@ -5,7 +5,7 @@ import ast
 from pathlib import Path
 
 import pytest
-from import_graph import import_graph, inside
+from tests.import_graph import import_graph, inside
 
 ROOT = Path(__file__).resolve().parents[1]
 IO_MODULES = {"socket", "selectors", "asyncio", "threading", "zenoh", "ssl", "subprocess", "time"}

@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import ROOT
+from tests.kit import ROOT
 
 PACKAGES = ("protocol", "plant_server", "controller_client", "pantocosim")
 

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from tests.kit import ROOT
 
 CI = ROOT / "scenarios" / "ci"
 

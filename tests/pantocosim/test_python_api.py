@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import pantocosim
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.results.trace import read_trace
 from plant_server.config.errors import ScenarioError
 from protocol.messages import Control, State, Welcome

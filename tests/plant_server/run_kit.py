@@ -1,13 +1,13 @@
 """Real runs for the tests: a plant (`serve`) and its controllers as processes, what they leave in
 the results folder, and the processes a plant started (from /proc). Shared by
-serving/test_reliability.py and promises/ (conftest puts this folder on sys.path)."""
+serving/test_reliability.py and promises/."""
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-from conftest import ROOT
+from tests.kit import ROOT
 
 CI = ROOT / "scenarios" / "ci"
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, wait_for_rows
+from tests.kit import ROOT, wait_for_rows
 from plant_server.run import SUMMARY_KEYS
 
 QUICK = str(ROOT / "scenarios" / "quickstart.toml")

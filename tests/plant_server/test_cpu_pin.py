@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.config.errors import ScenarioError
 from plant_server.config.scenario import load_scenario
 from plant_server.cpu_pin import busy_fractions, parse_pin, pick_cpu

@@ -12,7 +12,7 @@ import time
 import msgpack
 import pytest
 
-from conftest import EXAMPLE, spawn_controller, wait_for_rows
+from tests.kit import EXAMPLE, spawn_controller, wait_for_rows
 from controller_client.client import run_controller
 from mass_spring import MassSpring, PDController
 from plant_server.api import serve_plant

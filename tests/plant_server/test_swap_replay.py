@@ -1,5 +1,6 @@
 """Live swap, shadow controllers, wire recording, replay: real processes over TCP."""
 import json
+import os
 import re
 import subprocess
 import sys
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, wait_for_rows
+from tests.kit import ROOT, wait_for_rows
 
 CI = ROOT / "scenarios" / "ci"
 
@@ -162,10 +163,17 @@ def test_replay_against_the_plant_has_no_divergence(recorded_pd):
     assert r.returncode == 0 and "no divergence" in r.stdout, r.stdout + r.stderr
 
 
+def temporary_runs_in(folder) -> dict:
+    """The environment for a `replay` without --out: its temporary run goes into the test's own
+    folder (the tests leave nothing in the machine's temporary folder, whatever replay keeps)."""
+    return dict(os.environ, TMPDIR=str(folder))
+
+
 def test_a_failing_expectation_exits_1_with_a_readable_table(tmp_path):
     sc = tmp_path / "wrong.toml"
     sc.write_text((CI / "passive.toml").read_text().replace("value = 119.913", "value = 130.0"))
-    r = subprocess.run(py("plant_server", "replay", str(sc)), capture_output=True, text=True, timeout=120)
+    r = subprocess.run(py("plant_server", "replay", str(sc)), capture_output=True, text=True, timeout=120,
+                       env=temporary_runs_in(tmp_path))
     assert r.returncode == 1
     line = [x for x in r.stdout.splitlines() if "contact_force.mean" in x][0]
     assert line.split()[:3] == ["FAIL", "contact_force.mean", "130"] and "rel 0.01" in line
@@ -175,12 +183,13 @@ def test_a_failing_expectation_exits_1_with_a_readable_table(tmp_path):
 def test_a_broken_scenario_exits_2(tmp_path):
     sc = tmp_path / "broken.toml"
     sc.write_text('[run]\nduration = 1.0\n[plant]\nspeed = 250.0\n[expect]\n"x" = 3\n')
-    r = subprocess.run(py("plant_server", "replay", str(sc)), capture_output=True, text=True, timeout=60)
+    r = subprocess.run(py("plant_server", "replay", str(sc)), capture_output=True, text=True, timeout=60,
+                       env=temporary_runs_in(tmp_path))
     assert r.returncode == 2 and "expect.x: expected a table" in r.stderr
 
 
 @pytest.mark.parametrize("name", ["passive", "pd", "swap"])
-def test_ci_scenarios_hold(name):
+def test_ci_scenarios_hold(name, tmp_path):
     r = subprocess.run(py("plant_server", "replay", str(CI / f"{name}.toml")), capture_output=True, text=True,
-                       timeout=180)
+                       timeout=180, env=temporary_runs_in(tmp_path))
     assert r.returncode == 0, r.stdout + r.stderr

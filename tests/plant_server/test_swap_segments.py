@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.signal as sps
 
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.config.scenario import load_scenario
 from plant_server.launch import run_scenario
 from plant_server.results.trace import read_shadows, read_trace

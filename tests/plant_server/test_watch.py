@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, spawn_controller
+from tests.kit import ROOT, spawn_controller
 from plant_server.watch.view import LiveView
 from protocol.messages import ControlSignal, Signal, Welcome
 

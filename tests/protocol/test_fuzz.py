@@ -19,7 +19,7 @@ from protocol.messages import (
     Signal, State, Swap, Welcome,
 )
 
-from codec_kit import UNPACKERS
+from tests.protocol.codec_kit import UNPACKERS
 
 # msgpack values of every kind, nested a little: what a hostile peer could send.
 leaf = st.one_of(st.none(), st.booleans(), st.integers(-2**64, 2**64 - 1), st.floats(), st.text(max_size=8),

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from codec_kit import NEEDS_BUILD, NEEDS_COMPILED, PACKERS, UNPACKERS, compiled
+from tests.protocol.codec_kit import NEEDS_BUILD, NEEDS_COMPILED, PACKERS, UNPACKERS, compiled
 from protocol import step_codec
 from protocol.codec import decode
 from protocol.messages import Control, MsgType, State, Step
@@ -151,7 +151,7 @@ def test_a_run_gives_the_same_trace_with_either_codec(tmp_path):
     import subprocess
     import sys
 
-    from conftest import ROOT
+    from tests.kit import ROOT
     hashes = {}
     for codec, pure in (("compiled", "0"), ("python", "1")):
         out = tmp_path / codec

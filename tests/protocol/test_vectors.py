@@ -8,7 +8,7 @@ import msgpack
 import pytest
 from hypothesis import given, strategies as st
 
-from codec_kit import PACKERS, UNPACKERS
+from tests.protocol.codec_kit import PACKERS, UNPACKERS
 from protocol import channel as channel_module
 from protocol.channel import Channel
 

@@ -3,7 +3,7 @@ measured accelerations, and what the two sets do in a run."""
 import numpy as np
 import pytest
 
-from ctl_helpers import plant, run, stats, welcome_for
+from tests.controller_client.ctl_helpers import plant, run, stats, welcome_for
 from controller_client.controllers import make_controller
 from controller_client.controllers.inertia import GAIN_SETS, Inertia
 from controller_client.design.lq import closed_loop_with_delay, zoh

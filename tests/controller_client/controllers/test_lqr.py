@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import control as ct
-from ctl_helpers import plant, run, stats, welcome_for
+from tests.controller_client.ctl_helpers import plant, run, stats, welcome_for
 from controller_client.controllers import make_controller
 from controller_client.controllers.lqr import LQR
 from controller_client.design.model import DesignError, linear_plant

@@ -3,7 +3,7 @@ the actuator, on the plant's air spring (3 poles, 50-160 N total, 500 N/s valve 
 import numpy as np
 import pytest
 
-from ctl_helpers import plant, run, run_with_history, stats, welcome_for
+from tests.controller_client.ctl_helpers import plant, run, run_with_history, stats, welcome_for
 from controller_client.controllers import make_controller
 from controller_client.controllers.lqr import LQR
 from controller_client.controllers.lqr_actuator import LQRActuator

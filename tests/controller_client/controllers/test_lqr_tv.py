@@ -5,7 +5,7 @@ import copy
 import numpy as np
 import pytest
 
-from ctl_helpers import plant, run, stats, welcome_for
+from tests.controller_client.ctl_helpers import plant, run, stats, welcome_for
 from controller_client.controllers import make_controller
 from controller_client.controllers.lqr import LQR
 from controller_client.controllers.lqr_tv import LQRTimeVarying

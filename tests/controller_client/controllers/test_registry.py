@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ctl_helpers import plant, run, stats, welcome_for
+from tests.controller_client.ctl_helpers import plant, run, stats, welcome_for
 from controller_client.controllers import REGISTRY, ControllerLoadError, make_controller
 
 ROOT = Path(__file__).resolve().parents[3]

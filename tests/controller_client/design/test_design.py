@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import control as ct
-from ctl_helpers import plant, welcome_for
+from tests.controller_client.ctl_helpers import plant, welcome_for
 from controller_client.design.lq import augment_with_actuator, zoh
 from controller_client.design.model import (DesignError, StateReader, actuator_model, catenary_table, linear_plant,
                                             reference_speed, state_measurement_indices)

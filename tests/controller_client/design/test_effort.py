@@ -4,7 +4,7 @@ stagger), and the weight / scale choice against the actuator's range."""
 import numpy as np
 import pytest
 
-from ctl_helpers import welcome_for
+from tests.controller_client.ctl_helpers import welcome_for
 from controller_client.controllers import make_controller
 from controller_client.design.effort import HEADROOM, Predictor, fit_scale, fit_weight, law_closed_loop
 from controller_client.design.model import actuator_model, linear_plant

@@ -2,7 +2,7 @@
 pythonfmu wrapper library that its wheel ships)."""
 from pathlib import Path
 
-from conftest import ROOT
+from tests.kit import ROOT
 
 SLAVES = Path(__file__).resolve().parent / "slaves"
 PD_SCRIPT = ROOT / "examples" / "fmu" / "pd_fmu.py"

@@ -7,8 +7,8 @@ import pytest
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from conftest import ROOT  # noqa: E402
-from fmu_kit import PD_SCRIPT, SLAVES, build_fmu  # noqa: E402
+from tests.kit import ROOT  # noqa: E402
+from tests.controller_client.fmu.fmu_kit import PD_SCRIPT, SLAVES, build_fmu  # noqa: E402
 from plant_server.config.scenario import load_scenario, toml_value  # noqa: E402
 from plant_server.launch import run_scenario  # noqa: E402
 
@@ -88,7 +88,7 @@ def test_an_fmu_that_fails_a_step_ends_the_run_naming_the_fmu_and_the_step(tmp_p
 def test_an_fmi3_fmu_gives_the_python_pd_trace_bit_for_bit(tmp_path):
     """FMI 3.0 through FMPy's FMU3Slave: the PD in C (fmi3/pd_fmi3.c, no fused multiply-add),
     with a fixed internal step that divides dt."""
-    from fmu_kit import build_fmi3
+    from tests.controller_client.fmu.fmu_kit import build_fmi3
     fmu = build_fmi3(tmp_path / "fmi3", fixed_internal_step=0.0005)
     sets = ["run.distance=125.0"]
     python = run(tmp_path, "python", "pd", PYTHON_PD, sets=sets)
@@ -98,7 +98,7 @@ def test_an_fmi3_fmu_gives_the_python_pd_trace_bit_for_bit(tmp_path):
 
 
 def test_an_fmu_that_cannot_step_at_dt_is_refused_with_what_would_work(tmp_path):
-    from fmu_kit import build_fmi3
+    from tests.controller_client.fmu.fmu_kit import build_fmi3
     fmu = build_fmi3(tmp_path / "fmi3", fixed_internal_step=0.0004)
     r = run(tmp_path, "coarse", f"fmu:{fmu}", GAINS, sets=["run.distance=125.0"])
     assert not r.ok

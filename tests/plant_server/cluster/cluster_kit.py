@@ -20,11 +20,13 @@ ALLOWED_FAILURES = 2  # the test cluster restarts a case twice after its worker 
 
 
 @pytest.fixture(scope="module")
-def dask_cluster():
-    """(cluster, client, 'dask://HOST:PORT') of a LocalCluster(processes=True, n_workers=2)."""
+def dask_cluster(tmp_path_factory):
+    """(cluster, client, 'dask://HOST:PORT') of a LocalCluster(processes=True, n_workers=2), its
+    workers' scratch space in a folder of the test run's."""
     from distributed import Client, LocalCluster
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           scheduler_kwargs={"allowed_failures": ALLOWED_FAILURES})
+                           scheduler_kwargs={"allowed_failures": ALLOWED_FAILURES},
+                           local_directory=tmp_path_factory.mktemp("dask"))
     client = Client(cluster)
     yield cluster, client, cluster.scheduler_address.replace("tcp://", "dask://")
     client.close()

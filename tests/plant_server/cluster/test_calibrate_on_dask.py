@@ -9,8 +9,8 @@ import shutil
 from collections import Counter
 
 import pytest
-from cluster_kit import entries, finish, kill_worker, start, wait_for
-from cluster_kit import dask_cluster  # noqa: F401 - the fixture
+from tests.plant_server.cluster.cluster_kit import entries, finish, kill_worker, start, wait_for
+from tests.plant_server.cluster.cluster_kit import dask_cluster  # noqa: F401 - the fixture
 
 from plant_server.calibration.steady import steady_stats
 

@@ -10,8 +10,8 @@ import signal
 from collections import Counter
 
 import pytest
-from cluster_kit import CI_STUDY, entries, finish, kill_worker, start, table, wait_for
-from cluster_kit import dask_cluster  # noqa: F401 - the fixture
+from tests.plant_server.cluster.cluster_kit import CI_STUDY, entries, finish, kill_worker, start, table, wait_for
+from tests.plant_server.cluster.cluster_kit import dask_cluster  # noqa: F401 - the fixture
 
 
 def _study(out, *extra):
@@ -77,7 +77,7 @@ def test_a_case_lost_more_often_than_allowed_is_a_failed_row_with_the_reason(tmp
     from distributed import Client, LocalCluster
     man = tmp_path / "runs" / "manifest.jsonl"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      scheduler_kwargs={"allowed_failures": 0}) as cluster, Client(cluster) as client:
+                      scheduler_kwargs={"allowed_failures": 0}, local_directory=tmp_path / "dask") as cluster, Client(cluster) as client:
         proc = start(*_study(tmp_path, "--only", "lqr-tv_thesis-2mass*", "--executor",
                              cluster.scheduler_address.replace("tcp://", "dask://")), cwd=tmp_path)
         victim = wait_for(lambda: next((e for e in entries(man) if e["status"] == "running"
@@ -93,14 +93,14 @@ def test_a_case_lost_more_often_than_allowed_is_a_failed_row_with_the_reason(tmp
     assert "**failed**" in out
 
 
-def test_no_worker_at_all_ends_the_tasks_instead_of_waiting(monkeypatch):
+def test_no_worker_at_all_ends_the_tasks_instead_of_waiting(monkeypatch, tmp_path):
     from distributed import Client, LocalCluster
 
     from plant_server.cluster import dask_backend
     from plant_server.cluster.drive import Job, drive
     from plant_server.cluster.spec import parse_executor
     monkeypatch.setattr(dask_backend, "NO_WORKER_S", 0.5)
-    with LocalCluster(n_workers=0, processes=True, dashboard_address=":0") as cluster, Client(cluster) as client:
+    with LocalCluster(n_workers=0, processes=True, dashboard_address=":0", local_directory=tmp_path) as cluster, Client(cluster) as client:
         backend = dask_backend.DaskBackend(client, spec=parse_executor("dask://127.0.0.1:1"))
         got = []
         drive(backend, [Job("a", abs, -1), Job("b", abs, -2)], on_done=got.append)

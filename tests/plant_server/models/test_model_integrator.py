@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from model_kit import kicked_plant, reference as _reference
+from tests.plant_server.models.model_kit import kicked_plant, reference as _reference
 
 T_END = 0.8  # s: at 250 km/h from x0 = 1 m the head stays inside the first span (65 m)
 

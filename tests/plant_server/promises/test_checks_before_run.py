@@ -12,8 +12,8 @@ from pathlib import Path
 import msgpack
 import pytest
 
-from conftest import ROOT
-from run_kit import CI, py, serve
+from tests.kit import ROOT
+from tests.plant_server.run_kit import CI, py, serve
 from protocol.codec import encode
 from protocol.framing import FrameBuffer, frame
 from protocol.messages import PROTOCOL, Hello

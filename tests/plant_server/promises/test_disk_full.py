@@ -4,7 +4,7 @@ summary.json says the run is not complete."""
 import resource
 import subprocess
 
-from run_kit import CI, py, summary
+from tests.plant_server.run_kit import CI, py, summary
 
 LIMIT = 600_000  # bytes: two of the trace's three 1 s chunks fit, the third does not; summary.json does
 

@@ -2,8 +2,8 @@
 import signal
 from pathlib import Path
 
-from conftest import wait_for_rows
-from run_kit import controller, events, serve, summary
+from tests.kit import wait_for_rows
+from tests.plant_server.run_kit import controller, events, serve, summary
 
 NAN = Path(__file__).parent / "nan_controller.py"
 

@@ -2,7 +2,7 @@
 replaces them all (no stale plots); only files pantocosim wrote are ever removed."""
 import subprocess
 
-from run_kit import CI, py
+from tests.plant_server.run_kit import CI, py
 
 FILES = ("trace.csv", "summary.json", "events.jsonl", "recording.msgpack", "run.json")
 

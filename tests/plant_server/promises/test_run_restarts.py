@@ -6,8 +6,8 @@ import signal
 import subprocess
 import time
 
-from conftest import wait_for_rows
-from run_kit import CI, children_of, cmdline, events, py, summary
+from tests.kit import wait_for_rows
+from tests.plant_server.run_kit import CI, children_of, cmdline, events, py, summary
 
 
 def _controllers(pid: int) -> list[int]:

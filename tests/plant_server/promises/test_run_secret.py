@@ -6,7 +6,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from run_kit import CI, cmdline, children_of, py, summary
+from tests.plant_server.run_kit import CI, cmdline, children_of, py, summary
 
 CTL = Path(__file__).parent / "promise_controllers.py"
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import wait_for_rows
-from run_kit import CI, children_of, events, py, summary
+from tests.kit import wait_for_rows
+from tests.plant_server.run_kit import CI, children_of, events, py, summary
 
 CASES = {"ctrl-c": (signal.SIGINT, True, 130), "SIGINT": (signal.SIGINT, False, 130),
          "SIGTERM": (signal.SIGTERM, False, 143), "SIGHUP": (signal.SIGHUP, False, 129)}

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from conftest import ROOT
+from tests.kit import ROOT
 
 CLIENT = ROOT / "examples" / "simulink_like_client.py"
 THESIS = ROOT / "scenarios" / "thesis" / "syt7-open-50N.toml"

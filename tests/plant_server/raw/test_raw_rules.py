@@ -5,7 +5,7 @@ import signal
 
 import pytest
 
-from conftest import wait_for_rows
+from tests.kit import wait_for_rows
 from plant_server.config.scenario import load_scenario
 from plant_server.serving.security import check_raw_bind
 from protocol.endpoints import parse_endpoint
@@ -13,7 +13,7 @@ from plant_server.config.errors import ScenarioError
 from protocol.errors import ConfigError
 from protocol.raw_format import RawFormat, RawSettings
 from protocol.transports.raw import is_allowed
-from raw_kit import THESIS, THESIS_SETS, client, finish, start_plant
+from tests.plant_server.raw.raw_kit import THESIS, THESIS_SETS, client, finish, start_plant
 
 N_Y, HEAD, FRAME = 18, 10, 8  # thesis-2mass: the order `plant-server describe` prints
 

@@ -13,7 +13,7 @@ from plant_server.config.scenario import load_scenario
 from plant_server.api import serve_plant
 from plant_server.launch import build_plant, run_scenario
 from plant_server.results.wire_recording import read_recording
-from raw_kit import THESIS, THESIS_SETS, client, finish, start_plant, wire_order
+from tests.plant_server.raw.raw_kit import THESIS, THESIS_SETS, client, finish, start_plant, wire_order
 
 GAINS = ["--kp", "1500", "--kd", "120"]
 

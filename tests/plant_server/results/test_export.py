@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.config.scenario import load_scenario
 from plant_server.launch import run_scenario
 from plant_server.results.export import export_results, variable_name

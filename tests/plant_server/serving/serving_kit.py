@@ -17,7 +17,7 @@ from controller_client.client import ClientResult, run_controller
 from plant_server.serving.options import RunFailed, RunOutcome, ServeOptions
 from plant_server.serving.server import PlantServer
 from protocol.transports import listen
-from transport_kit import TinyPlant  # x' = -x + u: a measurement, a control, nothing to compute
+from tests.protocol.transports.transport_kit import TinyPlant  # x' = -x + u: a measurement, a control, nothing to compute
 
 WAIT = 10.0  # s: the deadline of every wait in these tests (they take milliseconds)
 

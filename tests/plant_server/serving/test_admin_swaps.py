@@ -7,8 +7,8 @@ from __future__ import annotations
 import subprocess
 import time
 
-from conftest import LOAD_SLACK, wait_for_rows
-from test_reliability import controller, events, py, serve, summary, trace_steps
+from tests.kit import LOAD_SLACK, wait_for_rows
+from tests.plant_server.run_kit import controller, events, py, serve, summary, trace_steps
 
 
 def swap(ep, *args, timeout=120):

@@ -4,7 +4,7 @@ import threading
 import uuid
 
 import pytest
-from serving_kit import WAIT, wait_until
+from tests.plant_server.serving.serving_kit import WAIT, wait_until
 
 from plant_server.serving.admission import Admission
 from plant_server.serving.roster import Peer, Roster

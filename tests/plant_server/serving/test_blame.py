@@ -12,8 +12,8 @@ import time
 
 import pytest
 
-from conftest import LOAD_SLACK, spawn_controller, wait_for_rows
-from test_reliability import CI, events, serve
+from tests.kit import LOAD_SLACK, spawn_controller, wait_for_rows
+from tests.plant_server.run_kit import CI, events, serve
 
 
 class SlowAt:

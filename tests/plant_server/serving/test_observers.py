@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from conftest import EXAMPLE, spawn_controller, wait_for_rows
+from tests.kit import EXAMPLE, spawn_controller, wait_for_rows
 from mass_spring import MassSpring
 from plant_server.api import serve_plant
 from protocol import errors as E

@@ -7,7 +7,7 @@ import pytest
 from plant_server.config.scenario import load_scenario
 from plant_server.launch import run_scenario
 from plant_server.serving.pacing import Pacer
-from conftest import ROOT
+from tests.kit import ROOT
 
 DT = 0.001
 

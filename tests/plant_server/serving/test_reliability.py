@@ -11,8 +11,8 @@ from pathlib import Path
 import msgpack
 import pytest
 
-from conftest import LOAD_SLACK, ROOT, wait_for_rows
-from run_kit import controller, events, py, serve, summary, trace_steps
+from tests.kit import LOAD_SLACK, ROOT, wait_for_rows
+from tests.plant_server.run_kit import controller, events, py, serve, summary, trace_steps
 from protocol.auth import auth_tag
 from protocol.framing import FrameBuffer, frame
 
@@ -131,52 +131,6 @@ def test_killed_plant_leaves_a_readable_partial_run_and_the_controller_says_so(t
 # --- bad input ------------------------------------------------------------------------------
 
 
-class Raw:
-    def __init__(self, ep: str):
-        host, port = ep.removeprefix("tcp://").rsplit(":", 1)
-        self.sock = socket.create_connection((host, int(port)), timeout=10)
-        self.buf = FrameBuffer()
-
-    def send(self, data: bytes):
-        self.sock.sendall(data)
-
-    def recv(self):
-        while (f := self.buf.next_frame()) is None:
-            try:
-                data = self.sock.recv(65536)
-            except (ConnectionResetError, socket.timeout):
-                return None
-            if not data:
-                return None
-            self.buf.feed(data)
-        return msgpack.unpackb(f, raw=False)
-
-    def hello(self, name="raw", role="controller", **kw):
-        sh = self.recv()
-        self.send(frame(msgpack.packb([2, {"protocol": "pantocosim/1", "role": role, "name": name, **kw}])))
-        return sh, self.recv()
-
-
-def outcome(reply) -> str:
-    if reply is None:
-        return "closed"
-    if reply[0] == 12:
-        return reply[1]["code"]
-    if reply[0] == 4:
-        return "REJECT:" + reply[1]["code"]
-    return f"type {reply[0]}"
-
-
-def long_run(tmp_path_factory, handshake_timeout: float):
-    """A fixture's body: a plant in a long run with a real controller; bad peers must not disturb it."""
-    out = tmp_path_factory.mktemp("victim") / "victim"
-    plant, ep = serve(out, "--set", "run.duration=600", "--set", f"run.handshake_timeout={handshake_timeout}")
-    c = controller("passive", ep)
-    wait_for_rows(out / "trace.csv", 200, timeout=60)
-    yield plant, ep, out
-    plant.kill(), c.kill()
-
-
 @pytest.fixture(scope="module")
 def running_plant(tmp_path_factory):
     yield from long_run(tmp_path_factory, 2.0)
@@ -196,17 +150,6 @@ def test_bad_frames_from_a_raw_socket_get_the_right_answer_and_disturb_nothing(r
     assert plant.poll() is None
 
 
-def _serve_in_process(tmp_path, attack):
-    """The quickstart plant served in this process (real TCP); `attack(endpoint)` plays the peer."""
-    import threading
-    from plant_server.api import serve_plant
-    from plant_server.launch import build_plant
-    from plant_server.config.scenario import load_scenario
-    plant = build_plant(load_scenario(CI / "passive.toml"))
-    return serve_plant(plant, n_steps=1000, out_dir=tmp_path,
-                       on_listening=lambda ep: threading.Thread(target=attack, args=(ep,), daemon=True).start())
-
-
 @pytest.mark.parametrize("case", [c for c in CORPUS if c["phase"] == "step"], ids=lambda c: c["name"])
 def test_bad_frames_from_the_active_controller_end_the_run_cleanly(tmp_path, case):
     from plant_server.serving.options import RunFailed
@@ -220,7 +163,7 @@ def test_bad_frames_from_the_active_controller_end_the_run_cleanly(tmp_path, cas
         answers.append(outcome(raw.recv()))
 
     with pytest.raises(RunFailed) as ei:
-        _serve_in_process(tmp_path, attack)
+        serve_in_process(tmp_path, attack)
     time.sleep(0.1)
     assert answers == [case["expect"]]
     assert f"[{case['expect']}]" in str(ei.value) and "'raw'" in str(ei.value) and "step 0" in str(ei.value)

@@ -4,7 +4,7 @@ takes milliseconds; test_reliability.py does the same things with real processes
 import threading
 
 import pytest
-from serving_kit import WAIT, Gain, Run, uninterrupted, wait_until
+from tests.plant_server.serving.serving_kit import WAIT, Gain, Run, uninterrupted, wait_until
 
 from controller_client.controller import Controller, WarmStart
 from plant_server.plants.base import Plant

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import LOAD_SLACK
-from test_reliability import CI, controller, events, serve, summary
+from tests.kit import LOAD_SLACK
+from tests.plant_server.run_kit import CI, controller, events, serve, summary
 
 LAGGARD = Path(__file__).parent / "laggard.py"
 STEPS = 8000

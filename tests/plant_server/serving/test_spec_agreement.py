@@ -10,7 +10,7 @@ import threading
 
 import msgpack
 import pytest
-from serving_kit import WAIT, Gain, Run, wait_until
+from tests.plant_server.serving.serving_kit import WAIT, Gain, Run, wait_until
 
 from protocol.auth import auth_tag
 from protocol.handshake import client_handshake
@@ -96,7 +96,7 @@ def test_a_stranger_without_the_token_hears_auth_before_anything_about_its_role_
 def test_a_doubled_control_over_tcp_is_duplicate_control(tmp_path):
     import time
 
-    from test_reliability import Raw, _serve_in_process, outcome
+    from tests.plant_server.serving.peer_kit import Raw, outcome, serve_in_process
     from plant_server.serving.options import RunFailed
     from protocol.framing import frame
     answers = []
@@ -111,6 +111,6 @@ def test_a_doubled_control_over_tcp_is_duplicate_control(tmp_path):
         answers.append(outcome(raw.recv()))
 
     with pytest.raises(RunFailed) as ei:
-        _serve_in_process(tmp_path, attack)
+        serve_in_process(tmp_path, attack)
     time.sleep(0.1)
     assert answers == ["type 5", "duplicate-control"] and "[duplicate-control]" in str(ei.value)

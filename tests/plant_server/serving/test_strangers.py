@@ -15,8 +15,9 @@ import time
 import msgpack
 import pytest
 
-from conftest import LOAD_SLACK, wait_for_rows
-from test_reliability import CI, Raw, controller, events, long_run, outcome, py, trace_steps
+from tests.kit import LOAD_SLACK, wait_for_rows
+from tests.plant_server.run_kit import CI, controller, events, py, trace_steps
+from tests.plant_server.serving.peer_kit import Raw, long_run, outcome
 from protocol.framing import frame
 
 

@@ -14,7 +14,7 @@ import json
 
 import pytest
 
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.analysis.en50318 import QUANTITIES, en50318_ranges
 from plant_server.validation.runs import en50318_case
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import msgpack
 import pytest
 
-from conftest import LOAD_SLACK
+from tests.kit import LOAD_SLACK
 from controller_client.client import handshake, run_controller
 from plant_server.api import serve_plant
 from plant_server.serving.options import RunFailed
@@ -25,7 +25,7 @@ from protocol.codec import decode, encode_control
 from protocol.messages import Error, MsgType
 from protocol.transports import connect, listen
 from protocol.transports.base import Connection, Listener
-from transport_kit import (KIT, ROOT, Gain, TinyPlant, child, endpoint, every_zenoh_session_is_closed,  # noqa: F401
+from tests.protocol.transports.transport_kit import (KIT, ROOT, Gain, TinyPlant, child, endpoint, every_zenoh_session_is_closed,  # noqa: F401
                            kind, process_kind, spawn)
 
 QUICK = ROOT / "scenarios" / "quickstart.toml"

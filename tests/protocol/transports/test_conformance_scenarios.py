@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import wait_for_rows
+from tests.kit import wait_for_rows
 from plant_server.launch import run_scenario
 from plant_server.config.scenario import load_scenario
-from transport_kit import (KIT, ROOT, endpoint, every_zenoh_session_is_closed,  # noqa: F401 (fixtures)
+from tests.protocol.transports.transport_kit import (KIT, ROOT, endpoint, every_zenoh_session_is_closed,  # noqa: F401 (fixtures)
                            process_kind, run_kind, spawn)
 
 QUICK = ROOT / "scenarios" / "quickstart.toml"

@@ -4,7 +4,7 @@ import os
 import subprocess
 import sys
 
-from conftest import ROOT
+from tests.kit import ROOT
 from protocol.transports.token import load_token
 
 PASSIVE = ROOT / "scenarios" / "ci" / "passive.toml"

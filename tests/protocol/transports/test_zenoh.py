@@ -14,14 +14,14 @@ import time
 
 import pytest
 
-from conftest import LOAD_SLACK
+from tests.kit import LOAD_SLACK
 from protocol import errors as E
 from protocol.endpoints import parse_endpoint
 from protocol.transports import connect, listen
 from protocol.transports.zenoh.link import CHUNK, LAST, MORE
 from protocol.transports.zenoh.config import _free_port, _z
-from transport_kit import ROOT
-from zenoh_kit import LISTEN, every_zenoh_session_is_closed, my_sockets, pair  # noqa: F401 (autouse fixture)
+from tests.protocol.transports.transport_kit import ROOT
+from tests.protocol.transports.zenoh_kit import LISTEN, every_zenoh_session_is_closed, my_sockets, pair  # noqa: F401 (autouse fixture)
 
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 

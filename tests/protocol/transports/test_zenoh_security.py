@@ -6,7 +6,7 @@ import os
 import subprocess
 import sys
 
-from conftest import ROOT
+from tests.kit import ROOT
 
 PASSIVE = ROOT / "scenarios" / "ci" / "passive.toml"
 BASE = 'mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }'

@@ -76,7 +76,6 @@ def child(*args: str) -> subprocess.Popen:
 
 
 def _main(argv: list[str]) -> int:
-    sys.path.insert(0, str(ROOT))
     from protocol.transports import connect, listen
     if argv[0] == "connect":
         conn = connect(argv[1], 10.0)

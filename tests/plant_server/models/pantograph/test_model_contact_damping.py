@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pytest
-from model_kit import kicked_plant, reference
+from tests.plant_server.models.model_kit import kicked_plant, reference
 
 from plant_server.models.pantograph.chain import series_damping
 from plant_server.models.pantograph.dynamics import evaluate, rhs
