@@ -5,9 +5,15 @@ import sys
 import pytest
 from hypothesis import HealthCheck, settings
 
-# No files left behind: the session's own temporary folder, checked empty at the end.
-from tests.leftovers import (pytest_configure, pytest_runtest_protocol, pytest_sessionfinish,  # noqa: F401
-                             pytest_terminal_summary)
+from tests import leftovers, process_marker
+
+
+def pytest_configure(config):
+    # No files left behind (tests/leftovers.py); the `processes` marker kept true (tests/process_marker.py).
+    for plugin in (leftovers, process_marker):
+        if not config.pluginmanager.is_registered(plugin):
+            config.pluginmanager.register(plugin, plugin.__name__)
+
 
 # The long fuzz run: python -m pytest tests/protocol/test_fuzz.py --hypothesis-profile=fuzz
 settings.register_profile("fuzz", max_examples=20_000, deadline=None, suppress_health_check=list(HealthCheck))

@@ -1,4 +1,4 @@
-"""No files left behind: a pytest plugin (tests/conftest.py imports its hooks).
+"""No files left behind: a pytest plugin (tests/conftest.py registers it).
 
 Every temporary file the suite or a process it starts makes through tempfile (TMPDIR) goes to a
 folder of this session, made at the start inside the machine's temporary folder. At the end

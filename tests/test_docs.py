@@ -130,6 +130,7 @@ def citations_outside(paths, root: Path = ROOT) -> list[str]:
     return found
 
 
+@pytest.mark.processes  # git ls-files
 def test_no_file_cites_documents_outside_the_repository():
     found = citations_outside(tracked_files())
     assert found == [], ("the project's documents must be in the project (copy what is needed "

@@ -8,10 +8,14 @@ import subprocess
 import sys
 import tempfile
 
+import pytest
+
 from tests.kit import ROOT
 
-CONFTEST = "from tests.leftovers import (pytest_configure, pytest_runtest_protocol, pytest_sessionfinish,\n" \
-           "                             pytest_terminal_summary)\n"
+pytestmark = pytest.mark.processes
+
+CONFTEST = "from tests import leftovers\n\ndef pytest_configure(config):\n" \
+           "    config.pluginmanager.register(leftovers, 'leftovers')\n"
 TESTS = '''
 import subprocess, sys, tempfile
 

@@ -22,6 +22,7 @@ def test_every_exported_name_resolves_to_where_it_lives(package):
         getattr(pkg, "no_such_name")
 
 
+@pytest.mark.processes
 def test_importing_the_packages_imports_none_of_their_modules():
     probe = ("import sys; import protocol, plant_server, controller_client, pantocosim; "
              "print(sorted(m for m in sys.modules if m.startswith(('protocol.', 'plant_server.', "

@@ -8,6 +8,8 @@ import pytest
 
 from tests.kit import ROOT
 
+pytestmark = pytest.mark.processes
+
 CI = ROOT / "scenarios" / "ci"
 
 

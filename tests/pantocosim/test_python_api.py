@@ -13,6 +13,8 @@ from plant_server.results.trace import read_trace
 from plant_server.config.errors import ScenarioError
 from protocol.messages import Control, State, Welcome
 
+pytestmark = pytest.mark.processes
+
 DOC = ROOT / "docs" / "python-api.md"
 PD = ROOT / "scenarios" / "pd.toml"
 

@@ -10,6 +10,8 @@ import pytest
 from tests.kit import ROOT, wait_for_rows
 from plant_server.run import SUMMARY_KEYS
 
+pytestmark = pytest.mark.processes
+
 QUICK = str(ROOT / "scenarios" / "quickstart.toml")
 PD = str(ROOT / "scenarios" / "pd.toml")
 SHORT = ["--set", "run.duration=2.5", "--no-plots"]

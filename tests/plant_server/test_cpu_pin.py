@@ -12,6 +12,8 @@ from plant_server.config.scenario import load_scenario
 from plant_server.cpu_pin import busy_fractions, parse_pin, pick_cpu
 from protocol.errors import ConfigError
 
+pytestmark = pytest.mark.processes
+
 
 def test_auto_takes_the_least_busy_cpu_and_ties_go_to_the_highest():
     assert pick_cpu({0, 1, 2, 3}, {0: 0.9, 1: 0.95, 2: 0.1, 3: 0.5}) == 2

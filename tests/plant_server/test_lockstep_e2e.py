@@ -20,6 +20,8 @@ from plant_server.run import SUMMARY_KEYS
 from plant_server.serving.options import RunFailed
 from protocol.framing import FrameBuffer, frame
 
+pytestmark = pytest.mark.processes
+
 N = 1500
 
 

@@ -11,6 +11,8 @@ import pytest
 
 from tests.kit import ROOT, wait_for_rows
 
+pytestmark = pytest.mark.processes
+
 CI = ROOT / "scenarios" / "ci"
 
 

@@ -14,6 +14,8 @@ from plant_server.launch import run_scenario
 from plant_server.results.trace import read_shadows, read_trace
 from plant_server.config.errors import ScenarioError
 
+pytestmark = pytest.mark.processes
+
 SWAP = ROOT / "scenarios" / "ci" / "swap.toml"
 SHADOW = ['standby=[{controller = "pd", params = {kp = 2000.0, kd = 100.0}}, '
           '{controller = "pd", name = "pd-soft", params = {kp = 500.0, kd = 50.0}, shadow = true}]']

@@ -12,6 +12,8 @@ from tests.kit import ROOT, spawn_controller
 from plant_server.watch.view import LiveView
 from protocol.messages import ControlSignal, Signal, Welcome
 
+pytestmark = pytest.mark.processes
+
 WELCOME = Welcome("s", 0.001, 0.5, 100, (Signal("x", "m"), Signal("contact_force", "N")),
                   (ControlSignal("f", "N", -1.0, 1.0),), {}, "", False)
 

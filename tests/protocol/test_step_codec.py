@@ -144,6 +144,7 @@ def test_unpack_step_declines_what_is_not_bytes(unpack_step):
 
 
 @NEEDS_COMPILED
+@pytest.mark.processes
 def test_a_run_gives_the_same_trace_with_either_codec(tmp_path):
     """The quickstart with a PD controller over real TCP, once on each codec: the same bytes
     on the wire make the same trace, bit for bit."""

@@ -12,6 +12,8 @@ from tests.controller_client.fmu.fmu_kit import PD_SCRIPT, SLAVES, build_fmu  # 
 from plant_server.config.scenario import load_scenario, toml_value  # noqa: E402
 from plant_server.launch import run_scenario  # noqa: E402
 
+pytestmark = pytest.mark.processes
+
 THESIS = ROOT / "scenarios" / "thesis" / "syt7-open-50N.toml"
 # The thesis case with an ideal force at the frame; 4 spans keep it short, 1 skipped at each end.
 THESIS_SETS = ["plant.actuator=frame", "run.distance=245.0", "analysis.skip_spans=1"]

@@ -14,6 +14,8 @@ from tests.plant_server.cluster.cluster_kit import dask_cluster  # noqa: F401 - 
 
 from plant_server.calibration.steady import steady_stats
 
+pytestmark = pytest.mark.processes
+
 SPEEDS = (200.0, 250.0, 275.0, 300.0)
 CASE = dict(catenary="SYT 7.0/9.8", direction="open", preload=50.0)
 # 5 parameter sets at most, 4 speeds each: 20 runs of ~0.5 s (8 spans)

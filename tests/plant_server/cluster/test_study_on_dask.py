@@ -13,6 +13,8 @@ import pytest
 from tests.plant_server.cluster.cluster_kit import CI_STUDY, entries, finish, kill_worker, start, table, wait_for
 from tests.plant_server.cluster.cluster_kit import dask_cluster  # noqa: F401 - the fixture
 
+pytestmark = pytest.mark.processes
+
 
 def _study(out, *extra):
     return ("study", str(CI_STUDY), "--out", str(out), "--runs", str(out / "runs"), "--no-plots", *extra)

@@ -6,8 +6,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from plant_server.launch import run_scenario
 from plant_server.config.scenario import load_scenario
+
+pytestmark = pytest.mark.processes
 
 ROOT = Path(__file__).resolve().parents[3]
 SHORT = ["plant.catenary_params.spans=3", "run.distance=45.0", "controller.name=\"lqr\"",

@@ -18,6 +18,8 @@ from protocol.codec import encode
 from protocol.framing import FrameBuffer, frame
 from protocol.messages import PROTOCOL, Hello
 
+pytestmark = pytest.mark.processes
+
 BAD = """
 [run]
 duration = 1.0

@@ -4,7 +4,11 @@ summary.json says the run is not complete."""
 import resource
 import subprocess
 
+import pytest
+
 from tests.plant_server.run_kit import CI, py, summary
+
+pytestmark = pytest.mark.processes
 
 LIMIT = 600_000  # bytes: two of the trace's three 1 s chunks fit, the third does not; summary.json does
 

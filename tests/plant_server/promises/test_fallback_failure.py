@@ -2,8 +2,12 @@
 import signal
 from pathlib import Path
 
+import pytest
+
 from tests.kit import wait_for_rows
 from tests.plant_server.run_kit import controller, events, serve, summary
+
+pytestmark = pytest.mark.processes
 
 NAN = Path(__file__).parent / "nan_controller.py"
 

@@ -2,7 +2,11 @@
 replaces them all (no stale plots); only files pantocosim wrote are ever removed."""
 import subprocess
 
+import pytest
+
 from tests.plant_server.run_kit import CI, py
+
+pytestmark = pytest.mark.processes
 
 FILES = ("trace.csv", "summary.json", "events.jsonl", "recording.msgpack", "run.json")
 

@@ -6,8 +6,12 @@ import signal
 import subprocess
 import time
 
+import pytest
+
 from tests.kit import wait_for_rows
 from tests.plant_server.run_kit import CI, children_of, cmdline, events, py, summary
+
+pytestmark = pytest.mark.processes
 
 
 def _controllers(pid: int) -> list[int]:

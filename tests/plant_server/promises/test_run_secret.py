@@ -6,7 +6,11 @@ import subprocess
 import time
 from pathlib import Path
 
+import pytest
+
 from tests.plant_server.run_kit import CI, cmdline, children_of, py, summary
+
+pytestmark = pytest.mark.processes
 
 CTL = Path(__file__).parent / "promise_controllers.py"
 

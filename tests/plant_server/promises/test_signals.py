@@ -12,6 +12,8 @@ import pytest
 from tests.kit import wait_for_rows
 from tests.plant_server.run_kit import CI, children_of, events, py, summary
 
+pytestmark = pytest.mark.processes
+
 CASES = {"ctrl-c": (signal.SIGINT, True, 130), "SIGINT": (signal.SIGINT, False, 130),
          "SIGTERM": (signal.SIGTERM, False, 143), "SIGHUP": (signal.SIGHUP, False, 129)}
 

@@ -15,6 +15,8 @@ from protocol.raw_format import RawFormat, RawSettings
 from protocol.transports.raw import is_allowed
 from tests.plant_server.raw.raw_kit import THESIS, THESIS_SETS, client, finish, start_plant
 
+pytestmark = pytest.mark.processes
+
 N_Y, HEAD, FRAME = 18, 10, 8  # thesis-2mass: the order `plant-server describe` prints
 
 

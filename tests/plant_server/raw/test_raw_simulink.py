@@ -15,6 +15,8 @@ from plant_server.launch import build_plant, run_scenario
 from plant_server.results.wire_recording import read_recording
 from tests.plant_server.raw.raw_kit import THESIS, THESIS_SETS, client, finish, start_plant, wire_order
 
+pytestmark = pytest.mark.processes
+
 GAINS = ["--kp", "1500", "--kd", "120"]
 
 

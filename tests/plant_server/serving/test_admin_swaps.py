@@ -7,8 +7,12 @@ from __future__ import annotations
 import subprocess
 import time
 
+import pytest
+
 from tests.kit import LOAD_SLACK, wait_for_rows
 from tests.plant_server.run_kit import controller, events, py, serve, summary, trace_steps
+
+pytestmark = pytest.mark.processes
 
 
 def swap(ep, *args, timeout=120):

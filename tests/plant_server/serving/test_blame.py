@@ -15,6 +15,8 @@ import pytest
 from tests.kit import LOAD_SLACK, spawn_controller, wait_for_rows
 from tests.plant_server.run_kit import CI, events, serve
 
+pytestmark = pytest.mark.processes
+
 
 class SlowAt:
     """The quickstart plant, but step `at` takes `seconds` (a plant-side stall)."""

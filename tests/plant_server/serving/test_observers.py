@@ -18,6 +18,8 @@ from protocol.messages import (PROTOCOL, Bye, Control, ControlSignal, Hello, Not
                                Welcome)
 from protocol.transports import connect
 
+pytestmark = pytest.mark.processes
+
 TOKEN = b"observer-test-token"
 
 

@@ -16,6 +16,8 @@ from tests.plant_server.run_kit import controller, events, py, serve, summary, t
 from protocol.auth import auth_tag
 from protocol.framing import FrameBuffer, frame
 
+pytestmark = pytest.mark.processes
+
 CI = ROOT / "scenarios" / "ci"
 CORPUS = json.loads((Path(__file__).parent / "corpus" / "bad_frames.json").read_text())
 

@@ -11,6 +11,8 @@ import pytest
 from tests.kit import LOAD_SLACK
 from tests.plant_server.run_kit import CI, controller, events, serve, summary
 
+pytestmark = pytest.mark.processes
+
 LAGGARD = Path(__file__).parent / "laggard.py"
 STEPS = 8000
 

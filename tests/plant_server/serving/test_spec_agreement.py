@@ -17,6 +17,8 @@ from protocol.handshake import client_handshake
 from protocol.messages import MsgType, Swap, SwapResult
 from protocol.transports import connect
 
+pytestmark = pytest.mark.processes
+
 N = 200
 
 

@@ -20,6 +20,8 @@ from tests.plant_server.run_kit import CI, controller, events, py, trace_steps
 from tests.plant_server.serving.peer_kit import Raw, long_run, outcome
 from protocol.framing import frame
 
+pytestmark = pytest.mark.processes
+
 
 def _nofile(n: int):
     def limit():  # runs in the plant's process, before exec

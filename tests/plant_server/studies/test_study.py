@@ -18,6 +18,8 @@ import pytest
 from plant_server.studies.table import COLUMNS, add_reductions, update_doc
 from plant_server.studies.cases import load_study
 
+pytestmark = pytest.mark.processes
+
 ROOT = Path(__file__).resolve().parents[3]
 CI_STUDY = ROOT / "scenarios" / "study" / "ci-study.toml"
 CI_SPEEDS = ROOT / "scenarios" / "study" / "ci-study-speeds.toml"

@@ -28,6 +28,8 @@ from protocol.transports.base import Connection, Listener
 from tests.protocol.transports.transport_kit import (KIT, ROOT, Gain, TinyPlant, child, endpoint, every_zenoh_session_is_closed,  # noqa: F401
                            kind, process_kind, spawn)
 
+pytestmark = pytest.mark.processes
+
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 CI = ROOT / "scenarios" / "ci"
 CHUNK = 16 * 1024  # the zenoh transport's sample size: messages around it are the interesting ones

@@ -17,6 +17,8 @@ from plant_server.config.scenario import load_scenario
 from tests.protocol.transports.transport_kit import (KIT, ROOT, endpoint, every_zenoh_session_is_closed,  # noqa: F401 (fixtures)
                            process_kind, run_kind, spawn)
 
+pytestmark = pytest.mark.processes
+
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 CI = ROOT / "scenarios" / "ci"
 

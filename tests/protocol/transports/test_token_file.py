@@ -4,8 +4,12 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from tests.kit import ROOT
 from protocol.transports.token import load_token
+
+pytestmark = pytest.mark.processes
 
 PASSIVE = ROOT / "scenarios" / "ci" / "passive.toml"
 

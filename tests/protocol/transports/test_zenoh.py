@@ -23,6 +23,8 @@ from protocol.transports.zenoh.config import _free_port, _z
 from tests.protocol.transports.transport_kit import ROOT
 from tests.protocol.transports.zenoh_kit import LISTEN, every_zenoh_session_is_closed, my_sockets, pair  # noqa: F401 (autouse fixture)
 
+pytestmark = pytest.mark.processes
+
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 
 

@@ -16,6 +16,8 @@ from protocol.transports import connect, listen
 from protocol.transports.zenoh.config import CONFIG_ENV, _free_port
 from tests.protocol.transports.zenoh_kit import LISTEN, every_zenoh_session_is_closed, my_sockets, pair  # noqa: F401 (autouse fixture)
 
+pytestmark = pytest.mark.processes
+
 
 def write_config(path: Path, zid: str, *, lowlatency: bool = False) -> Path:
     low, qos = str(lowlatency).lower(), str(not lowlatency).lower()

@@ -6,7 +6,11 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from tests.kit import ROOT
+
+pytestmark = pytest.mark.processes
 
 PASSIVE = ROOT / "scenarios" / "ci" / "passive.toml"
 BASE = 'mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }'
