@@ -189,7 +189,7 @@ def main() -> None:
     print(f"median of {len(rows)} pairs: {statistics.median(r[3] / r[0] for r in rows):.2f}x mean, "
           f"{statistics.median(r[4] / r[1] for r in rows):.2f}x p50 (codec: {IMPLEMENTATION})")
     n = args.steps
-    print(f"\nCPU µs per step (from the connection on; the writer's start-up included): bare plant / controller; library plant / "
+    print("\nCPU µs per step (from the connection on; the writer's start-up included): bare plant / controller; library plant / "
           "controller / trace writer")
     for i, (b, lib) in enumerate(cpus):
         print(f"{i:4d} {b['plant'] / n * 1e6:8.1f} {b['controller'] / n * 1e6:8.1f};"

@@ -2,7 +2,6 @@
 The floor that the lockstep framework is compared with (bench/lockstep.py)."""
 from __future__ import annotations
 
-import os
 import socket
 import struct
 import subprocess

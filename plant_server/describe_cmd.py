@@ -4,7 +4,6 @@ byte order, data type, sample time, ports, who sends first, and the lockstep rul
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from protocol.endpoints import parse_endpoint

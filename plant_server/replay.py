@@ -8,12 +8,10 @@ import math
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from protocol import errors as E
 from protocol.messages import Activate, Deactivate, MsgType, State
 from protocol.transports import listen
 

@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-from plant_server.data import EN50318_FILE
 from plant_server.models.fe import static as fe_static
 from plant_server.models.fe.model import _cached, fe_model
 from plant_server.analysis.en50318 import en50318_ranges

@@ -40,7 +40,6 @@ def render(data: dict) -> str:
     p, m = data["params"], data["model"]
     table, outside = _en_table(data)
     c250, c300 = data["cases"][250.0], data["cases"][300.0]
-    ch8 = data["ch8"]
     parts = []
     parts.append(f"""# The finite-element catenary plant: formulation and validation
 

@@ -26,7 +26,7 @@ from plant_server.models.catenary import catenary_from_name
 from plant_server.models.pantograph.modal import modal_target
 from plant_server.models.pantograph.params import load_params
 from plant_server.config.scenario import load_scenario
-from plant_server.calibration.checks import band, eigenmodes, mode_check
+from plant_server.calibration.checks import eigenmodes, mode_check
 from plant_server.calibration.settings import CATENARY_PREFIX, is_catenary
 from plant_server.calibration.stat_table import TableError, load_table
 from plant_server.calibration.steady import simulate_many

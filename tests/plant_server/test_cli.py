@@ -171,6 +171,7 @@ def test_run_over_zenoh_equals_tcp(run_cli, tmp_path):
     z = run_cli("plant_server", "run", QUICK, "--out", "z", "--transport", "zenoh", *SHORT)
     assert z.returncode == 0, z.stderr
     t = run_cli("plant_server", "run", QUICK, "--out", "t", *SHORT)
+    assert t.returncode == 0, t.stderr
     assert summary(tmp_path / "z")["transport"] == "zenoh"
     assert summary(tmp_path / "z")["trace_sha256"] == summary(tmp_path / "t")["trace_sha256"]
 

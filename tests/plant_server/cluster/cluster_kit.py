@@ -1,6 +1,6 @@
 """What the cluster tests share: a real Dask LocalCluster (worker processes, one thread each,
-the scheduler in this process), the command run as a real process, the manifest read back.
-Imported by name, like transport_kit.py (a conftest.py here would shadow tests/conftest.py)."""
+the scheduler in this process: the `dask_cluster` fixture in conftest.py here), the command
+run as a real process, the manifest read back."""
 from __future__ import annotations
 
 import csv
@@ -12,25 +12,10 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parents[3]
 CI_STUDY = ROOT / "scenarios" / "study" / "ci-study.toml"
 ALLOWED_FAILURES = 2  # the test cluster restarts a case twice after its worker died
-
-
-@pytest.fixture(scope="module")
-def dask_cluster(tmp_path_factory):
-    """(cluster, client, 'dask://HOST:PORT') of a LocalCluster(processes=True, n_workers=2), its
-    workers' scratch space in a folder of the test run's."""
-    from distributed import Client, LocalCluster
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           scheduler_kwargs={"allowed_failures": ALLOWED_FAILURES},
-                           local_directory=tmp_path_factory.mktemp("dask"))
-    client = Client(cluster)
-    yield cluster, client, cluster.scheduler_address.replace("tcp://", "dask://")
-    client.close()
-    cluster.close()
 
 
 def start(*args: str, cwd: Path) -> subprocess.Popen:

@@ -10,7 +10,6 @@ from collections import Counter
 
 import pytest
 from tests.plant_server.cluster.cluster_kit import entries, finish, kill_worker, start, wait_for
-from tests.plant_server.cluster.cluster_kit import dask_cluster  # noqa: F401 - the fixture
 
 from plant_server.calibration.steady import steady_stats
 

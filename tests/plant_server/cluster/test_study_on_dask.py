@@ -11,7 +11,6 @@ from collections import Counter
 
 import pytest
 from tests.plant_server.cluster.cluster_kit import CI_STUDY, entries, finish, kill_worker, start, table, wait_for
-from tests.plant_server.cluster.cluster_kit import dask_cluster  # noqa: F401 - the fixture
 
 pytestmark = pytest.mark.processes
 

@@ -104,7 +104,7 @@ def test_a_msgpack_map_with_a_doubled_key_is_refused(tmp_path):
     try:
         with socket.create_connection((host, int(port)), timeout=30) as s:
             buf = FrameBuffer()
-            while (first := buf.next_frame()) is None:
+            while buf.next_frame() is None:  # SERVER_HELLO
                 buf.feed(s.recv(65536))
             s.sendall(frame(_hello_with_a_doubled_key()))
             while (reply := buf.next_frame()) is None:

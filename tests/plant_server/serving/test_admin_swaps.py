@@ -10,7 +10,7 @@ import time
 import pytest
 
 from tests.kit import LOAD_SLACK, wait_for_rows
-from tests.plant_server.run_kit import controller, events, py, serve, summary, trace_steps
+from tests.plant_server.run_kit import controller, events, py, serve, trace_steps
 
 pytestmark = pytest.mark.processes
 

@@ -13,8 +13,9 @@ import pytest
 
 from tests.kit import LOAD_SLACK, ROOT, wait_for_rows
 from tests.plant_server.run_kit import controller, events, py, serve, summary, trace_steps
+from tests.plant_server.serving.peer_kit import Raw, long_run, outcome, serve_in_process
 from protocol.auth import auth_tag
-from protocol.framing import FrameBuffer, frame
+from protocol.framing import frame
 
 pytestmark = pytest.mark.processes
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from tests.kit import LOAD_SLACK
-from tests.plant_server.run_kit import CI, controller, events, serve, summary
+from tests.plant_server.run_kit import controller, events, serve, summary
 
 pytestmark = pytest.mark.processes
 

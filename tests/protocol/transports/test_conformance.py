@@ -25,8 +25,7 @@ from protocol.codec import decode, encode_control
 from protocol.messages import Error, MsgType
 from protocol.transports import connect, listen
 from protocol.transports.base import Connection, Listener
-from tests.protocol.transports.transport_kit import (KIT, ROOT, Gain, TinyPlant, child, endpoint, every_zenoh_session_is_closed,  # noqa: F401
-                           kind, process_kind, spawn)
+from tests.protocol.transports.transport_kit import KIT, ROOT, Gain, TinyPlant, child, endpoint, spawn
 
 pytestmark = pytest.mark.processes
 

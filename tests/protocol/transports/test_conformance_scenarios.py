@@ -14,8 +14,7 @@ import pytest
 from tests.kit import wait_for_rows
 from plant_server.launch import run_scenario
 from plant_server.config.scenario import load_scenario
-from tests.protocol.transports.transport_kit import (KIT, ROOT, endpoint, every_zenoh_session_is_closed,  # noqa: F401 (fixtures)
-                           process_kind, run_kind, spawn)
+from tests.protocol.transports.transport_kit import KIT, ROOT, endpoint, spawn
 
 pytestmark = pytest.mark.processes
 

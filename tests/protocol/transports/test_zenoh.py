@@ -21,7 +21,7 @@ from protocol.transports import connect, listen
 from protocol.transports.zenoh.link import CHUNK, LAST, MORE
 from protocol.transports.zenoh.config import _free_port, _z
 from tests.protocol.transports.transport_kit import ROOT
-from tests.protocol.transports.zenoh_kit import LISTEN, every_zenoh_session_is_closed, my_sockets, pair  # noqa: F401 (autouse fixture)
+from tests.protocol.transports.zenoh_kit import LISTEN, my_sockets, pair
 
 pytestmark = pytest.mark.processes
 

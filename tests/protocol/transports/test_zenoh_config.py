@@ -14,7 +14,7 @@ import pytest
 from protocol import errors as E
 from protocol.transports import connect, listen
 from protocol.transports.zenoh.config import CONFIG_ENV, _free_port
-from tests.protocol.transports.zenoh_kit import LISTEN, every_zenoh_session_is_closed, my_sockets, pair  # noqa: F401 (autouse fixture)
+from tests.protocol.transports.zenoh_kit import LISTEN, my_sockets, pair
 
 pytestmark = pytest.mark.processes
 

@@ -91,38 +91,3 @@ def _main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.exit(_main(sys.argv[1:]))
-
-
-# --- fixtures shared by the suites (imported into each test module) -------------------------
-
-import pytest  # noqa: E402  (fixtures only; the rest of the kit runs in child processes too)
-
-
-@pytest.fixture(autouse=True)
-def every_zenoh_session_is_closed():
-    """No test may leave a Zenoh session (or its watchdog thread) behind."""
-    yield
-    deadline = time.monotonic() + 2.0
-    while (left := [s for s in list(_zenoh_sessions()) if not s._stopped]) and time.monotonic() < deadline:
-        time.sleep(0.02)  # a controller thread may still be closing after BYE
-    assert not left, f"{len(left)} zenoh session(s) left open"
-
-
-@pytest.fixture(params=KINDS)
-def kind(request):
-    return request.param
-
-
-@pytest.fixture(params=RUN_KINDS)
-def run_kind(request):
-    return request.param
-
-
-@pytest.fixture(params=PROCESS_KINDS)
-def process_kind(request):
-    return request.param
-
-
-def _zenoh_sessions():
-    from protocol.transports.zenoh.session import _sessions
-    return list(_sessions)

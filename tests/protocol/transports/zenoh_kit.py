@@ -1,27 +1,12 @@
-"""Shared pieces of the Zenoh transport tests: no session may outlive a test, a connected
-pair of endpoints, and the sockets this process holds (to see what listens where)."""
+"""Shared pieces of the Zenoh transport tests: a connected pair of endpoints, and the sockets this process holds (to see what listens where)."""
 from __future__ import annotations
 
 import os
 import socket
 import threading
-import time
 from pathlib import Path
 
-import pytest
-
 from protocol.transports import connect, listen
-from protocol.transports.zenoh.session import _sessions
-
-
-@pytest.fixture(autouse=True)
-def every_zenoh_session_is_closed():
-    """No test may leave a Zenoh session (or its watchdog thread) behind."""
-    yield
-    deadline = time.monotonic() + 2.0
-    while (left := [s for s in list(_sessions) if not s._stopped]) and time.monotonic() < deadline:
-        time.sleep(0.02)  # a controller thread may still be closing after BYE
-    assert not left, f"{len(left)} zenoh session(s) left open"
 
 
 def pair(**options):

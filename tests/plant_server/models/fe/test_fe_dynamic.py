@@ -124,7 +124,7 @@ def test_the_full_system_solved_from_the_dropper_lengths_gives_the_designed_stat
 def _monolithic_step(st: CoupledStepper, x1, f_ext, slack_idx, on):
     """The same Newmark step as one sparse solve of catenary + pantograph + contact spring,
     slack droppers removed, for a given active set."""
-    m, model = st.m, st.model
+    model = st.model
     a0, a1, a2, a3, a4, a5 = st.c
     al, be = model.alpha, model.beta
     K, M = model.K.tocsr(), model.M.tocsr()

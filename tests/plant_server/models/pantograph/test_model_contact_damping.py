@@ -116,9 +116,9 @@ T_END = 0.8
 @pytest.mark.parametrize("model", ["thesis-2mass", "en50318-2mass", "thesis-3mass"])
 def test_rk4_with_the_damped_contact_matches_solve_ivp(model):
     plant = kicked_plant(model, catenary_params=DAMPED)
-    chain, cat, speed = plant.chain, plant.catenary, plant.speed
+    speed = plant.speed
     ref = reference(plant, T_END)
-    error, damper_work = 0.0, 0.0
+    error = 0.0
     for _ in range(round(T_END / plant.dt)):
         y = plant.step([0.0])
         assert y[3] == 1.0 and y[-3] == 0.0  # in contact, stops idle: a smooth case
