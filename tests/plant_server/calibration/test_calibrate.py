@@ -55,6 +55,7 @@ def _settings(**kw) -> FitSettings:
     return FitSettings(**{**base, **kw})
 
 
+@pytest.mark.processes
 def test_fit_recovers_known_parameters(truth_table, tmp_path):
     table = load_table(truth_table)
     assert table.extremes_are_statistical()
@@ -83,6 +84,7 @@ def test_fit_recovers_known_parameters(truth_table, tmp_path):
     assert plant.params.name == "fitted" and plant.chain.preload == 60.0
 
 
+@pytest.mark.processes
 def test_fit_is_deterministic(truth_table):
     table = load_table(truth_table)
     s = _settings(max_evals=7, starts=4, local_starts=1, spans=2)
@@ -90,6 +92,7 @@ def test_fit_is_deterministic(truth_table):
     assert a.fitted == b.fitted and a.cost == b.cost and a.history == b.history
 
 
+@pytest.mark.processes
 def test_cli_writes_file_and_report(truth_table, tmp_path, capsys):
     out = tmp_path / "cli" / "fit.toml"
     rc = cli.main(["calibrate", str(truth_table), "--out", str(out), "--fit", "k1=1000:6000:3000",

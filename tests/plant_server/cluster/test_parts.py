@@ -101,6 +101,7 @@ def square(x):
     return x * x
 
 
+@pytest.mark.processes
 def test_local_pool_starts_a_task_again_after_its_process_died(tmp_path):
     backend = LocalBackend(2, retries=2)
     got = {}

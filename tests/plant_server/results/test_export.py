@@ -12,6 +12,8 @@ from plant_server.launch import run_scenario
 from plant_server.results.export import export_results, variable_name
 from plant_server.results.trace import read_trace
 
+pytestmark = pytest.mark.processes
+
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):

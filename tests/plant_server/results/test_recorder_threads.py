@@ -6,8 +6,12 @@ from __future__ import annotations
 import sys
 import threading
 
+import pytest
+
 from plant_server.results.recorder import Recorder
 from plant_server.results.trace import read_trace
+
+pytestmark = pytest.mark.processes
 
 N = 20000
 

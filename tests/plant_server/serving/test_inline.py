@@ -30,6 +30,7 @@ def inline_run(tmp_path, controller, name="inline", n=N, **kw):
     return summary, clients[0]
 
 
+@pytest.mark.processes
 def test_inline_gives_the_memory_trace_bit_for_bit(tmp_path):
     inline, client = inline_run(tmp_path, PDController())
     t = threading.Thread(target=lambda: run_controller(PDController(), f"memory://m-{tmp_path.name}", name="msd-pd"))
@@ -58,6 +59,7 @@ class Short(PDController):
     (Crashes(), 5, "crashed: ZeroDivisionError"),
     (Short(), 3, "returned [] for step 3: it must return 1 finite value"),
 ])
+@pytest.mark.processes
 def test_a_failing_inline_controller_tells_the_plant_through_the_protocol(tmp_path, controller, step, words):
     with pytest.raises(RunFailed, match=f"'msd-pd' lost at step {step}") as ei:
         inline_run(tmp_path, controller)

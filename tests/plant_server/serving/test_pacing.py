@@ -98,6 +98,7 @@ def paced_run(tmp_path, *sets):
     return run_scenario(sc, out_dir=tmp_path / "run", transport="inline", plots=False)
 
 
+@pytest.mark.processes
 def test_a_paced_run_takes_its_simulated_time_and_reports_its_lateness(tmp_path):
     res = paced_run(tmp_path, "run.realtime=1")
     assert res.ok, res.error
@@ -109,6 +110,7 @@ def test_a_paced_run_takes_its_simulated_time_and_reports_its_lateness(tmp_path)
     assert unpaced.summary["realtime"] is None and unpaced.summary["trace_sha256"] == s["trace_sha256"]
 
 
+@pytest.mark.processes
 def test_overrun_abort_stops_a_run_that_cannot_hold_real_time(tmp_path):
     res = paced_run(tmp_path, "run.realtime=1000", 'run.overrun="abort"')  # a 1 µs period: never held
     assert not res.ok and "real time lost at step" in res.error and "run.overrun" in res.error
@@ -116,6 +118,7 @@ def test_overrun_abort_stops_a_run_that_cannot_hold_real_time(tmp_path):
     assert '"realtime_overrun"' in events and '"policy": "abort"' in events
 
 
+@pytest.mark.processes
 def test_the_command_line_paces_with_realtime_and_says_so(tmp_path, capsys):
     from plant_server.cli import main
     rc = main(["run", str(ROOT / "scenarios" / "quickstart.toml"), "--realtime", "4", "--transport", "inline",

@@ -61,6 +61,7 @@ def test_thesis_case_is_the_thesis_case_and_long_enough(path):
         assert math.floor(covered / span) - 2 * skip >= 6
 
 
+@pytest.mark.processes
 def test_one_thesis_case_end_to_end_meets_static_equilibrium(tmp_path):
     """SYT 7.0/9.8, open knee, 50 N at 250 km/h through run_scenario (memory transport): the mean
     contact force is what the pantograph's static balance says, preload + aerodynamic uplift
@@ -90,6 +91,7 @@ def test_one_thesis_case_end_to_end_meets_static_equilibrium(tmp_path):
         assert mine[key] == pytest.approx(cf[key], rel=1e-12, abs=1e-12), key
 
 
+@pytest.mark.processes
 def test_speed_profile_reports_its_steady_periods(tmp_path):
     """The speed-profile case, shortened to two steady speeds with a ramp between: summary.json
     lists one period per steady speed with its statistics."""
