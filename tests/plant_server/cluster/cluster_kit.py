@@ -20,9 +20,12 @@ ALLOWED_FAILURES = 2  # the test cluster restarts a case twice after its worker 
 
 def start(*args: str, cwd: Path) -> subprocess.Popen:
     """`python -m plant_server ARGS` as a process whose SIGINT acts as Ctrl-C (a shell's
-    background job would inherit SIGINT ignored)."""
+    background job would inherit SIGINT ignored). Its temporary files, Dask's scratch space of
+    dask-local:N among them (worker folders a Ctrl-C leaves for Dask to purge), stay in `cwd`."""
+    scratch = cwd / ".tmp"
+    scratch.mkdir(exist_ok=True)
     return subprocess.Popen([sys.executable, "-m", "plant_server", *args], cwd=cwd, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, TMPDIR=str(scratch)),
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
