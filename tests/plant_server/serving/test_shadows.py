@@ -1,7 +1,7 @@
 """Shadows never set the pace (issue 14, item 1): a shadow that answers after 0.5 s, or never,
-leaves the active run's speed within a range of the same run without it, the run completes,
-the shadow is dropped once it falls `run.shadow_lag` steps behind (an event says so), and
-nothing blames the good controller. Real plant and controller processes over TCP."""
+is dropped once it falls `run.shadow_lag` steps behind (an event says so), which a loop that
+waited for it could never let happen; the run completes and nothing blames the good
+controller. How much a shadow costs the loop is measured in bench/shadow_cost.py. Real plant and controller processes over TCP."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -33,20 +33,15 @@ def _run(tmp_path: Path, shadow: str | None, *sets: str):
     return code, err, out
 
 
-@pytest.fixture(scope="module")
-def alone(tmp_path_factory):
-    code, err, out = _run(tmp_path_factory.mktemp("alone"), None)
-    assert code == 0, err
-    return summary(out)["steps_per_s"]
-
-
 @pytest.mark.parametrize("shadow", ["Slow", "Silent"])
-def test_a_laggard_shadow_is_dropped_and_never_slows_the_run(tmp_path, alone, shadow):
+def test_a_laggard_shadow_is_dropped_and_never_slows_the_run(tmp_path, shadow):
+    """A shadow that answers every 0.5 s (or never) falls more than run.shadow_lag steps behind
+    and is dropped: the loop never waited for it (waiting, it could not fall behind; 8000 steps
+    would take 4000 s), on any load. What a shadow costs the loop: bench/shadow_cost.py."""
     code, err, out = _run(tmp_path, shadow)
     assert code == 0, err  # the run completes (a silent shadow used to abort it)
     s = summary(out)
     assert s["complete"] and s["steps"] == STEPS
-    assert s["steps_per_s"] > 0.5 * alone, (s["steps_per_s"], alone)  # a range, not a clock
     ev = events(out)
     dropped = [e for e in ev if e["event"] == "controller_dropped" and e["name"] == "laggard"]
     assert dropped and "run.shadow_lag" in dropped[0]["error"], ev

@@ -15,7 +15,8 @@ import json
 import pytest
 
 from tests.kit import ROOT
-from plant_server.analysis.en50318 import QUANTITIES, en50318_ranges
+from plant_server.analysis.en50318 import QUANTITIES, en50318_check, en50318_ranges
+from plant_server.plants.fe import make_fe_plant
 from plant_server.validation.runs import en50318_case
 
 pytestmark = pytest.mark.slow
@@ -61,11 +62,24 @@ def test_the_active_set_iteration_always_converged(cases):
     assert all(c["unconverged"] == 0 for c in cases.values())
 
 
-def test_the_pre_sag_shipped_before_is_not_the_reference_case():
-    """0.055 m, a third party's assumption (data/en50318.toml): the check says the run differs."""
-    case = en50318_case(300.0, {"presag": 0.055})
-    check = case["en50318"]
-    assert not check["reference_case"] and any("presag" in d for d in check["differs"])
+def analysis_blocks(case: dict) -> dict:
+    """A case's numbers as the blocks of summary.json's analysis (what en50318_check reads)."""
+    blocks: dict = {"window": case["window"]}
+    for key, block, _, _ in QUANTITIES:
+        blocks.setdefault(block, {})[key] = case[key]
+    return blocks
+
+
+def test_the_pre_sag_shipped_before_is_not_the_reference_case(cases):
+    """0.055 m, a third party's assumption (data/en50318.toml): the check says the run differs.
+    The check compares the plant's description with the reference, so the 300 km/h run's own
+    analysis with the description of a plant built with that pre-sag is the case (no second
+    10-span run); the reference plant's description passes the same check."""
+    kw = dict(model="en50318-2mass", catenary="fe:en50318", speed_kmh=300.0, actuator="none")
+    result = analysis_blocks(cases[300])
+    check = en50318_check(result, make_fe_plant(catenary_params={"presag": 0.055}, **kw).describe(), 20.0, False)
+    assert not check["reference_case"] and any("presag" in d for d in check["differs"]), check["differs"]
+    assert en50318_check(result, make_fe_plant(**kw).describe(), 20.0, False)["reference_case"]
 
 
 def test_plant_server_run_reports_every_quantity_with_its_range(cases, run_cli, tmp_path):
