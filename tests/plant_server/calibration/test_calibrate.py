@@ -192,6 +192,7 @@ def test_en50367_target_is_continuous_at_200():
 
 
 @pytest.mark.slow
+@pytest.mark.processes  # validate's process pool
 def test_validation_doc_is_generated_and_current(tmp_path):
     """docs/validation.md is what `plant-server validate` writes (never hand-edited)."""
     out = tmp_path / "validation.md"
