@@ -204,7 +204,9 @@ class _DuplicateKey(ValueError):
 
 def _unique_map(pairs: list) -> dict:
     """A map whose keys are all different (SPEC §3.1): a doubled key would let two readers of
-    the same bytes see different messages (msgpack keeps the last, another library the first)."""
+    the same bytes see different messages (msgpack keeps the last, another library the first).
+    msgpack's C unpacker hands a list, its pure-Python fallback a generator: read it once."""
+    pairs = list(pairs)
     d = dict(pairs)
     if len(d) != len(pairs):
         seen = set()

@@ -75,6 +75,18 @@ def test_every_message_type_round_trips(msg):
     assert decode(encode(msg)) == msg
 
 
+@pytest.mark.parametrize("msg", ALL, ids=lambda m: type(m).__name__)
+def test_every_message_decodes_with_msgpacks_pure_python_unpacker(msg, monkeypatch):
+    """Where msgpack has no compiled extension (no wheel for the platform, MSGPACK_PUREPYTHON)
+    its fallback unpacker runs; msgpack 1.0.0's hands object_pairs_hook a generator, not a list
+    (this test failed there before codec._unique_map read it once)."""
+    import msgpack.fallback
+    monkeypatch.setattr(msgpack, "unpackb", msgpack.fallback.unpackb)
+    assert decode(encode(msg)) == msg
+    with pytest.raises(E.MalformedMessage, match="twice"):
+        decode(b"\x92\x0d\x82\xa1a\x01\xa1a\x02")  # [13, {"a": 1, "a": 2}]: a doubled key
+
+
 def test_every_message_type_is_covered():
     assert {m.type for m in ALL} == set(MsgType)
 

@@ -149,14 +149,15 @@ def test_augmented_linear_model_equals_python_control_series(model):
     series = ct.series(act, _ss(plant_lin))
     mine = _ss(aug, list(range(len(plant_lin["outputs"]))))
     omega = 2 * math.pi * np.logspace(-2, 2, 300)
-    h_ref = ct.frequency_response(series, omega).complex
-    h = ct.frequency_response(mine, omega).complex
+    s_j = 1j * omega  # each system evaluated at s = j omega (LTI.__call__, every control >= 0.10)
+    h_ref = np.asarray(series(s_j, squeeze=False))
+    h = np.asarray(mine(s_j, squeeze=False))
     scale = np.maximum(np.abs(h_ref), 1e-12 * np.abs(h_ref).max(axis=-1, keepdims=True) + 1e-300)
     assert np.max(np.abs(h - h_ref) / scale) < 1e-9
     # the actuator's own outputs: delivered = G(s) request, the request itself
     j = aug["outputs"].index("actuator_force")
-    h_act = ct.frequency_response(_ss(aug, [j]), omega).complex.ravel()
-    assert np.max(np.abs(h_act - ct.frequency_response(act, omega).complex.ravel())) < 1e-9
+    h_act = np.asarray(_ss(aug, [j])(s_j, squeeze=False)).ravel()
+    assert np.max(np.abs(h_act - np.asarray(act(s_j, squeeze=False)).ravel())) < 1e-9
 
 
 def test_augmented_model_matches_finite_differences_of_the_plant():
