@@ -20,9 +20,12 @@ def swap(ep, *args, timeout=120):
                           timeout=timeout)
 
 
+HANDSHAKE = 120.0  # s: run.handshake_timeout of the run below
+
+
 def test_a_swap_beyond_the_run_is_refused_and_admins_never_delay_the_exit(tmp_path):
     out = tmp_path / "far"
-    plant, ep = serve(out, "--set", "run.duration=6", "--set", "run.handshake_timeout=30")
+    plant, ep = serve(out, "--set", "run.duration=6", "--set", f"run.handshake_timeout={HANDSHAKE}")
     c = controller("passive", ep)
     wait_for_rows(out / "trace.csv", 100, timeout=60)
     admins = [subprocess.Popen(py("plant_server", "swap", "--endpoint", ep, "--to", "passive", "--at-step", str(k)),
@@ -36,7 +39,9 @@ def test_a_swap_beyond_the_run_is_refused_and_admins_never_delay_the_exit(tmp_pa
     err = plant.stderr.read()
     assert "Traceback" not in err and "OverflowError" not in err, err
     last = events(out)[-1]["wall"]
-    assert ended - last < 15, ended - last  # not 4 x (handshake_timeout + 1) = 124 s
+    # An admin that held the exit would hold it about a handshake timeout (4 x 121 s when this was
+    # a bug); half of one tells the two apart on any load, it is not a speed.
+    assert ended - last < HANDSHAKE / 2, ended - last
     c.kill()
 
 
