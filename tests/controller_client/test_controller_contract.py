@@ -6,7 +6,9 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from tests.kit import ROOT
+
+pytestmark = pytest.mark.processes
 
 CI = ROOT / "scenarios" / "ci"
 

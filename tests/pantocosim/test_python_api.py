@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 
 import pantocosim
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.results.trace import read_trace
 from plant_server.config.errors import ScenarioError
 from protocol.messages import Control, State, Welcome
+
+pytestmark = pytest.mark.processes
 
 DOC = ROOT / "docs" / "python-api.md"
 PD = ROOT / "scenarios" / "pd.toml"

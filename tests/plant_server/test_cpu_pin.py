@@ -6,11 +6,13 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.config.errors import ScenarioError
 from plant_server.config.scenario import load_scenario
 from plant_server.cpu_pin import busy_fractions, parse_pin, pick_cpu
 from protocol.errors import ConfigError
+
+pytestmark = pytest.mark.processes
 
 
 def test_auto_takes_the_least_busy_cpu_and_ties_go_to_the_highest():

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 import scipy.signal as sps
 
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.config.scenario import load_scenario
 from plant_server.launch import run_scenario
 from plant_server.results.trace import read_shadows, read_trace
 from plant_server.config.errors import ScenarioError
+
+pytestmark = pytest.mark.processes
 
 SWAP = ROOT / "scenarios" / "ci" / "swap.toml"
 SHADOW = ['standby=[{controller = "pd", params = {kp = 2000.0, kd = 100.0}}, '

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from codec_kit import NEEDS_BUILD, NEEDS_COMPILED, PACKERS, UNPACKERS, compiled
+from tests.protocol.codec_kit import NEEDS_BUILD, NEEDS_COMPILED, PACKERS, UNPACKERS, compiled
 from protocol import step_codec
 from protocol.codec import decode
 from protocol.messages import Control, MsgType, State, Step
@@ -144,6 +144,7 @@ def test_unpack_step_declines_what_is_not_bytes(unpack_step):
 
 
 @NEEDS_COMPILED
+@pytest.mark.processes
 def test_a_run_gives_the_same_trace_with_either_codec(tmp_path):
     """The quickstart with a PD controller over real TCP, once on each codec: the same bytes
     on the wire make the same trace, bit for bit."""
@@ -151,7 +152,7 @@ def test_a_run_gives_the_same_trace_with_either_codec(tmp_path):
     import subprocess
     import sys
 
-    from conftest import ROOT
+    from tests.kit import ROOT
     hashes = {}
     for codec, pure in (("compiled", "0"), ("python", "1")):
         out = tmp_path / codec

@@ -9,10 +9,11 @@ import shutil
 from collections import Counter
 
 import pytest
-from cluster_kit import entries, finish, kill_worker, start, wait_for
-from cluster_kit import dask_cluster  # noqa: F401 - the fixture
+from tests.plant_server.cluster.cluster_kit import entries, finish, kill_worker, start, wait_for
 
 from plant_server.calibration.steady import steady_stats
+
+pytestmark = pytest.mark.processes
 
 SPEEDS = (200.0, 250.0, 275.0, 300.0)
 CASE = dict(catenary="SYT 7.0/9.8", direction="open", preload=50.0)

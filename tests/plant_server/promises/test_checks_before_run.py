@@ -12,11 +12,13 @@ from pathlib import Path
 import msgpack
 import pytest
 
-from conftest import ROOT
-from run_kit import CI, py, serve
+from tests.kit import ROOT
+from tests.plant_server.run_kit import CI, py, serve
 from protocol.codec import encode
 from protocol.framing import FrameBuffer, frame
 from protocol.messages import PROTOCOL, Hello
+
+pytestmark = pytest.mark.processes
 
 BAD = """
 [run]
@@ -102,7 +104,7 @@ def test_a_msgpack_map_with_a_doubled_key_is_refused(tmp_path):
     try:
         with socket.create_connection((host, int(port)), timeout=30) as s:
             buf = FrameBuffer()
-            while (first := buf.next_frame()) is None:
+            while buf.next_frame() is None:  # SERVER_HELLO
                 buf.feed(s.recv(65536))
             s.sendall(frame(_hello_with_a_doubled_key()))
             while (reply := buf.next_frame()) is None:

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import os
 import signal
-import threading
 import time
 
 import pytest
 
-from conftest import LOAD_SLACK, spawn_controller, wait_for_rows
-from test_reliability import CI, events, serve
+from tests.kit import LOAD_SLACK, spawn_controller, wait_for_rows
+from tests.plant_server.run_kit import CI, events, serve
+
+pytestmark = pytest.mark.processes
 
 
 class SlowAt:

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from conftest import EXAMPLE, spawn_controller, wait_for_rows
+from tests.kit import EXAMPLE, spawn_controller, wait_for_rows
 from mass_spring import MassSpring
 from plant_server.api import serve_plant
 from protocol import errors as E
@@ -17,6 +17,8 @@ from protocol.lockstep import Lockstep, Side, St
 from protocol.messages import (PROTOCOL, Bye, Control, ControlSignal, Hello, Notice, ServerHello, Signal, State,
                                Welcome)
 from protocol.transports import connect
+
+pytestmark = pytest.mark.processes
 
 TOKEN = b"observer-test-token"
 
