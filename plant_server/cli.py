@@ -207,7 +207,8 @@ def _run(args, serve: bool) -> int:
     bar = None if args.quiet else ProgressBar(sc.n_steps, label=sc.name)
     res = run_scenario(sc, out_dir=args.out, transport=getattr(args, "transport", None),
                        pin="none" if args.no_pin else args.pin, progress=bar, plots=False if args.no_plots else None,
-                       endpoint=getattr(args, "endpoint", None), spawn_controller=not serve)
+                       endpoint=getattr(args, "endpoint", None), spawn_controller=not serve,
+                       by="plant-server serve" if serve else "plant-server run")
     if res.exit_status is not None:
         print(f"plant-server: {res.error}; results so far in {res.out_dir}/ (last complete step "
               f"{res.summary.get('last_complete_step')})", file=sys.stderr)

@@ -23,6 +23,8 @@ from protocol.transports.token import load_token
 from .config.checks import plant_problems
 from .config.errors import ScenarioError
 from .config.scenario import Scenario
+from .results.folder_lock import FolderLock
+from .results.previous import check_replaceable
 from .run import PlantRun
 from .serving.options import RunStopped, ScheduledSwap, ServeOptions
 from .serving.security import check_bind, check_raw_bind
@@ -102,8 +104,12 @@ def controllers_of(sc: Scenario) -> list[ControllerSpec]:
 
 def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | None = None,
                  pin: bool | str | int | None = None, progress=None, plots: bool | None = None,
-                 endpoint: str | None = None, spawn_controller: bool = True) -> RunResult:
-    """The main job. `spawn_controller=False` is `serve`: wait for controllers from outside."""
+                 endpoint: str | None = None, spawn_controller: bool = True, by: str = "plant-server run",
+                 replace: bool = True) -> RunResult:
+    """The main job. `spawn_controller=False` is `serve`: wait for controllers from outside.
+    `by` says in run.json who ran it; `replace=False` refuses (ResultsExist) a folder holding a
+    run somebody else (another `by`) made. The folder is locked from here to the report
+    (results/folder_lock.py): a second run into it is refused (FolderInUse)."""
     kind = parse_endpoint(endpoint).kind if endpoint else (transport or sc.transport.kind)
     kind = "raw" if kind == "raw+tcp" else kind
     ep_text = endpoint or (sc.transport.endpoint if kind == sc.transport.kind else
@@ -143,12 +149,25 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                         wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else (),
                         controller_token=secret)
     fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
+    with FolderLock(out) as lock:
+        if not replace:
+            check_replaceable(out, by)
+        return _serve_and_report(sc, plant, ep, opts, out, lock=lock, kind=kind, token=token, secret=secret,
+                                 fallback=fallback, progress=progress, plots=plots,
+                                 spawn_controller=spawn_controller, by=by)
+
+
+def _serve_and_report(sc, plant, ep, opts, out, *, lock, kind, token, secret, fallback, progress, plots,
+                      spawn_controller, by) -> RunResult:
+    """run_scenario's run, with its folder locked: start the controllers, serve, report."""
     threads: list[threading.Thread] = []
     thread_errors: list[BaseException] = []
     with stop_on_signals() as stops, PlantRun(
-            plant, ep, opts, out, run_meta=scenario_meta(sc, plant), max_frame=sc.transport.max_frame,
+            plant, ep, opts, out, run_meta={**scenario_meta(sc, plant), "run_by": by},
+            max_frame=sc.transport.max_frame,
             flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback, progress=progress,
-            recording=sc.output.recording, trace_every=sc.output.trace_every, raw=sc.transport.raw) as run:
+            recording=sc.output.recording, trace_every=sc.output.trace_every, raw=sc.transport.raw,
+            lock=lock) as run:
         stops.watch(run.server)
         children = Spawned(sc.run.max_restarts if sc.run.on_controller_loss == "hold" else 0, run.recorder.event)
         try:

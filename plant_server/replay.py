@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -46,7 +47,11 @@ def register(sub) -> None:
                    help="'controller NAME' or 'plant'")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario key (with SCENARIO) or controller parameter (--against controller)")
-    p.add_argument("--out", type=Path, metavar="DIR")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="with SCENARIO: the run's results folder, kept (default: a temporary folder, removed "
+                        "after the check unless --keep)")
+    p.add_argument("--keep", action="store_true",
+                   help="with SCENARIO: keep the temporary results folder and print where it is")
     p.add_argument("--rtol", type=float, default=0.0, help="relative tolerance of the comparison (default: exact)")
     p.add_argument("--atol", type=float, default=0.0, help="absolute tolerance of the comparison (default: exact)")
     p.set_defaults(func=main)
@@ -86,16 +91,28 @@ def replay_scenario(args) -> int:
     if not sc.expect:
         print(f"plant-server replay: {sc.source} has no [expect] table: nothing to check", file=sys.stderr)
         return EXIT_USAGE
+    temporary = args.out is None
     out = args.out or Path(tempfile.mkdtemp(prefix=f"replay-{sc.name}-"))
-    res = run_scenario(sc, out_dir=out, plots=False)
-    if not res.ok:
-        print(f"plant-server replay: {sc.name}: the run failed: {res.error}", file=sys.stderr)
-        return EXIT_DIVERGED
-    checks = expect.check(res.summary, sc.expect)
-    failed = [c for c in checks if not c.ok]
-    print(expect.table(checks))
-    print(f"{sc.name}: {len(checks) - len(failed)}/{len(checks)} expectations hold (results in {out})")
-    return EXIT_DIVERGED if failed else EXIT_OK
+    try:
+        res = run_scenario(sc, out_dir=out, plots=False, by="plant-server replay")
+        if not res.ok:
+            print(f"plant-server replay: {sc.name}: the run failed: {res.error}", file=sys.stderr)
+            return EXIT_DIVERGED
+        checks = expect.check(res.summary, sc.expect)
+        failed = [c for c in checks if not c.ok]
+        print(expect.table(checks))
+        print(f"{sc.name}: {len(checks) - len(failed)}/{len(checks)} expectations hold")
+        return EXIT_DIVERGED if failed else EXIT_OK
+    finally:
+        _settle_results(out, temporary, getattr(args, "keep", False))
+
+
+def _settle_results(out: Path, temporary: bool, keep: bool) -> None:
+    """A temporary run's folder goes unless --keep (then, and with --out, it says where it is)."""
+    if temporary and not keep:
+        shutil.rmtree(out, ignore_errors=True)
+    else:
+        print(f"plant-server replay: the run's results are in {out}/", file=sys.stderr)
 
 
 # --- comparisons ----------------------------------------------------------------------------

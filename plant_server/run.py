@@ -22,6 +22,7 @@ from protocol.raw_format import RawSettings
 from protocol.transports import listen
 
 from plant_server.plants.base import Plant
+from plant_server.results.folder_lock import FolderLock
 from plant_server.results.previous import PreviousRun
 from plant_server.results.recorder import Recorder
 from plant_server.serving.options import RunFailed, RunOutcome, ServeOptions
@@ -49,7 +50,7 @@ class PlantRun:
                  run_meta: dict | None = None, flush_every: int | None = None,
                  max_frame: int = DEFAULT_MAX_FRAME, fallback=None,
                  progress: Callable[[int], None] | None = None, recording: bool = True, trace_every: int = 1,
-                 raw: RawSettings | None = None):
+                 raw: RawSettings | None = None, lock: FolderLock | None = None):
         raw_peer = endpoint.kind == "raw+tcp"  # Simulink's blocks: an adapter speaks for them (transports/raw.py)
         if raw_peer:
             check_raw_bind(endpoint, raw.allow if raw else ())
@@ -57,7 +58,13 @@ class PlantRun:
             check_bind(endpoint, options.token)
         self.options = options
         self.out_dir = Path(out_dir)
-        self.previous = PreviousRun(self.out_dir)  # back in place when this run never starts
+        # One run per folder: `lock` is the caller's (held until its report is written), else ours.
+        self._own_lock = None if lock is not None else FolderLock(self.out_dir)
+        try:
+            self.previous = PreviousRun(self.out_dir)  # back in place when this run never starts
+        except BaseException:
+            self._release()
+            raise
         self.kept_previous = False
         meta = {**plant_meta(plant, options.n_steps, options.t0), **(run_meta or {})}
         self.recorder = Recorder(self.out_dir, measurements=plant.measurements, controls=plant.controls,
@@ -73,6 +80,7 @@ class PlantRun:
         except BaseException:
             self.recorder.close()
             self.previous.restore()
+            self._release()
             raise
 
         def started(k: int) -> None:  # called at step 0 (then now and then): the previous run goes
@@ -102,7 +110,7 @@ class PlantRun:
         self.close()
         if (lost := self.recorder.write_error) is not None:
             error = f"{error}; {lost}" if error else lost
-        summary = run_summary(self.options, self.recorder, outcome, error)
+        summary = run_summary(self.options, self.recorder, outcome, error, timeline=self.server.timeline)
         if self.kept_previous:
             summary["error"] = f"{summary['error']} (nothing was run: the previous results in {self.out_dir} are kept)"
             return summary
@@ -118,21 +126,29 @@ class PlantRun:
         if not self.previous.settled:  # never reached step 0: as if it had not been tried
             self.kept_previous = self.previous.restore()
 
+    def _release(self) -> None:
+        if self._own_lock is not None:
+            self._own_lock.release()
+
     def __enter__(self) -> PlantRun:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+        self._release()
 
 
-def run_summary(options: ServeOptions, rec: Recorder, outcome: RunOutcome | None, error: str | None) -> dict:
-    """The one summary shape (SUMMARY_KEYS); a failed run says how far it got and why."""
+def run_summary(options: ServeOptions, rec: Recorder, outcome: RunOutcome | None, error: str | None, *,
+                timeline: list[dict] | None = None) -> dict:
+    """The one summary shape (SUMMARY_KEYS); a failed run says how far it got and why, and who
+    was active until then (`timeline`: the serving loop's, closed at the last recorded step)."""
     steps = outcome.steps if outcome else rec.rows_written
     wall = outcome.wall_s if outcome else None
+    controllers = outcome.controllers if outcome else _closed(timeline or [], rec.written_last_step)
     summary = {
         "complete": error is None and outcome is not None, "steps": steps, "n_steps": options.n_steps,
         "last_complete_step": rec.written_last_step, "wall_s": wall, "steps_per_s": steps / wall if wall else None,
-        "transport": options.transport, "controllers": outcome.controllers if outcome else [],
+        "transport": options.transport, "controllers": controllers,
         "trace_sha256": rec.trace_sha256, "scenario_hash": options.scenario_hash or None, "error": error,
         "step_time_us": None, "realtime": outcome.realtime if outcome else None,
     }
@@ -141,3 +157,17 @@ def run_summary(options: ServeOptions, rec: Recorder, outcome: RunOutcome | None
         q = lambda p: ts[min(len(ts) - 1, int(p * (len(ts) - 1)))] * 1e6  # noqa: E731
         summary["step_time_us"] = {"p50": q(0.5), "p99": q(0.99), "max": ts[-1] * 1e6}
     return summary
+
+
+def _closed(timeline: list[dict], last_step: int | None) -> list[dict]:
+    """The timeline of a run that ended early: segments past the last recorded step dropped,
+    an open one closed there."""
+    if last_step is None:
+        return []
+    out = []
+    for seg in timeline:
+        if seg["from_step"] > last_step:
+            continue
+        to = seg["to_step"]
+        out.append({**seg, "to_step": last_step if to is None or to > last_step else to})
+    return out

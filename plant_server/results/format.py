@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Iterable, Sequence
 
 __all__ = ["TRACE_FILE", "SUMMARY_FILE", "EVENTS_FILE", "RECORDING_FILE", "SHADOW_FILE", "RUN_FILE",
-           "RESULT_FILES", "CONTROLLER_COLUMN", "TEXT_COLUMNS", "trace_header", "shadow_header",
+           "RESULT_FILES", "EXPORT_FILES", "CONTROLLER_COLUMN", "TEXT_COLUMNS", "trace_header", "shadow_header",
            "RECORDING_KIND", "RECORDING_VERSION", "TAG_HEADER", "TAG_ROWS", "TAG_NAMES", "TAG_FRAMES",
            "TAG_SHADOWS"]
 
@@ -25,6 +25,9 @@ RUN_FILE = "run.json"
 
 # The files a run writes into its results folder (plots/ and run.json aside).
 RESULT_FILES = (TRACE_FILE, SUMMARY_FILE, EVENTS_FILE, RECORDING_FILE, SHADOW_FILE)
+
+# Made from a run by `plant-server export` next to its trace; a new run in the folder removes them.
+EXPORT_FILES = ("trace.mat", "trace.npz")
 
 CONTROLLER_COLUMN = "controller"  # the trace's last column: who answered that step
 TEXT_COLUMNS = {CONTROLLER_COLUMN}  # trace columns that hold names, not numbers

@@ -64,6 +64,11 @@ class PlantServer(StepBoundaries):
             on_admit=self._admit, on_event=recorder.event, on_lost=self.roster.welcome_lost,
             tap_for=recorder.tap_for, controller_token=options.controller_token)
 
+    @property
+    def timeline(self) -> list[dict]:
+        """Who was active from which step so far ([{name, from_step, to_step}], the last open)."""
+        return [dict(seg) for seg in self._timeline]
+
     # --- admission (handshake threads) -------------------------------------------------
 
     def welcome(self, *, active: bool, start_step: int = 0) -> Welcome:

@@ -53,7 +53,8 @@ only the cases that are not done.
 
 Outputs: OUT/table.md, OUT/table.csv, OUT/study.json, OUT/*.png (contact-force spectra
 and control force per (model, speed, actuator class), std reduction against speed);
-RUNS/<case>/ the usual results folder of each run. --doc FILE puts the table and the
+RUNS/<case>/ the usual results folder of each run (RUNS: --runs, default OUT/runs, so
+that two studies with different --out never share a run). --doc FILE puts the table and the
 figures between the markers <!-- study:begin --> and <!-- study:end --> of FILE.
 
 Table: std, max, min (contact force, 20 Hz low-pass, evaluation window; N), loss (% of the
@@ -115,7 +116,8 @@ def register(sub) -> None:
     p.add_argument("files", nargs="+", metavar="FILE", help="study files ([study] …) and/or scenario files")
     p.add_argument("--out", type=Path, metavar="DIR", help="table and figures (default results/study/<name>)")
     p.add_argument("--runs", type=Path, metavar="DIR",
-                   help="the runs' results folders (default results/study/<name>/runs)")
+                   help="the runs' results folders (default OUT/runs: a study owns its runs; OUT/runs/.gitignore "
+                        "keeps them out of git when OUT is in the repository, as docs/control-study)")
     p.add_argument("--jobs", type=int, metavar="N",
                    help="runs at a time with --executor local (default: the study's jobs, else 2)")
     p.add_argument("--transport", choices=("tcp", "memory", "inline"), help="override transport.kind of every case")
@@ -168,7 +170,9 @@ def main(args) -> int:
         return EXIT_USAGE
     base = Path("results") / "study" / slug(study.name)
     out = args.out or base
-    runs = args.runs or base / "runs"
+    runs = args.runs or out / "runs"  # under the study's own folder: two studies never share runs
+    if args.runs is None:
+        _ignored_by_git(runs)
     progress = None if args.quiet else RunsProgress(len(study.cases), label="cases")
     if progress:
         where = f"{jobs} at a time" if not executor.is_dask else executor.text
@@ -194,6 +198,14 @@ def main(args) -> int:
         print(f"\n{len(rows) - n_bad}/{len(rows)} cases ok in {time.perf_counter() - t0:.0f} s; "
               f"table: {paths['table_md']} and {paths['table_csv']}")
     return EXIT_OK if n_bad == 0 else EXIT_FAILED
+
+
+def _ignored_by_git(runs: Path) -> None:
+    """The runs (traces, recordings: hundreds of MB) are not for git, wherever OUT is."""
+    runs.mkdir(parents=True, exist_ok=True)
+    ignore = runs / ".gitignore"
+    if not ignore.exists():
+        ignore.write_text("# plant-server study: the runs' results folders, rebuilt by the study\n*\n")
 
 
 def _argv(args) -> list[str]:

@@ -51,7 +51,7 @@ def run_case(task: dict) -> dict:
         # endpoint the scenario names: no token, no port shared by two cases of one host
         endpoint = f"{kind}://127.0.0.1:0" if task.get("loopback") and kind in ("tcp", "zenoh") else None
         res = run_scenario(sc, out_dir=out, transport=task.get("transport"), pin=False, plots=False,
-                           endpoint=endpoint)
+                           endpoint=endpoint, by="plant-server study")
         row["results"] = str(out)
         row["steps"] = res.summary.get("steps")
         row["wall_s"] = time.perf_counter() - t0
