@@ -212,16 +212,34 @@ def _run(args, serve: bool) -> int:
     if res.exit_status is not None:
         print(f"plant-server: {res.error}; results so far in {res.out_dir}/ (last complete step "
               f"{res.summary.get('last_complete_step')})", file=sys.stderr)
+        _say_plots(res)
         return res.exit_status
     if not res.ok:
         print(f"plant-server: run failed: {res.error}", file=sys.stderr)
         if res.summary.get("last_complete_step") is not None:
             print(f"plant-server: partial results in {res.out_dir}/ (last complete step "
                   f"{res.summary.get('last_complete_step')})", file=sys.stderr)
+            _say_plots(res)
         return EXIT_FAILED
     if not args.quiet:
         _print_summary(res, sc.name)
     return EXIT_OK
+
+
+def _say_plots(res) -> None:
+    """An incomplete run: where its plots are, or the command that makes them."""
+    if not res.plots_wanted or res.summary.get("last_complete_step") is None:
+        return
+    if res.summary.get("plots"):
+        print(f"plant-server: plots of what ran in {res.out_dir}/plots/", file=sys.stderr)
+    else:
+        print(f"plant-server: no plots were made; `plant-server report {_shell_word(str(res.out_dir))}` makes "
+              "them (and the statistics again)", file=sys.stderr)
+
+
+def _shell_word(a: str) -> str:
+    import shlex
+    return shlex.quote(a)
 
 
 def _report(args) -> int:

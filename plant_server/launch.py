@@ -10,6 +10,7 @@ import controller_client lazily; controllers still learn the plant only from WEL
 from __future__ import annotations
 
 import secrets
+import signal
 import sys
 import threading
 import time
@@ -39,6 +40,7 @@ class RunResult:
     out_dir: Path
     error: str | None = None
     exit_status: int | None = None  # a run a signal stopped: 128 + the signal
+    plots_wanted: bool = False  # asked for (output.plots, not --no-plots): summary["plots"] lists those made
 
 
 def build_plant(sc: Scenario):
@@ -215,10 +217,29 @@ def _serve_and_report(sc, plant, ep, opts, out, *, lock, kind, token, secret, fa
         error = final["error"]  # with what could not be written (disk full)
     if run.kept_previous:  # nothing ran: the folder holds the previous run, not a report of this one
         return RunResult(ok=False, summary=final, out_dir=out, error=error, exit_status=stops.exit_status)
-    from .results.report import build_report
-    # stopped by a signal: the statistics, not the plots (whoever stopped it wants it to end)
-    summary = build_report(out, plots=False if stops.signum else sc.output.plots if plots is None else plots)
-    return RunResult(ok=error is None, summary=summary, out_dir=out, error=error, exit_status=stops.exit_status)
+    want_plots = sc.output.plots if plots is None else plots
+    summary = _report(out, want_plots, stops.signum)
+    return RunResult(ok=error is None, summary=summary, out_dir=out, error=error, exit_status=stops.exit_status,
+                     plots_wanted=want_plots)
+
+
+def _report(out: Path, plots: bool, signum: int | None) -> dict:
+    """The statistics, and the plots when wanted. After Ctrl-C (SIGINT) the plots are made too,
+    announced, and a second Ctrl-C skips them (their partial files go; the statistics stay);
+    after SIGTERM or SIGHUP (a supervisor, a closed terminal) only the statistics: the process
+    is wanted gone. The console then names `plant-server report DIR` (cli.py)."""
+    from .results.report import build_report, read_summary
+    if signum is None or not plots:
+        return build_report(out, plots=plots)
+    if signum != signal.SIGINT:
+        return build_report(out, plots=False)
+    print(f"plant-server: making the plots of what ran in {out}/ (Ctrl-C again skips them)", file=sys.stderr,
+          flush=True)
+    try:
+        return build_report(out, plots=True)
+    except KeyboardInterrupt:
+        print("plant-server: plots skipped", file=sys.stderr, flush=True)
+        return read_summary(out)
 
 
 def _controller_problems(sc: Scenario) -> list[str]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,9 @@ from plant_server.results.format import RUN_FILE, SHADOW_FILE, SUMMARY_FILE, TRA
 from plant_server.results.json_file import write_json_atomic
 from plant_server.results.trace import read_shadows, read_trace, trace_names
 
-__all__ = ["build_report", "trace_sha256", "ANALYSIS_KEYS"]
+__all__ = ["build_report", "read_summary", "trace_sha256", "ANALYSIS_KEYS", "PLOTS_DIR"]
+
+PLOTS_DIR = "plots"
 
 ANALYSIS_KEYS = ("contact_force", "contact_force_unfiltered", "head", "roll", "catenary", "bands",
                  "passing", "window", "en50318", "periods", "notes", "segments", "shadows")
@@ -101,8 +104,16 @@ def build_report(results_dir, *, plots: bool = True) -> dict:
         try:
             paths = make_plots(trace, result, meta, rdir)
             summary["plots"] = [os.path.relpath(p, rdir) for p in paths]
+        except KeyboardInterrupt:  # Ctrl-C while plotting: no half-written PNG passes for a plot
+            shutil.rmtree(rdir / PLOTS_DIR, ignore_errors=True)
+            raise
         except Exception as exc:  # a plotting failure must not lose the statistics
             summary["plots"] = []
             summary.setdefault("notes", []).append(f"plots failed: {type(exc).__name__}: {exc}")
         write_json_atomic(summary_path, summary, allow_nan=False)
     return summary
+
+
+def read_summary(results_dir) -> dict:
+    """DIR/summary.json as written ({} when there is none)."""
+    return _read_json(Path(results_dir) / SUMMARY_FILE) or {}
