@@ -21,7 +21,8 @@ from matplotlib.figure import Figure
 
 from plant_server.analysis.contact import lowpass
 from plant_server.analysis.spectra import spectrum
-from plant_server.results.plot_marks import content_fmax, mark_swaps, run_context
+from plant_server.results.plot_marks import (content_fmax, fit_y, legend_beside, mark_swaps, robust_range,
+                                             run_context)
 
 __all__ = ["make_plots", "compare_runs", "plot_contact_force", "plot_spectrum",
            "plot_band_rms", "plot_head", "plot_periods", "figure", "save_png", "envelope"]
@@ -112,23 +113,28 @@ def plot_contact_force(trace, analysis: Mapping, path: Path, context: str = "") 
     pos, xlabel = (x, "position along the track x [m]") if x is not None else (t, "time t [s]")
     cf = analysis.get("contact_force") or {}
     controls = _control_series(trace)
+    inside = _window_mask(trace, analysis)
     fig, axes = figure(2 if controls else 1, 1, height=8 if controls else 5, sharex=True)
     if controls:
         axc = axes[1, 0]
         for label, v, style in controls:
             axc.plot(*envelope(pos, v), label=label, **style)
         mark_swaps(axc, pos, trace, label=False)
-        axc.set_title("Control force")
+        clipped = fit_y(axc, [robust_range(v[inside] if inside is not None and inside.shape == v.shape else v)
+                              for _, v, _ in controls])  # a controller's few spikes do not flatten the rest
+        axc.set_title("Control force" + (_FITTED if clipped else ""))
         axc.set_ylabel("force [N]")
         axc.set_xlabel(xlabel)
-        axc.legend(loc="upper right", fontsize=8)
+        legend_beside(axc)
     ax = axes[0, 0]
     ax.plot(*envelope(pos, f), color="0.65", lw=0.6, label="unfiltered")
+    shown = [_extent(f, inside)]
     fhz = cf.get("filter_hz")
     if fhz:
         try:
-            ax.plot(*envelope(pos, lowpass(t, f, fhz)), color="tab:blue", lw=1.0,
-                    label=f"{fhz:g} Hz low-pass")
+            filtered = lowpass(t, f, fhz)
+            ax.plot(*envelope(pos, filtered), color="tab:blue", lw=1.0, label=f"{fhz:g} Hz low-pass")
+            shown.append(_extent(filtered, inside))
         except ValueError:
             pass
     win = analysis.get("window") or {}
@@ -145,12 +151,27 @@ def plot_contact_force(trace, analysis: Mapping, path: Path, context: str = "") 
     ax.axhline(0.0, color="tab:red", lw=0.8, alpha=0.6)
     mark_swaps(ax, pos, trace)
     loss = cf.get("loss_pct")
-    ax.set_title("Contact force" + (f" - contact loss {loss:.2f} %" if loss is not None else ""))
+    means = [cf[k] for k in ("stat_max", "stat_min") if cf.get(k) is not None]
+    clipped = fit_y(ax, shown, extra=means)
+    ax.set_title("Contact force" + (f" - contact loss {loss:.2f} %" if loss is not None else "")
+                 + (_FITTED if clipped else ""))
     if not controls:
         ax.set_xlabel(xlabel)
     ax.set_ylabel("contact force [N]")
-    ax.legend(loc="upper right", fontsize=8)
+    legend_beside(ax)
     return save_png(fig, path, context)
+
+
+_FITTED = "\n(y axis fitted to the evaluation window: the run reaches beyond it)"
+
+
+def _extent(v: np.ndarray, inside: np.ndarray | None) -> tuple[float, float] | None:
+    """min and max of `v` over the evaluation window (the whole run without one)."""
+    v = np.asarray(v, float)
+    if inside is not None and inside.shape == v.shape and inside.any():
+        v = v[inside]
+    v = v[np.isfinite(v)]
+    return (float(v.min()), float(v.max())) if v.size else None
 
 
 def plot_spectrum(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
@@ -172,7 +193,7 @@ def plot_spectrum(trace, analysis: Mapping, path: Path, context: str = "") -> st
         ax.set_xlim(0, fmax)
         ax.set_ylabel(f"amplitude [{unit}]")
         ax.set_title(f"Amplitude spectrum of the {label} (evaluation window, Hann; axis fitted to the content)")
-        ax.legend(loc="upper right", fontsize=8)
+        legend_beside(ax)
     axes[-1, 0].set_xlabel("frequency [Hz]")
     return save_png(fig, path, context)
 
@@ -214,13 +235,16 @@ def plot_band_rms(analysis: Mapping, path: Path, context: str = "") -> str | Non
         tb = bands["total"]
         ax.axhline(total, color="0.4", ls="--", lw=1.0,
                    label=f"total RMS {tb['lo_hz']:.2g}–{tb['hi_hz']:.3g} Hz: {total:.2f} N (not the sum of the bars)")
+        ax.set_ylim(0, 1.3 * max(vals + [total]))  # room above the bars and the total for the legend
         ax.legend(loc="upper right", fontsize=8)
     ax.set_xlabel("band around each passing frequency")
     ax.set_ylabel("RMS of the contact force [N]")
-    overlap = " - the bands overlap (short window): a bar counts content its neighbour counts too" \
-        if _overlapping(items) else ""
-    ax.set_title("Contact force RMS in bands around the span-passing harmonics and the dropper passing" + overlap,
-                 fontsize=9 if overlap else None)
+    kinds = ["the span-passing harmonics" if any(k.startswith("span_") for k, _ in items) else "",
+             "the dropper passing" if any(k == "dropper" for k, _ in items) else ""]
+    title = "Contact force RMS in bands around " + " and ".join(k for k in kinds if k)
+    if _overlapping(items):  # a second line: one line of both would not fit the figure
+        title += "\nthe bands overlap (short window): a bar counts content its neighbour counts too"
+    ax.set_title(title, fontsize=10)
     return save_png(fig, path, context)
 
 
@@ -257,16 +281,23 @@ def plot_head(trace, analysis: Mapping, path: Path, context: str = "") -> str | 
         if twin is not None:
             h2 = twin.get_legend_handles_labels()
             handles = (handles[0] + h2[0], handles[1] + h2[1])
-        ax.legend(*handles, loc="upper right", fontsize=8)
+        if handles[0]:
+            ax.legend(*handles, loc="upper left", bbox_to_anchor=(1.01 if twin is None else 1.08, 1.0),
+                      borderaxespad=0.0, fontsize=8)
+    inside = _window_mask(trace, analysis)
     for ax, (name, label, unit) in zip(axes[:, 0], rows):
         ax.plot(*envelope(pos, _col(trace, name)), color="tab:blue", lw=0.9, label=label)
+        shown = [_extent(_col(trace, name), inside)]
         if name == "z_head" and "z_frame" in trace:
             ax.plot(*envelope(pos, _col(trace, "z_frame")), color="tab:orange", lw=0.9,
                     label="frame displacement z_frame")
+            shown.append(_extent(_col(trace, "z_frame"), inside))
         block = analysis.get("head" if name == "z_head" else "roll") or {}
         title = label.capitalize()
         if block.get("pp_max") is not None:
             title += f" - max peak-to-peak per span {block['pp_max']:.4g} {unit}"
+        if fit_y(ax, shown):
+            title += "\n(y axis fitted to the evaluation window; the run reaches beyond it)"
         supports = block.get("span_index") or []
         if span and x is not None and 0 < len(supports) <= 80:   # supports, when readable
             ax.vlines(np.asarray(supports) * span, 0, 1, transform=ax.get_xaxis_transform(),
@@ -274,7 +305,7 @@ def plot_head(trace, analysis: Mapping, path: Path, context: str = "") -> str | 
         mark_swaps(ax, pos, trace)
         ax.set_title(title)
         ax.set_ylabel(("vertical displacement" if unit == "m" else "roll angle") + f" [{unit}]")
-        ax.legend(loc="upper right", fontsize=8)
+        legend_beside(ax)
     axes[-1, 0].set_xlabel(xlabel)
     return save_png(fig, path, context)
 
@@ -298,7 +329,7 @@ def plot_periods(trace, analysis: Mapping, path: Path, context: str = "") -> str
                      fmt="o", capsize=4, label="mean ± σ")
         ax2.plot(mid, [p["max"] for p in periods], "v", color="tab:red", label="max")
         ax2.plot(mid, [p["min"] for p in periods], "^", color="tab:purple", label="min")
-        ax2.legend(fontsize=8)
+        legend_beside(ax2)
     ax2.set_ylabel("contact force [N]")
     ax2.set_xlabel("time t [s]")
     ax2.set_title("Contact force statistics per steady period")
@@ -348,7 +379,7 @@ def compare_runs(runs: Sequence[tuple[str, Any, Mapping]], out_png) -> str:
     ax.set_ylabel("amplitude [N]")
     ax.set_title("Contact force amplitude spectra")
     if ax.lines:
-        ax.legend(fontsize=8)
+        legend_beside(ax)
     ax2 = axes[1, 0]
     keys = ("std", "max", "min")
     width = 0.8 / len(runs)
@@ -364,5 +395,5 @@ def compare_runs(runs: Sequence[tuple[str, Any, Mapping]], out_png) -> str:
     ax2.set_xticks(xs, ["std", "max", "min"])
     ax2.set_ylabel("contact force [N]")
     ax2.set_title("Contact force statistics (filtered, evaluation window)")
-    ax2.legend(fontsize=8)
+    legend_beside(ax2)
     return save_png(fig, Path(out_png))

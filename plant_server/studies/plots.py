@@ -14,6 +14,7 @@ import numpy as np
 
 from plant_server.analysis.contact import lowpass
 from plant_server.analysis.spectra import spectrum
+from plant_server.results.plot_marks import fit_y, legend_beside, robust_range
 from plant_server.results.plots import envelope, figure, save_png
 from plant_server.studies.cases import slug
 
@@ -67,10 +68,12 @@ def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, titl
     ax_s, ax_f, ax_u = axes[:, 0]
     span = None
     x_lo = x_hi = None
+    bulk_f, bulk_u = [], []  # what sets each panel's y-limits: every controller's bulk, not one's spikes
     for i, (row, trace, summary) in enumerate(runs):
         ref = row["controller"] == baseline
         c = (colors or {}).get(_who(row), f"C{i % 10}")
-        style = dict(color="k", lw=1.8, zorder=5) if ref else dict(color=c, lw=1.0)
+        # The reference behind the others, thin: it must not hide the controllers compared with it.
+        style = dict(color="k", lw=1.0, ls="--", zorder=1) if ref else dict(color=c, lw=1.1, zorder=2 + i)
         t = np.asarray(trace["t"], float)
         mask = _window(trace, summary)
         f_c = np.asarray(trace["contact_force"], float)
@@ -100,20 +103,30 @@ def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, titl
             except ValueError:
                 f_filt = f_c
             ax_f.plot(*envelope(x[sel], f_filt[sel]), label=lab, **style)
+            bulk_f.append(robust_range(f_filt[sel], spiky=np.inf))
             if "control_force" in trace:
-                ax_u.plot(*envelope(x[sel], np.asarray(trace["control_force"], float)[sel]), label=lab, **style)
+                u = np.asarray(trace["control_force"], float)[sel]
+                ax_u.plot(*envelope(x[sel], u), label=lab, **style)
+                if np.any(u != 0):
+                    bulk_u.append(robust_range(u))
     ax_s.set_xlim(0, FMAX)
     ax_s.set_xlabel("frequency [Hz]")
     ax_s.set_ylabel("amplitude [N]")
     ax_s.set_title(f"{title}: contact-force amplitude spectra (evaluation window)")
     ax_f.set_ylabel("contact force [N]")
+    fit_y(ax_f, bulk_f)
     ax_f.set_title("contact force (20 Hz low-pass), the first (up to two) spans of the window")
     ax_u.set_ylabel("control force [N]")
     ax_u.set_xlabel("position x [m]")
-    ax_u.set_title("control force on the pantograph (air spring: delivered force deviation)")
+    classes = {_actuator_class(row["actuator"]) for row, _, _ in runs if row["controller"] != baseline}
+    what = "air spring: delivered force deviation" if classes == {"air-spring"} else \
+        "ideal actuator: the force applied" if classes == {"ideal"} else "the force applied or delivered"
+    clipped = fit_y(ax_u, bulk_u)  # a controller's few spikes (pid-ideal's) would flatten the others
+    ax_u.set_title(f"control force on the pantograph ({what})" +
+                   ("\ny axis fitted to the bulk of every controller's force: a few spikes reach beyond it"
+                    if clipped else ""))
     for ax in (ax_s, ax_f, ax_u):
-        if ax.lines:
-            ax.legend(fontsize=7, ncol=2)
+        legend_beside(ax, fontsize=7)
     return save_png(fig, Path(path))
 
 
@@ -143,7 +156,7 @@ def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: s
         ax.set_ylabel("contact-force std reduction vs passive [%]")
         ax.set_title(f"{title}: {'ideal actuators' if cls == 'ideal' else cls}")
         if lines:
-            ax.legend(fontsize=7, ncol=2 if len(lines) > 8 else 1)
+            legend_beside(ax, fontsize=7, ncol=2 if len(lines) > 8 else 1)
     return save_png(fig, Path(path))
 
 

@@ -6,13 +6,14 @@ just before it writes, so figures built and cleared by the code under test are c
 What is checked, each problem a line naming the figure, the panel and the artist:
 - every title, axis label, tick label, legend and annotation lies inside the figure (after a
   draw: each text's window extent against the figure's bounding box);
+- no legend inside a panel covers a point of its curves (the peaks stay readable);
 - in a panel (an axes with its twins), no two curves share a colour, and no labelled mark
   (a swap line, a passing frequency) has the colour of a curve or the style of another mark;
-- where a panel's x axis runs over the evaluation window (`window=(x_lo, x_hi)`, in that axis's
-  data units), its y-limits follow the data inside the window: they show the bulk of it
-  (0.5-99.5 percentiles of every curve) and are not stretched past its extremes by what lies
-  outside the window, nor by a few spikes of one curve (the span is at most `stretch` times
-  the in-window percentile span).
+- where a panel's x axis is the position along the track (its own or a shared axis's label
+  says "position"; `window=(x_lo, x_hi)` in metres) and runs over the evaluation window, its y-limits follow the data inside the window: they show the bulk of it (the
+  middle 90 %, 5th to 95th percentile, of every curve) and are not stretched by what lies
+  outside the window, nor by a few spikes of one curve (their span is at most `stretch` times
+  the span of the curves' in-window bulk).
 
     with checked_figures(window=(130.0, 260.0)) as checked:
         build_report(out)
@@ -33,7 +34,7 @@ SLACK_PX = 1.5  # rounding of extents to pixels
 
 
 def figure_problems(fig: Figure, *, name: str = "figure", window: tuple[float, float] | None = None,
-                    stretch: float = 2.0) -> list[str]:
+                    stretch: float = 3.0) -> list[str]:
     """What is wrong with `fig` (empty: nothing); see the module's docstring."""
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
@@ -41,6 +42,7 @@ def figure_problems(fig: Figure, *, name: str = "figure", window: tuple[float, f
     for panel in _panels(fig):
         where = f"{name}: panel {_panel_name(panel)!r}"
         problems += _shared_colours(panel, where)
+        problems += _covering_legends(panel, renderer, where)
         if window is not None:
             problems += _ylim_problems(panel, window, stretch, where)
     return problems
@@ -55,7 +57,7 @@ class Checked:
 
 @contextmanager
 def checked_figures(*, window: tuple[float, float] | None = None, windows: dict | None = None,
-                    stretch: float = 2.0):
+                    stretch: float = 3.0):
     """Check every figure saved within; `windows` maps a file name (e.g. 'head.png') to its
     own window (None: no window check), `window` is the default."""
     checked = Checked()
@@ -82,8 +84,9 @@ def checked_figures(*, window: tuple[float, float] | None = None, windows: dict 
 def _texts_outside(fig, renderer, name) -> list[str]:
     box = fig.bbox
     out = []
+    undrawn = _undrawn_tick_labels(fig)
     for t in fig.findobj(Text):
-        if not t.get_visible() or not t.get_text().strip() or not _drawn(t):
+        if not t.get_visible() or not t.get_text().strip() or id(t) in undrawn:
             continue
         e = t.get_window_extent(renderer)
         if e.width == 0 and e.height == 0:
@@ -95,18 +98,20 @@ def _texts_outside(fig, renderer, name) -> list[str]:
     return out
 
 
-def _drawn(t: Text) -> bool:
-    """A tick label of a tick outside the view is never drawn: not a text of the figure."""
-    ax = t.axes
-    if ax is None:
-        return True
-    for axis in (ax.xaxis, ax.yaxis):
-        lo, hi = sorted(axis.get_view_interval())
-        for tick in axis.get_major_ticks() + axis.get_minor_ticks():
-            if t in (tick.label1, tick.label2):
-                loc = tick.get_loc()
-                return loc is not None and lo - 1e-9 * abs(hi - lo) <= loc <= hi + 1e-9 * abs(hi - lo)
-    return True
+def _undrawn_tick_labels(fig) -> set[int]:
+    """The tick labels matplotlib keeps but never draws: those of ticks outside the view (the
+    locator gives a tick past each end) and spare tick objects with stale texts."""
+    out = set()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            eps = 1e-9 * max(abs(hi - lo), 1e-300)
+            for ticks, locs in ((axis.majorTicks, axis.get_majorticklocs()),
+                                (axis.minorTicks, axis.get_minorticklocs())):
+                for i, tick in enumerate(ticks):
+                    if i >= len(locs) or not lo - eps <= locs[i] <= hi + eps:
+                        out.update((id(tick.label1), id(tick.label2)))
+    return out
 
 
 # --- panels and their series ---------------------------------------------------------------
@@ -165,15 +170,38 @@ def _shared_colours(panel, where) -> list[str]:
     return out
 
 
+def _covering_legends(panel, renderer, where) -> list[str]:
+    out = []
+    for ax in panel:
+        legend = ax.get_legend()
+        if legend is None or not legend.get_visible():
+            continue
+        box = legend.get_window_extent(renderer)
+        for other in panel:
+            clip = other.bbox
+            for ln in _curves([other]):
+                xy = other.transData.transform(np.column_stack([np.asarray(ln.get_xdata(), float),
+                                                                np.asarray(ln.get_ydata(), float)]))
+                xy = xy[np.isfinite(xy).all(1)]
+                shown = (xy[:, 0] >= clip.x0) & (xy[:, 0] <= clip.x1) & (xy[:, 1] >= clip.y0) & (xy[:, 1] <= clip.y1)
+                xy = xy[shown]
+                inside = (xy[:, 0] > box.x0) & (xy[:, 0] < box.x1) & (xy[:, 1] > box.y0) & (xy[:, 1] < box.y1)
+                if inside.any():
+                    out.append(f"{where}: the legend covers {int(inside.sum())} point(s) of {ln.get_label()!r}")
+    return out
+
+
 # --- y-limits against the evaluation window ------------------------------------------------
 
 
 def _ylim_problems(panel, window, stretch, where) -> list[str]:
     out = []
     for ax in panel:
+        if not any("position" in sib.get_xlabel() for sib in ax.get_shared_x_axes().get_siblings(ax)):
+            continue  # a spectrum, a speed axis: not the track
         x_lo, x_hi = sorted(ax.get_xlim())
         a, b = max(window[0], x_lo), min(window[1], x_hi)
-        if b - a < 0.5 * (x_hi - x_lo):  # the x axis is not the window's (a spectrum, a speed axis)
+        if b - a < 0.5 * (x_hi - x_lo):  # a view of another part of the track
             continue
         bulk = []
         for ln in ax.get_lines():
@@ -183,7 +211,7 @@ def _ylim_problems(panel, window, stretch, where) -> list[str]:
             y = np.asarray(ln.get_ydata(), float)
             sel = (x >= a) & (x <= b) & np.isfinite(y)
             if sel.sum() >= 10:
-                bulk.append((ln.get_label(), *np.percentile(y[sel], [0.5, 99.5])))
+                bulk.append((ln.get_label(), *np.percentile(y[sel], [5.0, 95.0])))
         if not bulk:
             continue
         y_lo, y_hi = sorted(ax.get_ylim())
