@@ -95,6 +95,7 @@ def fit_y(ax, ranges, extra=(), margin: float = 0.08) -> bool:
     lo = min([r[0] for r in ranges] + [float(e) for e in extra])
     hi = max([r[1] for r in ranges] + [float(e) for e in extra])
     pad = margin * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
-    data_lo, data_hi = ax.dataLim.intervaly
     ax.set_ylim(lo - pad, hi + pad)
-    return bool(data_lo < lo - pad or data_hi > hi + pad)
+    drawn = [np.asarray(ln.get_ydata(), float) for ln in ax.get_lines() if len(ln.get_ydata()) > 2]  # curves, not marks
+    drawn = [y[np.isfinite(y)] for y in drawn]
+    return any(y.size and (y.min() < lo - pad or y.max() > hi + pad) for y in drawn)

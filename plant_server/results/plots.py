@@ -297,7 +297,10 @@ def plot_head(trace, analysis: Mapping, path: Path, context: str = "") -> str | 
         if block.get("pp_max") is not None:
             title += f" - max peak-to-peak per span {block['pp_max']:.4g} {unit}"
         if fit_y(ax, shown):
-            title += "\n(y axis fitted to the evaluation window; the run reaches beyond it)"
+            title += _FITTED
+        win = analysis.get("window") or {}
+        if x is not None and win.get("x_start") is not None and not win.get("reduced"):
+            ax.axvspan(win["x_start"], win["x_end"], color="tab:green", alpha=0.08, label="evaluation window")
         supports = block.get("span_index") or []
         if span and x is not None and 0 < len(supports) <= 80:   # supports, when readable
             ax.vlines(np.asarray(supports) * span, 0, 1, transform=ax.get_xaxis_transform(),

@@ -50,9 +50,12 @@ def figure_problems(fig: Figure, *, name: str = "figure", window: tuple[float, f
 
 @dataclass
 class Checked:
-    """What `checked_figures` saw: the files saved and every problem found."""
+    """What `checked_figures` saw: the files saved, every problem found, and per file its
+    titles (suptitle and every panel's) and each panel's legend labels, for tests of content."""
     saved: list[str] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
+    titles: dict[str, list[str]] = field(default_factory=dict)
+    legends: dict[str, list[list[str]]] = field(default_factory=dict)
 
 
 @contextmanager
@@ -69,6 +72,10 @@ def checked_figures(*, window: tuple[float, float] | None = None, windows: dict 
         win = (windows or {}).get(short, window)
         checked.problems += figure_problems(self, name=short, window=win, stretch=stretch)
         checked.saved.append(short)
+        checked.titles[short] = ([self._suptitle.get_text()] if self._suptitle else []) + \
+            [ax.get_title() for ax in self.axes if ax.get_title()]
+        checked.legends[short] = [[t.get_text() for t in ax.get_legend().get_texts()] for ax in self.axes
+                                  if ax.get_legend() is not None]
         return real(self, fname, *args, **kwargs)
 
     Figure.savefig = savefig
@@ -201,7 +208,7 @@ def _ylim_problems(panel, window, stretch, where) -> list[str]:
             continue  # a spectrum, a speed axis: not the track
         x_lo, x_hi = sorted(ax.get_xlim())
         a, b = max(window[0], x_lo), min(window[1], x_hi)
-        if b - a < 0.5 * (x_hi - x_lo):  # a view of another part of the track
+        if b <= a:  # a view of another part of the track
             continue
         bulk = []
         for ln in ax.get_lines():
