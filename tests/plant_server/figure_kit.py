@@ -51,11 +51,13 @@ def figure_problems(fig: Figure, *, name: str = "figure", window: tuple[float, f
 @dataclass
 class Checked:
     """What `checked_figures` saw: the files saved, every problem found, and per file its
-    titles (suptitle and every panel's) and each panel's legend labels, for tests of content."""
+    titles (suptitle and every panel's), each panel's legend labels and y-limits (by the
+    panel's title), for tests of content."""
     saved: list[str] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     titles: dict[str, list[str]] = field(default_factory=dict)
     legends: dict[str, list[list[str]]] = field(default_factory=dict)
+    ylims: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
 
 
 @contextmanager
@@ -76,6 +78,7 @@ def checked_figures(*, window: tuple[float, float] | None = None, windows: dict 
             [ax.get_title() for ax in self.axes if ax.get_title()]
         checked.legends[short] = [[t.get_text() for t in ax.get_legend().get_texts()] for ax in self.axes
                                   if ax.get_legend() is not None]
+        checked.ylims[short] = {ax.get_title(): tuple(ax.get_ylim()) for ax in self.axes}
         return real(self, fname, *args, **kwargs)
 
     Figure.savefig = savefig

@@ -46,17 +46,20 @@ def test_every_run_figure_passes_the_kit(tmp_path, kind):
 
 
 def test_the_fe_contact_force_axis_ignores_the_transient_outside_the_window(tmp_path):
-    """The finite-element run's contact force reaches far past the window's values before it
-    (the pantograph meets the first span): the axis follows the window and says so."""
+    """The finite-element run's contact force peaks outside the window (the pantograph meets the
+    first span): the axis follows the window, leaves that peak out and says so."""
     r = pantocosim.run(RUNS["fe"][0], set=RUNS["fe"][1], out=tmp_path / "fe")
     lo, hi = window_of(r.summary)
     x, f = r.trace["x"], r.trace["contact_force"]
     inside = (x >= lo) & (x <= hi)
-    assert f[~inside].max() > f[inside].max() + 0.5 * (f[inside].max() - f[inside].min())  # the case is real
+    assert f[~inside].max() > f[inside].max() + 20.0  # the case is real: a peak outside, above the window's
     with checked_figures(window=(lo, hi)) as checked:
         build_report(r.path)
     assert checked.problems == [], "\n".join(checked.problems)
-    assert any("fitted to the evaluation window" in t for t in checked.titles["contact_force.png"])
+    (title, (y_lo, y_hi)), = [(t, y) for t, y in checked.ylims["contact_force.png"].items()
+                               if t.startswith("Contact force")]
+    assert "fitted to the evaluation window" in title
+    assert y_lo <= f[inside].min() and f[inside].max() <= y_hi < f[~inside].max()
 
 
 STUDY = """
