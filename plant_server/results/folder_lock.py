@@ -43,8 +43,12 @@ class FolderInUse(ConfigError):
 
 def command_line() -> str:
     """How this process was started, for the message another run prints."""
-    argv = [os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "python", *sys.argv[1:]]
-    return " ".join(argv)[:300]
+    first = sys.argv[0] if sys.argv and sys.argv[0] else "python"
+    if os.path.basename(first) == "__main__.py":  # python -m PACKAGE
+        first = f"python -m {os.path.basename(os.path.dirname(first))}"
+    elif first not in ("-c", "python"):
+        first = os.path.basename(first)
+    return " ".join([first, *sys.argv[1:]])[:300]
 
 
 class FolderLock:

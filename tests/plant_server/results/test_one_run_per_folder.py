@@ -14,6 +14,7 @@ import pantocosim
 from conftest import ROOT
 from plant_server.results.folder_lock import LOCK_FILE, FolderInUse, FolderLock
 from plant_server.results.previous import ResultsExist
+from plant_server.results.trace import read_trace
 from run_kit import CI, controller, py, serve, summary
 
 PASSIVE = CI / "passive.toml"
@@ -38,33 +39,73 @@ def holder(folder, timeout=60.0) -> dict:
     raise AssertionError(f"no run took {folder}/{LOCK_FILE} in {timeout} s")
 
 
+GATE = """
+import os, time
+
+class Gate:
+    \"\"\"Passive, but its first answer waits until the file GATE_FILE exists (at most 60 s).\"\"\"
+    def reset(self, welcome):
+        self.zero = [0.0] * len(welcome.controls)
+
+    def __call__(self, k, y):
+        deadline = time.monotonic() + 60.0
+        while k == 0 and not os.path.exists(os.environ["GATE_FILE"]) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return self.zero
+"""
+
+
 def test_a_second_run_into_a_folder_in_use_is_refused_and_the_first_keeps_its_results(tmp_path):
-    shared = tmp_path / "shared"
-    # The first run waits for its controller (serve): it holds the folder for as long as we like.
-    first, ep = serve(shared, "--set", "run.duration=1.0")
+    shared, gate = tmp_path / "shared", tmp_path / "open"
+    (tmp_path / "gate.py").write_text(GATE)
+    # The first run's controller holds step 0 until the gate opens: the run holds the folder that long.
+    first = subprocess.Popen(py("plant_server", "run", str(PASSIVE), "--out", str(shared), "--no-plots", "--quiet",
+                                "--no-pin", "--set", "controller.name=gate.py:Gate", "--set", "run.duration=1.0"),
+                             cwd=tmp_path, stderr=subprocess.PIPE, text=True,
+                             env=dict(os.environ, GATE_FILE=str(gate)))
     try:
         held = holder(shared)
-        assert held["pid"] == first.pid and "serve" in held["command"]
+        assert held["pid"] == first.pid and "python -m plant_server run" in held["command"]
         second = cli("run", str(PASSIVE), "--out", str(shared), "--no-plots", "--quiet", "--no-pin",
                      "--set", "run.duration=0.5", cwd=tmp_path)
+        assert first.poll() is None  # the first was still running when the second was refused
         assert second.returncode == 2, second.stderr
         err = second.stderr
-        assert "in use by another run" in err and f"pid {first.pid}" in err and "serve" in err
+        assert "in use by another run" in err and f"pid {first.pid}" in err and "python -m plant_server run" in err
         assert "--out DIR" in err and "Traceback" not in err
+        gate.touch()
+        assert first.wait(timeout=120) == 0, first.stderr.read()
+    finally:
+        first.kill()
+        first.wait()
+    alone = cli("run", str(PASSIVE), "--out", str(tmp_path / "alone"), "--no-plots", "--quiet", "--no-pin",
+                "--set", "run.duration=1.0", cwd=tmp_path)
+    assert alone.returncode == 0, alone.stderr
+    s, ref = summary(shared), summary(tmp_path / "alone")
+    assert s["complete"] and s["steps"] == 1000 and s["controllers"][0]["name"] == "gate.py:Gate"
+    # The first run's statistics and trace are those of the same (passive) run made alone: nothing mixed in.
+    assert s["contact_force"] == ref["contact_force"]
+    mine, theirs = (read_trace(d / "trace.csv", columns=("k", "contact_force", "z_head"))
+                    for d in (shared, tmp_path / "alone"))
+    assert all((mine[c] == theirs[c]).all() for c in ("k", "contact_force", "z_head"))
+    assert not (shared / LOCK_FILE).exists()  # released by the finished run
+
+
+def test_a_serve_waiting_for_its_controller_holds_the_folder(tmp_path):
+    shared = tmp_path / "shared"
+    first, ep = serve(shared, "--set", "run.duration=0.3")
+    try:
+        assert "serve" in holder(shared)["command"]
+        second = cli("run", str(PASSIVE), "--out", str(shared), "--no-plots", "--quiet", "--no-pin",
+                     "--set", "run.duration=0.2", cwd=tmp_path)
+        assert second.returncode == 2 and f"pid {first.pid}" in second.stderr, second.stderr
         ctl = controller("passive", ep)
         assert first.wait(timeout=120) == 0, first.stderr.read()
         ctl.wait(timeout=30)
     finally:
         first.kill()
-    alone = cli("run", str(PASSIVE), "--out", str(tmp_path / "alone"), "--no-plots", "--quiet", "--no-pin",
-                "--set", "run.duration=1.0", cwd=tmp_path)
-    assert alone.returncode == 0, alone.stderr
-    s, ref = summary(shared), summary(tmp_path / "alone")
-    assert s["complete"] and s["steps"] == 1000
-    # The first run's trace and statistics are those of the same run made alone: nothing mixed in.
-    assert s["trace_sha256"] == ref["trace_sha256"]
-    assert s["contact_force"] == ref["contact_force"]
-    assert not (shared / LOCK_FILE).exists()  # released by the finished run
+        first.wait()
+    assert summary(shared)["steps"] == 300
 
 
 def test_a_killed_run_leaves_no_lock_behind(tmp_path):
