@@ -52,7 +52,8 @@ examples:
 --set KEY=VALUE overrides a scenario key by its dotted path; VALUE is read as a TOML value,
 else as a plain string (e.g. --set plant.catenary="SYT 7.0/9.8").
 exit status: 0 success; 1 the run failed (controller lost, protocol error); 2 bad scenario,
-bad usage or configuration (every problem is listed with its key path).
+bad usage or configuration (every problem is listed with its key path), or a results folder
+another run is using (one run per folder: the message names that run's pid and command).
 """
 
 
