@@ -52,7 +52,8 @@ examples:
 --set KEY=VALUE overrides a scenario key by its dotted path; VALUE is read as a TOML value,
 else as a plain string (e.g. --set plant.catenary="SYT 7.0/9.8").
 exit status: 0 success; 1 the run failed (controller lost, protocol error); 2 bad scenario,
-bad usage or configuration (every problem is listed with its key path).
+bad usage or configuration (every problem is listed with its key path), or a results folder
+another run is using (one run per folder: the message names that run's pid and command).
 """
 
 
@@ -207,20 +208,39 @@ def _run(args, serve: bool) -> int:
     bar = None if args.quiet else ProgressBar(sc.n_steps, label=sc.name)
     res = run_scenario(sc, out_dir=args.out, transport=getattr(args, "transport", None),
                        pin="none" if args.no_pin else args.pin, progress=bar, plots=False if args.no_plots else None,
-                       endpoint=getattr(args, "endpoint", None), spawn_controller=not serve)
+                       endpoint=getattr(args, "endpoint", None), spawn_controller=not serve,
+                       by="plant-server serve" if serve else "plant-server run")
     if res.exit_status is not None:
         print(f"plant-server: {res.error}; results so far in {res.out_dir}/ (last complete step "
               f"{res.summary.get('last_complete_step')})", file=sys.stderr)
+        _say_plots(res)
         return res.exit_status
     if not res.ok:
         print(f"plant-server: run failed: {res.error}", file=sys.stderr)
         if res.summary.get("last_complete_step") is not None:
             print(f"plant-server: partial results in {res.out_dir}/ (last complete step "
                   f"{res.summary.get('last_complete_step')})", file=sys.stderr)
+            _say_plots(res)
         return EXIT_FAILED
     if not args.quiet:
         _print_summary(res, sc.name)
     return EXIT_OK
+
+
+def _say_plots(res) -> None:
+    """An incomplete run: where its plots are, or the command that makes them."""
+    if not res.plots_wanted or res.summary.get("last_complete_step") is None:
+        return
+    if res.summary.get("plots"):
+        print(f"plant-server: plots of what ran in {res.out_dir}/plots/", file=sys.stderr)
+    else:
+        print(f"plant-server: no plots were made; `plant-server report {_shell_word(str(res.out_dir))}` makes "
+              "them (and the statistics again)", file=sys.stderr)
+
+
+def _shell_word(a: str) -> str:
+    import shlex
+    return shlex.quote(a)
 
 
 def _report(args) -> int:
