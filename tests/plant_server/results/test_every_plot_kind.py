@@ -8,10 +8,12 @@ import json
 import pytest
 
 import pantocosim
-from conftest import ROOT
-from figure_kit import checked_figures, figure_problems
+from tests.kit import ROOT
+from tests.plant_server.figure_kit import checked_figures, figure_problems
 from plant_server.results.plots import figure
 from plant_server.results.report import build_report
+
+pytestmark = pytest.mark.processes  # real runs: the trace writer is a process of its own
 
 SC = ROOT / "scenarios"
 

@@ -4,8 +4,13 @@ trace's controller column), and its plots are made or the console names `plant-s
 import signal
 import subprocess
 
-from conftest import wait_for_rows
-from run_kit import CI, py, summary
+import pytest
+
+from tests.kit import wait_for_rows
+from tests.plant_server.run_kit import CI, py, summary
+
+pytestmark = pytest.mark.processes  # real runs: the trace writer is a process of its own
+
 
 PASSIVE = CI / "passive.toml"
 

@@ -11,11 +11,13 @@ import time
 import pytest
 
 import pantocosim
-from conftest import ROOT
+from tests.kit import ROOT
 from plant_server.results.folder_lock import LOCK_FILE, FolderInUse, FolderLock
 from plant_server.results.previous import ResultsExist
 from plant_server.results.trace import read_trace
-from run_kit import CI, controller, py, serve, summary
+from tests.plant_server.run_kit import CI, controller, py, serve, summary
+
+pytestmark = pytest.mark.processes  # real runs: the trace writer is a process of its own
 
 PASSIVE = CI / "passive.toml"
 
