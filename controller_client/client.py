@@ -84,7 +84,7 @@ def run_controller(controller: Controller, endpoint: str, *, name: str = "contro
     """Serve `controller` (see controller_client/controller.py) to the plant at `endpoint`
     until the run ends, then close it when it has a close() (Closes). Every wait for a STATE
     has a deadline (Session.wait)."""
-    conn = connect(endpoint, connect_timeout, **(transport_options or {}))
+    conn = connect(endpoint, connect_timeout, token=token, **(transport_options or {}))
     ch = None
     try:
         ch, welcome = handshake(conn, name=name, role="controller", token=token, timeout=connect_timeout,

@@ -75,7 +75,8 @@ class PlantRun:
             if raw_peer:
                 self.listener = listen(endpoint, raw=raw, token=options.token)
             else:
-                self.listener = listen(endpoint, max_frame=max_frame)
+                self.listener = listen(endpoint, max_frame=max_frame, token=options.token,
+                                       also=(options.controller_token,) if options.controller_token else ())
                 check_listening(self.listener, options.token)
         except BaseException:
             self.recorder.close()

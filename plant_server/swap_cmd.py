@@ -40,7 +40,7 @@ def register(sub) -> None:
 def request_swap(endpoint: str, to: str, at_step: int | None = None, *, name: str = "swap-cli",
                  token: bytes | None = None, timeout: float = 30.0, zenoh_config: str | None = None) -> SwapResult:
     options = {"zenoh_config": zenoh_config} if zenoh_config and endpoint.startswith("zenoh://") else {}
-    conn = connect(endpoint, min(timeout, 10.0), **options)
+    conn = connect(endpoint, min(timeout, 10.0), token=token, **options)
     ch, _ = client_handshake(conn, name=name, role="admin", token=token, timeout=min(timeout, 10.0))
     try:
         ch.send(Swap(to, at_step, timeout))  # the plant withdraws it when we stop waiting

@@ -21,7 +21,7 @@ def watch(endpoint: str, *, signal: str = "contact_force", name: str = "watch", 
     """Observe the run at `endpoint` until it ends; `on_message(view, now)` after each message.
     Returns the view; `view.ended` says how it ended ("finished", or the error)."""
     options = {"zenoh_config": zenoh_config} if zenoh_config and endpoint.startswith("zenoh://") else {}
-    conn = connect(endpoint, min(timeout, 10.0), **options)
+    conn = connect(endpoint, min(timeout, 10.0), token=token, **options)
     ch, welcome = client_handshake(conn, name=name, role="observer", token=token, timeout=min(timeout, 10.0),
                                    watch=True)
     view = LiveView(welcome, signal)

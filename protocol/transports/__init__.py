@@ -9,7 +9,10 @@ from ..framing import DEFAULT_MAX_FRAME
 __all__ = ["listen", "connect"]
 
 
-def listen(endpoint: str | Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, **options):
+def listen(endpoint: str | Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, token: bytes | None = None,
+           also: tuple = (), **options):
+    """`token`: the plant's token, `also`: other secrets it admits (run's controllers). Over
+    TCP the protocol checks them; raw+tcp and Zenoh use them in the transport too."""
     ep = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
     if ep.kind == "tcp":
         from .tcp import TcpListener
@@ -19,14 +22,16 @@ def listen(endpoint: str | Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, **op
         return MemoryListener(ep)
     if ep.kind == "zenoh":
         from .zenoh.listener import ZenohListener
-        return ZenohListener(ep, max_frame=max_frame, **options)
+        return ZenohListener(ep, max_frame=max_frame, token=token, also=also, **options)
     if ep.kind == "raw+tcp":  # options: raw (the [transport.raw] table or RawSettings), token
         from .raw import RawListener, settings_from
-        return RawListener(ep, settings_from(options), token=options.get("token"))
+        return RawListener(ep, settings_from(options), token=token)
     raise ConfigError(f"no transport for {ep}")
 
 
-def connect(endpoint: str | Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_FRAME, **options):
+def connect(endpoint: str | Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_FRAME,
+            token: bytes | None = None, **options):
+    """`token`: the client's token; Zenoh binds the connection's keys to it (SPEC §2.3)."""
     ep = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
     if ep.kind == "tcp":
         from .tcp import connect as tcp_connect
@@ -36,5 +41,5 @@ def connect(endpoint: str | Endpoint, timeout: float, *, max_frame: int = DEFAUL
         return memory_connect(ep, timeout)
     if ep.kind == "zenoh":
         from .zenoh.listener import connect as zenoh_connect
-        return zenoh_connect(ep, timeout, max_frame=max_frame, **options)
+        return zenoh_connect(ep, timeout, max_frame=max_frame, token=token, **options)
     raise ConfigError(f"no transport for {ep}")

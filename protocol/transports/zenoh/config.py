@@ -62,8 +62,12 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
             raise ConfigError(f"zenoh config {path}: {e}") from None
         if listen is not None and isinstance(_get(conf, "listen/endpoints"), dict):  # unset: per-mode defaults
             _set(conf, "listen/endpoints", listen)
-        if connect is not None and not _get(conf, "connect/endpoints"):
-            _set(conf, "connect/endpoints", connect)
+        if connect is not None:
+            mine = _get(conf, "connect/endpoints")
+            if isinstance(mine, dict):  # a map per mode: the entry of the session's mode counts
+                mine = mine.get(_get(conf, "mode") or "peer")
+            if not mine:
+                _set(conf, "connect/endpoints", connect)
         return conf
     if "ZENOH_RUNTIME" not in os.environ:
         os.environ["ZENOH_RUNTIME"] = LOW_LATENCY_RUNTIME
@@ -82,6 +86,40 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
         _set(conf, "transport/unicast/lowlatency", True)
         _set(conf, "transport/unicast/qos/enabled", False)  # open() fails with both on
     return conf
+
+
+_MODES = ("router", "peer", "client")
+
+
+def link_targets(conf, source=None) -> tuple[list[str], list[str]]:
+    """(where the session listens, where it links out to) as Zenoh locators, read from the
+    config in every form Zenoh accepts: a list, or a map per mode (`{peer: [...], ...}`,
+    the entry of the session's mode counts). Multicast scouting links to whoever answers on
+    the network, so it appears as its group address (`udp/224.0.0.224:7446`). Anything else
+    is refused: a link target that cannot be read cannot be checked."""
+    where = f"zenoh config {source}" if source else "the zenoh config"
+    mode = _get(conf, "mode") or "peer"
+    if mode not in _MODES:
+        raise ConfigError(f"{where}: mode {mode!r} is not one of {', '.join(_MODES)}")
+
+    def endpoints(key: str) -> list[str]:
+        value = _get(conf, key)
+        if isinstance(value, dict):
+            unknown = sorted(set(value) - set(_MODES))
+            if unknown:
+                raise ConfigError(f"{where}: {key} has entries {unknown} besides the modes {list(_MODES)}")
+            value = value.get(mode, [])
+        if value is None:
+            value = []
+        if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
+            raise ConfigError(f"{where}: {key} must be a list of locators (or a map of such lists per mode), "
+                              f"got {value!r}")
+        return value
+    listens, connects = endpoints("listen/endpoints"), endpoints("connect/endpoints")
+    if _get(conf, "scouting/multicast/enabled") is not False:
+        group = _get(conf, "scouting/multicast/address") or "224.0.0.224:7446"
+        connects = connects + [f"udp/{group}"]
+    return listens, connects
 
 
 def _tidy(e: Exception) -> str:

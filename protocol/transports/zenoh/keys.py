@@ -1,85 +1,107 @@
-"""A secret per Zenoh connection, and samples only its two ends can make.
+"""Keys per Zenoh connection, bound to the shared token, and samples only its two ends can
+make or read. All primitives come from the `cryptography` package (OpenSSL): X25519, HKDF-SHA256,
+AES-256-GCM; the announce tag is the standard library's HMAC-SHA256.
 
-On a Zenoh network every session may subscribe to `pantocosim/**` and publish on any key, so
-a connection's key expressions are no secret. Each connection agrees a key instead: the client's
-announce carries an ephemeral X25519 public value, the listener's reply its own (RFC 7748), and
-both derive the same 32-byte key, which nobody who only watches the network can compute. Every
-sample of the connection then carries, in its attachment, its kind, its sequence number and a
-16-byte HMAC-SHA256 tag over the direction, the kind, the number and the payload: a sample
-another session injects (or replays) fails the check and is dropped, and so it can neither
-answer a STATE nor end the connection.
+On a Zenoh network every session may subscribe to `pantocosim/**` and publish on any key, so a
+connection's key expressions are no secret. Each connection agrees keys instead (SPEC §2.3):
 
-X25519 is the function of RFC 7748 §5 (the Montgomery ladder on Curve25519), checked against
-the RFC's test vectors (tests/protocol/transports/test_zenoh_security.py); a few ms per connection.
+* the client's announce carries an ephemeral X25519 public value and, when the client has a
+  token, a tag HMAC(token, transcript of the announce): the listener answers only announces
+  whose tag opens under a token it knows (or, when the plant has no token, untagged ones);
+* the reply carries the listener's public value and a *confirmation* derived from the keys;
+* both keys come from HKDF(salt = the token, ikm = the X25519 secret, info = the whole
+  transcript: prefix, connection id, both public values). So a party in the middle that lacks
+  the token cannot compute them even if it answers the announce itself and relays everything
+  else: its reply does not confirm, and none of its samples opens.
+
+Every sample is `seq (8 bytes, big-endian) || AES-GCM(key of its direction, nonce = seq,
+kind || payload)`: confidential, authentic, in order; a sample that does not open is dropped.
 """
 from __future__ import annotations
 
 import hashlib
 import hmac
-import os
 
-P = 2**255 - 19
-A24 = 121665
-BASE_U = (9).to_bytes(32, "little")
-TAG = 16     # bytes of the HMAC kept
-HEAD = 1 + 8  # kind, sequence number (big-endian)
+from cryptography.exceptions import InvalidTag
+from cryptography.hazmat.primitives import hashes
+from cryptography.hazmat.primitives.asymmetric.x25519 import X25519PrivateKey, X25519PublicKey
+from cryptography.hazmat.primitives.ciphers.aead import AESGCM
+from cryptography.hazmat.primitives.kdf.hkdf import HKDF
+
+LABEL = b"pantocosim zenoh v3\0"
+TAG = 16          # bytes of the announce tag and of the confirmation
+SEQ = 8           # bytes of the sequence number in front of every sample
+OVERHEAD = SEQ + 1 + 16  # sequence number, kind, GCM tag
 
 
-def x25519(scalar: bytes, u: bytes) -> bytes:
-    """RFC 7748 X25519(k, u): 32-byte little-endian scalar and u-coordinate."""
-    k = bytearray(scalar)
-    k[0] &= 248
-    k[31] &= 127
-    k[31] |= 64
-    n = int.from_bytes(k, "little")
-    x1 = int.from_bytes(u, "little") & ((1 << 255) - 1)
-    x2, z2, x3, z3, swap = 1, 0, x1, 1, 0
-    for t in range(254, -1, -1):
-        bit = (n >> t) & 1
-        swap ^= bit
-        if swap:
-            x2, x3, z2, z3 = x3, x2, z3, z2
-        swap = bit
-        a, b = (x2 + z2) % P, (x2 - z2) % P
-        aa, bb = a * a % P, b * b % P
-        e = (aa - bb) % P
-        c, d = (x3 + z3) % P, (x3 - z3) % P
-        da, cb = d * a % P, c * b % P
-        x3 = (da + cb) ** 2 % P
-        z3 = x1 * (da - cb) ** 2 % P
-        x2 = aa * bb % P
-        z2 = e * (aa + A24 * e) % P
-    if swap:
-        x2, z2 = x3, z3
-    return (x2 * pow(z2, P - 2, P) % P).to_bytes(32, "little")
+def _transcript(prefix: str, cid: str, client_x: bytes, server_x: bytes = b"") -> bytes:
+    p, c = prefix.encode(), cid.encode()
+    return LABEL + len(p).to_bytes(2, "big") + p + len(c).to_bytes(2, "big") + c + client_x + server_x
+
+
+def announce_tag(token: bytes, prefix: str, cid: str, client_x: bytes) -> bytes:
+    """What a token holder puts in its announce: proof of the token over what it announces."""
+    return hmac.digest(token, b"announce\0" + _transcript(prefix, cid, client_x), "sha256")[:TAG]
+
+
+def token_of_announce(tokens, tag, prefix: str, cid: str, client_x: bytes) -> bytes | None:
+    """The token (of `tokens`) under which `tag` opens, or None."""
+    if not (isinstance(tag, bytes) and len(tag) == TAG):
+        return None
+    for token in tokens:
+        if hmac.compare_digest(announce_tag(token, prefix, cid, client_x), tag):
+            return token
+    return None
+
+
+class Keys:
+    """The two sealing keys and the confirmation of one connection."""
+
+    def __init__(self, c2s: bytes, s2c: bytes, confirm: bytes):
+        self.c2s, self.s2c, self.confirm = AESGCM(c2s), AESGCM(s2c), confirm
 
 
 class Ephemeral:
-    """One side's key pair for one connection."""
+    """One side's X25519 key pair for one connection."""
 
     def __init__(self):
-        self._secret = os.urandom(32)
-        self.public = x25519(self._secret, BASE_U)
+        self._secret = X25519PrivateKey.generate()
+        self.public = self._secret.public_key().public_bytes_raw()
 
-    def key(self, peer_public: bytes, cid: str, client_public: bytes, server_public: bytes) -> bytes:
+    def keys(self, peer_public, token: bytes | None, prefix: str, cid: str,
+             client_x: bytes, server_x: bytes) -> Keys:
         if not (isinstance(peer_public, bytes) and len(peer_public) == 32):
             raise ValueError("the peer's public value must be 32 bytes")
-        shared = x25519(self._secret, peer_public)
-        if shared == bytes(32):  # a low-order point: no secret at all
-            raise ValueError("the peer's public value is not acceptable")
-        return hashlib.sha256(b"pantocosim zenoh connection v2\0" + shared + cid.encode()
-                              + client_public + server_public).digest()
+        try:
+            shared = self._secret.exchange(X25519PublicKey.from_public_bytes(peer_public))
+        except ValueError:  # OpenSSL refuses a low-order point (an all-zero secret)
+            raise ValueError("the peer's public value is not acceptable") from None
+        okm = HKDF(hashes.SHA256(), 32 + 32 + TAG, salt=token or b"",
+                   info=_transcript(prefix, cid, client_x, server_x)).derive(shared)
+        return Keys(okm[:32], okm[32:64], okm[64:])
 
 
-def seal(key: bytes, direction: bytes, kind: bytes, seq: int, payload: bytes) -> bytes:
-    """The attachment of one sample: kind, sequence number, tag."""
-    head = kind + seq.to_bytes(8, "big")
-    return head + hmac.digest(key, direction + head + payload, "sha256")[:TAG]
+def seal(aead: AESGCM, seq: int, kind: bytes, payload: bytes) -> bytes:
+    """One sample: its number in clear, then kind and payload encrypted and authenticated."""
+    n = seq.to_bytes(SEQ, "big")
+    return n + aead.encrypt(b"\0\0\0\0" + n, kind + payload, None)
 
 
-def opened(key: bytes, direction: bytes, attachment: bytes, payload: bytes, want_seq: int) -> bytes | None:
-    """The kind of an authentic sample numbered `want_seq`, or None (forged, replayed, foreign)."""
-    if len(attachment) != HEAD + TAG or int.from_bytes(attachment[1:HEAD], "big") != want_seq:
+def opened(aead: AESGCM, sample: bytes, want_seq: int) -> tuple[int, bytes, bytes] | None:
+    """(number, kind, payload) of an authentic sample numbered `want_seq` or later, or None
+    (forged, foreign, damaged, or a replay: numbered before `want_seq`, not even decrypted)."""
+    if len(sample) < OVERHEAD:
         return None
-    good = hmac.digest(key, direction + attachment[:HEAD] + payload, "sha256")[:TAG]
-    return attachment[:1] if hmac.compare_digest(good, attachment[HEAD:]) else None
+    n = sample[:SEQ]
+    if int.from_bytes(n, "big") < want_seq:
+        return None
+    try:
+        plain = aead.decrypt(b"\0\0\0\0" + n, sample[SEQ:], None)
+    except InvalidTag:
+        return None
+    return int.from_bytes(n, "big"), plain[:1], plain[1:]
+
+
+def token_fingerprint(token: bytes) -> str:
+    """A name for a token that does not reveal it (Zenoh's user/password, logs)."""
+    return hashlib.sha256(b"pantocosim token name\0" + token).hexdigest()[:16]

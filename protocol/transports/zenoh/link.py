@@ -1,19 +1,22 @@
 """One Zenoh connection: whole payloads as samples (large ones in pieces), recv()
 deadlines through the session's watchdog, in-band close and liveliness loss, and every
-sample sealed with the connection's key (keys.py): what does not open is dropped and
-counted (`forged`). Part of the zenoh transport (listener.py, whose docstring describes the
-protocol)."""
+sample sealed with the connection's keys (keys.py): what does not open is dropped and
+counted (`forged`). The incoming samples wait in a bounded ring, never in a blocking queue:
+a subscriber nobody reads (an observer's, a standby's) or a flood of junk must never stall
+Zenoh's receive task, which the whole session shares. Part of the zenoh transport
+(listener.py, whose docstring describes the protocol)."""
 from __future__ import annotations
 
 import threading
 import time
 from protocol.errors import FrameTooLarge, LocalProtocolError, MalformedMessage, PeerClosed, PeerTimeout
 from protocol.transports.zenoh.config import _z
-from protocol.transports.zenoh.keys import opened, seal
+from protocol.transports.zenoh.keys import OVERHEAD, Keys, opened, seal
 from protocol.transports.zenoh.session import _Session
 
 CHUNK = 16 * 1024       # largest sample we publish; larger payloads go in pieces
 WAKE = b"w"             # attachment of the session-local wake sample (never sealed, never sent out)
+RING_MIN = 128          # samples the incoming ring holds at least (a burst of pieces is 2 per 16 KiB)
 LAST, CLOSE, MORE = b"d", b"c", b"m"  # kinds of sealed samples: a whole message or its last piece,
                                       # the in-band close, a piece with more to come
 
@@ -29,12 +32,12 @@ class ZenohConnection:
         self._s = session
         self._owns = owns_session
         self._in_key = in_key
-        self._tx_dir, self._rx_dir = (b"c", b"s") if in_key.endswith("/s2c") else (b"s", b"c")
-        self.key: bytes | None = None  # set once agreed (the announce and its reply), before any payload
+        self._client_side = in_key.endswith("/s2c")
+        self._tx = self._rx = None  # the AEAD of each direction, set by use_keys() before any payload
         self._tx_seq = 0
         self._rx_seq = 0
         self.forged = 0  # samples dropped because they did not open with the key
-        self._client_x = self._server_x = b""  # the public values the key came from (listener side)
+        self._client_x = self._server_x = b""  # the public values the keys came from (listener side)
         self.peer = peer
         self._max_frame = max_frame
         self._deadline: float | None = None  # of the recv() waiting now, for the watchdog
@@ -44,12 +47,19 @@ class ZenohConnection:
         self.closed = False
         self._rx_lock = threading.Lock()  # guards the subscriber against undeclare from another thread
         self._tx_lock = threading.Lock()
-        self._sub = session.z.declare_subscriber(in_key)
+        # A ring: when full, the oldest sample goes (a reader that far behind, or junk, is lost:
+        # an authentic sample lost shows as a gap in the numbers and ends the connection).
+        ring = max(RING_MIN, 2 * (-(-max_frame // CHUNK)) + 64)
+        self._ring = ring
+        self._sub = session.z.declare_subscriber(in_key, z.handlers.RingChannel(ring))
         self._pub = session.z.declare_publisher(out_key, express=True,
                                                 congestion_control=z.CongestionControl.BLOCK)
         self._token = session.z.liveliness().declare_token(token_key)
         self._watch = None
         session.track(self)
+
+    def use_keys(self, keys: Keys) -> None:
+        self._tx, self._rx = (keys.c2s, keys.s2c) if self._client_side else (keys.s2c, keys.c2s)
 
     # --- the peer ----------------------------------------------------------------
 
@@ -90,24 +100,29 @@ class ZenohConnection:
 
     def _put(self, pub, data: bytes, kind: bytes) -> None:
         """One sealed sample (the caller holds _tx_lock)."""
-        pub.put(data, attachment=seal(self.key, self._tx_dir, kind, self._tx_seq, data))
+        pub.put(seal(self._tx, self._tx_seq, kind, data))
         self._tx_seq += 1
 
-    def _open(self, s) -> bytes | None:
-        """The kind of sample `s` if it is this connection's next one, else None (dropped)."""
-        att = s.attachment
-        if att is None:
-            self.forged += 1
-            return None
-        att = att.to_bytes()
-        if att == WAKE:
-            return WAKE
-        kind = opened(self.key, self._rx_dir, att, s.payload.to_bytes(), self._rx_seq)
-        if kind is None:
-            self.forged += 1
-            return None
+    def _open(self, s) -> tuple[bytes, bytes | None]:
+        """(kind, payload) of sample `s` if it is this connection's next one; (b"", None) if it
+        does not open (dropped, counted); (WAKE, None) for the watchdog's wake."""
+        if s.attachment is not None:  # only the session-local wake has one
+            return (WAKE, None) if s.attachment.to_bytes() == WAKE else (b"", self._forged())
+        raw = s.payload.to_bytes()
+        got = opened(self._rx, raw, self._rx_seq) if len(raw) <= CHUNK + OVERHEAD else None
+        if got is None:
+            return b"", self._forged()
+        seq, kind, data = got
+        if seq != self._rx_seq:  # authentic, but samples before it are gone (the ring overflowed)
+            self._gone = (f"{seq - self._rx_seq} samples of this connection were lost (the reader fell "
+                          f"more than {self._ring} samples behind, or a flood on its key pushed them out)")
+            raise PeerClosed(self._gone, peer=self.peer)
         self._rx_seq += 1
-        return kind
+        return kind, data
+
+    def _forged(self) -> None:
+        self.forged += 1
+        return None
 
     def recv(self, timeout: float) -> bytes:
         with self._rx_lock:
@@ -143,9 +158,8 @@ class ZenohConnection:
                     raise PeerClosed("the zenoh session was closed", peer=self.peer) from None
                 finally:
                     self._deadline = None
-            tag = self._open(s)
+            tag, data = self._open(s)
             if tag == LAST:  # a whole message, or the last piece of one
-                data = s.payload.to_bytes()
                 parts = self._parts
                 if parts is None:
                     if not data:
@@ -159,7 +173,6 @@ class ZenohConnection:
                 parts.append(data)
                 return b"".join(parts)
             if tag == MORE:
-                data = s.payload.to_bytes()
                 self._add_piece(data)
                 if self._parts is None:
                     self._parts = []
@@ -203,7 +216,7 @@ class ZenohConnection:
             try:
                 pub, self._pub = self._pub, None
                 if pub is not None:
-                    if self._gone is None and self.key is not None:
+                    if self._gone is None and self._tx is not None:
                         try:  # in band, so it arrives after everything we sent
                             self._put(pub, b"", CLOSE)
                         except Exception:

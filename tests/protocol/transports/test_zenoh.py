@@ -128,7 +128,7 @@ def test_a_repeated_announce_gets_the_same_answer_and_no_second_connection():
     lst, s, c = pair()
     try:
         cid = c._in_key.split("/")[-2]
-        announce = msgpack.packb({"v": 2, "cid": cid, "zid": c._s.zid, "x": c._client_x})
+        announce = msgpack.packb({"v": 3, "cid": cid, "zid": c._s.zid, "x": c._client_x})
         box: dict = {}
         t = threading.Thread(target=lambda: box.setdefault("e", pytest.raises(E.PeerTimeout, lst.accept, 1.0)))
         t.start()
