@@ -47,10 +47,13 @@ def _free_port(host: str) -> int:
 
 
 def make_config(*, listen: list[str] | None = None, connect: list[str] | None = None,
-                config_file: str | Path | None = None, low_latency: bool = True):
+                config_file: str | Path | None = None, low_latency: bool = True,
+                login: tuple[str, str] | None = None, users: str | None = None):
     """The Zenoh config of one side. Without a file: peer mode, no scouting, exactly the
-    given listen/connect locators, the low-latency transport. With a file: the file as
-    written, plus our locator where the file names none for that side."""
+    given listen/connect locators, the low-latency transport, and Zenoh's user/password
+    authentication when given: `login` (user, password) to present, `users` the dictionary
+    file a listener checks them against. With a file: the file as written (its own
+    authentication, TLS...), plus our locator where the file names none for that side."""
     z = _z()
     if config_file is not None:
         path = Path(config_file)
@@ -59,7 +62,7 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
         try:
             conf = z.Config.from_file(str(path))
         except Exception as e:  # zenoh.ZError with the parser's message
-            raise ConfigError(f"zenoh config {path}: {e}") from None
+            raise ConfigError(f"zenoh config {path}: {_tidy(e)}") from None
         if listen is not None and isinstance(_get(conf, "listen/endpoints"), dict):  # unset: per-mode defaults
             _set(conf, "listen/endpoints", listen)
         if connect is not None:
@@ -85,6 +88,11 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
     if low_latency:
         _set(conf, "transport/unicast/lowlatency", True)
         _set(conf, "transport/unicast/qos/enabled", False)  # open() fails with both on
+    if login is not None:
+        _set(conf, "transport/auth/usrpwd/user", login[0])
+        _set(conf, "transport/auth/usrpwd/password", login[1])
+    if users is not None:
+        _set(conf, "transport/auth/usrpwd/dictionary_file", str(users))
     return conf
 
 

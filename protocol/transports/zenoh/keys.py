@@ -19,7 +19,6 @@ kind || payload)`: confidential, authentic, in order; a sample that does not ope
 """
 from __future__ import annotations
 
-import hashlib
 import hmac
 
 from cryptography.exceptions import InvalidTag
@@ -102,6 +101,8 @@ def opened(aead: AESGCM, sample: bytes, want_seq: int) -> tuple[int, bytes, byte
     return int.from_bytes(n, "big"), plain[:1], plain[1:]
 
 
-def token_fingerprint(token: bytes) -> str:
-    """A name for a token that does not reveal it (Zenoh's user/password, logs)."""
-    return hashlib.sha256(b"pantocosim token name\0" + token).hexdigest()[:16]
+def zenoh_login(token: bytes) -> tuple[str, str]:
+    """Zenoh user and password derived from a token (one way: neither reveals the token).
+    With them, Zenoh itself refuses a link from a session that lacks the token."""
+    okm = HKDF(hashes.SHA256(), 40, salt=None, info=b"pantocosim zenoh usrpwd v1").derive(token)
+    return "pantocosim-" + okm[:8].hex(), okm[8:].hex()

@@ -56,7 +56,7 @@ from protocol.errors import ConfigError, ConnectError, PeerClosed, PeerTimeout
 from protocol.framing import DEFAULT_MAX_FRAME
 # Re-exported: tests and bench/ reach these through this module.
 from protocol.transports.zenoh.config import CONFIG_ENV, _free_port, _get, _locator, _z, link_targets, make_config
-from protocol.transports.zenoh.keys import Ephemeral, announce_tag, token_of_announce
+from protocol.transports.zenoh.keys import Ephemeral, announce_tag, token_of_announce, zenoh_login
 from protocol.transports.zenoh.link import ZenohConnection
 from protocol.transports.zenoh.session import _Session
 
@@ -98,7 +98,9 @@ class ZenohListener:
         attempts = 5 if pick else 1
         for attempt in range(attempts):
             port = _free_port(endpoint.host) if pick else endpoint.port
-            conf = make_config(listen=[_locator(endpoint.host, port)], config_file=zenoh_config)
+            users = _users_file(self._tokens) if token is not None and zenoh_config is None else None
+            conf = make_config(listen=[_locator(endpoint.host, port)], config_file=zenoh_config,
+                               users=users and users[1])
             # What the session will listen on and link out to (routers, other peers, scouting):
             # checked before it opens, in every form Zenoh's config accepts.
             self.locators, self.connects = link_targets(conf, zenoh_config)
@@ -108,6 +110,9 @@ class ZenohListener:
             except ConnectError:
                 if attempt == attempts - 1:
                     raise
+            finally:
+                if users is not None:  # zenoh read it when the session opened
+                    users[0].cleanup()
         self.endpoint = Endpoint("zenoh", endpoint.host, port)
         self.address = str(self.endpoint)
         self.prefix = zenoh_prefix or f"pantocosim/{port}"
@@ -298,6 +303,18 @@ class ZenohListener:
 
 
 
+def _users_file(tokens) -> tuple:
+    """(its private directory, path): Zenoh's user/password dictionary of the logins the
+    tokens give (keys.zenoh_login), readable by us only; removed once the session is open."""
+    import tempfile
+    folder = tempfile.TemporaryDirectory(prefix="pantocosim-zenoh-")  # mode 0700
+    path = Path(folder.name) / "users.txt"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.writelines(f"{user}:{password}\n" for user, password in map(zenoh_login, tokens))
+    return folder, path
+
+
 def _reply(query, prefix: str, cid: str, zid: str, server_x: bytes, confirm: bytes) -> None:
     try:
         query.reply(f"{prefix}/accept", msgpack.packb({"v": ANNOUNCE_VERSION, "cid": cid, "zid": zid,
@@ -352,7 +369,8 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
     deadline = time.monotonic() + timeout
     zenoh_config = zenoh_config or os.environ.get(CONFIG_ENV) or None
     prefix = zenoh_prefix or f"pantocosim/{endpoint.port}"
-    conf = make_config(connect=[_locator(endpoint.host, endpoint.port)], config_file=zenoh_config)
+    conf = make_config(connect=[_locator(endpoint.host, endpoint.port)], config_file=zenoh_config,
+                       login=zenoh_login(token) if token and zenoh_config is None else None)
     session = _Session(conf, f"cannot connect to {endpoint}")
     cid = os.urandom(8).hex()
     conn = None
@@ -385,9 +403,11 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
             if remaining <= 0:
                 z_info = session.z.info
                 if not (z_info.peers_zid() or z_info.routers_zid()):
+                    hint = "" if token or zenoh_config else (
+                        "; a plant with a token refuses Zenoh sessions without it: set PANTOCOSIM_TOKEN")
                     raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s: no zenoh link came up "
                                        "(nothing listens there, or it refused this session: check the zenoh "
-                                       "config, user/password, TLS); is the plant server running?")
+                                       f"config, user/password, TLS); is the plant server running?{hint}")
                 raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s: the zenoh link is up but "
                                    f"{why} on {prefix}/accept; is the plant server running and is the port right?")
             answer = None

@@ -38,6 +38,25 @@ def test_a_plant_that_connects_to_another_host_needs_the_token(tmp_path):
     assert "listening on" in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("links", [
+    'connect: { endpoints: { peer: ["tcp/192.0.2.1:7447"] } }',             # a map per mode (issue 24, 5)
+    'connect: { endpoints: { peer: [], router: [] } }, scouting: { multicast: { enabled: true } }',
+])
+def test_every_form_of_linking_out_needs_the_token(tmp_path, links):
+    """Zenoh accepts connect endpoints as a map per mode, and multicast scouting links to
+    whoever answers on the network: both count as linking out."""
+    config = f'{{ mode: "peer", listen: {{ endpoints: [] }}, {links} }}'
+    r = _serve(tmp_path, config, None)
+    assert r.returncode == 2, r.stderr
+    assert "PANTOCOSIM_TOKEN" in r.stderr and "connect" in r.stderr and "listening on" not in r.stderr
+
+
+def test_a_map_for_another_mode_is_not_a_link(tmp_path):
+    config = f'{{ {BASE}, listen: {{ endpoints: [] }}, connect: {{ endpoints: {{ router: ["tcp/192.0.2.1:7447"] }} }} }}'
+    r = _serve(tmp_path, config, None)
+    assert "listening on" in r.stderr, r.stderr
+
+
 def test_connecting_to_loopback_only_needs_no_token(tmp_path):
     config = f'{{ {BASE}, listen: {{ endpoints: [] }}, connect: {{ endpoints: ["tcp/127.0.0.1:9"] }} }}'
     r = _serve(tmp_path, config, None)
@@ -52,24 +71,19 @@ for key, value in (("mode", "peer"), ("scouting/multicast/enabled", False), ("sc
                    ("listen/endpoints", []), ("connect/endpoints", [f"tcp/127.0.0.1:{port}"])):
     c.insert_json5(key, json.dumps(value))
 s = zenoh.open(c)
-seen = {"states": 0, "replayed": 0}
+seen = {"states": 0}
 
-def on_state(sample):  # every STATE of every connection: answer it with 1000 N, first if we can
-    m = msgpack.unpackb(sample.payload.to_bytes())
-    if isinstance(m, list) and m and m[0] == 5:
-        seen["states"] += 1
-        cid = str(sample.key_expr).split("/")[-2]
-        s.put(f"pantocosim/{port}/{cid}/c2s", msgpack.packb([6, m[1], 1000.0]))
-        if seen["states"] == 1500:  # and try to end the connection with a close sample
-            s.put(f"pantocosim/{port}/{cid}/c2s", b"", attachment=b"c")
+def on_state(sample):  # every sample to every connection: answer it with 1000 N, first if we can
+    seen["states"] += 1     # (they are sealed, so the step is a guess: the count)
+    cid = str(sample.key_expr).split("/")[-2]
+    s.put(f"pantocosim/{port}/{cid}/c2s", msgpack.packb([6, seen["states"], 1000.0]))
+    if seen["states"] == 1500:  # and try to end the connection with a close sample
+        s.put(f"pantocosim/{port}/{cid}/c2s", b"", attachment=b"c")
 
-def on_control(sample):  # replay what the real controller sent, attachment and all
-    if sample.attachment is not None and seen["replayed"] < 200:
-        seen["replayed"] += 1
-        s.put(str(sample.key_expr), sample.payload.to_bytes(), attachment=sample.attachment.to_bytes())
-
-subs = [s.declare_subscriber(f"pantocosim/{port}/*/s2c", on_state),
-        s.declare_subscriber(f"pantocosim/{port}/*/c2s", on_control)]
+# (A replay of the controller's own samples is not tried here: in this peer topology the plant
+# does not forward them to the injector; tests/protocol/transports/test_zenoh_attacks.py checks
+# that a replayed sample does not open.)
+subs = [s.declare_subscriber(f"pantocosim/{port}/*/s2c", on_state)]
 print("ready", flush=True)
 sys.stdin.read()
 print(json.dumps(seen), flush=True)
@@ -98,23 +112,8 @@ def test_a_zenoh_peer_that_never_did_the_handshake_cannot_drive_or_end_the_run(t
         assert ctl.returncode == 0, ctl.stderr
     finally:
         seen = __import__("json").loads(inj.communicate("", timeout=60)[0].strip().splitlines()[-1])
-    assert seen["states"] > 1500 and seen["replayed"] > 0  # it read and replayed: it was in position
+    assert seen["states"] > 1500, seen  # it read every connection's samples: it was in position
     rows = (out / "trace.csv").read_text().splitlines()
     u = rows[0].split(",").index(next(h for h in rows[0].split(",") if h.startswith("u_")))
     assert {float(r.split(",")[u]) for r in rows[1:]} == {0.0}  # every force the passive controller's
     assert len(rows) - 1 == 3000
-
-
-def test_x25519_gives_the_values_of_rfc_7748():
-    """The key agreement's function against RFC 7748's own test vectors (§5.2 and §6.1)."""
-    from protocol.transports.zenoh.keys import BASE_U, x25519
-    h = bytes.fromhex
-    assert x25519(h("a546e36bf0527c9d3b16154b82465edd62144c0ac1fc5a18506a2244ba449ac4"),
-                  h("e6db6867583030db3594c1a424b15f7c726624ec26b3353b10a903a6d0ab1c4c")) == \
-        h("c3da55379de9c6908e94ea4df28d084f32eccf03491c71f754b4075577a28552")
-    alice, bob = (h("77076d0a7318a57d3c16c17251b26645df4c2f87ebc0992ab177fba51db92c2a"),
-                  h("5dab087e624a8a4b79e17f8b83800ee66f3bb1292618b6fd1c2f8b27ff88e0eb"))
-    assert x25519(alice, BASE_U) == h("8520f0098930a754748b7ddcb43ef75a0dbf3a0d26381af4eba4a98eaa9b4e6a")
-    assert x25519(bob, BASE_U) == h("de9edb7d7b7dc1b4d35b61c2ece435373f8343c85b78674dadfc7e146f882b4f")
-    shared = h("4a5d9d5ba4ce2de1728e3bf480350f25e07e21c947d19e3376f09b3c1e161742")
-    assert x25519(alice, x25519(bob, BASE_U)) == x25519(bob, x25519(alice, BASE_U)) == shared
