@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Callable
 
 from plant_server.config.scenario import toml_value
+from protocol.transports.zenoh.config import ZENOH_LOGIN_ENV
 
 
 def child_env(secret: bytes | None) -> dict:
@@ -24,6 +25,9 @@ def child_env(secret: bytes | None) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("PANTOCOSIM_TOKEN", "PANTOCOSIM_TOKEN_FILE")}
     if secret is not None:
         env["PANTOCOSIM_TOKEN"] = secret.decode()
+        if "PANTOCOSIM_TOKEN" not in os.environ and "PANTOCOSIM_TOKEN_FILE" not in os.environ:
+            # A plant without a token asks Zenoh for no login (docs/zenoh.md, Security).
+            env[ZENOH_LOGIN_ENV] = "0"
     return env
 
 

@@ -19,6 +19,10 @@ LOW_LATENCY_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (han
 NOTES_RUNTIME = "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app))"
 
 CONFIG_ENV = "PANTOCOSIM_ZENOH_CONFIG"  # default for zenoh_config=, inherited by spawned controllers
+# "0": a client with a token presents no Zenoh login (for a plant without a token: Zenoh
+# refuses a login that the listener does not ask for). `plant-server run` sets it for the
+# controllers it starts when the plant itself has no token.
+ZENOH_LOGIN_ENV = "PANTOCOSIM_ZENOH_LOGIN"
 
 _zenoh = None
 

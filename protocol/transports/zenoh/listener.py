@@ -9,7 +9,7 @@ user/password. docs/zenoh.md has the design, the measurements behind it and the 
 Key expressions, all under one prefix P = pantocosim/<PORT> (PORT from the endpoint;
 `zenoh_prefix=` overrides it; Zenoh's own `namespace` setting isolates whole networks):
 
-    P/accept                 queryable of the listener: a client's announce {v, cid, zid, x}
+    P/accept                 queryable of the listener: a client's announce {v, cid, zid, x, t}
     P/<cid>/c2s              client -> server payloads (one sample per message)
     P/<cid>/s2c              server -> client payloads
     P/<cid>/alive/client     liveliness token of the client's connection
@@ -31,9 +31,12 @@ liveliness token disappears: process killed, link lost) or closes (an in-band cl
 sample, kind c) wakes the receiver the same way: PeerClosed, after any message
 that arrived before it. Payloads above 16 KiB go as several samples (kind m on
 all but the last): the low-latency Zenoh transport has no fragmentation and was measured
-to drop single samples of 40 KiB and more. Every sample of a connection is sealed with a
-key the announce and its reply agree (X25519, keys.py): a session that did not make the
-connection can read it but not speak in it (SPEC §2.3).
+to drop single samples of 40 KiB and more. Every sample of a connection is sealed (AES-GCM)
+with keys the announce and its reply agree (X25519 + HKDF bound to the token, keys.py): a
+session that did not make the connection can neither read it nor speak in it, and a client
+with a token takes only a reply that proves the token (SPEC §2.3). The listener never waits
+on one announce (half-made connections are watched together) and bounds what strangers can
+make it keep.
 
 The code, by idea: config.py builds the config (defaults, file, runtime settings),
 session.py holds a session and its watchdog, keys.py the connection key and the seal,
@@ -55,7 +58,8 @@ from protocol.endpoints import Endpoint
 from protocol.errors import ConfigError, ConnectError, PeerClosed, PeerTimeout
 from protocol.framing import DEFAULT_MAX_FRAME
 # Re-exported: tests and bench/ reach these through this module.
-from protocol.transports.zenoh.config import CONFIG_ENV, _free_port, _get, _locator, _z, link_targets, make_config
+from protocol.transports.zenoh.config import (CONFIG_ENV, ZENOH_LOGIN_ENV, _free_port, _get, _locator, _z,
+                                              link_targets, make_config)
 from protocol.transports.zenoh.keys import Ephemeral, announce_tag, token_of_announce, zenoh_login
 from protocol.transports.zenoh.link import ZenohConnection
 from protocol.transports.zenoh.session import _Session
@@ -369,8 +373,9 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
     deadline = time.monotonic() + timeout
     zenoh_config = zenoh_config or os.environ.get(CONFIG_ENV) or None
     prefix = zenoh_prefix or f"pantocosim/{endpoint.port}"
+    login = token and zenoh_config is None and os.environ.get(ZENOH_LOGIN_ENV, "1") != "0"
     conf = make_config(connect=[_locator(endpoint.host, endpoint.port)], config_file=zenoh_config,
-                       login=zenoh_login(token) if token and zenoh_config is None else None)
+                       login=zenoh_login(token) if login else None)
     session = _Session(conf, f"cannot connect to {endpoint}")
     cid = os.urandom(8).hex()
     conn = None
@@ -403,7 +408,9 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
             if remaining <= 0:
                 z_info = session.z.info
                 if not (z_info.peers_zid() or z_info.routers_zid()):
-                    hint = "" if token or zenoh_config else (
+                    hint = "" if zenoh_config else (
+                        "; a plant without a token refuses the Zenoh login a client with one presents: unset "
+                        f"PANTOCOSIM_TOKEN (or set {ZENOH_LOGIN_ENV}=0)" if login else
                         "; a plant with a token refuses Zenoh sessions without it: set PANTOCOSIM_TOKEN")
                     raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s: no zenoh link came up "
                                        "(nothing listens there, or it refused this session: check the zenoh "
