@@ -49,7 +49,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("before", type=Path)
     ap.add_argument("after", type=Path, nargs="?", default=ROOT)
-    ap.add_argument("--transport", default="tcp", choices=("tcp", "memory", "inline"))
+    ap.add_argument("--transport", default="tcp", choices=("tcp", "memory", "inline", "zenoh"))
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()

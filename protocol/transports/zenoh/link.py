@@ -1,9 +1,9 @@
 """One Zenoh connection: whole payloads as samples (large ones in pieces), recv()
 deadlines through the session's watchdog, in-band close and liveliness loss, and every
 sample sealed with the connection's keys (keys.py): what does not open is dropped and
-counted (`forged`). The incoming samples wait in a bounded ring, never in a blocking queue:
-a subscriber nobody reads (an observer's, a standby's) or a flood of junk must never stall
-Zenoh's receive task, which the whole session shares. Part of the zenoh transport
+counted (`forged`). On the plant's side the incoming samples wait in a bounded ring, never
+in a blocking queue: a subscriber nobody reads (an observer's, a standby's) or a flood of junk
+must never stall Zenoh's receive task, which the plant's whole session shares. Part of the zenoh transport
 (listener.py, whose docstring describes the protocol)."""
 from __future__ import annotations
 
@@ -47,11 +47,13 @@ class ZenohConnection:
         self.closed = False
         self._rx_lock = threading.Lock()  # guards the subscriber against undeclare from another thread
         self._tx_lock = threading.Lock()
-        # A ring: when full, the oldest sample goes (a reader that far behind, or junk, is lost:
-        # an authentic sample lost shows as a gap in the numbers and ends the connection).
-        ring = max(RING_MIN, 2 * (-(-max_frame // CHUNK)) + 64)
-        self._ring = ring
-        self._sub = session.z.declare_subscriber(in_key, z.handlers.RingChannel(ring))
+        # The plant's side shares one session (and its receive task) among all connections: a
+        # ring there, whose oldest sample goes when it is full (an authentic one lost shows as a
+        # gap in the numbers and ends that connection only). A client's session is its own, so
+        # Zenoh's blocking FIFO can only hold up that client, and it loses nothing.
+        self._ring = max(RING_MIN, 2 * (-(-max_frame // CHUNK)) + 64)
+        handler = z.handlers.FifoChannel(self._ring) if self._client_side else z.handlers.RingChannel(self._ring)
+        self._sub = session.z.declare_subscriber(in_key, handler)
         self._pub = session.z.declare_publisher(out_key, express=True,
                                                 congestion_control=z.CongestionControl.BLOCK)
         self._token = session.z.liveliness().declare_token(token_key)

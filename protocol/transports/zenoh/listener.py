@@ -257,13 +257,12 @@ class ZenohListener:
         for cid, h in list(self._half.items()):
             with self._cond:
                 alive = cid in self._alive
-                if alive and h.conn._pub.matching_status.matching:
-                    del self._half[cid]
-                    self._conns[cid] = h.conn
-                    ready = True
-                else:
-                    ready = False
+            # (a zenoh call: never made under our lock, which zenoh's callbacks take)
+            ready = alive and h.conn._pub.matching_status.matching
             if ready:
+                with self._cond:
+                    self._conns[cid] = h.conn
+                del self._half[cid]
                 _reply(h.query, self.prefix, cid, self._s.zid, h.public, h.conn._confirm)
                 h.query.drop()
                 return h.conn
