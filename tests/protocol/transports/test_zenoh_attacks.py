@@ -11,10 +11,11 @@ import msgpack
 import pytest
 
 import protocol.errors as E
-from conftest import ROOT
 from protocol.transports import connect, listen
 from protocol.transports.zenoh.listener import _free_port, _z
-from zenoh_kit import every_zenoh_session_is_closed  # noqa: F401  (autouse)
+from tests.kit import ROOT
+
+pytestmark = pytest.mark.processes
 
 PASSIVE = ROOT / "scenarios" / "ci" / "passive.toml"
 TOKEN = "attack-test-token-8f2c"

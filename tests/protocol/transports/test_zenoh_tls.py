@@ -9,7 +9,8 @@ import pytest
 import protocol.errors as E
 from protocol.transports import connect, listen
 from protocol.transports.zenoh.listener import _free_port
-from zenoh_kit import every_zenoh_session_is_closed  # noqa: F401  (autouse)
+
+pytestmark = pytest.mark.processes  # Zenoh sessions and sockets
 
 x509 = pytest.importorskip("cryptography.x509")
 from cryptography.hazmat.primitives import hashes, serialization  # noqa: E402
