@@ -19,6 +19,10 @@ LOW_LATENCY_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (han
 NOTES_RUNTIME = "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app))"
 
 CONFIG_ENV = "PANTOCOSIM_ZENOH_CONFIG"  # default for zenoh_config=, inherited by spawned controllers
+# "0": a client with a token presents no Zenoh login (for a plant without a token: Zenoh
+# refuses a login that the listener does not ask for). `plant-server run` sets it for the
+# controllers it starts when the plant itself has no token.
+ZENOH_LOGIN_ENV = "PANTOCOSIM_ZENOH_LOGIN"
 
 _zenoh = None
 
@@ -47,10 +51,13 @@ def _free_port(host: str) -> int:
 
 
 def make_config(*, listen: list[str] | None = None, connect: list[str] | None = None,
-                config_file: str | Path | None = None, low_latency: bool = True):
+                config_file: str | Path | None = None, low_latency: bool = True,
+                login: tuple[str, str] | None = None, users: str | None = None):
     """The Zenoh config of one side. Without a file: peer mode, no scouting, exactly the
-    given listen/connect locators, the low-latency transport. With a file: the file as
-    written, plus our locator where the file names none for that side."""
+    given listen/connect locators, the low-latency transport, and Zenoh's user/password
+    authentication when given: `login` (user, password) to present, `users` the dictionary
+    file a listener checks them against. With a file: the file as written (its own
+    authentication, TLS...), plus our locator where the file names none for that side."""
     z = _z()
     if config_file is not None:
         path = Path(config_file)
@@ -59,11 +66,15 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
         try:
             conf = z.Config.from_file(str(path))
         except Exception as e:  # zenoh.ZError with the parser's message
-            raise ConfigError(f"zenoh config {path}: {e}") from None
+            raise ConfigError(f"zenoh config {path}: {_tidy(e)}") from None
         if listen is not None and isinstance(_get(conf, "listen/endpoints"), dict):  # unset: per-mode defaults
             _set(conf, "listen/endpoints", listen)
-        if connect is not None and not _get(conf, "connect/endpoints"):
-            _set(conf, "connect/endpoints", connect)
+        if connect is not None:
+            mine = _get(conf, "connect/endpoints")
+            if isinstance(mine, dict):  # a map per mode: the entry of the session's mode counts
+                mine = mine.get(_get(conf, "mode") or "peer")
+            if not mine:
+                _set(conf, "connect/endpoints", connect)
         return conf
     if "ZENOH_RUNTIME" not in os.environ:
         os.environ["ZENOH_RUNTIME"] = LOW_LATENCY_RUNTIME
@@ -81,7 +92,46 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
     if low_latency:
         _set(conf, "transport/unicast/lowlatency", True)
         _set(conf, "transport/unicast/qos/enabled", False)  # open() fails with both on
+    if login is not None:
+        _set(conf, "transport/auth/usrpwd/user", login[0])
+        _set(conf, "transport/auth/usrpwd/password", login[1])
+    if users is not None:
+        _set(conf, "transport/auth/usrpwd/dictionary_file", str(users))
     return conf
+
+
+_MODES = ("router", "peer", "client")
+
+
+def link_targets(conf, source=None) -> tuple[list[str], list[str]]:
+    """(where the session listens, where it links out to) as Zenoh locators, read from the
+    config in every form Zenoh accepts: a list, or a map per mode (`{peer: [...], ...}`,
+    the entry of the session's mode counts). Multicast scouting links to whoever answers on
+    the network, so it appears as its group address (`udp/224.0.0.224:7446`). Anything else
+    is refused: a link target that cannot be read cannot be checked."""
+    where = f"zenoh config {source}" if source else "the zenoh config"
+    mode = _get(conf, "mode") or "peer"
+    if mode not in _MODES:
+        raise ConfigError(f"{where}: mode {mode!r} is not one of {', '.join(_MODES)}")
+
+    def endpoints(key: str) -> list[str]:
+        value = _get(conf, key)
+        if isinstance(value, dict):
+            unknown = sorted(set(value) - set(_MODES))
+            if unknown:
+                raise ConfigError(f"{where}: {key} has entries {unknown} besides the modes {list(_MODES)}")
+            value = value.get(mode, [])
+        if value is None:
+            value = []
+        if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
+            raise ConfigError(f"{where}: {key} must be a list of locators (or a map of such lists per mode), "
+                              f"got {value!r}")
+        return value
+    listens, connects = endpoints("listen/endpoints"), endpoints("connect/endpoints")
+    if _get(conf, "scouting/multicast/enabled") is not False:
+        group = _get(conf, "scouting/multicast/address") or "224.0.0.224:7446"
+        connects = connects + [f"udp/{group}"]
+    return listens, connects
 
 
 def _tidy(e: Exception) -> str:
