@@ -7,7 +7,9 @@ each number is documented with the code that computes it:
 * contact-force statistics - :mod:`plant_server.analysis.contact`;
 * spectrum, band RMS and the passing-frequency bands - :mod:`plant_server.analysis.spectra`;
 * steady-speed periods - :mod:`plant_server.analysis.periods`;
-* per-span peak-to-peak - :func:`per_span` below;
+* per-span peak-to-peak - :func:`per_span` below (head, frame, roll);
+* the control force's RMS, peak, share above the analysis filter, saturation -
+  :mod:`plant_server.analysis.effort`;
 * uplift of the contact wire at the supports (FE plant) - :mod:`plant_server.analysis.uplift`;
 * the EN 50318 quantities against their ranges - :mod:`plant_server.analysis.en50318`.
 """
@@ -19,6 +21,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from plant_server.analysis.contact import STAT_KEYS, force_statistics, lowpass
+from plant_server.analysis.effort import control_effort
 from plant_server.analysis.en50318 import en50318_check
 from plant_server.analysis.periods import steady_periods
 from plant_server.analysis.segments import segment_blocks, shadow_blocks
@@ -199,6 +202,17 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
         result["head"] = _series_block(x, z_head, mask, span, window)
     else:
         notes.append("no 'z_head' column")
+    z_frame = _col(trace, "z_frame")
+    if z_frame is not None:
+        result["frame"] = _series_block(x, z_frame, mask, span, window)
+    control = _col(trace, "control_force")
+    if control is not None:
+        limits = ((plant.get("model") or {}).get("controls") or [[None, None, None, None]])[0]
+        lo, hi = (float(limits[2]), float(limits[3])) if len(limits) >= 4 and limits[2] is not None else (None, None)
+        result["control"] = control_effort(t, control, mask, float(filter_hz) if filter_hz else 0.0,
+                                           request=_col(trace, "u_force"), lo=lo, hi=hi)
+        if (sat := _col(trace, "actuator_saturated")) is not None and wi.size:  # the plant's own flag wins
+            result["control"]["saturated_pct"] = 100.0 * float(np.mean(sat[mask] > 0))
     roll = _col(trace, "roll")
     if roll is not None:
         result["roll"] = _series_block(x, roll, mask, span, window)
@@ -242,7 +256,6 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
             notes.append(f"no band RMS: {exc}")
     result["bands"] = bands
     result["window"] = window
-    control = _col(trace, "control_force")
     check = en50318_check(result, plant.get("model") or {}, filter_hz,
                           controlled=control is not None and bool((control != 0.0).any()))
     if check is not None:

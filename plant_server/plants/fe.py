@@ -43,6 +43,8 @@ from plant_server.models.fe.step import CoupledStepper
 from plant_server.models.pantograph.linearize import linear_model
 from plant_server.models.pantograph.params import PantographParams, load_params
 from plant_server.models.speed import make_speed
+from plant_server.models.bandwidth import BANDWIDTH_PARAMS, make_bandwidth
+from plant_server.plants.lumped import actuator_description
 
 INTEGRATOR = "newmark-average-acceleration"
 FE_ACTUATORS = ("none", "frame", "head")  # the air-spring's own dynamics are not integrated here
@@ -55,8 +57,9 @@ class FEPlant:
     """Pantograph chain + dynamic FE catenary, stepped at dt (substeps Newmark steps)."""
 
     def __init__(self, *, params: PantographParams, chain: Chain, model: FEModel, speed, catenary_name: str,
-                 direction: str, dt: float, substeps: int, t0: float, x0: float):
+                 direction: str, dt: float, substeps: int, t0: float, x0: float, bandwidth=None):
         self.params, self.chain, self.model, self.speed = params, chain, model, speed
+        self._bw = bandwidth if chain.act_body >= 0 else None  # models/bandwidth.py
         self.catenary_name, self.direction = catenary_name, direction
         self.dt, self.substeps, self.t0, self.x0 = dt, substeps, t0, x0
         self.h = dt / substeps
@@ -91,12 +94,16 @@ class FEPlant:
 
     def reset(self) -> list[float]:
         self.k = 0
+        if self._bw is not None:
+            self._bw.reset()
         x = self._position(self.t0)
         self.stepper.static(x, stagger(x, self._span, self._zigzag)[0], self._forces(self.t0, 0.0))
         return self._observe(self.t0, x, 0.0)
 
     def step(self, u: Sequence[float]) -> list[float]:
         _, force = control_force(u, self._lo, self._hi)
+        if self._bw is not None:  # the mean delivered force over the step
+            force = self._bw.step(force)
         t_k = self.t0 + self.k * self.dt
         x = 0.0
         for i in range(1, self.substeps + 1):
@@ -152,7 +159,7 @@ class FEPlant:
         return {
             "model": self.params.name, "parameters": self.params.as_dict(), "catenary": catenary,
             "speed": self.speed.describe(), "direction": self.direction, "preload": float(chain.preload),
-            "static_contact_force": float(chain.f_static), "actuator": chain.actuator,
+            "static_contact_force": float(chain.f_static), "actuator": actuator_description(chain, self._bw),
             "dt": float(self.dt), "t0": float(self.t0), "x0": float(self.x0), "substeps": int(self.substeps),
             "integrator": INTEGRATOR,
             "measurements": [list(m) for m in self.measurements],
@@ -179,9 +186,10 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
     if actuator not in FE_ACTUATORS:
         raise ValueError(f"actuator {actuator!r} is not supported by the FE plant; allowed: "
                          f"{', '.join(FE_ACTUATORS)}")
-    if actuator_params:
-        raise ValueError("actuator_params is not supported by the FE plant (actuators none | frame | head "
-                         "have no dynamics of their own)")
+    if actuator_params and actuator == "none":
+        raise ValueError("actuator_params: actuator 'none' has none (frame | head take "
+                         f"{', '.join(BANDWIDTH_PARAMS)})")
+    bandwidth = make_bandwidth(actuator_params, dt) if actuator != "none" else None
     overrides = check_run_args(direction=direction, dt=dt, substeps=substeps, t0=t0, x0=x0,
                                overrides=overrides, preload=preload)
     p = fe_catenary_params(catenary, catenary_params)
@@ -196,4 +204,5 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
     chain = build_chain(params, actuator=actuator, k_mean=fem.k_mean, direction=direction,
                         v_ref=speed.velocity(float(t0)))
     return FEPlant(params=params, chain=chain, model=fem, speed=speed, catenary_name=catenary,
-                   direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0))
+                   direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0),
+                   bandwidth=bandwidth)

@@ -7,7 +7,8 @@
 Measurement names are a contract (controllers, analysis, the trace read them).
 
 Actuators: 'frame' / 'head' are ideal forces (the control is the force, clipped to
-+-CONTROL_LIMIT), 'none' ignores the control, 'air-spring' (thesis ch. 9,
++-CONTROL_LIMIT, through the declared bandwidth: a unit-gain low-pass, 10 Hz 2nd order by
+default, models/bandwidth.py; control_force = the mean delivered force over the step), 'none' ignores the control, 'air-spring' (thesis ch. 9,
 models/actuator.py) makes the control the REQUESTED air-spring force as a deviation from
 the static preload; the frame gets the delivered force. Its measurements add, after
 control_force (= the delivered force): actuator_force, actuator_request (the request
@@ -23,6 +24,9 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Sequence
 
+import numpy as np
+
+from plant_server.models.bandwidth import STATE_NAMES, ForceBandwidth, make_bandwidth
 from plant_server.models.catenary import catenary_from_name, merge_params
 from plant_server.models.pantograph.chain import ACTUATORS, Chain
 from plant_server.models.pantograph.build import build_chain
@@ -37,7 +41,7 @@ from plant_server.plants.base import CONTROL_LIMIT, choose_preload, check_run_ar
 
 __all__ = ["PantographPlant", "make_plant"]
 
-def actuator_description(chain: Chain) -> dict:
+def actuator_description(chain: Chain, bandwidth: ForceBandwidth | None = None) -> dict:
     """model["actuator"]: kind, requested->delivered transfer function (s-domain num/den,
     descending powers), poles [Hz], limits of the control channel lo/hi [N], rate [N/s]
     (None = no limit), the body it acts on, offset = the control value at the operating
@@ -45,12 +49,33 @@ def actuator_description(chain: Chain) -> dict:
     if chain.air is not None:
         return {**chain.air.describe(), "body": chain.body_names[chain.act_body]}
     lim = 0.0 if chain.act_body < 0 else CONTROL_LIMIT
-    return {"kind": chain.actuator, "num": [0.0] if chain.act_body < 0 else [1.0], "den": [1.0],
-            "poles_hz": [], "lo": -lim, "hi": lim, "rate": None, "request": "force", "offset": 0.0,
-            "control": "force",
-            "body": chain.body_names[chain.act_body] if chain.act_body >= 0 else None,
-            "about": "ideal actuator: delivered force = control force, clipped to [lo, hi]"
-                     if chain.act_body >= 0 else "no actuator: the control is ignored"}
+    out = {"kind": chain.actuator, "num": [0.0] if chain.act_body < 0 else [1.0], "den": [1.0],
+           "poles_hz": [], "lo": -lim, "hi": lim, "rate": None, "request": "force", "offset": 0.0,
+           "control": "force", "bandwidth_hz": None,
+           "body": chain.body_names[chain.act_body] if chain.act_body >= 0 else None,
+           "about": "ideal actuator: delivered force = control force, clipped to [lo, hi]"
+                    if chain.act_body >= 0 else "no actuator: the control is ignored"}
+    if bandwidth is not None and chain.act_body >= 0:
+        out.update(bandwidth.describe())
+        out["about"] = ("ideal actuator with a declared bandwidth: delivered force = H(s) (control force "
+                        "clipped to [lo, hi]), H the unit-gain low-pass num/den (models/bandwidth.py)")
+    return out
+
+
+def with_bandwidth(linear: dict, bandwidth: ForceBandwidth | None) -> dict:
+    """The plant's linear model in series with the declared bandwidth (input: the request)."""
+    if bandwidth is None:
+        return {**linear, "actuator_included": True,
+                "label": "ideal actuator without a bandwidth: identical to the plant-only model"}
+    A, B, C, D = (np.array(linear[k], dtype=float) for k in ("A", "B", "C", "D"))
+    Aa, Ba, Ca = bandwidth.A, bandwidth.B[:, None], bandwidth.C[None, :]
+    n, na = A.shape[0], Aa.shape[0]
+    return {**linear, "A": np.block([[A, B @ Ca], [np.zeros((na, n)), Aa]]).tolist(),
+            "B": np.vstack([np.zeros((n, 1)), Ba]).tolist(), "C": np.hstack([C, D @ Ca]).tolist(),
+            "D": np.zeros((C.shape[0], 1)).tolist(), "states": list(linear["states"]) + list(STATE_NAMES[:na]),
+            "inputs": ["force"], "actuator_included": True,
+            "label": f"plant + the ideal actuator's {bandwidth.hz:g} Hz low-pass in series: input = the "
+                     "requested force"}
 
 
 class PantographPlant:
@@ -58,7 +83,7 @@ class PantographPlant:
 
     def __init__(self, *, params: PantographParams, chain: Chain, catenary, catenary_name: str, speed,
                  direction: str, dt: float, substeps: int, t0: float, x0: float, fast_path: bool = True,
-                 modal_target: tuple[float | None, str] = (None, "")):
+                 modal_target: tuple[float | None, str] = (None, ""), bandwidth: ForceBandwidth | None = None):
         self.params, self.chain, self.catenary, self.speed = params, chain, catenary, speed
         self.modal_target = modal_target  # (Hz, source) of a modal catenary mass's target
         self.catenary_name, self.direction = catenary_name, direction
@@ -68,6 +93,7 @@ class PantographPlant:
         self._lo, self._hi = (chain.air.lo, chain.air.hi) if chain.air is not None else (-lim, lim)
         self.controls = (("force", "N", self._lo, self._hi),)
         self._air = chain.air
+        self._bw = bandwidth if chain.act_body >= 0 and chain.air is None else None
         self._request = 0.0  # the last request as sent (air spring: saturation flag)
         # where the per-body outputs sit in the state and its derivative
         nq = chain.n_q
@@ -96,10 +122,14 @@ class PantographPlant:
         else:
             self.state = static_equilibrium(self.t0, chain, self.catenary, self.speed)
         self._request = 0.0
+        if self._bw is not None:
+            self._bw.reset()
         return self._observe(self.t0, self.state, 0.0)
 
     def step(self, u: Sequence[float]) -> list[float]:
         self._request, force = control_force(u, self._lo, self._hi)
+        if self._bw is not None:  # the mean delivered force over the step (models/bandwidth.py)
+            force = self._bw.step(force)
         t_k = self.t0 + self.k * self.dt
         if self._fast_step is not None:
             self.state = self._fast_step(t_k, self.state, force, self.dt, self.substeps)
@@ -149,7 +179,7 @@ class PantographPlant:
             "direction": self.direction,
             "preload": float(chain.preload),
             "static_contact_force": float(chain.f_static),
-            "actuator": actuator_description(chain),
+            "actuator": actuator_description(chain, self._bw),
             "dt": float(self.dt), "t0": float(self.t0), "x0": float(self.x0),
             "substeps": int(self.substeps),
             "integrator": INTEGRATOR,
@@ -157,7 +187,8 @@ class PantographPlant:
             "controls": [list(c) for c in self.controls],
             "linear_model": linear,  # = "linear" (kept for existing readers)
             "linear": linear,
-            "linear_with_actuator": linear_model_with_actuator(chain),
+            "linear_with_actuator": (linear_model_with_actuator(chain) if chain.air is not None or chain.act_body < 0
+                                     else with_bandwidth(linear, self._bw)),
         }
         if chain.modal:
             out["modal_catenary"] = {"m_c": float(chain.m_c), "c_c": float(chain.c_c),
@@ -189,8 +220,10 @@ def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict 
         from plant_server.models.pantograph.modal import modal_target  # lazy: scipy.optimize, the FE model
 
         mode = modal_target(catenary, catenary_params)  # the catenary's own lowest mode
+    ideal = actuator in ("frame", "head")
     chain = build_chain(params, actuator=actuator, k_mean=cat.k_mean, c_cat=cat.damping, direction=direction,
-                        v_ref=speed.velocity(float(t0)), actuator_params=actuator_params, mode_hz=mode[0])
+                        v_ref=speed.velocity(float(t0)), actuator_params=None if ideal else actuator_params,
+                        mode_hz=mode[0])
     return PantographPlant(params=params, chain=chain, catenary=cat, catenary_name=catenary, speed=speed,
                            direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0),
-                           modal_target=mode)
+                           modal_target=mode, bandwidth=make_bandwidth(actuator_params, dt) if ideal else None)

@@ -21,7 +21,7 @@ from plant_server.studies.paths import resolve, resolve_sections
 __all__ = ["Case", "Study", "load_study", "slug", "STUDY_KEYS", "CASE_KEYS", "FACTORS"]
 
 STUDY_KEYS = ("name", "title", "description", "base", "baseline", "jobs", "set", "params", "case")
-CASE_KEYS = ("controller", "model", "speed", "actuator", "catenary", "params", "set", "name")
+CASE_KEYS = ("controller", "model", "speed", "actuator", "catenary", "params", "set", "name", "sweep")
 FACTORS = ("controller", "model", "speed", "actuator", "catenary")
 
 
@@ -40,6 +40,7 @@ class Case:
     invalid: str | None = None  # the scenario did not validate: reported, not run
     hash: str | None = None  # the validated scenario's hash (--reuse compares it)
     variant: str = ""  # the study case's `name` (a prefix telling apart runs of one controller)
+    sweep: dict | None = None  # {param: value} of a sweep point ([[study.case]] sweep = {...})
 
 
 @dataclass
@@ -167,13 +168,14 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
         for k in ("params", "set"):
             if k in c and not isinstance(c[k], dict):
                 problems.append(f"{where}.{k}: expected a table")
+        points = _sweep_points(c.get("sweep"), f"{where}.sweep", problems)
         keys = list(lists)
-        for combo in product(*(lists[k] for k in keys)):
+        for combo, point in product(product(*(lists[k] for k in keys)), points):
             labels = dict(zip(keys, combo))
             sc = copy.deepcopy(base)
             ctl = labels["controller"]
             ctl_params = {**(params_by_ctl.get(ctl, {}) if isinstance(params_by_ctl, dict) else {}),
-                          **(c.get("params", {}) if isinstance(c.get("params"), dict) else {})}
+                          **(c.get("params", {}) if isinstance(c.get("params"), dict) else {}), **(point or {})}
             sc.setdefault("controller", {})
             if not isinstance(sc["controller"], dict):
                 sc["controller"] = {}
@@ -191,8 +193,35 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
                     for key, value in tbl.items():
                         if (err := _set_dotted(sc, key, value)):
                             problems.append(f"{where}: set {err}")
-            out.append((c.get("name"), sc, labels))
+            prefix = c.get("name")
+            if point:
+                labels["sweep"] = point
+                prefix = "-".join([str(prefix or "sweep")] + [f"{k}{v:g}" for k, v in point.items()])
+            out.append((prefix, sc, labels))
     return st, out
+
+
+def _sweep_points(sweep, where: str, problems: list[str]) -> list[dict | None]:
+    """[{param: value}] of a case's `sweep = {param = [values], ...}`: one point per index, the
+    lists zipped (equal lengths: kp and ki swept together), [None] without a sweep."""
+    if sweep is None:
+        return [None]
+    if not isinstance(sweep, dict) or not sweep:
+        problems.append(f"{where}: expected a table of controller parameters, each a list of numbers, "
+                        "e.g. sweep = { r = [0.01, 0.1, 1.0] }")
+        return [None]
+    lens = set()
+    for k, v in sweep.items():
+        if not (isinstance(v, list) and v and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                     for x in v)):
+            problems.append(f"{where}.{k}: expected a non-empty list of numbers, got {v!r}")
+            return [None]
+        lens.add(len(v))
+    if len(lens) > 1:
+        problems.append(f"{where}: the lists are swept together (zipped) and must have one length, got "
+                        + ", ".join(f"{k}: {len(v)}" for k, v in sweep.items()))
+        return [None]
+    return [{k: float(v[i]) for k, v in sweep.items()} for i in range(lens.pop())]
 
 
 def load_study(paths, sets=(), only: str | None = None) -> Study:
@@ -223,7 +252,8 @@ def load_study(paths, sets=(), only: str | None = None) -> Study:
                     labels.get("controller", "?"), labels.get("model", (sc.get("plant") or {}).get("model", "")),
                     labels.get("actuator", (sc.get("plant") or {}).get("actuator", "")),
                     _speed_text(labels.get("speed", (sc.get("plant") or {}).get("speed", "")))] if x != "")
-                cases.append(Case(case_name, sc, str(p), expanded=True, variant=str(prefix or "")))
+                cases.append(Case(case_name, sc, str(p), expanded=True, variant=str(prefix or ""),
+                                  sweep=labels.get("sweep")))
         else:
             cases.append(Case(slug(p.stem), raw, str(p)))
             name = name or p.stem

@@ -86,7 +86,7 @@ from plant_server.cluster.progress import RunsProgress
 from plant_server.cluster.spec import ClusterError, add_executor_arguments, parse_executor, stopped
 from plant_server.studies.cases import load_study, slug
 from plant_server.studies.runner import run_study
-from plant_server.studies.table import BEGIN, END, sort_rows, add_reductions, markdown_table, write_outputs
+from plant_server.studies.table import BEGIN, END, sort_rows, add_reductions, flag_warnings, markdown_table, write_outputs
 
 __all__ = ["register", "main"]
 
@@ -193,6 +193,8 @@ def main(args) -> int:
     command = "plant-server study " + " ".join(_quote(a) for a in getattr(args, "argv", None) or _argv(args))
     paths = write_outputs(study, rows, out, plots=not args.no_plots, command=command, doc=args.doc)
     n_bad = sum(r.get("status") != "ok" for r in rows)
+    for line in flag_warnings(rows):
+        print(f"plant-server study: {line}", file=sys.stderr)
     if not args.quiet:
         print(markdown_table(rows))
         print(f"\n{len(rows) - n_bad}/{len(rows)} cases ok in {time.perf_counter() - t0:.0f} s; "

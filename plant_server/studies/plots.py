@@ -131,30 +131,44 @@ def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, titl
 
 
 def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: str = "passive") -> str | None:
-    """Std reduction [%] against speed, a line per (controller, actuator), a panel per
-    actuator class (ideal | air-spring)."""
+    """Against speed, a line per (controller, actuator), a column per actuator class (ideal |
+    air-spring): top, the std reduction [%] (solid: 20 Hz low-pass, dashed: unfiltered; a red
+    ring where the result is flagged HF: it may come from content above the filter); bottom,
+    the head's peak-to-peak reduction [%]."""
     classes = [c for c in ("ideal", "air-spring")  # a panel only where a controller other than the baseline ran
                if any(_actuator_class(r["actuator"]) == c and r["controller"] != baseline for r in rows)]
     if not classes:
         return None
-    fig, axes = figure(1, len(classes), height=4.5)
+    fig, axes = figure(2, len(classes), height=8.0)
     color = controller_colors(rows, baseline)
-    for ax, cls in zip(axes[0], classes):
-        lines: dict[str, list[tuple[float, float]]] = {}
-        who: dict[str, str] = {}
+    for j, cls in enumerate(classes):
+        ax, ax_h = axes[0, j], axes[1, j]
+        lines: dict[str, list[Mapping]] = {}
         for r in rows:
             if _actuator_class(r["actuator"]) != cls or r["controller"] == baseline:
                 continue
             if r.get("status") == "ok" and r.get("std_reduction_pct") is not None:
-                lines.setdefault(_label(r), []).append((float(r["speed"]), float(r["std_reduction_pct"])))
-                who[_label(r)] = _who(r)
-        for lab, pts in sorted(lines.items()):
-            pts.sort()
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=color[who[lab]], label=lab)
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_xlabel("speed [km/h]")
-        ax.set_ylabel("contact-force std reduction vs passive [%]")
-        ax.set_title(f"{title}: {'ideal actuators' if cls == 'ideal' else cls}")
+                lines.setdefault(_label(r), []).append(r)
+        for lab, rs in sorted(lines.items()):
+            rs = sorted(rs, key=lambda r: float(r["speed"]))
+            c = color[_who(rs[0])]
+            v = [float(r["speed"]) for r in rs]
+            get = (lambda key: [float("nan") if r.get(key) is None else float(r[key]) for r in rs])  # noqa: E731
+            ax.plot(v, get("std_reduction_pct"), "o-", color=c, label=lab)
+            ax.plot(v, get("std_unfiltered_reduction_pct"), "--", color=c, lw=0.9)
+            hf = [r for r in rs if r.get("flags")]
+            if hf:
+                ax.plot([float(r["speed"]) for r in hf], [float(r["std_reduction_pct"]) for r in hf], "o",
+                        mfc="none", mec="red", ms=11, mew=1.5)
+            ax_h.plot(v, get("head_pp_reduction_pct"), "o-", color=c, label=lab)
+        kind = "ideal actuators" if cls == "ideal" else cls
+        for a, what in ((ax, "contact-force std reduction vs passive [%]"), (ax_h, "head pp reduction vs passive [%]")):
+            a.axhline(0.0, color="k", lw=0.8)
+            a.set_xlabel("speed [km/h]")
+            a.set_ylabel(what)
+        ax.set_title(f"{title}, {kind}: std reduction (solid 20 Hz low-pass, dashed unfiltered, "
+                     "red ring: flagged HF)", fontsize=8)
+        ax_h.set_title(f"{title}, {kind}: head peak-to-peak reduction", fontsize=8)
         if lines:
             legend_beside(ax, fontsize=7, ncol=2 if len(lines) > 8 else 1)
     return save_png(fig, Path(path))
@@ -163,6 +177,9 @@ def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: s
 def study_figures(rows: Sequence[Mapping], out: Path, baseline: str = "passive") -> list[tuple[str, str]]:
     """Write the figures of a study into `out`; [(caption, path)]."""
     out = Path(out)
+    from plant_server.studies.fronts import plot_fronts
+    fronts = plot_fronts(rows, out)
+    rows = [r for r in rows if not r.get("sweep")]  # a sweep's points are on its front, not in these
     by_name = {r["scenario"]: r for r in rows}
     ok = [r for r in rows if r.get("status") == "ok" and r.get("results")]
     cache: dict[str, tuple] = {}
@@ -172,7 +189,7 @@ def study_figures(rows: Sequence[Mapping], out: Path, baseline: str = "passive")
             cache[r["scenario"]] = _load(r)
         return cache[r["scenario"]]
 
-    figures: list[tuple[str, str]] = []
+    figures: list[tuple[str, str]] = list(fronts)
     colors = controller_colors(rows, baseline)
     groups: dict[tuple, list[Mapping]] = {}
     for r in ok:

@@ -90,7 +90,7 @@ def _base_row(task: dict) -> dict:
     return {"scenario": task["name"], "controller": task["controller"], "speed": task["speed"],
             "model": task["model"], "actuator": task["actuator"], "catenary": task["catenary"],
             "status": None, "added": task.get("added", False), "results": task.get("out_dir"),
-            "variant": task.get("variant", "")}
+            "variant": task.get("variant", ""), "sweep": task.get("sweep")}
 
 
 def window_mask(trace, summary: dict):
@@ -105,33 +105,48 @@ def window_mask(trace, summary: dict):
 
 
 def _metrics(out: Path, summary: dict) -> dict:
-    import numpy as np
-
-    from plant_server.results.trace import read_trace
+    """The row's numbers from the run's summary.json (analysis/summary.py): the contact force
+    (filtered and not), the head's and frame's displacement, the control effort."""
     cf = summary.get("contact_force") or {}
-    head = summary.get("head") or {}
+    unf = summary.get("contact_force_unfiltered") or {}
     m: dict[str, Any] = {k: cf.get(k) for k in ("mean", "std", "max", "min", "loss_pct")}
-    pp = head.get("pp_max")
-    m["head_pp_mm"] = 1e3 * pp if pp is not None else None
+    m["std_unfiltered"] = unf.get("std")
+    mm = (lambda v: 1e3 * v if v is not None else None)  # noqa: E731
+    for body in ("head", "frame"):
+        block = summary.get(body) or {}
+        m[f"{body}_pp_mm"], m[f"{body}_std_mm"] = mm(block.get("pp_max")), mm(block.get("std"))
     segments = summary.get("segments") or []
     if len(segments) > 1:  # a scheduled swap: an A/B case, one std per controller segment
         m["segments"] = " → ".join(
             f"{g['name']} {g['contact_force']['std']:.2f}" if g["contact_force"].get("std") is not None
             else f"{g['name']} -" for g in segments)
-    trace = read_trace(out / "trace.csv", columns=("x", "control_force", "actuator_saturated"))
-    mask = window_mask(trace, summary)
-    if "control_force" in trace and mask.any():
-        u = np.asarray(trace["control_force"], float)[mask]
-        m["control_rms"] = float(np.sqrt(np.mean(u * u)))
-    if "actuator_saturated" in trace and mask.any():
-        m["saturated_pct"] = 100.0 * float(np.mean(np.asarray(trace["actuator_saturated"], float)[mask] > 0))
+    control = summary.get("control")
+    if control is None:  # a summary written before the control block: from the trace
+        control = _control_from_trace(out, summary)
+    m["control_rms"], m["control_peak"] = control.get("rms"), control.get("peak")
+    m["control_hf_pct"], m["saturated_pct"] = control.get("hf_share_pct"), control.get("saturated_pct")
     return m
+
+
+def _control_from_trace(out: Path, summary: dict) -> dict:
+    from plant_server.analysis.effort import control_effort
+    from plant_server.results.trace import read_trace
+    trace = read_trace(out / "trace.csv", columns=("x", "control_force", "actuator_saturated"))
+    if "control_force" not in trace:
+        return {}
+    mask = window_mask(trace, summary)
+    c = control_effort(trace["t"], trace["control_force"], mask)
+    if "actuator_saturated" in trace and mask.any():
+        import numpy as np
+        c["saturated_pct"] = 100.0 * float(np.mean(np.asarray(trace["actuator_saturated"], float)[mask] > 0))
+    return c
 
 
 def _tasks(study: Study, runs_dir: Path, transport: str | None) -> list[dict]:
     return [{"name": c.name, "hash": c.hash, "raw": c.raw, "source": c.source, "controller": c.controller,
              "model": c.model, "speed": c.speed, "actuator": c.actuator, "catenary": c.catenary, "added": c.added,
-             "invalid": c.invalid, "out_dir": str(runs_dir / c.name), "transport": transport, "variant": c.variant}
+             "invalid": c.invalid, "out_dir": str(runs_dir / c.name), "transport": transport, "variant": c.variant,
+             "sweep": c.sweep}
             for c in study.cases]
 
 

@@ -13,9 +13,10 @@ import os
 import sys
 from pathlib import Path
 
+from plant_server.analysis.effort import FILTER_GAP_FLAG_PCT, HF_SHARE_FLAG_PCT, above_filter_flags
 from plant_server.studies.cases import Study
 
-__all__ = ["COLUMNS", "add_reductions", "sort_rows", "markdown_table", "csv_text", "write_outputs", "update_doc",
+__all__ = ["COLUMNS", "add_reductions", "flag_warnings", "REDUCED", "FLAG_HF", "sort_rows", "markdown_table", "csv_text", "write_outputs", "update_doc",
            "BEGIN", "END", "LOST_CONTACT_PCT"]
 
 IDEAL = ("none", "head", "frame")
@@ -35,18 +36,38 @@ COLUMNS = (
     ("max", "max_N", "max [N]", "{:.1f}"),
     ("min", "min_N", "min [N]", "{:.1f}"),
     ("loss_pct", "loss_pct", "loss [%]", "{:.2f}"),
+    ("std_unfiltered", "std_unfiltered_N", "std unf. [N]", "{:.2f}"),
     ("head_pp_mm", "head_pp_mm", "head pp [mm]", "{:.1f}"),
+    ("head_std_mm", "head_std_mm", "head std [mm]", "{:.2f}"),
+    ("frame_pp_mm", "frame_pp_mm", "frame pp [mm]", "{:.1f}"),
+    ("frame_std_mm", "frame_std_mm", "frame std [mm]", "{:.2f}"),
     ("control_rms", "control_rms_N", "u RMS [N]", "{:.1f}"),
+    ("control_peak", "control_peak_N", "u peak [N]", "{:.0f}"),
+    ("control_hf_pct", "control_above_filter_pct", "u >20 Hz [%]", "{:.0f}"),
     ("saturated_pct", "saturated_pct", "sat [%]", "{:.1f}"),
     ("std_reduction_pct", "std_reduction_pct", "std red. [%]", "{:+.1f}"),
+    ("std_unfiltered_reduction_pct", "std_unfiltered_reduction_pct", "unf. red. [%]", "{:+.1f}"),
+    ("head_pp_reduction_pct", "head_pp_reduction_pct", "head pp red. [%]", "{:+.1f}"),
+    ("head_std_reduction_pct", "head_std_reduction_pct", "head std red. [%]", "{:+.1f}"),
+    ("frame_pp_reduction_pct", "frame_pp_reduction_pct", "frame pp red. [%]", "{:+.1f}"),
+    ("frame_std_reduction_pct", "frame_std_reduction_pct", "frame std red. [%]", "{:+.1f}"),
+    ("flags", "flags", "flags", "{}"),
     ("segments", "segments_std_N", "std per controller [N]", "{}"),
+    ("sweep_text", "sweep", "sweep", "{}"),
     ("reference", "reference", "reference", "{}"),
     ("steps", "steps", "steps", "{}"),
     ("wall_s", "wall_s", "wall [s]", "{:.1f}"),
     ("error", "error", "error", "{}"),
 )
-MD_KEYS = ("scenario", "controller", "speed", "model", "actuator", "catenary", "status", "std", "max", "min",
-           "loss_pct", "head_pp_mm", "control_rms", "saturated_pct", "std_reduction_pct", "segments")
+MD_KEYS = ("scenario", "controller", "speed", "model", "actuator", "catenary", "status", "std", "loss_pct",
+           "std_reduction_pct", "std_unfiltered_reduction_pct", "head_pp_mm", "head_pp_reduction_pct",
+           "frame_pp_reduction_pct", "control_rms", "control_peak", "control_hf_pct", "saturated_pct", "flags",
+           "segments")
+# the reductions against the reference run: (row key, reduction key)
+REDUCED = (("std", "std_reduction_pct"), ("std_unfiltered", "std_unfiltered_reduction_pct"),
+           ("head_pp_mm", "head_pp_reduction_pct"), ("head_std_mm", "head_std_reduction_pct"),
+           ("frame_pp_mm", "frame_pp_reduction_pct"), ("frame_std_mm", "frame_std_reduction_pct"))
+FLAG_HF = "HF"  # the reduction may come from content above the analysis filter (analysis/effort.py)
 
 
 LOST_CONTACT_PCT = 50.0  # a run without contact over this share of the window is no control result
@@ -67,11 +88,24 @@ def add_reductions(rows: list[dict], baseline: str = "passive") -> list[dict]:
         same = [q for q in refs if (q["model"], q["speed"], q["catenary"]) == (r["model"], r["speed"], r["catenary"])]
         ref = next((q for q in same if q["actuator"] == r["actuator"]), same[0] if same else None)
         r["reference"] = ref["scenario"] if ref else None
-        if ref and r.get("status") == "ok" and r.get("std") is not None:
-            r["std_reduction_pct"] = 100.0 * (ref["std"] - r["std"]) / ref["std"]
-        else:
-            r["std_reduction_pct"] = None
+        for key, red in REDUCED:
+            if ref and r.get("status") == "ok" and r.get(key) is not None and ref.get(key):
+                r[red] = 100.0 * (ref[key] - r[key]) / ref[key]
+            else:
+                r[red] = None
+        why = above_filter_flags(r.get("std_reduction_pct"), r.get("std_unfiltered_reduction_pct"),
+                                 r.get("control_hf_pct")) if r["controller"] != baseline else []
+        r["flags"] = FLAG_HF if why else None
+        if r.get("sweep"):
+            r["sweep_text"] = " ".join(f"{k}={v:g}" for k, v in r["sweep"].items())
+        r["flag_reasons"] = "; ".join(why) or None
     return rows
+
+
+def flag_warnings(rows: list[dict]) -> list[str]:
+    """One console line per row whose result may come from content above the analysis filter."""
+    return [f"warning: {r['scenario']}: {r['flag_reasons']}: its std reduction may come from force content "
+            "the analysis filter hides" for r in rows if r.get("flags")]
 
 
 def _fmt(key: str, value, fmt: str) -> str:
@@ -156,13 +190,22 @@ def _markdown(study: Study, rows, figures, rel_to: Path, command: str, heading: 
             parts += [study.description.strip(), ""]
     parts += [f"{len(rows)} cases, {ok} ok, {len(rows) - ok} not. Regenerate with:", "",
               f"    {command}" if command else "", "",
-              "std/max/min: contact force (20 Hz low-pass) over the evaluation window; loss: % of the window "
-              "without contact; head pp: largest per-span peak-to-peak of the head; u RMS: the control force "
-              "on the pantograph (air spring: the delivered force deviation); sat: % of the window with the air "
-              "spring saturated (request at or beyond its range); std red.: 100 (std_passive - std) / "
-              "std_passive against the passive run of the same model and speed (positive = better; none for a "
-              f"run that lost the wire in >= {LOST_CONTACT_PCT:g} % of the window: status lost-contact).", "",
+              "std: contact force (20 Hz low-pass) over the evaluation window; loss: % of the window "
+              "without contact; std red.: 100 (std_passive - std) / std_passive against the passive run of the "
+              "same model and speed (positive = better; none for a run that lost the wire in >= "
+              f"{LOST_CONTACT_PCT:g} % of the window: status lost-contact); unf. red.: the same on the unfiltered "
+              "contact force; head pp: largest per-span peak-to-peak of the head, head/frame pp red.: its "
+              "reduction (and the frame's); u RMS / u peak: the control force on the pantograph (air spring: the "
+              "delivered force deviation); u >20 Hz: % of its variation above the analysis filter; sat: % of the "
+              "window with the request at or beyond the actuator's range; flags HF: the reduction may come from "
+              f"content above the filter (filtered reduction > unfiltered + {FILTER_GAP_FLAG_PCT:g} points, or "
+              f"u >20 Hz > {HF_SHARE_FLAG_PCT:g} %). table.csv has every column (std unf., head/frame std, "
+              "their reductions, max, min).", "",
               markdown_table(rows), ""]
+    from plant_server.studies.fronts import FRONT_RULE, fronts_table
+    if (front := fronts_table(rows)):
+        parts += ["### Trade-off fronts", "", f"The rule that picks a point on each front: {FRONT_RULE}.", "",
+                  front, ""]
     if figures:
         parts += ["## Figures", ""]
         for caption, path in figures:

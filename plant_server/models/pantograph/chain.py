@@ -22,6 +22,8 @@ from dataclasses import dataclass, replace
 
 from plant_server.models.actuator import STATE_NAMES as ACT_STATE_NAMES
 from plant_server.models.actuator import AirSpring, make_air_spring
+from plant_server.models.actuator import ACTUATOR_PARAMS
+from plant_server.models.bandwidth import BANDWIDTH_PARAMS
 from plant_server.models.aero import AeroUplift, make_aero
 from plant_server.models.pantograph.params import PantographParams
 
@@ -128,9 +130,10 @@ def assemble_chain(params: PantographParams, *, actuator: str, k_mean: float, c_
     air = None
     if actuator == "air-spring":
         air = make_air_spring(actuator_params, preload=params.preload, air_spring_range=params.air_spring_range)
-    elif actuator_params:
-        raise ValueError(f"plant.actuator_params {sorted(actuator_params)} apply to actuator 'air-spring' "
-                         f"only, not {actuator!r}")
+    elif actuator_params and (actuator not in ("frame", "head") or set(actuator_params) - set(BANDWIDTH_PARAMS)):
+        raise ValueError(f"plant.actuator_params {sorted(actuator_params)}: actuator 'air-spring' takes "
+                         f"{', '.join(ACTUATOR_PARAMS)}; 'frame' and 'head' take {', '.join(BANDWIDTH_PARAMS)} "
+                         f"(their declared bandwidth, the plant applies it); not for {actuator!r}")
     if not k_mean > 0.0:
         raise ValueError(f"mean catenary stiffness must be positive, got {k_mean}")
     if not c_cat >= 0.0:

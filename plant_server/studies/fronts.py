@@ -1,0 +1,137 @@
+"""Trade-off fronts of a study (plant-server study): a controller's main weight or gain swept
+([[study.case]] sweep = {r = [...]}, cases.py), each point's std reduction and head
+peak-to-peak reduction against its control effort (u RMS), a line per (controller, speed),
+and the default run of the same controller and speed marked on it.
+
+The rule that picks a default on a front (FRONT_RULE, applied by :func:`front_choice`):
+among the points inside the actuator's range (u peak <= PEAK_SHARE of the limit) with at most
+HF_MAX_PCT % of the control force's variation above the analysis filter, the knee: walking
+from the least effort up, the last point before the std reduction gained per doubling of u RMS
+drops below KNEE_GAIN_PER_DOUBLING percentage points (more effort buys less than that).
+
+Built like results/plots.py: matplotlib Figure + Agg canvas, no pyplot, nothing shown.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from plant_server.results.plots import figure, save_png
+from plant_server.studies.cases import slug
+
+__all__ = ["front_points", "front_choice", "plot_fronts", "fronts_table", "FRONT_RULE",
+           "PEAK_SHARE", "HF_MAX_PCT", "KNEE_GAIN_PER_DOUBLING"]
+
+PEAK_SHARE = 0.7        # of the actuator's limit (the range the designs keep their prediction in)
+HF_MAX_PCT = 20.0       # % of the control force's variation above the analysis filter
+KNEE_GAIN_PER_DOUBLING = 1.0  # percentage points of std reduction per doubling of u RMS
+FRONT_RULE = (f"inside the actuator's range (u peak <= {PEAK_SHARE:g} x the limit) and with <= {HF_MAX_PCT:g} % of "
+              "the control force's variation above 20 Hz, the knee of the front: from the least effort up, the "
+              f"last point before a doubling of u RMS buys less than {KNEE_GAIN_PER_DOUBLING:g} point of std reduction")
+IDEAL_LIMIT = 2000.0  # N, the ideal actuators' limit (plants/base.py CONTROL_LIMIT)
+AIR_SPRING_RELIEF = 10.0  # N, the air spring's smaller side at 60 N preload (-10 ... +100 N)
+
+
+def _limit(actuator: str) -> float:
+    return AIR_SPRING_RELIEF if actuator == "air-spring" else IDEAL_LIMIT
+
+
+def front_points(rows: Sequence[Mapping]) -> dict[tuple, list[Mapping]]:
+    """{(model, catenary, actuator, controller, speed): [sweep rows by u RMS]} of the ok sweep rows."""
+    out: dict[tuple, list[Mapping]] = {}
+    for r in rows:
+        if r.get("sweep") and r.get("status") == "ok" and r.get("std_reduction_pct") is not None \
+                and r.get("control_rms") is not None:
+            out.setdefault((r["model"], r["catenary"], r["actuator"], r["controller"], r["speed"]), []).append(r)
+    for pts in out.values():
+        pts.sort(key=lambda r: r["control_rms"])
+    return out
+
+
+def _admissible(r: Mapping, limit: float) -> bool:
+    peak, hf = r.get("control_peak"), r.get("control_hf_pct")
+    return (peak is None or peak <= PEAK_SHARE * limit) and (hf is None or hf <= HF_MAX_PCT)
+
+
+def front_choice(points: Sequence[Mapping], limit: float) -> Mapping | None:
+    """The point FRONT_RULE picks on one front (rows sorted by u RMS), None if none is admissible."""
+    ok = [r for r in points if _admissible(r, limit) and r["control_rms"] > 0]
+    if not ok:
+        return None
+    best = ok[0]
+    for a, b in zip(ok, ok[1:]):
+        doublings = math.log2(b["control_rms"] / a["control_rms"]) if b["control_rms"] > a["control_rms"] else 0.0
+        gain = b["std_reduction_pct"] - a["std_reduction_pct"]
+        if doublings <= 0.0 or gain / doublings < KNEE_GAIN_PER_DOUBLING:
+            break
+        best = b
+    return best
+
+
+def _defaults(rows: Sequence[Mapping]) -> dict[tuple, Mapping]:
+    return {(r["model"], r["catenary"], r["actuator"], r["controller"], r["speed"]): r for r in rows
+            if not r.get("sweep") and not r.get("variant") and r.get("status") == "ok"
+            and r.get("control_rms") is not None and r.get("std_reduction_pct") is not None}
+
+
+def fronts_table(rows: Sequence[Mapping]) -> str:
+    """Markdown: per front, the swept values, the point the rule picks and the default run."""
+    fronts, defaults = front_points(rows), _defaults(rows)
+    if not fronts:
+        return ""
+    lines = ["| model | actuator | controller | speed [km/h] | swept | rule's pick | its std red. [%] | "
+             "its head pp red. [%] | its u RMS [N] | default's std red. [%] | default's head pp red. [%] | "
+             "default's u RMS [N] |", "|---|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|"]
+    f = (lambda v, spec: "" if v is None else format(v, spec))  # noqa: E731
+    for key, pts in sorted(fronts.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        model, _, act, ctl, speed = key
+        pick = front_choice(pts, _limit(act))
+        d = defaults.get(key, {})
+        swept = ", ".join(sorted({k for p in pts for k in p["sweep"]}))
+        lines.append(f"| {model} | {act} | {ctl} | {speed:g} | {swept} {len(pts)} pts | "
+                     f"{pick['sweep_text'] if pick else 'none admissible'} | "
+                     f"{f(pick and pick['std_reduction_pct'], '+.1f')} | "
+                     f"{f(pick and pick.get('head_pp_reduction_pct'), '+.1f')} | {f(pick and pick['control_rms'], '.1f')} | "
+                     f"{f(d.get('std_reduction_pct'), '+.1f')} | {f(d.get('head_pp_reduction_pct'), '+.1f')} | "
+                     f"{f(d.get('control_rms'), '.1f')} |")
+    return "\n".join(lines)
+
+
+def plot_fronts(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
+    """A figure per (model, catenary, actuator, controller) with a sweep: std reduction and head
+    pp reduction against u RMS, a line per speed; the default run and the rule's pick marked."""
+    fronts, defaults = front_points(rows), _defaults(rows)
+    groups: dict[tuple, list[tuple]] = {}
+    for key in fronts:
+        groups.setdefault(key[:4], []).append(key)
+    figures = []
+    for (model, cat, act, ctl), keys in sorted(groups.items()):
+        fig, axes = figure(1, 2, height=4.8)
+        ax_f, ax_h = axes[0]
+        for i, key in enumerate(sorted(keys, key=lambda k: float(k[4]))):
+            pts, color = fronts[key], f"C{i}"
+            x = [p["control_rms"] for p in pts]
+            for ax, col in ((ax_f, "std_reduction_pct"), (ax_h, "head_pp_reduction_pct")):
+                y = [p.get(col) for p in pts]
+                ax.plot(x, [float("nan") if v is None else v for v in y], "o-", color=color, ms=4,
+                        label=f"{key[4]:g} km/h, {', '.join(pts[0]['sweep'])} swept")
+                d = defaults.get(key)
+                if d is not None and d.get(col) is not None:
+                    ax.plot([d["control_rms"]], [d[col]], "*", color=color, ms=13, mec="k",
+                            label=f"{key[4]:g} km/h default")
+                pick = front_choice(pts, _limit(act))
+                if pick is not None and pick.get(col) is not None:
+                    ax.plot([pick["control_rms"]], [pick[col]], "s", mfc="none", mec=color, ms=11, mew=1.6,
+                            label=f"{key[4]:g} km/h rule's pick ({pick['sweep_text']})")
+        for ax, what in ((ax_f, "contact-force std reduction [%]"), (ax_h, "head peak-to-peak reduction [%]")):
+            ax.axhline(0.0, color="k", lw=0.8)
+            ax.set_xscale("log")
+            ax.set_xlabel("control effort: u RMS over the evaluation window [N]")
+            ax.set_ylabel(what)
+            ax.set_title(f"{ctl}, {model}, {act}, {cat}: {what.split(' [')[0]}", fontsize=9)
+            ax.legend(fontsize=6)
+        path = out / f"front_{slug(ctl)}_{slug(model)}_{slug(act)}_{slug(cat)}.png"
+        figures.append((f"Trade-off front of {ctl} ({model}, {act} on {cat}): reductions against control effort, "
+                        "a line per speed; star: the default run, square: the rule's pick", save_png(fig, path)))
+    return figures
