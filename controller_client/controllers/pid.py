@@ -101,21 +101,28 @@ MAX_S = 1.5  # the largest |1 / (1 + L)| a default loop may have
 
 def loop_quality(model: dict, dt: float, kp: float, ki: float, kd: float, n_filter: float) -> tuple[bool, float]:
     """(closed loop stable, max|S|) of the Tustin PID on the force against the ZOH linear model
-    (force at the actuated body) at the exchange step dt."""
+    (force at the actuated body; through the actuator's declared bandwidth when WELCOME's
+    linear_with_actuator carries it) at the exchange step dt. In state space: a product of
+    transfer functions of this order loses the loop's poles to rounding."""
     import control as ct
 
-    from ..design.model import linear_plant
+    from ..design.model import LinearPlant, linear_plant
 
     lp = linear_plant(model)
-    cf = lp.output_row("contact_force")[0]
-    G = ct.sample_system(ct.ss(lp.A, lp.B, cf[None, :], 0), dt, "zoh")
+    lw = model.get("linear_with_actuator") or {}
+    if lw.get("actuator_included") and len(lw.get("states", ())) > lp.n:
+        lp = LinearPlant(*(np.asarray(lw[k], dtype=float) for k in ("A", "B", "C", "D")), list(lw["states"]),
+                         list(lw["outputs"]), lp.f0, lp.k_mean)
+    cf, df = lp.output_row("contact_force")
+    G = ct.sample_system(ct.ss(lp.A, lp.B, cf[None, :], df[None, :]), dt, "zoh")
     s = ct.tf("s")
     pid = kp + ki / s + (kd * n_filter * s / (s + n_filter) if kd else 0)
-    L = ct.sample_system(pid, dt, "tustin") * G
-    if np.max(np.abs(ct.feedback(L, 1).poles())) >= 1.0:
+    L = ct.series(ct.ss(ct.sample_system(pid, dt, "tustin")), G)
+    if np.max(np.abs(np.linalg.eigvals(ct.feedback(L, 1).A))) >= 1.0:
         return False, math.inf
-    w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 2000)
-    return True, float(np.max(1.0 / np.abs(1.0 + L(np.exp(1j * w * dt)))))
+    w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 800)
+    resp = np.asarray(L(np.exp(1j * w * dt))).reshape(-1)
+    return True, float(np.max(1.0 / np.abs(1.0 + resp)))
 
 
 def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: float) -> float:
@@ -129,7 +136,7 @@ def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: floa
 
 
 class PIDIdeal:
-    def __init__(self, kp: float = 20.0, ki: float = 200.0, kd: float | None = None,
+    def __init__(self, kp: float = 1.0, ki: float = 20.0, kd: float | None = None,
                  n_filter: float = 2 * math.pi * 100, f_ref: float | None = None, ref_samples: int = 200,
                  du_max: float | None = None, kb: float | None = None, force: str = "contact_force",
                  applied: str = "control_force"):

@@ -70,7 +70,7 @@ def above_filter_flags(std_reduction: float | None, unfiltered_reduction: float 
                        hf_share: float | None) -> list[str]:
     """Why a std reduction may come from content above the analysis filter (empty: no sign of it)."""
     flags = []
-    if std_reduction is not None and unfiltered_reduction is not None \
+    if std_reduction is not None and unfiltered_reduction is not None and std_reduction > 0.0 \
             and std_reduction - unfiltered_reduction > FILTER_GAP_FLAG_PCT:
         flags.append(f"filtered reduction {std_reduction:+.1f} % exceeds the unfiltered {unfiltered_reduction:+.1f} % "
                      f"by more than {FILTER_GAP_FLAG_PCT:g} points")

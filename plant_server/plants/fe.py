@@ -44,7 +44,7 @@ from plant_server.models.pantograph.linearize import linear_model
 from plant_server.models.pantograph.params import PantographParams, load_params
 from plant_server.models.speed import make_speed
 from plant_server.models.bandwidth import BANDWIDTH_PARAMS, make_bandwidth
-from plant_server.plants.lumped import actuator_description
+from plant_server.plants.lumped import actuator_description, with_bandwidth
 
 INTEGRATOR = "newmark-average-acceleration"
 FE_ACTUATORS = ("none", "frame", "head")  # the air-spring's own dynamics are not integrated here
@@ -165,6 +165,8 @@ class FEPlant:
             "measurements": [list(m) for m in self.measurements],
             "controls": [list(c) for c in self.controls],
             "linear_model": linear_model(chain),
+            "linear": linear_model(chain),
+            "linear_with_actuator": with_bandwidth(linear_model(chain), self._bw),
         }
 
 
