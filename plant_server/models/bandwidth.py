@@ -107,8 +107,9 @@ def make_bandwidth(params: dict | None, dt: float) -> ForceBandwidth | None:
     params = dict(params or {})
     unknown = sorted(set(params) - set(BANDWIDTH_PARAMS))
     if unknown:
-        raise ValueError(f"unknown actuator parameter(s) {', '.join(map(repr, unknown))} for an ideal actuator; "
-                         f"allowed: {', '.join(BANDWIDTH_PARAMS)}")
+        raise ValueError(f"unknown plant.actuator_params key(s) {', '.join(map(repr, unknown))} for an ideal "
+                         f"actuator (head, frame): allowed {', '.join(BANDWIDTH_PARAMS)} (valve_hz, bellows_hz, "
+                         "bellows_zeta, rate, lo, hi are the air-spring's)")
     v = {**BANDWIDTH_DEFAULTS, **params}
     for key, value in v.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):

@@ -202,7 +202,12 @@ def _markdown(study: Study, rows, figures, rel_to: Path, command: str, heading: 
               f"u >20 Hz > {HF_SHARE_FLAG_PCT:g} %). table.csv has every column (std unf., head/frame std, "
               "their reductions, max, min).", "",
               markdown_table(rows), ""]
+    from plant_server.studies.compare import lumped_vs_fe_table
     from plant_server.studies.fronts import FRONT_RULE, fronts_table
+    if (versus := lumped_vs_fe_table(rows, study.baseline or "passive")):
+        parts += ["### Lumped against FE", "", "The same controllers with their default parameters on the lumped "
+                  "catenary and on its FE counterpart (reductions against the passive run on the same plant):", "",
+                  versus, ""]
     if (front := fronts_table(rows)):
         parts += ["### Trade-off fronts", "", f"The rule that picks a point on each front: {FRONT_RULE}.", "",
                   front, ""]

@@ -198,8 +198,9 @@ def test_describe_layout_and_measurements():
     low.reset()
     assert low.step([0.0])[names.index("actuator_saturated")] == 0.0
     assert low.step([-5.0])[names.index("actuator_saturated")] == 1.0
-    for kind, lim in (("frame", 2000.0), ("head", 2000.0), ("none", 0.0)):
-        dd = make_plant(model="thesis-2mass", speed_kmh=250.0, actuator=kind).describe()
+    for kind, lim in (("frame", 2000.0), ("head", 2000.0), ("none", 0.0)):  # without a declared bandwidth
+        bw = {"actuator_params": {"bandwidth_hz": float("inf")}} if kind != "none" else {}
+        dd = make_plant(model="thesis-2mass", speed_kmh=250.0, actuator=kind, **bw).describe()
         a = dd["actuator"]
         assert a["kind"] == kind and (a["lo"], a["hi"]) == (-lim, lim) and a["rate"] is None
         assert a["poles_hz"] == [] and a["den"] == [1.0] and a["num"] == ([0.0] if kind == "none" else [1.0])
