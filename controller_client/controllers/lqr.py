@@ -10,12 +10,12 @@ design.StateReader); x_ref = 0 is the static equilibrium at the mean stiffness (
 linear model's origin). Stateless, so a live swap is bumpless up to the gain change.
 
 Defaults q_force 1 /N^2, q_head 0; r (the effort weight) from the actuator's range: the
-smallest r >= R_FLOOR = 0.03 /N^2 whose predicted control on the line (design/effort.py: the
+smallest r >= R_FLOOR = 0.1 /N^2 whose predicted control on the line (design/effort.py: the
 closed loop, with the actuator's dynamics when WELCOME gives them, under the catenary's
 span-periodic disturbance at the reference speed) stays inside 70 % of each side of the
-control's range. An ideal actuator's +-2000 N never binds: r = 0.03, K = [12358, -8732, 0,
-521, 117, 0] on the thesis 2-mass model at SYT 15/15 (states z_frame, z_head, roll, vz_frame,
-vz_head, roll_rate). The air spring's -10 N binds: r ~ 3 on the thesis 3-mass model. An
+control's range. An ideal actuator's +-2000 N never binds: r = R_FLOOR, chosen on the
+trade-off front (scenarios/study/fronts.toml; the ideal actuator's 10 Hz bandwidth is not in
+this design, only in its effort prediction: lqr-actuator designs on it). The air spring's -10 N binds: r ~ 3 on the thesis 3-mass model. An
 explicit r is used as given. For an actuator whose range is an absolute force (air spring),
 u is added to the request at the operating point (design.control_channel).
 """
@@ -27,7 +27,9 @@ from ..design.effort import Predictor, fit_weight, law_closed_loop
 from ..design.model import StateReader, actuator_model, control_channel, linear_plant
 from ..design.lq import lqr_gain
 
-R_FLOOR = 0.03  # 1/N^2 against q_force = 1 /N^2: the effort weight when the range does not bind
+R_FLOOR = 0.1  # 1/N^2 against q_force = 1 /N^2: the effort weight when the range does not bind (the front's
+# rule, docs/control-study.md: its knee at 200/250/300 km/h on the 2-mass model through the 10 Hz bandwidth
+# is r = 0.1 / 0.1 / 0.3, the median 0.1; at 0.03 the design, blind to the bandwidth, nears instability)
 
 
 class LQR:

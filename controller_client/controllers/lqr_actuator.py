@@ -28,8 +28,8 @@ saturated to the control's limits; the estimator is fed the request actually sen
 For an ideal actuator (no TF dynamics) this is `lqr` with the same weights.
 
 Params: q_force (1 /N^2), q_head (0 /m^2), q_act (0 /N^2, on the delivered force), r (None: the
-smallest r >= 0.03 /N^2 whose predicted request stays inside 70 % of each side of the range, as
-`lqr` chooses it, here on the augmented loop; design/effort.py);
+smallest r >= R_FLOOR = 0.001 /N^2 whose predicted request stays inside 70 % of each side of the range,
+as `lqr` chooses it, here on the augmented loop; design/effort.py);
 sigma_head (50 N), sigma_act (2 N), sigma_pos (1e-5 m), sigma_vel (1e-4 m/s), sigma_force
 (0.1 N); rate_limit (True); delivered / request: the measurement names of the delivered force
 and of the request the plant applied (warm start and estimator), used when present.
@@ -47,7 +47,9 @@ import numpy as np
 from ..design.effort import Predictor, fit_weight
 from ..design.model import StateReader, actuator_model, control_channel, linear_plant
 from ..design.lq import augment_with_actuator, lqr_gain, zoh
-from .lqr import R_FLOOR
+R_FLOOR = 0.001  # 1/N^2: the floor of the effort weight, chosen on the trade-off front (docs/control-study.md):
+# on the 2-mass model through the ideal actuator's 10 Hz bandwidth the front's knee at 200/250/300 km/h is
+# r = 0.03 / 0.001 / 0.001, the median 0.001. The air spring's range binds far above it (r ~ 0.8)
 
 
 class LQRActuator:

@@ -13,9 +13,13 @@ F_ref: the `f_ref` parameter, else the static contact force of the model descrip
 (welcome.model['static_contact_force'], the mean static force F0), else the mean of the
 measured force over the first `ref_samples` steps (the controller holds u = 0 meanwhile).
 
-Default gains Kp 20, Ki 200 1/s, N = 2 pi 100 rad/s; Kd from the plant (kd None): the largest
+Default gains Kp 0.1, Ki 2 1/s (chosen on the trade-off front, scenarios/study/fronts.toml and
+docs/control-study.md: through the ideal actuator's 10 Hz bandwidth the knee at 200, 250 and 300
+km/h; the former Kp 20, Ki 200 without a bandwidth was chatter above the analysis filter, and is
+unstable with it), N = 2 pi 100 rad/s; Kd from the plant (kd None): the largest
 of KD_CANDIDATES (0.3 s down to 0) for which the discrete loop on WELCOME's linear model (ZOH
-plant at the exchange step, Tustin PID) is stable with max|S| <= 1.5 (modulus margin 0.67: gain
+plant at the exchange step, through the actuator's bandwidth when WELCOME's
+linear_with_actuator carries it, Tustin PID) is stable with max|S| <= 1.5 (modulus margin 0.67: gain
 margins beyond x3 and /1.7, phase margin beyond 39 deg). The derivative is needed where the
 contact force has no rate term of its own (contact spring alone: Kd 0.3 s, max|S| 1.31 on the
 analytic catenary); where the catenary's damper gives it one (F_c = k_s p + c_s dp/dt, c_s =
@@ -136,7 +140,7 @@ def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: floa
 
 
 class PIDIdeal:
-    def __init__(self, kp: float = 1.0, ki: float = 20.0, kd: float | None = None,
+    def __init__(self, kp: float = 0.1, ki: float = 2.0, kd: float | None = None,
                  n_filter: float = 2 * math.pi * 100, f_ref: float | None = None, ref_samples: int = 200,
                  du_max: float | None = None, kb: float | None = None, force: str = "contact_force",
                  applied: str = "control_force"):

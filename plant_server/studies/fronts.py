@@ -3,11 +3,13 @@
 peak-to-peak reduction against its control effort (u RMS), a line per (controller, speed),
 and the default run of the same controller and speed marked on it.
 
-The rule that picks a default on a front (FRONT_RULE, applied by :func:`front_choice`):
-among the points inside the actuator's range (u peak <= PEAK_SHARE of the limit) with at most
-HF_MAX_PCT % of the control force's variation above the analysis filter, the knee: walking
-from the least effort up, the last point before the std reduction gained per doubling of u RMS
-drops below KNEE_GAIN_PER_DOUBLING percentage points (more effort buys less than that).
+The rule that picks a point on a front (FRONT_RULE, applied by :func:`front_choice`):
+among the points inside the actuator's range (u peak <= PEAK_SHARE of the larger limit, the
+request at a limit in at most SAT_MAX_PCT % of the window) with at most HF_MAX_PCT % of the
+control force's variation above the analysis filter, the knee: walking from the least effort
+up, the last point before the std reduction gained per doubling of u RMS drops below
+KNEE_GAIN_PER_DOUBLING percentage points (more effort buys less than that). A controller's
+default is the median of its picks at the study's speeds (docs/control-study.md).
 
 Built like results/plots.py: matplotlib Figure + Agg canvas, no pyplot, nothing shown.
 """
@@ -21,20 +23,22 @@ from plant_server.results.plots import figure, save_png
 from plant_server.studies.cases import slug
 
 __all__ = ["front_points", "front_choice", "plot_fronts", "fronts_table", "FRONT_RULE",
-           "PEAK_SHARE", "HF_MAX_PCT", "KNEE_GAIN_PER_DOUBLING"]
+           "PEAK_SHARE", "HF_MAX_PCT", "SAT_MAX_PCT", "KNEE_GAIN_PER_DOUBLING"]
 
 PEAK_SHARE = 0.7        # of the actuator's limit (the range the designs keep their prediction in)
 HF_MAX_PCT = 20.0       # % of the control force's variation above the analysis filter
+SAT_MAX_PCT = 2.0       # % of the window with the request at a limit
 KNEE_GAIN_PER_DOUBLING = 1.0  # percentage points of std reduction per doubling of u RMS
-FRONT_RULE = (f"inside the actuator's range (u peak <= {PEAK_SHARE:g} x the limit) and with <= {HF_MAX_PCT:g} % of "
+FRONT_RULE = (f"inside the actuator's range (u peak <= {PEAK_SHARE:g} x its larger limit, at a limit in <= "
+              f"{SAT_MAX_PCT:g} % of the window) and with <= {HF_MAX_PCT:g} % of "
               "the control force's variation above 20 Hz, the knee of the front: from the least effort up, the "
               f"last point before a doubling of u RMS buys less than {KNEE_GAIN_PER_DOUBLING:g} point of std reduction")
 IDEAL_LIMIT = 2000.0  # N, the ideal actuators' limit (plants/base.py CONTROL_LIMIT)
-AIR_SPRING_RELIEF = 10.0  # N, the air spring's smaller side at 60 N preload (-10 ... +100 N)
+AIR_SPRING_PUSH = 100.0  # N, the air spring's larger side at 60 N preload (-10 ... +100 N)
 
 
 def _limit(actuator: str) -> float:
-    return AIR_SPRING_RELIEF if actuator == "air-spring" else IDEAL_LIMIT
+    return AIR_SPRING_PUSH if actuator == "air-spring" else IDEAL_LIMIT
 
 
 def front_points(rows: Sequence[Mapping]) -> dict[tuple, list[Mapping]]:
@@ -50,8 +54,9 @@ def front_points(rows: Sequence[Mapping]) -> dict[tuple, list[Mapping]]:
 
 
 def _admissible(r: Mapping, limit: float) -> bool:
-    peak, hf = r.get("control_peak"), r.get("control_hf_pct")
-    return (peak is None or peak <= PEAK_SHARE * limit) and (hf is None or hf <= HF_MAX_PCT)
+    peak, hf, sat = r.get("control_peak"), r.get("control_hf_pct"), r.get("saturated_pct")
+    return (peak is None or peak <= PEAK_SHARE * limit) and (hf is None or hf <= HF_MAX_PCT) \
+        and (sat is None or sat <= SAT_MAX_PCT)
 
 
 def front_choice(points: Sequence[Mapping], limit: float) -> Mapping | None:

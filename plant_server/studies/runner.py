@@ -220,6 +220,10 @@ def _local_options(jobs: int, pin: bool) -> dict:
     from plant_server import launch  # noqa: F401
     from plant_server.config import scenario  # noqa: F401
     from plant_server.results import report, trace  # noqa: F401
+    try:  # the model-based controllers' design library: a run's controller (inline, memory) starts
+        import control  # noqa: F401  # without importing it again (tens of seconds on a loaded machine)
+    except ImportError:
+        pass
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
     return {"mp_context": ctx, "pin_cpus": cpus}
 
