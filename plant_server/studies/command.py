@@ -34,6 +34,9 @@ FILE is a plain scenario file (one case) or a study file that expands into many:
     catenary = "SYT 15/15"         # optional, as the others: a value or a list
     params = { q = 1.0 }           # optional: controller.params for these cases (over study.params)
     set = { "plant.preload" = 60.0 }   # optional: more dotted keys for these cases
+    sweep = { r = [0.01, 0.1, 1.0] }   # optional: one case per value of a controller parameter
+                                       # (several keys are zipped: equal lengths); a trade-off
+                                       # front per (model, actuator, controller): OUT/front_*.png
 
 Case names are controller_model_actuator_<speed> (plus the catenary when the study has
 several). --set KEY=VALUE applies to every case last. --only GLOB keeps the cases whose
@@ -57,11 +60,14 @@ RUNS/<case>/ the usual results folder of each run (RUNS: --runs, default OUT/run
 that two studies with different --out never share a run). --doc FILE puts the table and the
 figures between the markers <!-- study:begin --> and <!-- study:end --> of FILE.
 
-Table: std, max, min (contact force, 20 Hz low-pass, evaluation window; N), loss (% of the
-window without contact), head pp (largest peak-to-peak of the head per span in the
-window; mm), u RMS (RMS of the control force acting on the pantograph over the window;
-for the air spring the delivered force deviation; N), sat (% of the window with the air
-spring saturated), std red. = 100 (std_ref - std) / std_ref against the reference run of
+Table: std, max, min (contact force, 20 Hz low-pass, evaluation window; N), std unf.
+(unfiltered), loss (% of the window without contact), head / frame pp (largest peak-to-peak
+per span in the window; mm) and std, u RMS / u peak (of the control force acting on the
+pantograph over the window; for the air spring the delivered force deviation; N), u >20 Hz
+(% of its variation above the analysis filter), sat (% of the window with the request at or
+beyond the actuator's range), flags (HF: the reduction may come from content above the
+filter: a console warning says why), std red. = 100 (std_ref - std) / std_ref (and the same
+for std unf., head/frame pp and std) against the reference run of
 the same model, speed and catenary (positive = the contact force varies less than
 passive). The reference has the same actuator when the study ran one; a passive run
 does not depend on the actuator (u = 0 is the same pantograph), so any passive run of the
