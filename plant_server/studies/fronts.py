@@ -33,6 +33,7 @@ FRONT_RULE = (f"inside the actuator's range (u peak <= {PEAK_SHARE:g} x its larg
               f"{SAT_MAX_PCT:g} % of the window) and with <= {HF_MAX_PCT:g} % of "
               "the control force's variation above 20 Hz, the knee of the front: from the least effort up, the "
               f"last point before a doubling of u RMS buys less than {KNEE_GAIN_PER_DOUBLING:g} point of std reduction")
+FLOOR_PCT = -40.0  # the fronts' y axis stops here: what lies below is no trade-off
 IDEAL_LIMIT = 2000.0  # N, the ideal actuators' limit (plants/base.py CONTROL_LIMIT)
 AIR_SPRING_PUSH = 100.0  # N, the air spring's larger side at 60 N preload (-10 ... +100 N)
 
@@ -113,29 +114,36 @@ def plot_fronts(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
     figures = []
     for (model, cat, act, ctl), keys in sorted(groups.items()):
         fig, axes = figure(1, 2, height=4.8)
-        ax_f, ax_h = axes[0]
-        for i, key in enumerate(sorted(keys, key=lambda k: float(k[4]))):
-            pts, color = fronts[key], f"C{i}"
-            x = [p["control_rms"] for p in pts]
-            for ax, col in ((ax_f, "std_reduction_pct"), (ax_h, "head_pp_reduction_pct")):
-                y = [p.get(col) for p in pts]
-                ax.plot(x, [float("nan") if v is None else v for v in y], "o-", color=color, ms=4,
-                        label=f"{key[4]:g} km/h, {', '.join(pts[0]['sweep'])} swept")
+        for ax, col, what in ((axes[0, 0], "std_reduction_pct", "contact-force std reduction [%]"),
+                              (axes[0, 1], "head_pp_reduction_pct", "head peak-to-peak reduction [%]")):
+            shown = [p[col] for k in keys for p in fronts[k] if p.get(col) is not None]
+            lo = max(min(shown + [0.0]), FLOOR_PCT) - 5.0  # an unstable point far below is drawn at the edge
+            hi = max(shown + [0.0]) + 5.0
+            for i, key in enumerate(sorted(keys, key=lambda k: float(k[4]))):
+                pts, color = fronts[key], f"C{i}"
+                xy = [(p["control_rms"], p[col]) for p in pts if p.get(col) is not None]
+                ax.plot([x for x, _ in xy], [max(y, lo) for _, y in xy], "o-", color=color, ms=4,
+                        label=f"{key[4]:g} km/h ({', '.join(pts[0]['sweep'])} swept)")
+                off = [(x, y) for x, y in xy if y < lo]
+                if off:
+                    ax.plot([x for x, _ in off], [lo] * len(off), "v", color=color, ms=9)
                 d = defaults.get(key)
                 if d is not None and d.get(col) is not None:
-                    ax.plot([d["control_rms"]], [d[col]], "*", color=color, ms=13, mec="k",
-                            label=f"{key[4]:g} km/h default")
+                    ax.plot([d["control_rms"]], [max(d[col], lo)], "*", color=color, ms=14, mec="k")
                 pick = front_choice(pts, _limit(act))
                 if pick is not None and pick.get(col) is not None:
-                    ax.plot([pick["control_rms"]], [pick[col]], "s", mfc="none", mec=color, ms=11, mew=1.6,
-                            label=f"{key[4]:g} km/h rule's pick ({pick['sweep_text']})")
-        for ax, what in ((ax_f, "contact-force std reduction [%]"), (ax_h, "head peak-to-peak reduction [%]")):
+                    ax.plot([pick["control_rms"]], [max(pick[col], lo)], "s", mfc="none", mec=color, ms=12, mew=1.6)
+            ax.plot([], [], "*", color="0.5", mec="k", ms=12, label="the default run")
+            ax.plot([], [], "s", mfc="none", mec="0.3", ms=10, label="the rule's pick")
+            if any(p.get(col) is not None and p[col] < lo for k in keys for p in fronts[k]):
+                ax.plot([], [], "v", color="0.3", label=f"below {lo:.0f} % (unstable or lost the wire)")
+            ax.set_ylim(lo, hi)
             ax.axhline(0.0, color="k", lw=0.8)
             ax.set_xscale("log")
             ax.set_xlabel("control effort: u RMS over the evaluation window [N]")
             ax.set_ylabel(what)
             ax.set_title(f"{ctl}, {model}, {act}, {cat}: {what.split(' [')[0]}", fontsize=9)
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=7)
         path = out / f"front_{slug(ctl)}_{slug(model)}_{slug(act)}_{slug(cat)}.png"
         figures.append((f"Trade-off front of {ctl} ({model}, {act} on {cat}): reductions against control effort, "
                         "a line per speed; star: the default run, square: the rule's pick", save_png(fig, path)))

@@ -113,12 +113,18 @@ def test_the_ci_study_writes_one_table_with_the_columns(study_run):
         r = rows[name]
         assert r["status"] == "ok", r
         assert r["speed_kmh"] == "250.0" and r["model"] == "thesis-2mass" and r["actuator"] == "frame"
-        for key in ("std_N", "max_N", "min_N", "loss_pct", "head_pp_mm", "control_rms_N"):
+        for key in ("std_N", "max_N", "min_N", "loss_pct", "head_pp_mm", "control_rms_N", "std_unfiltered_N",
+                    "frame_pp_mm", "head_std_mm", "control_peak_N"):
             assert math.isfinite(float(r[key])), key
         assert float(r["min_N"]) < float(r["mean_N"]) < float(r["max_N"])
         assert (study_run["runs"] / name / "trace.csv").exists()
     assert float(rows["passive_thesis-2mass_frame_250"]["control_rms_N"]) == 0.0
-    assert float(rows["pd_thesis-2mass_frame_250"]["control_rms_N"]) > 0.0
+    pd = rows["pd_thesis-2mass_frame_250"]
+    assert float(pd["control_rms_N"]) > 0.0 and float(pd["control_peak_N"]) >= float(pd["control_rms_N"])
+    assert 0.0 <= float(pd["control_above_filter_pct"]) <= 100.0
+    # the passive reference reduces nothing against itself, filtered or not
+    ref = rows["passive_thesis-2mass_frame_250"]
+    assert float(ref["std_unfiltered_reduction_pct"]) == 0.0 and float(ref["head_pp_reduction_pct"]) == 0.0
     md = (study_run["out"] / "table.md").read_text()
     assert "| scenario | controller | speed [km/h] |" in md and "std red. [%]" in md
     assert list(study_run["out"].glob("*.png"))  # spectra / control force / reduction figures
