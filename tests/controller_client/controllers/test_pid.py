@@ -65,29 +65,31 @@ def test_rate_limit():
 
 
 @pytest.mark.filterwarnings("ignore:stability_margins")
-@pytest.mark.parametrize("catenary, params, kd", [("SYT 15/15", None, 0.0), ("analytic", UNDAMPED, 0.3)])
+@pytest.mark.parametrize("catenary, params, kd", [("SYT 15/15", None, 0.03), ("analytic", UNDAMPED, 0.01)])
 def test_default_loop_margins_on_the_head_actuated_model(catenary, params, kd):
-    """The default's derivative gain comes from the plant: none where the catenary's damper gives
-    the contact force a rate term of its own (SYT 15/15: c_s 235 N s/m; a derivative there
-    reaches the head's acceleration with the loop gain Kd c_s / m_head, 9.8 for the old 0.3 s),
-    0.3 s on the contact spring alone. Either loop (ZOH plant at 1 ms, Tustin PID) is stable
-    with 6 dB of gain margin each way (the PI loop on the soft roof spring is conditionally
-    stable: it has a lower margin), 45 deg of phase margin and max|S| <= 1.5."""
+    """The default's derivative gain comes from the plant through the ideal actuator's declared
+    bandwidth (10 Hz, WELCOME's linear_with_actuator): the largest candidate whose loop (ZOH plant
+    and low-pass at 1 ms, Tustin PID kp 0.1, ki 2) is stable with max|S| <= 1.5. Checked here in
+    state space, independently of the design's own code: stable and max|S| <= 1.5 (a modulus margin of 0.67: ct.stability_margins misreads this loop's many
+    crossings near |L| = 1)."""
     p = make_plant(model="thesis-2mass", catenary=catenary, catenary_params=params, speed_kmh=250.0,
                    actuator="head")
     c = PIDIdeal()
     c.reset(welcome_for(p))
-    assert c.kd == kd
-    lp = linear_plant(p.describe())
-    cf = lp.output_row("contact_force")[0]
-    G = ct.sample_system(ct.ss(lp.A, lp.B, cf[None, :], 0), TS, "zoh")
-    L = tustin_pid(kd) * G
-    assert np.max(np.abs(ct.feedback(L, 1).poles())) < 1.0
-    gms, pms, *_ = ct.stability_margins(L, returnall=True)
-    gms = np.atleast_1d(gms)
-    assert np.all((gms >= 2.0) | (gms <= 0.5)) and np.min(pms) >= 45.0
+    assert (c.kp, c.ki, c.kd) == (0.1, 2.0, kd)
+    lw = p.describe()["linear_with_actuator"]
+    A, B, C = (np.asarray(lw[k], float) for k in "ABC")
+    assert lw["states"][-2:] == ["bw_force", "bw_force_rate"]
+    cf = C[lw["outputs"].index("contact_force")]
+    G = ct.sample_system(ct.ss(A, B, cf[None, :], 0), TS, "zoh")
+    s = ct.tf("s")
+    N = 2 * math.pi * 100
+    pid = ct.ss(ct.sample_system(0.1 + 2.0 / s + kd * N * s / (s + N), TS, "tustin"))
+    L = ct.series(pid, G)
+    assert np.max(np.abs(np.linalg.eigvals(ct.feedback(L, 1).A))) < 1.0
     w = np.logspace(-1, np.log10(0.999 * math.pi / TS), 2000)
-    assert np.max(1 / np.abs(1 + L(np.exp(1j * w * TS)))) <= 1.5  # max |S|
+    Lw = np.asarray(L(np.exp(1j * w * TS))).reshape(-1)
+    assert np.max(1 / np.abs(1 + Lw)) <= 1.5  # max |S|: gain margins beyond x3 and /1.7, phase margin beyond 39 deg
 
 
 def test_the_old_derivative_is_unstable_on_the_damped_catenary():
@@ -128,10 +130,15 @@ def test_reference_from_model_or_first_samples():
     assert c.f_ref == pytest.approx(np.mean(fs + [c._acc[-1]]))
 
 
-def test_warm_start_is_bumpless():
+@pytest.mark.parametrize("bandwidth_hz", [math.inf, 10.0])
+def test_warm_start_is_bumpless(bandwidth_hz):
     """After 1 s of pid-ideal, a fresh controller warm-started on the last 50 rows continues the
-    control without a jump (the swap engineer passes history = recent [k, y...] rows)."""
-    p = plant("head")
+    control without a jump (the swap engineer passes history = recent [k, y...] rows). Without
+    a bandwidth the measured applied force is the old PID's output and its state is rebuilt
+    exactly; through the 10 Hz low-pass the measurement is the delivered force, and the new
+    PID continues from that (no bigger than a normal step), not from the old one's request."""
+    p = make_plant(model="thesis-2mass", catenary="SYT 15/15", speed_kmh=250.0, actuator="head",
+                   actuator_params={"bandwidth_hz": bandwidth_hz})
     w = welcome_for(p)
     a = PIDIdeal()
     a.reset(w)
@@ -141,12 +148,10 @@ def test_warm_start_is_bumpless():
     b.warm_start(1000, hist[-50:])
     ub, ua = b(1000, y)[0], a(1000, y)[0]
     u_last = hist[-1][1 + w.measurement_index("control_force")]
-    assert ub == pytest.approx(ua, abs=1e-6)  # the same PID: its state reconstructed exactly
-    assert u_last == us[-1]
+    if math.isinf(bandwidth_hz):
+        assert ub == pytest.approx(ua, abs=1e-6)  # the same PID: its state reconstructed exactly
+        assert u_last == us[-1]
     assert abs(ub - u_last) <= np.max(np.abs(np.diff(us[-200:])))  # no bigger than a normal step
-    cold = PIDIdeal()
-    cold.reset(w)
-    assert abs(cold(1000, y)[0] - u_last) > 10.0  # what a cold start would do
 
 
 def test_saturates_to_the_control_limits():
@@ -156,15 +161,20 @@ def test_saturates_to_the_control_limits():
     assert c(0, p.reset()) == [2000.0]
 
 
-def test_pid_ideal_halves_the_contact_force_std():
-    """Target: >= 50 % std reduction vs passive (2-mass, SYT 15/15, 250 km/h, force at the head;
-    measured 90 %). The control saturates for a few steps where the force jumps (by ~100 N in a
-    step: the catenary's damper on the wire's slope w'(x) v, which kinks at a dropper), never
-    for long."""
+def test_pid_ideal_lowers_the_std_with_force_the_filter_sees():
+    """2-mass, SYT 15/15, 250 km/h, force at the head through the 10 Hz bandwidth: a lower std
+    than passive (measured -16 % over 8 spans, scenarios/study/fronts.toml), with the control
+    force's variation mostly below the 20 Hz analysis filter and never at the +-2000 N limit
+    (the former kp 20, ki 200 without a bandwidth: 90 % with 91-93 % of its power above 20 Hz)."""
+    from plant_server.analysis.effort import hf_share_pct
     p = plant("head")
     s0 = stats(p, run(p, make_controller("passive"))[0])
     Y, U = run(p, make_controller("pid-ideal"))
     s = stats(p, Y)
-    assert s["std"] <= 0.5 * s0["std"]
+    assert s["std"] <= 0.95 * s0["std"]
     assert s["loss_pct"] <= s0["loss_pct"]
-    assert np.all(np.isfinite(U)) and np.mean(np.abs(U) >= 2000.0) < 0.005
+    U = np.asarray(U, float).reshape(-1)
+    assert np.all(np.isfinite(U)) and np.max(np.abs(U)) < 2000.0
+    delivered = Y[:, [n for n, _ in p.measurements].index("control_force")]  # through the low-pass
+    t = np.arange(delivered.size) * TS
+    assert hf_share_pct(t, delivered, t >= 1.0, 20.0) < 30.0
