@@ -5,6 +5,8 @@ Only tests import plant_server; the controllers see nothing but the Welcome.
 """
 from __future__ import annotations
 
+import math
+
 import functools
 
 import numpy as np
@@ -13,7 +15,10 @@ from plant_server.analysis.contact import contact_statistics
 from plant_server.plants.lumped import make_plant
 from protocol.messages import ControlSignal, Signal, Welcome
 
-SETUP = dict(model="thesis-2mass", catenary="SYT 15/15", speed_kmh=250.0)
+# the controllers' laws are checked against the ideal force without the actuator's declared
+# bandwidth (bandwidth_hz inf) unless a test asks for it; the study (tests/plant_server/studies)
+# runs every default through it
+SETUP = dict(model="thesis-2mass", catenary="SYT 15/15", speed_kmh=250.0, bandwidth_hz=math.inf)
 
 
 def welcome_for(plant, params: dict | None = None, *, model: dict | None = None) -> Welcome:
@@ -27,14 +32,15 @@ def welcome_for(plant, params: dict | None = None, *, model: dict | None = None)
 
 
 @functools.lru_cache(maxsize=None)
-def _plant(actuator: str, model: str, catenary: str, speed_kmh: float):
-    return make_plant(model=model, catenary=catenary, speed_kmh=speed_kmh, actuator=actuator)
+def _plant(actuator: str, model: str, catenary: str, speed_kmh: float, bandwidth_hz: float = math.inf):
+    params = {"bandwidth_hz": bandwidth_hz} if actuator in ("frame", "head") else None
+    return make_plant(model=model, catenary=catenary, speed_kmh=speed_kmh, actuator=actuator, actuator_params=params)
 
 
 def plant(actuator: str = "frame", **kw):
     """A (cached, reset before every run) plant; kw overrides SETUP."""
     s = {**SETUP, **kw}
-    return _plant(actuator, s["model"], s["catenary"], float(s["speed_kmh"]))
+    return _plant(actuator, s["model"], s["catenary"], float(s["speed_kmh"]), float(s["bandwidth_hz"]))
 
 
 def spans_steps(p, spans: float) -> int:

@@ -23,7 +23,7 @@ def test_gains_equal_python_control_lqr(designed):
     lp = linear_plant(p.describe())
     cf = np.array(p.describe()["linear_model"]["C"][0])
     Q = 1.0 * np.outer(cf, cf)
-    R = np.array([[0.03]])
+    R = np.array([[0.1]])  # R_FLOOR: the range does not bind an ideal actuator
     for K in (ct.lqr(lp.A, lp.B, Q, R)[0], ct.lqr(ct.ss(lp.A, lp.B, np.eye(lp.n), 0), Q, R)[0]):
         assert np.max(np.abs(c.K - K)) <= 1e-9 * np.max(np.abs(K))
     # and with a head-displacement weight

@@ -38,11 +38,16 @@ def full_loop_matrix(c):
 
 
 def test_ideal_actuator_gives_the_lqr_gains():
+    """Without a declared bandwidth the ideal actuator has no dynamics: lqr-actuator is lqr at the
+    same weight; with one (the default 10 Hz) it designs on the plant and the low-pass in series."""
     w = welcome_for(plant("frame"))
-    a, b = LQRActuator(), LQR()
+    a, b = LQRActuator(r=0.1), LQR(r=0.1)
     a.reset(w)
     b.reset(w)
     assert a.na == 0 and np.allclose(a.K, b.K, rtol=1e-12)
+    c = LQRActuator()
+    c.reset(welcome_for(plant("frame", bandwidth_hz=10.0)))
+    assert c.na == 2 and c.K.shape == (1, c.lp.n + 2) and np.max(c.E.real) < 0
 
 
 def test_design_estimator_and_full_loop_are_stable(designed):

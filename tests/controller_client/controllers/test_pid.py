@@ -101,10 +101,11 @@ def test_the_old_derivative_is_unstable_on_the_damped_catenary():
 
 def test_no_default_pid_on_the_3mass_model_at_the_head():
     """The head sits on the contact spring against the modal catenary mass (a 14.7 Hz mode with
-    the contact damper only): no candidate loop is stable there; the design says so."""
+    the contact damper only): through the actuator's 10 Hz bandwidth no candidate loop is stable
+    there; the design says so."""
     c = PIDIdeal()
     with pytest.raises(DesignError, match="give kd"):
-        c.reset(welcome_for(plant("head", model="thesis-3mass")))
+        c.reset(welcome_for(plant("head", model="thesis-3mass", bandwidth_hz=10.0)))
 
 
 def test_reference_from_model_or_first_samples():
@@ -167,7 +168,7 @@ def test_pid_ideal_lowers_the_std_with_force_the_filter_sees():
     force's variation mostly below the 20 Hz analysis filter and never at the +-2000 N limit
     (the former kp 20, ki 200 without a bandwidth: 90 % with 91-93 % of its power above 20 Hz)."""
     from plant_server.analysis.effort import hf_share_pct
-    p = plant("head")
+    p = plant("head", bandwidth_hz=10.0)
     s0 = stats(p, run(p, make_controller("passive"))[0])
     Y, U = run(p, make_controller("pid-ideal"))
     s = stats(p, Y)

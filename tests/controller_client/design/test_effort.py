@@ -76,7 +76,7 @@ def test_an_ideal_actuator_keeps_the_floor_and_the_air_spring_raises_the_weight(
     two = make_plant(model="thesis-2mass", catenary="SYT 15/15", speed_kmh=250.0, actuator="frame")
     c = make_controller("lqr")
     c.reset(welcome_for(two))
-    assert c.r == 0.03
+    assert c.r == 0.1  # R_FLOOR (chosen on the trade-off front)
     three = make_plant(model="thesis-3mass", catenary="SYT 15/15", speed_kmh=250.0, actuator="air-spring")
     d = three.describe()
     lp, act = linear_plant(d), actuator_model(d)

@@ -53,7 +53,8 @@ def test_actuator_none_keeps_the_control_but_ignores_it():
 
 
 def test_control_is_clipped_to_its_limits_and_reported():
-    plant = make_plant(model="en50318-2mass", speed_kmh=200.0, actuator="head")
+    plant = make_plant(model="en50318-2mass", speed_kmh=200.0, actuator="head",
+                       actuator_params={"bandwidth_hz": float("inf")})  # the clip, without the low-pass after it
     plant.reset()
     assert plant.step([1e6])[-1] == 2000.0
     assert plant.step([-1e6])[-1] == -2000.0
