@@ -75,13 +75,14 @@ def _dedupe(text: str) -> str:
 
 
 def _reusable(out: Path, scenario_hash: str) -> dict | None:
-    """The summary of a complete earlier run of the very same scenario in `out`, else None."""
+    """The summary of a complete earlier run of the very same scenario in `out`, else None (also
+    for a run stopped between its last step and its analysis: no contact_force block)."""
     try:
         summary = json.loads((out / "summary.json").read_text())
     except (OSError, ValueError):
         return None
     if summary.get("complete") is True and summary.get("scenario_hash") == scenario_hash \
-            and not summary.get("error") and (out / "trace.csv").exists():
+            and not summary.get("error") and "contact_force" in summary and (out / "trace.csv").exists():
         return summary
     return None
 
