@@ -166,12 +166,12 @@ def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: s
             a.axhline(0.0, color="k", lw=0.8)
             a.set_xlabel("speed [km/h]")
             a.set_ylabel(what)
-        ax.set_title(f"{title}, {kind}: std reduction (solid 20 Hz low-pass, dashed unfiltered, "
+        ax.set_title(f"{kind}: contact-force std reduction\n(solid: 20 Hz low-pass, dashed: unfiltered, "
                      "red ring: flagged HF)", fontsize=8)
-        ax_h.set_title(f"{title}, {kind}: head peak-to-peak reduction", fontsize=8)
+        ax_h.set_title(f"{kind}: head peak-to-peak reduction", fontsize=8)
         if lines:
             legend_beside(ax, fontsize=7, ncol=2 if len(lines) > 8 else 1)
-    return save_png(fig, Path(path))
+    return save_png(fig, Path(path), context=f"{title}: reductions against passive")
 
 
 def study_figures(rows: Sequence[Mapping], out: Path, baseline: str = "passive") -> list[tuple[str, str]]:

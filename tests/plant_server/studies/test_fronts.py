@@ -57,6 +57,7 @@ def test_a_bad_sweep_says_what_is_wrong(tmp_path, sweep, words):
         load_study([f])
 
 
+@pytest.mark.processes
 def test_a_real_sweep_gives_a_monotone_effort_front(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(SWEEP)
