@@ -24,7 +24,8 @@ from plant_server.models.fe.initial import Design, central_compliance, design_st
 
 NEWMARK_BETA, NEWMARK_GAMMA = 0.25, 0.5
 
-__all__ = ["FEModel", "Side", "fe_model", "newmark_constants", "NEWMARK_BETA", "NEWMARK_GAMMA"]
+__all__ = ["FEModel", "Side", "fe_model", "newmark_constants", "bandwidth", "upper_band", "NEWMARK_BETA",
+           "NEWMARK_GAMMA"]
 
 
 def newmark_constants(h: float, beta: float = NEWMARK_BETA, gamma: float = NEWMARK_GAMMA) -> tuple:
@@ -45,12 +46,8 @@ class Side:
 
     def __init__(self, S: sp.spmatrix, d_cw: np.ndarray, d_up: np.ndarray):
         self.n = S.shape[0]
-        P = sp.coo_matrix(S)
-        bw = int(np.max(np.abs(P.row - P.col)))
-        ab = np.zeros((bw + 1, self.n))
-        up = P.row <= P.col
-        np.add.at(ab, (bw + P.row[up] - P.col[up], P.col[up]), P.data[up])
-        self.chol, info = lapack.dpbtrf(ab)
+        bw = bandwidth(S)
+        self.chol, info = lapack.dpbtrf(upper_band(S, bw))
         if info != 0:
             raise ValueError(f"the catenary matrix is not positive definite (pbtrf info {info})")
         self.bandwidth = bw
@@ -67,6 +64,22 @@ class Side:
         if info != 0:
             raise RuntimeError(f"pbtrs failed (info {info})")
         return x
+
+
+def bandwidth(A: sp.spmatrix) -> int:
+    P = sp.coo_matrix(A)
+    return int(np.max(np.abs(P.row - P.col))) if P.nnz else 0
+
+
+def upper_band(A: sp.spmatrix, bw: int) -> np.ndarray:
+    """A symmetric matrix's upper band in LAPACK's storage: ab[bw + i - j, j] = A[i, j], i <= j."""
+    P = sp.coo_matrix(A)
+    ab = np.zeros((bw + 1, A.shape[0]))
+    up = P.row <= P.col
+    if np.any(P.col[up] - P.row[up] > bw):
+        raise ValueError(f"the matrix is wider than bandwidth {bw}")
+    np.add.at(ab, (bw + P.row[up] - P.col[up], P.col[up]), P.data[up])
+    return ab
 
 
 class FEModel:

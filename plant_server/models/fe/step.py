@@ -27,10 +27,12 @@ from __future__ import annotations
 import numpy as np
 
 from plant_server.models.pantograph.chain import Chain
+from plant_server.models.fe.kernel import StepKernel
 from plant_server.models.fe.model import NEWMARK_GAMMA, FEModel, newmark_constants
 from plant_server.models.pantograph.linearize import mck_matrices
 
 MAX_PASSES = 30
+_NO_SLACK, _NO_C = np.zeros(0, dtype=np.int64), np.zeros(0)
 
 __all__ = ["CoupledStepper", "MAX_PASSES"]
 
@@ -38,7 +40,7 @@ __all__ = ["CoupledStepper", "MAX_PASSES"]
 class CoupledStepper:
     """State and step of the FE catenary + pantograph chain (coordinates of pantograph/chain.py)."""
 
-    def __init__(self, model: FEModel, chain: Chain, h: float, slack: bool):
+    def __init__(self, model: FEModel, chain: Chain, h: float, slack: bool, compiled: bool | None = None):
         if chain.modal:
             raise ValueError("a pantograph set with a modal catenary mass (thesis-3mass) models the catenary "
                              "itself; on the FE catenary use its pantograph without it (e.g. thesis-2mass)")
@@ -49,9 +51,12 @@ class CoupledStepper:
         al, be = model.alpha, model.beta
         self._cm = (a0 + al * a1, a2 + al * a4, a3 + al * a5)  # M (..) terms of b, C = al M + be K
         self._ck = (be * a1, be * a4, be * a5)
+        self.kernel = StepKernel(model, self.side, self.h, self._cm, self._ck, compiled)
+        self._w = (self.h * (1.0 - NEWMARK_GAMMA), self.h * NEWMARK_GAMMA)
         Mp, Cp, Kp, bu = mck_matrices(chain, 0.0)  # k_cat = 0: no contact spring inside
         self.Mp, self.Cp, self.Kp, self.bu = Mp, Cp, Kp, bu
         self.Sp = Kp + a0 * Mp + a1 * Cp
+        self._Sp_inv = np.linalg.inv(self.Sp)  # the common case's pantograph block (no stop engaged)
         m, hd = chain.n_q, chain.n_bodies - 1
         self.m, self.head = m, hd
         self.e_head = np.eye(m)[hd]
@@ -66,7 +71,6 @@ class CoupledStepper:
         self.n, self.nd = model.n, nd
         self.on, self.slack, self.sigma = False, np.zeros(nd, dtype=bool), self._no_stop
         self.passes_max, self.unconverged = 0, 0
-        self._rhs = np.zeros((model.n, 2), order="F")
         self.reset_state()
 
     def reset_state(self):
@@ -120,6 +124,31 @@ class CoupledStepper:
         return r
 
     # -- the small system ----------------------------------------------------------
+    def _solve_common(self, bq, r, u0, G, gi, gv, h0):
+        """The small system in its common active set -- contact closed, every dropper taut, no
+        stop engaged -- by the Schur complement on the pantograph block (Sp^-1 once per run):
+        q = Sp^-1 (bq - r F), F from the contact row. None when the answer leaves that set (then
+        _solve_small iterates from it as always). The same equations as _solve_small's pass in
+        that set, a few small products instead of assembling and factorising its matrix."""
+        model, kc = self.model, self.kc
+        gG = float(gv @ G[gi])
+        gu0 = float(gv @ u0[gi])
+        Pi = self._Sp_inv
+        Pr, Pb = Pi @ r, Pi @ bq
+        gap = self.pen0 - h0 - gu0
+        F = (kc * gap + kc * float(r @ Pb)) / (1.0 + kc * gG + kc * float(r @ Pr))
+        q = Pb - Pr * F
+        if float(r @ q) + gap - gG * F <= 0.0:
+            return None
+        if self.slack_on:
+            gZ = gv @ self.side.Z[gi]
+            if np.any(model.N0 + model.kd * ((u0[model.d_up] - u0[model.d_cw]) + gZ * F) < 0.0):
+                return None
+        if self.chain.ks and self._stop_sides(q) != self._no_stop:
+            return None
+        self.passes_max = max(self.passes_max, 1)
+        return q, F, _NO_SLACK, _NO_C, 0.0
+
     def _solve_small(self, side, Sp, bq, r, u0, G, gi, gv, h0):
         model, kc, m = self.model, self.kc, self.m
         kd = model.kd
@@ -186,32 +215,21 @@ class CoupledStepper:
     # -- one Newmark step --------------------------------------------------------------
     def step(self, x1: float, y1: float, f_ext1: np.ndarray) -> None:
         """Advance h to the state at contact position x1 (stagger y1) under forces f_ext1."""
-        model, side = self.model, self.side
+        model, side, kern = self.model, self.side, self.kernel
         a0, a1, a2, a3, a4, a5 = self.c
-        u, v, a = self.u, self.v, self.a
-        cm, ck = self._cm, self._ck
-        b = model.M @ (cm[0] * u + cm[1] * v + cm[2] * a)
-        if ck[0]:
-            b += model.K @ (ck[0] * u + ck[1] * v + ck[2] * a)
         gi, gv, h0 = model.contact_vector(x1)
-        rhs = self._rhs
-        rhs[:, 0] = b
-        rhs[:, 1] = 0.0
-        rhs[gi, 1] = gv
-        X = side.solve(rhs)
-        u0, G = X[:, 0], X[:, 1]
+        kern.predict(self.u, self.v, self.a, gi, gv)
         q, qd, qdd = self.q, self.qd, self.qdd
         bq = f_ext1 + self.Mp @ (a0 * q + a2 * qd + a3 * qdd) + self.Cp @ (a1 * q + a4 * qd + a5 * qdd)
-        q1, F, s, c, f_stop = self._solve_small(side, self.Sp, bq, self.r_vec(y1), u0, G, gi, gv, h0)
-        u1 = u0 + G * F
-        if s.size:
-            u1 += side.Z[:, s] @ c
-        w0, w1 = self.h * (1.0 - NEWMARK_GAMMA), self.h * NEWMARK_GAMMA
-        a_new = a0 * (u1 - u) - a2 * v - a3 * a
-        self.v = v + w0 * a + w1 * a_new
-        self.u, self.a = u1, a_new
+        r = self.r_vec(y1)
+        common = self.on and self.sigma == self._no_stop and not self.slack.any()
+        out = self._solve_common(bq, r, kern.u0, kern.G, gi, gv, h0) if common else None
+        if out is None:
+            out = self._solve_small(side, self.Sp, bq, r, kern.u0, kern.G, gi, gv, h0)
+        q1, F, s, c, f_stop = out
+        w0, w1 = self._w
+        kern.update(self.u, self.v, self.a, F, s, c, a0, a2, a3, w0, w1)
         qdd1 = a0 * (q1 - q) - a2 * qd - a3 * qdd
         self.qd = qd + w0 * qdd + w1 * qdd1
         self.q, self.qdd = q1, qdd1
         self.F, self.f_stop = F, f_stop
-

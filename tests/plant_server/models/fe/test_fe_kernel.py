@@ -1,0 +1,97 @@
+"""The FE step's compiled kernel (models/fe/_fekernel.c) against its numpy/LAPACK twin
+(models/fe/kernel.py) and against a direct solve: the same equations, so the same answers to
+rounding, on the EN 50318 catenary at 300 km/h (slack droppers, contact loss), and the common
+active set's Schur path against the general small system."""
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from plant_server.models.fe import kernel
+from plant_server.models.fe.step import CoupledStepper
+from plant_server.plants.fe import make_fe_plant
+
+NEEDS_BUILD = shutil.which("cc") is not None or shutil.which("gcc") is not None
+NEEDS_COMPILED = pytest.mark.skipif(kernel._C is None, reason="plant_server.models.fe._fekernel was not built (no C compiler)")
+
+
+def _plant(compiled=None):
+    p = make_fe_plant(model="en50318-2mass", catenary="fe:en50318", speed_kmh=300.0)
+    if compiled is not None:
+        p.stepper = CoupledStepper(p.model, p.chain, p.h, p.model.p["slack_droppers"], compiled=compiled)
+        p.reset()
+    return p
+
+
+def test_the_compiled_kernel_is_built_where_there_is_a_compiler():
+    if not NEEDS_BUILD:
+        pytest.skip("no C compiler on this machine: the numpy twin runs")
+    if os.environ.get("PANTOCOSIM_PURE_PYTHON") == "1":
+        assert kernel.IMPLEMENTATION == "python"
+        return
+    assert kernel._C is not None, "pip install -e . should have built plant_server.models.fe._fekernel (setup.py)"
+    assert kernel.IMPLEMENTATION == "compiled"
+
+
+@NEEDS_COMPILED
+def test_compiled_and_numpy_kernels_give_the_same_run():
+    """2000 steps (0..167 m at 300 km/h: droppers going slack, the contact force 40 N std): the
+    two kernels round differently, nothing else. Bounds far below what a trace shows (1e-3 N)."""
+    a, b = _plant(True), _plant(False)
+    worst_f = worst_u = 0.0
+    slack_steps = 0
+    for _ in range(2000):
+        ya, yb = a.step([0.0]), b.step([0.0])
+        worst_f = max(worst_f, abs(ya[2] - yb[2]))
+        worst_u = max(worst_u, float(np.max(np.abs(a.stepper.u - b.stepper.u))))
+        slack_steps += bool(a.stepper.slack.any())
+    assert slack_steps > 100, "the run should exercise slack droppers"
+    assert worst_f < 1e-6, f"contact force differs by {worst_f} N"
+    assert worst_u < 1e-10, f"catenary displacement differs by {worst_u} m"
+
+
+@NEEDS_COMPILED
+@pytest.mark.parametrize("x", [0.05, 0.4, 100.3, 299.9, 599.5])
+def test_predict_is_the_direct_solve_of_the_newmark_system(x):
+    """u0 = S^-1 (M wm + K wk) and G = S^-1 g(x) as LAPACK's pbtrs gives them, at the ends of
+    the model too (where G's window meets the first or last row)."""
+    p = _plant(True)
+    for _ in range(300):
+        p.step([0.0])
+    st, m = p.stepper, p.model
+    k = st.kernel
+    u, v, a = st.u.copy(), st.v.copy(), st.a.copy()
+    gi, gv, _ = m.contact_vector(x)
+    k.predict(u, v, a, gi, gv)
+    cm, ck = k.cm, k.ck
+    b = m.M @ (cm[0] * u + cm[1] * v + cm[2] * a) + m.K @ (ck[0] * u + ck[1] * v + ck[2] * a)
+    rhs = np.zeros(m.n)
+    rhs[gi] = gv
+    u0, G = st.side.solve(b), st.side.solve(rhs)
+    assert np.max(np.abs(k.u0 - u0)) <= 1e-12 * np.max(np.abs(u0))
+    assert np.max(np.abs(k.G - G)) <= 1e-12 * np.max(np.abs(G))
+    lo, hi = k._win
+    assert hi - lo < m.n // 10, "G is computed on a window around the contact point"
+
+
+def test_the_common_active_set_path_is_the_general_small_system():
+    """_solve_common (Schur complement, contact closed, droppers taut, no stop) and
+    _solve_small's pass in that set solve the same equations."""
+    p = _plant()
+    st = p.stepper
+    for _ in range(50):
+        p.step([0.0])
+    assert st.on and not st.slack.any()
+    x1 = p.speed.position(p.t + p.dt)
+    gi, gv, h0 = p.model.contact_vector(x1)
+    st.kernel.predict(st.u, st.v, st.a, gi, gv)
+    a0, a1, a2, a3, a4, a5 = st.c
+    q, qd, qdd = st.q, st.qd, st.qdd
+    bq = p._forces(p.t + p.dt, 0.0) + st.Mp @ (a0 * q + a2 * qd + a3 * qdd) + st.Cp @ (a1 * q + a4 * qd + a5 * qdd)
+    r = st.r_vec(0.1)
+    fast = st._solve_common(bq, r, st.kernel.u0, st.kernel.G, gi, gv, h0)
+    general = st._solve_small(st.side, st.Sp, bq, r, st.kernel.u0, st.kernel.G, gi, gv, h0)
+    assert fast is not None
+    np.testing.assert_allclose(fast[0], general[0], rtol=1e-12, atol=1e-15)
+    assert abs(fast[1] - general[1]) <= 1e-10 * abs(general[1])
