@@ -56,7 +56,7 @@ def build_plant(sc: Scenario):
     try:
         if p.catenary.startswith("fe:"):
             from .plants.fe import make_fe_plant
-            return make_fe_plant(**kwargs)
+            return make_fe_plant(**kwargs, duration=sc.n_steps * sc.run.dt)  # sized to the run
         from .plants.lumped import make_plant
         return make_plant(**kwargs)
     except (ValueError, KeyError, FileNotFoundError) as e:

@@ -50,7 +50,7 @@ INTEGRATOR = "newmark-average-acceleration"
 FE_ACTUATORS = ("none", "frame", "head")  # the air-spring's own dynamics are not integrated here
 END_TOLERANCE = 1.0  # m the contact point may run past the model's last anchor (a last step)
 
-__all__ = ["FEPlant", "make_fe_plant", "INTEGRATOR"]
+__all__ = ["FEPlant", "make_fe_plant", "sized_spans", "INTEGRATOR"]
 
 
 class FEPlant:
@@ -177,12 +177,30 @@ def _plain(v):
     return float(v) if math.isfinite(v) else str(v)
 
 
+def sized_spans(speed, t0: float, duration: float, span: float, default: int) -> int:
+    """Spans an FE model needs so that the contact point stays on it for the whole run: the
+    run's end position (speed profiles included) rounded up to whole spans, at least `default`
+    (the catenary's own: the EN 50318 case's 10 spans of 60 m end exactly where its 600 m run
+    does). The waves need no more at the ends than the default gives them: the start is
+    anchored where the run starts and its first spans are outside the evaluation window
+    (analysis.skip_spans), and the last span is past the window's end too."""
+    x_end = max(speed.position(t0 + duration), speed.position(t0))
+    need = math.ceil(x_end / span - 1e-9)
+    if need > 100:
+        raise ValueError(f"the run covers {x_end:.0f} m: {need} spans of {span:g} m, more than the FE "
+                         "plant's 100; shorten run.duration or split the run")
+    return max(int(default), need)
+
+
 def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: dict | None = None,
                   direction: str = "closed", preload: float | None = None, speed_kmh: float | None = None,
                   speed_profile=None, actuator: str = "frame", overrides: dict | None = None,
                   dt: float = 1e-3, substeps: int = 1, t0: float = 0.0, x0: float = 0.0,
-                  actuator_params: dict | None = None) -> FEPlant:
-    """make_plant's keywords for an 'fe:<name>' catenary; ValueError says what is not allowed."""
+                  actuator_params: dict | None = None, duration: float | None = None) -> FEPlant:
+    """make_plant's keywords for an 'fe:<name>' catenary; ValueError says what is not allowed.
+
+    duration (s, the run's): without `spans` in catenary_params, the model gets as many spans
+    as the run's distance needs (sized_spans), never fewer than the catenary's default."""
     if not isinstance(catenary, str) or not catenary.startswith("fe:"):
         raise ValueError(f"the FE plant needs catenary 'fe:<name>', got {catenary!r}")
     if actuator not in FE_ACTUATORS:
@@ -195,6 +213,11 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
     overrides = check_run_args(direction=direction, dt=dt, substeps=substeps, t0=t0, x0=x0,
                                overrides=overrides, preload=preload)
     p = fe_catenary_params(catenary, catenary_params)
+    speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))
+    if duration is not None and "spans" not in (catenary_params or {}):
+        spans = sized_spans(speed, float(t0), float(duration), p["span"], p["spans"])
+        if spans != p["spans"]:
+            p = fe_catenary_params(catenary, {**(catenary_params or {}), "spans": spans})
     params = choose_preload(load_params(model, overrides), preload, catenary)
     if params.modal:
         raise ValueError(f"pantograph {params.name!r} carries a modal catenary mass (a lumped catenary "
@@ -202,7 +225,6 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
     fem = fe_model(p)
     if not 0.0 <= x0 < fem.length:
         raise ValueError(f"x0 = {x0} m must lie on the FE catenary, 0..{fem.length:g} m")
-    speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))
     chain = build_chain(params, actuator=actuator, k_mean=fem.k_mean, direction=direction,
                         v_ref=speed.velocity(float(t0)))
     return FEPlant(params=params, chain=chain, model=fem, speed=speed, catenary_name=catenary,

@@ -2,6 +2,7 @@
 (models/fe/kernel.py) and against a direct solve: the same equations, so the same answers to
 rounding, on the EN 50318 catenary at 300 km/h (slack droppers, contact loss), and the common
 active set's Schur path against the general small system."""
+import math
 import os
 import shutil
 
@@ -95,3 +96,31 @@ def test_the_common_active_set_path_is_the_general_small_system():
     assert fast is not None
     np.testing.assert_allclose(fast[0], general[0], rtol=1e-12, atol=1e-15)
     assert abs(fast[1] - general[1]) <= 1e-10 * abs(general[1])
+
+
+def test_an_fe_model_is_sized_to_the_run():
+    """Without catenary_params.spans the model covers the run's distance (issue: a 725 m run on
+    10 spans of 60 m left the model at 601 m); the default stays where it covers the run."""
+    from plant_server.models.speed import make_speed
+    from plant_server.plants.fe import sized_spans
+
+    v = make_speed(300.0, None, 0.0, 0.0)
+    assert sized_spans(v, 0.0, 600.0 / (300 / 3.6), 60.0, 10) == 10      # EN 50318: 600 m, 10 spans
+    assert sized_spans(v, 0.0, 725.0 / (300 / 3.6), 60.0, 10) == 13      # the thesis cases' 725 m
+    profile = make_speed(None, [[0.0, 100.0], [10.0, 300.0]], 0.0, 0.0)  # accelerating: 555.6 m in 10 s
+    assert sized_spans(profile, 0.0, 12.0, 60.0, 3) == math.ceil((555.6 + 2 * 300 / 3.6) / 60.0)
+    with pytest.raises(ValueError, match="more than the FE plant's 100"):
+        sized_spans(v, 0.0, 3600.0, 60.0, 10)
+    # a run that ends 1.2 spans past the default model: the plant is built with 12 spans and the
+    # contact point reaches the run's end on it
+    x0 = 590.0
+    duration = 80.0 / (300 / 3.6)
+    p = make_fe_plant(model="en50318-2mass", catenary="fe:en50318", speed_kmh=300.0, x0=x0, duration=duration)
+    assert p.model.mesh.spans == 12
+    steps = int(round(duration / p.dt))
+    for _ in range(steps):
+        y = p.step([0.0])
+    assert y[0] == pytest.approx(670.0, abs=0.05) and y[2] > 0.0
+    pinned = make_fe_plant(model="en50318-2mass", catenary="fe:en50318", speed_kmh=300.0,
+                           catenary_params={"spans": 10}, duration=duration * 10)
+    assert pinned.model.mesh.spans == 10  # given spans are the user's: kept (and checked as before)
