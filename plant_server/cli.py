@@ -164,6 +164,8 @@ def _print_summary(res, label: str) -> None:
               f"max {_num(lat['max'])} µs; {rt['overruns']} overrun(s)")
     for line in _statistics_lines(s):
         print(line)
+    if validity := s.get("validity"):
+        print(f"warning: {validity['warning']}", file=sys.stderr)
     _print_segments(s)
     for p in s.get("periods") or []:  # a speed-profile run: statistics per steady-speed period
         print(f"  steady {p.get('speed_kmh', 0):5.0f} km/h, t {p.get('t_start', 0):6.1f}–{p.get('t_end', 0):6.1f} s: "
@@ -252,6 +254,8 @@ def _report(args) -> int:
     print(f"{args.dir}: {s.get('last_complete_step')} last complete step, complete={s.get('complete')}")
     for line in _statistics_lines(s):
         print(line)
+    if validity := s.get("validity"):
+        print(f"warning: {validity['warning']}", file=sys.stderr)
     _print_segments(s)
     return EXIT_OK
 

@@ -27,6 +27,7 @@ from plant_server.analysis.periods import steady_periods
 from plant_server.analysis.segments import segment_blocks, shadow_blocks
 from plant_server.analysis.spectra import band_rms, passing_bands, passing_frequencies, spectrum, window_enbw
 from plant_server.analysis.uplift import support_uplift
+from plant_server.analysis.validity import lumped_validity
 from plant_server.analysis.window import evaluation_window
 
 __all__ = ["per_span", "analyse", "jsonable"]
@@ -271,5 +272,9 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
                 filter_hz=filter_hz)
         except ValueError as exc:
             notes.append(f"no steady periods: {exc}")
+    v_col = _col(trace, "v")
+    v_max = float(np.nanmax(v_col)) * 3.6 if v_col is not None and v_col.size else plant.get("speed_kmh")
+    if validity := lumped_validity(plant.get("model"), v_max):
+        result["validity"] = validity
     result["notes"] = notes
     return jsonable(result)

@@ -17,6 +17,7 @@ SUMMARY_SHAPE: dict = {
     **{k: OPEN for k in ("controllers", "segments", "periods", "shadows", "plots", "notes", "bands", "roll",
                          "realtime")},  # realtime: {factor, lateness_us: {p50, p99, max}, overruns} or null
     "step_time_us": ("p50", "p99", "max"),
+    "validity": ("wave_speed_kmh", "speed_kmh", "ratio", "limit", "warning"),  # a lumped run near the wave speed
     "contact_force": _STATS, "contact_force_unfiltered": _STATS,
     "head": ("span_index", "pp_per_span", "pp_max", "pp_mean", "mean", "std", "max", "min"),
     "passing": ("speed_m_s", "speed_kmh", "span_m", "span_hz", "harmonics_hz", "n_droppers", "dropper_spacing_m",

@@ -37,7 +37,7 @@ import numpy as np
 from plant_server.models.presag import DESIGN_FORCE, presag_for_design_force
 
 __all__ = ["AnalyticCatenary", "TabulatedCatenary", "catenary_from_name", "stagger", "FE_NAMES",
-           "wire_impedance", "merge_params", "ALTERNATIVES"]
+           "wire_impedance", "wave_speed", "merge_params", "ALTERNATIVES"]
 
 FE_NAMES = ("SYT 7.0/9.8", "SYT 15/15")
 ANALYTIC_KEYS = ("k0", "alpha", "span", "zigzag", "presag", "presag_design_force", "damping")
@@ -63,6 +63,11 @@ def wire_impedance(tension: float, mass_per_length: float) -> float:
     """2 sqrt(T rho) [N s/m]: the force per unit vertical speed a point load meets on a long
     tensioned wire (a wave leaves each way, each with impedance sqrt(T rho))."""
     return 2.0 * math.sqrt(tension * mass_per_length)
+
+
+def wave_speed(tension: float, mass_per_length: float) -> float:
+    """sqrt(T / rho) [m/s]: the speed of transverse waves on a tensioned wire."""
+    return math.sqrt(tension / mass_per_length)
 
 
 def stagger(x: float, span: float, zigzag: float) -> tuple[float, float]:
@@ -143,7 +148,7 @@ class TabulatedCatenary:
     kind = "tabulated"
 
     def __init__(self, span, x, k, w, zigzag: float = 0.3, name: str = "tabulated", damping: float = 0.0,
-                 presag_design_force: float | None = None):
+                 presag_design_force: float | None = None, wave_speed: float | None = None):
         x, k, w = (np.asarray(a, dtype=float) for a in (x, k, w))
         span, zigzag = float(span), float(zigzag)
         if not (x.ndim == 1 and x.shape == k.shape == w.shape and x.size >= 2):
@@ -162,6 +167,7 @@ class TabulatedCatenary:
             x, k, w = np.r_[0.0, x], np.r_[np.interp(span, x, k), k], np.r_[np.interp(span, x, w), w]
         self.span, self.zigzag, self.name = span, zigzag, name
         self.damping, self.presag_design_force = float(damping), presag_design_force
+        self.wave_speed = None if wave_speed is None else float(wave_speed)  # contact wire's, m/s (validity.py)
         self.x, self.k, self.w = x, k, w
         self._xs, self._ks, self._ws = x.tolist(), k.tolist(), w.tolist()
         dx = np.diff(x)
@@ -211,7 +217,7 @@ class TabulatedCatenary:
         return {"kind": self.kind, "name": self.name, "span": self.span, "k_mean": self.k_mean,
                 "zigzag": self.zigzag, "k_min": float(self.k.min()), "k_max": float(self.k.max()),
                 "presag_max": float(-self.w.min()), "damping": self.damping,
-                "presag_design_force": self.presag_design_force, "x": xs, "k": ks,
+                "presag_design_force": self.presag_design_force, "wave_speed": self.wave_speed, "x": xs, "k": ks,
                 "w": [self.at(x)[1] for x in xs]}
 
 
@@ -249,6 +255,7 @@ def catenary_from_name(name: str, params_override: dict | None = None):
     zigzag = float(static.params.get("zigzag", 0.3))
     try:
         return TabulatedCatenary(static.span, static.x, static.k, static.w, zigzag, name=name,
-                                 damping=float(damping), presag_design_force=design_force)
+                                 damping=float(damping), presag_design_force=design_force,
+                                 wave_speed=wave_speed(static.params["contact_tension"], static.params["contact_mass"]))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"catenary {name!r}: {exc}") from None

@@ -25,7 +25,7 @@ __all__ = ["build_report", "read_summary", "trace_sha256", "ANALYSIS_KEYS", "PLO
 PLOTS_DIR = "plots"
 
 ANALYSIS_KEYS = ("contact_force", "contact_force_unfiltered", "head", "roll", "catenary", "bands",
-                 "passing", "window", "en50318", "periods", "notes", "segments", "shadows")
+                 "passing", "window", "en50318", "periods", "notes", "segments", "shadows", "validity")
 TRACE_COLUMNS = ("k", "t", "x", "v", "contact_force", "in_contact", "z_head", "roll",
                  "z_frame", "control_force", "uplift_support", "controller")
 
