@@ -55,10 +55,10 @@ from pathlib import Path
 import msgpack
 
 from protocol.endpoints import Endpoint
-from protocol.errors import ConfigError, ConnectError, PeerClosed, PeerTimeout
+from protocol.errors import ConnectError, PeerClosed, PeerTimeout
 from protocol.framing import DEFAULT_MAX_FRAME
 # Re-exported: tests and bench/ reach these through this module.
-from protocol.transports.zenoh.config import (CONFIG_ENV, ZENOH_LOGIN_ENV, _free_port, _get, _locator, _z,
+from protocol.transports.zenoh.config import (CONFIG_ENV, ZENOH_LOGIN_ENV, _free_port, _locator, _z,
                                               link_targets, make_config)
 from protocol.transports.zenoh.keys import Ephemeral, announce_tag, token_of_announce, zenoh_login
 from protocol.transports.zenoh.link import ZenohConnection
