@@ -38,7 +38,7 @@ from plant_server.models.catenary import stagger
 from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.build import build_chain
 from plant_server.models.fe.model import NEWMARK_BETA, NEWMARK_GAMMA, FEModel, fe_model
-from plant_server.models.fe.params import fe_catenary_params
+from plant_server.models.fe.params import EN50318, fe_catenary_params
 from plant_server.models.fe.step import CoupledStepper
 from plant_server.models.pantograph.linearize import linear_model
 from plant_server.models.pantograph.params import PantographParams, load_params
@@ -57,9 +57,11 @@ class FEPlant:
     """Pantograph chain + dynamic FE catenary, stepped at dt (substeps Newmark steps)."""
 
     def __init__(self, *, params: PantographParams, chain: Chain, model: FEModel, speed, catenary_name: str,
-                 direction: str, dt: float, substeps: int, t0: float, x0: float, bandwidth=None):
+                 direction: str, dt: float, substeps: int, t0: float, x0: float, bandwidth=None,
+                 catenary_rules: dict | None = None):
         self.params, self.chain, self.model, self.speed = params, chain, model, speed
         self._bw = bandwidth if chain.act_body >= 0 else None  # models/bandwidth.py
+        self.catenary_rules = dict(catenary_rules or {})  # the parameter set's, as applied (apply_catenary_rules)
         self.catenary_name, self.direction = catenary_name, direction
         self.dt, self.substeps, self.t0, self.x0 = dt, substeps, t0, x0
         self.h = dt / substeps
@@ -147,6 +149,7 @@ class FEPlant:
             "dropper_lengths": [float(v) for v in model.design.dropper_length[central]],  # central span
             "dropper_tensions": [float(v) for v in model.N0[central]],
             "presag_m": float(p["presag_m"]), **model.table(),
+            "parameter_set_rules": self.catenary_rules,
             "parameters": {k: _plain(v) for k, v in p.items() if k != "dropper_positions"},
             "fe": {"elements": "Hermite tensioned Euler-Bernoulli beams (CW, MW), string (stitch), bars "
                                "(droppers" + (", slack in compression)" if p["slack_droppers"] else ")"),
@@ -212,13 +215,14 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
     bandwidth = make_bandwidth(actuator_params, dt) if actuator != "none" else None
     overrides = check_run_args(direction=direction, dt=dt, substeps=substeps, t0=t0, x0=x0,
                                overrides=overrides, preload=preload)
+    params = choose_preload(load_params(model, overrides), preload, catenary)
+    catenary_params, rules = apply_catenary_rules(catenary, dict(params.catenary_rules), catenary_params)
     p = fe_catenary_params(catenary, catenary_params)
     speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))
     if duration is not None and "spans" not in (catenary_params or {}):
         spans = sized_spans(speed, float(t0), float(duration), p["span"], p["spans"])
         if spans != p["spans"]:
             p = fe_catenary_params(catenary, {**(catenary_params or {}), "spans": spans})
-    params = choose_preload(load_params(model, overrides), preload, catenary)
     if params.modal:
         raise ValueError(f"pantograph {params.name!r} carries a modal catenary mass (a lumped catenary "
                          "model); on an FE catenary use the pantograph without it, e.g. thesis-2mass")
@@ -229,4 +233,34 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
                         v_ref=speed.velocity(float(t0)))
     return FEPlant(params=params, chain=chain, model=fem, speed=speed, catenary_name=catenary,
                    direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0),
-                   bandwidth=bandwidth)
+                   bandwidth=bandwidth, catenary_rules=rules)
+
+
+# The lumped catenary's dashpot (damping [N s/m], or damping_factor times the wire's impedance
+# 2 sqrt(T rho)) stands in for the energy the waves carry away from the contact point; the FE
+# catenary carries those waves itself (and has its own Rayleigh damping).
+_DASHPOT_REASON = ("the lumped catenary's dashpot stands in for the waves the FE catenary carries itself "
+                   "(its own damping is Rayleigh's, catenary_params.damping_ratio)")
+
+
+def apply_catenary_rules(catenary: str, rules: dict, catenary_params: dict | None) -> tuple[dict, dict]:
+    """A parameter set's [catenary] rules on an FE catenary: (catenary_params to build it with,
+    what was applied and what not, with the reason -- describe()'s catenary.parameter_set_rules).
+    The scenario's own catenary_params win, as on the lumped plant. The pre-sag rules apply on
+    the SYT catenaries; fe:en50318's pre-sag is the standard's, so a set that would change it
+    is refused."""
+    given = dict(catenary_params or {})
+    applied, skipped = {}, {}
+    for key, value in rules.items():
+        if key in given or (key in ("presag", "presag_design_force") and
+                            ({"presag", "presag_design_force"} & set(given))):
+            skipped[key] = "the scenario's plant.catenary_params gives it"
+        elif key in ("damping", "damping_factor"):
+            skipped[key] = _DASHPOT_REASON
+        elif catenary.removeprefix("fe:") == EN50318:
+            raise ValueError(f"the parameter set's catenary rule {key} = {value:g} would change {catenary}'s "
+                             "pre-sag, which is the EN 50318 reference model's own; use a parameter set "
+                             "without a [catenary] table on fe:en50318, or run it on a SYT catenary")
+        else:
+            applied[key] = float(value)
+    return {**applied, **given}, ({"applied": applied, "not_applied": skipped} if rules else {})

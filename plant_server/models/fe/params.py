@@ -124,6 +124,8 @@ def fe_catenary_params(name: str, catenary_params: dict | None = None) -> dict:
     name = name.removeprefix("fe:")
     given = dict(catenary_params or {})
     allowed = {*FE_SETTINGS, "rayleigh_alpha", "rayleigh_beta", *WIRE_KEYS}
+    if name in fe_static.known_catenaries():
+        allowed.add(DESIGN_FORCE)  # the SYT catenaries' pre-sag from a design force (models/presag.py)
     unknown = sorted(set(given) - allowed)
     if unknown:
         raise ValueError(f"unknown FE catenary parameter(s) {', '.join(map(repr, unknown))}; "
