@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tomllib
 
@@ -40,6 +41,20 @@ def _parse_value(text: str):
         return text
 
 
+def _params_file(path: str) -> dict:
+    """A JSON object of parameters (ValueError says what is wrong with the file)."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            params = json.load(f)
+    except OSError as e:
+        raise ValueError(f"cannot read it ({e.strerror or e})") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"not JSON: {e}") from None
+    if not isinstance(params, dict):
+        raise ValueError(f"expected a JSON object of parameters, got {type(params).__name__}")
+    return params
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="controller-client", description="Connect a controller to a pantocosim plant server and "
@@ -51,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", help="the name this controller shows to the plant (default: NAME)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="a controller parameter (VALUE read as TOML, else as a string); repeatable")
+    p.add_argument("--params-json", metavar="FILE",
+                   help="controller parameters as one JSON object (values arrive exactly as written: "
+                        "plant-server run hands a scenario's [controller.params] over this way); --set wins")
     p.add_argument("--standby", action="store_true", help="connect without becoming active")
     p.add_argument("--shadow", action="store_true", help="while standby, answer every STATE (recorded only)")
     p.add_argument("--takeover", action="store_true", help="become active at the next step boundary")
@@ -63,7 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    params = {}
+    try:
+        params = _params_file(args.params_json) if args.params_json else {}
+    except ValueError as e:
+        print(f"controller-client: --params-json {args.params_json}: {e}", file=sys.stderr)
+        return EXIT_USAGE
     for item in args.sets:
         key, sep, value = item.partition("=")
         if not sep:

@@ -9,13 +9,12 @@ and stops its controllers itself.
 """
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 from typing import Callable
-
-from plant_server.config.scenario import toml_value
 
 
 def child_env(secret: bytes | None) -> dict:
@@ -38,8 +37,10 @@ class ControllerProcess:
         self.cmd = [sys.executable, "-m", "controller_client", c.spec, "--endpoint", endpoint, "--name", c.name,
                     "--quiet", "--connect-timeout", str(connect_timeout)]
         self.cmd += ["--standby"] * c.standby + ["--shadow"] * c.shadow
-        for key, value in c.params.items():
-            self.cmd += ["--set", f"{key}={toml_value(value)}"]
+        if c.params:  # as JSON in a file: every value arrives exactly (TOML text on --set did not)
+            params_path = out_dir / f"controller-{safe_name(c.name)}.params.json"
+            params_path.write_text(json.dumps(c.params, indent=1, default=str) + "\n", encoding="utf-8")
+            self.cmd += ["--params-json", str(params_path)]
         self.name = c.name
         self.secret = secret
         self.log_path = out_dir / f"controller-{safe_name(c.name)}.log"

@@ -11,6 +11,7 @@ import time
 import unicodedata
 
 MAX_HANDSHAKES = 64        # connections between accept() and WELCOME/REJECT at any moment
+MAX_OBSERVERS = 16         # observer feeds (a thread and a queue each) a run serves at once
 HANDSHAKE_RATE = 100.0     # handshakes started per second, sustained ...
 HANDSHAKE_BURST = 50       # ... after a burst of this many
 PRE_AUTH_FRAME = 4096      # bytes a frame may have before WELCOME (a HELLO is ~100 bytes)

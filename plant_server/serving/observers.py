@@ -6,9 +6,16 @@ it: no lock, no notify on the hot path). When the deque is full the oldest step 
 feed sees the gap in k (steps only ever go forward). An observer that asked for NOTICEs
 (HELLO watch) is told how many steps it lost before the next one it gets; one that did not is
 closed with ERROR too-slow (it cannot be told).
+
+An observer sends nothing after HELLO, so anything it sends (its close, mostly) means it
+left: while idle, a feed waits on its socket instead of sleeping, and a feed that ends takes
+itself out of the run's `Observers` at once. At most MAX_OBSERVERS feeds exist at a time
+(limits.py); a HELLO beyond that is refused with REJECT busy, so churning observers cost the
+run a bounded number of threads, and a slow one costs only its own thread.
 """
 from __future__ import annotations
 
+import select
 import threading
 import time
 from collections import deque
@@ -16,7 +23,9 @@ from typing import Callable
 
 from protocol import errors as E
 from protocol.channel import Channel
-from protocol.messages import Bye, Error, Hello, Notice
+from protocol.messages import Bye, Error, Hello, Notice, Reject
+
+from plant_server.serving.limits import MAX_OBSERVERS
 
 QUEUE_STEPS = 2000  # steps an observer may fall behind before it loses some (2 s at 1 ms)
 SEND_BUFFER = 1 << 16  # bytes the kernel may hold for an observer (TCP): else MBs of lag hide there
@@ -26,9 +35,11 @@ _FINISH_S = 2.0     # how long the end of a run waits for a feed to send what it
 
 class ObserverFeed:
     def __init__(self, channel: Channel, hello: Hello, on_event: Callable[..., None],
-                 capacity: int = QUEUE_STEPS):
+                 capacity: int = QUEUE_STEPS, on_end: Callable[["ObserverFeed"], None] = lambda feed: None):
         self.ch, self.name, self.watch = channel, hello.name, hello.watch
         self.on_event = on_event
+        self.on_end = on_end  # the feed's thread is ending: whoever holds the feed lets go of it
+        self._fd = channel.conn.fileno() if hasattr(channel.conn, "fileno") else None
         self.queue: deque = deque()
         self.capacity = capacity
         if hasattr(channel.conn, "limit_send_buffer"):
@@ -39,8 +50,9 @@ class ObserverFeed:
         self._started = False
         self._bye: Bye | None = None
         self.gone = False
-        self._thread = threading.Thread(target=self._send_loop, name=f"pantocosim-observer-{hello.name}",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._send_loop, name="pantocosim-observer", daemon=True)
+
+    def start(self) -> None:
         self._thread.start()
 
     # --- the stepping loop's thread ---------------------------------------------------
@@ -68,7 +80,9 @@ class ObserverFeed:
                     if self._bye is not None:
                         ch.send(self._bye)
                         return
-                    time.sleep(_POLL_S)
+                    if self._left():
+                        self.on_event("observer_left", name=self.name, dropped=self.dropped)
+                        return
                     continue
                 k, y, u, active = q.popleft()
                 if self._lost_steps(k, active):
@@ -82,6 +96,18 @@ class ObserverFeed:
         finally:
             self.gone = True
             ch.close()
+            self.on_end(self)
+
+    def _left(self) -> bool:
+        """Wait up to _POLL_S for the observer to say something: it only ever leaves (a close,
+        an ERROR). Without a socket to wait on (Zenoh, memory) this is a plain sleep."""
+        if self._fd is None:
+            time.sleep(_POLL_S)
+            return self.ch.conn.closed if hasattr(self.ch.conn, "closed") else False
+        try:
+            return bool(select.select([self._fd], [], [], _POLL_S)[0])
+        except (OSError, ValueError):  # closed under us (the end of the run)
+            return True
 
     def _lost_steps(self, k: int, active: str) -> bool:
         """Tell a watching observer what changed (NOTICE); True when a plain one lost steps."""
@@ -98,3 +124,71 @@ class ObserverFeed:
             self.ch.send(Notice(dropped, active))
             self._active, self._started = active, True
         return False
+
+
+class Observers:
+    """The run's observer feeds. Handshake threads reserve a place (`reserve`, before WELCOME)
+    and add the feed (`add`); a feed that ends removes itself; the stepping loop reads `feeds`
+    (a tuple, replaced whole under the lock, so the loop needs no lock to iterate it)."""
+
+    def __init__(self, on_event: Callable[..., None], limit: int = MAX_OBSERVERS):
+        self.on_event, self.limit = on_event, limit
+        self.feeds: tuple[ObserverFeed, ...] = ()
+        self._lock = threading.Lock()
+        self._reserved = 0
+        self._bye: Bye | None = None  # the run is complete: a feed admitted now gets this at once
+        self._closed = False          # the run ended otherwise: a feed admitted now is closed
+
+    def reserve(self, hello: Hello) -> Reject | None:
+        with self._lock:
+            if len(self.feeds) + self._reserved >= self.limit:
+                return Reject("busy", f"this run already has {self.limit} observers (the most it serves at once); "
+                              "try again when one has left")
+            self._reserved += 1
+            return None
+
+    def release(self) -> None:
+        """A reserved place whose WELCOME could not be delivered."""
+        with self._lock:
+            self._reserved = max(0, self._reserved - 1)
+
+    def add(self, channel: Channel, hello: Hello) -> None:
+        feed = ObserverFeed(channel, hello, self.on_event, on_end=self._remove)
+        with self._lock:
+            self._reserved = max(0, self._reserved - 1)
+            bye, late = self._bye, self._bye is not None or self._closed
+            if not late:
+                self.feeds = self.feeds + (feed,)
+        if late:
+            if bye is not None:  # admitted after the last step: the run's BYE, not a bare close
+                try:
+                    channel.send(bye)
+                except E.PantocosimError:
+                    pass
+            channel.close()
+            return
+        feed.start()
+
+    def _remove(self, feed: ObserverFeed) -> None:
+        with self._lock:
+            self.feeds = tuple(f for f in self.feeds if f is not feed)
+
+    def finish(self, bye: Bye) -> None:
+        """The run is complete: every feed sends what it holds, then BYE; later ones get BYE at once."""
+        with self._lock:
+            self._bye = bye
+            feeds = self.feeds
+        for feed in feeds:
+            if not feed.gone:
+                feed.finish(bye)
+
+    def close(self) -> None:
+        """The run is over, however it ended: close every feed and wait (one deadline) for their threads."""
+        with self._lock:
+            self._closed = True
+            feeds = self.feeds
+        for feed in feeds:
+            feed.ch.close()
+        deadline = time.monotonic() + _FINISH_S
+        for feed in feeds:
+            feed._thread.join(max(0.0, deadline - time.monotonic()))

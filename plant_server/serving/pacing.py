@@ -34,6 +34,13 @@ class Pacer:
         """Step 0's slot is now."""
         self.t0 = self.clock()
 
+    def anchor(self, k: int) -> None:
+        """Step k's slot is now at the earliest, the later ones follow on the schedule: the run
+        calls this after the first answer, which may include a controller's gain design and has
+        the start deadline, so that it does not count against the schedule."""
+        now = self.clock()
+        self.t0 = now - k * self.period if self.t0 is None else max(self.t0, now - k * self.period)
+
     def wait(self, k: int) -> float:
         if self.t0 is None:
             self.start()

@@ -20,7 +20,7 @@ from protocol.transports.base import Listener
 from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
 from plant_server.serving.boundaries import StepBoundaries
-from plant_server.serving.observers import ObserverFeed
+from plant_server.serving.observers import Observers
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
 from plant_server.serving.pacing import Pacer
 from plant_server.serving.roster import Peer, Roster, SwapRequest
@@ -54,14 +54,14 @@ class PlantServer(StepBoundaries):
         self._pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
         self._shadows = Shadows(recorder, options.step_deadline, options.shadow_lag, lambda: self._k)
-        self._observers: tuple[ObserverFeed, ...] = ()  # replaced whole by the handshake threads
+        self.observers = Observers(recorder.event)  # feeds: a tuple, replaced whole under its lock
         self._history: deque = deque(maxlen=max(1, options.history))
         self._timeline: list[dict] = []
         self._k = 0
         self.admission = Admission(
             listener, server_name=options.server_name, token=options.token,
             handshake_timeout=options.handshake_timeout, make_welcome=self._welcome_for,
-            on_admit=self._admit, on_event=recorder.event, on_lost=self.roster.welcome_lost,
+            on_admit=self._admit, on_event=recorder.event, on_lost=self._welcome_lost,
             tap_for=recorder.tap_for, controller_token=options.controller_token)
 
     @property
@@ -79,7 +79,9 @@ class PlantServer(StepBoundaries):
             step_deadline=self.opts.step_deadline, params=dict(self.opts.controller_params))
 
     def _welcome_for(self, hello: Hello) -> Welcome | Reject:
-        if hello.role in ("admin", "observer"):
+        if hello.role == "observer":
+            return self.observers.reserve(hello) or self.welcome(active=False)
+        if hello.role == "admin":
             return self.welcome(active=False)
         if hello.role != "controller":
             return Reject("role", f"role {hello.role!r} is not served by this plant; "
@@ -97,10 +99,16 @@ class PlantServer(StepBoundaries):
             return
         if a.hello.role == "observer":
             a.channel.tap = None  # its handshake is in the wire recording; copies of steps are not
-            self._observers = self._observers + (ObserverFeed(a.channel, a.hello, self.rec.event),)
+            self.observers.add(a.channel, a.hello)
             return
         peer = Peer(a.hello.name, a.channel, a.hello, shadow=a.hello.shadow)
         self.roster.admit(peer, active=a.active)
+
+    def _welcome_lost(self, hello: Hello) -> None:
+        if hello.role == "observer":
+            self.observers.release()
+        else:
+            self.roster.welcome_lost(hello)
 
     # --- the run -------------------------------------------------------------------------
 
@@ -116,8 +124,7 @@ class PlantServer(StepBoundaries):
                 ch.close()  # wakes the admin threads so that admission can join them
             for peer in list(self.roster.peers.values()):
                 peer.channel.close()
-            for feed in self._observers:
-                feed.ch.close()
+            self.observers.close()
             self.admission.stop()
 
     def _await_active(self, k: int, timeout: float) -> None:
@@ -173,6 +180,8 @@ class PlantServer(StepBoundaries):
                 u = active.channel.recv_step(deadline if active is warm else self._first_deadline(),
                                              CONTROL, step=k).values
                 t_got = clock()
+                if warm is None and pacer is not None:
+                    pacer.anchor(k + 1)  # the schedule starts after the run's first answer
                 warm = active
             except (E.TransportError, E.RemoteProtocolError) as e:
                 quiet = t_start - t_got if active is warm and t_got is not None else 0.0  # its wait, not a newcomer's
@@ -183,7 +192,7 @@ class PlantServer(StepBoundaries):
                     self._drop(peer, k, why)
             rec.step(k, y, u)
             hist.append((k, y))
-            for feed in self._observers:  # copies to watchers (serving/observers.py), usually none
+            for feed in self.observers.feeds:  # copies to watchers (serving/observers.py), usually none
                 feed.put(k, y, u, roster.active.name)
             try:
                 y = plant.step(u)
@@ -300,9 +309,7 @@ class PlantServer(StepBoundaries):
         raise RunFailed(f"the plant failed at step {k}: {why}", step=k) from e
 
     def _say_bye(self, n: int, wall: float) -> None:
-        for feed in self._observers:
-            if not feed.gone:
-                feed.finish(Bye("finished", {"steps": n, "wall_s": wall}))
+        self.observers.finish(Bye("finished", {"steps": n, "wall_s": wall}))
         for peer in self._shadows.finish(max(n - 1, 0)):
             self.roster.drop(peer)
             peer.channel.close()

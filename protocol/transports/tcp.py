@@ -115,6 +115,10 @@ class TcpConnection:
             if remaining <= 0:
                 raise PeerTimeout(self._timeout_message(timeout), peer=self.peer)
 
+    def fileno(self) -> int:
+        """The socket's descriptor, to wait on (-1 once closed)."""
+        return self._sock.fileno()
+
     def limit_send_buffer(self, nbytes: int) -> None:
         """Keep at most about `nbytes` queued in the kernel for this peer (Linux doubles it):
         a live view should lose old steps where they are counted, not lag behind in buffers."""
