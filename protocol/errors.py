@@ -77,6 +77,13 @@ class NonFiniteValue(RemoteProtocolError):
     code = "non-finite"
 
 
+class ImplausibleValue(RemoteProtocolError):
+    """A raw+tcp peer's numbers that no controller sends (subnormal, far beyond the control's
+    limits) on the first steps: most likely the wrong byte order. Raised by the raw adapter,
+    never sent as a code on the wire (the raw peer speaks no protocol)."""
+    code = "implausible"
+
+
 class FrameTooLarge(RemoteProtocolError):
     code = "frame-too-large"
 

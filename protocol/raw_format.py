@@ -10,6 +10,7 @@ from __future__ import annotations
 import ipaddress
 import math
 import struct
+import sys
 from dataclasses import dataclass
 
 from .errors import ConfigError, NonFiniteValue
@@ -68,6 +69,25 @@ class RawSettings:
         if "allow" in t:
             t["allow"] = tuple(t["allow"])
         return cls(**t)
+
+
+CHECKED_STEPS = 10       # the first frames of controls checked for plausibility (a wrong byte order shows at once)
+IMPLAUSIBLE_FACTOR = 1e6  # beyond this many times the control's largest limit, no controller meant it
+IMPLAUSIBLE_UNLIMITED = 1e12  # the same bound for a control without finite limits
+
+
+def implausible(u, limits) -> str | None:
+    """Why the controls `u` cannot be what a controller meant, or None. `limits`: (lo, hi) per
+    control. Byte-swapped doubles of ordinary values are subnormal (120.0 -> 1.2e-319) or huge;
+    0.0 is the same either way and is fine."""
+    for i, (v, (lo, hi)) in enumerate(zip(u, limits)):
+        if v != 0.0 and abs(v) < sys.float_info.min:
+            return f"control {i} is {v!r}, a subnormal number"
+        bounds = [abs(x) for x in (lo, hi) if x is not None and math.isfinite(x)]
+        bound = IMPLAUSIBLE_FACTOR * max([1.0, *bounds]) if bounds else IMPLAUSIBLE_UNLIMITED
+        if abs(v) > bound:
+            return f"control {i} is {v!r}, beyond any plausible value (its limits are {lo!r} .. {hi!r})"
+    return None
 
 
 class RawFormat:

@@ -21,6 +21,9 @@ class Peer:
     channel: Channel
     hello: Hello
     shadow: bool = False
+    proven: bool = False      # it has answered a STATE (the loop sets it)
+    displaced: bool = False   # a peer without credentials that never answered, replaced by a newcomer
+    since: float = field(default_factory=time.monotonic)
 
 
 @dataclass(eq=False)
@@ -86,6 +89,22 @@ class Roster:
                 self._claimed = hello.name
                 return True, self.vacancy_step
             return False, 0
+
+    def displace_unproven(self, hello: Hello, older_than: float) -> tuple[Peer, int] | None:
+        """For peers without credentials (raw+tcp): a controller HELLO finds the active place taken
+        by a connection that has not answered in `older_than` s (a silent squatter): the newcomer
+        gets the place, and the old one is returned (with the step the newcomer starts at) to be
+        closed. None when the active one has answered, is young, or a WELCOME is already promised."""
+        with self._lock:
+            old = self.active
+            if (old is None or old.proven or self._claimed is not None or old.name != hello.name
+                    or time.monotonic() - old.since < older_than):
+                return None
+            old.displaced = True
+            del self.peers[old.name]
+            self.active = None
+            self._claimed = hello.name
+            return old, self.vacancy_step if self.vacancy_step is not None else 0
 
     def admit(self, peer: Peer, active: bool) -> None:
         self.inbox.append(("peer", peer, active))

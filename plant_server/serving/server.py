@@ -30,6 +30,7 @@ if TYPE_CHECKING:  # the contract only: plants/ imports the models, which servin
     from plant_server.plants.base import Plant
 
 CONTROL = int(MsgType.CONTROL)
+UNPROVEN_HOLD_S = 1.0  # raw+tcp: how long a connection that never answered holds the controller's place
 
 
 class PlantServer(StepBoundaries):
@@ -87,10 +88,25 @@ class PlantServer(StepBoundaries):
             return Reject("role", f"role {hello.role!r} is not served by this plant; "
                           "connect as a controller, an admin or an observer")
         decision = self.roster.decide(hello)
+        if isinstance(decision, Reject) and getattr(self.listener, "anonymous", False):
+            decision = self._displace(hello) or decision
         if isinstance(decision, Reject):
             return decision
         active, start = decision
         return self.welcome(active=active, start_step=start)
+
+    def _displace(self, hello: Hello) -> tuple[bool, int] | None:
+        """raw+tcp: peers have no credentials, so whoever connects first is not the controller
+        until it answers. A newcomer replaces an active one that has said nothing for
+        UNPROVEN_HOLD_S (a silent squatter); a port probe that closed is dropped by the loop."""
+        got = self.roster.displace_unproven(hello, UNPROVEN_HOLD_S)
+        if got is None:
+            return None
+        old, _ = got
+        self.rec.event("controller_displaced", name=old.name, peer=old.channel.peer,
+                       reason=f"it had not answered in {UNPROVEN_HOLD_S:g} s when another raw peer connected")
+        old.channel.close()  # wakes the loop, which waits for its first answer
+        return True, self._k
 
     def _admit(self, a: Admitted) -> None:
         if a.hello.role == "admin":
@@ -183,7 +199,10 @@ class PlantServer(StepBoundaries):
                 if warm is None and pacer is not None:
                     pacer.anchor(k + 1)  # the schedule starts after the run's first answer
                 warm = active
+                active.proven = True
             except (E.TransportError, E.RemoteProtocolError) as e:
+                if self._unproven_gone(active, k, e):
+                    continue  # a raw peer that never answered (a probe, a squatter): step k waits for the next
                 quiet = t_start - t_got if active is warm and t_got is not None else 0.0  # its wait, not a newcomer's
                 u = self._lost(active, k, y, e, times, quiet)
                 if u is None:
@@ -220,6 +239,26 @@ class PlantServer(StepBoundaries):
             raise RunFailed(f"real time lost at step {k}: it started {late_ms:.2f} ms late, the period is "
                             f"{period_ms:g} ms (realtime factor {pacer.factor:g}); run.overrun = \"warn\" goes on, "
                             "a smaller factor leaves each step more time", step=k)
+
+    def _unproven_gone(self, peer: Peer, k: int, error) -> bool:
+        """raw+tcp: a peer that closed or was displaced before it ever answered was not the
+        controller (a port probe, a silent squatter): drop it and wait for the next one, with the
+        start deadline, instead of ending the run over it."""
+        if peer.proven or not getattr(self.listener, "anonymous", False) or isinstance(error, E.RemoteProtocolError):
+            return False
+        if not peer.displaced and isinstance(error, E.PeerTimeout):
+            return False  # it held the place for the whole start deadline and nobody came
+        self.rec.event("controller_unproven", name=peer.name, peer=peer.channel.peer, step=k,
+                       error=str(error), displaced=peer.displaced)
+        self.roster.drop(peer)
+        peer.channel.close()
+        last = self._timeline[-1] if self._timeline else None
+        if last is not None and last["name"] == peer.name and last["from_step"] == k and last["to_step"] is None:
+            self._timeline.pop()  # it never controlled a step
+        if not peer.displaced:
+            self.roster.open_vacancy(k)
+        self._await_active(k, self._first_deadline())
+        return True
 
     def _first_deadline(self) -> float:
         return max(self.opts.step_deadline, self.opts.start_deadline)

@@ -27,9 +27,9 @@ import time
 from ..auth import auth_tag
 from ..codec import decode, encode, encode_control
 from ..endpoints import Endpoint
-from ..errors import ConfigError, ConnectError, PeerClosed, PeerTimeout, WrongLength
+from ..errors import ConfigError, ConnectError, ImplausibleValue, PeerClosed, PeerTimeout, WrongLength
 from ..messages import PROTOCOL, Bye, Deactivate, Error, Hello, Reject, ServerHello, State, Welcome
-from ..raw_format import RawFormat, RawSettings
+from ..raw_format import CHECKED_STEPS, RawFormat, RawSettings, implausible
 from .tcp import accept_failure
 
 __all__ = ["RawListener", "RawConnection", "is_allowed"]
@@ -107,6 +107,8 @@ class RawConnection:
         self._queue: list[bytes] = []
         self._pending: tuple[int, tuple] | None = None
         self._fmt: RawFormat | None = None
+        self._limits: list[tuple] = []
+        self._checked = 0  # frames of controls checked for plausibility so far
         self._first_step = True
         self.closed = False
 
@@ -135,6 +137,7 @@ class RawConnection:
                                                       f"the plant has {n_u} control(s)")))
             return
         self._fmt = RawFormat(self._settings, len(m.measurements), n_u)
+        self._limits = [(c.lo, c.hi) for c in m.controls]
 
     def recv(self, timeout: float) -> bytes:
         if self._queue:
@@ -145,6 +148,16 @@ class RawConnection:
         data = self._wire.read(self._fmt.u_bytes, timeout, self.peer, f"controls (step {k})")
         self._tap("raw-rx", data, k)
         u = self._fmt.unpack_controls(data, k)
+        if self._checked < CHECKED_STEPS:
+            self._checked += 1
+            if (why := implausible(u, self._limits)) is not None:
+                order = self._settings.byte_order
+                other = "little" if order == "big" else "big"
+                raise ImplausibleValue(
+                    f"the raw controller's frame for step {k} makes no sense: {why}. Byte order? This plant reads "
+                    f"{order}-endian {self._settings.dtype} (transport.raw.byte_order = \"{order}\"); if the "
+                    f"blocks send {other}-endian, set byte_order = \"{other}\" or the blocks' byte order to match",
+                    peer=self.peer, step=k)
         if self._settings.first == "controller":
             if self._first_step and self._settings.initial_control is not None:
                 u = tuple(float(v) for v in self._settings.initial_control)
@@ -184,6 +197,8 @@ class RawConnection:
 
 class RawListener:
     """Listens on HOST:PORT (and, for connections = 2, PORT + 1 for the controls)."""
+
+    anonymous = True  # its peers have no credentials: the server trusts a connection only once it answered
 
     def __init__(self, endpoint: Endpoint, settings: RawSettings, *, token: bytes | None = None):
         self.settings, self._token = settings, token
