@@ -6,6 +6,7 @@ stepping loop; what it admits is handed to the loop through `on_admit`.
 from __future__ import annotations
 
 import os
+import selectors
 import threading
 import time
 from dataclasses import dataclass
@@ -17,7 +18,9 @@ from protocol.channel import Channel
 from protocol.lockstep import Side
 from protocol.messages import PROTOCOL, ROLES, Hello, Reject, ServerHello, Welcome
 
-from plant_server.serving.limits import MAX_HANDSHAKES, PRE_AUTH_FRAME, RateLimit, name_problem, shown
+from plant_server.serving.limits import (
+    FIRST_BYTES_S, MAX_HANDSHAKES, PRE_AUTH_FRAME, SILENT_EVICT_S, RateLimit, name_problem, shown,
+)
 
 
 @dataclass
@@ -31,9 +34,13 @@ class Admission:
     """Accepts connections from `listener` until stopped, handshaking each on a thread.
 
     Strangers are bounded (limits.py): at most MAX_HANDSHAKES connections between accept and
-    WELCOME/REJECT, started at HANDSHAKE_RATE per second, each reading frames of at most
-    PRE_AUTH_FRAME bytes until its WELCOME. An accept() that fails for lack of descriptors or
-    buffers is an event and a back-off, never the end of admission."""
+    WELCOME/REJECT, each reading frames of at most PRE_AUTH_FRAME bytes until its WELCOME.
+    Silence holds nothing: a connection that can be waited on (TCP) gets SERVER_HELLO at once
+    and then waits, without a thread, for its first bytes: FIRST_BYTES_S at most, and when
+    every slot is taken the oldest silent one (silent SILENT_EVICT_S or longer) makes room for
+    the next. Only a connection that has spoken gets a handshake thread, started at
+    HANDSHAKE_RATE per second. An accept() that fails for lack of descriptors or buffers is an
+    event and a back-off, never the end of admission."""
 
     def __init__(self, listener, *, server_name: str, token: bytes | None, handshake_timeout: float,
                  make_welcome: Callable[[Hello], Welcome | Reject], on_admit: Callable[[Admitted], None],
@@ -54,13 +61,27 @@ class Admission:
         self._slots = threading.BoundedSemaphore(MAX_HANDSHAKES)
         self._rate = RateLimit()
         self._acceptor = threading.Thread(target=self._accept_loop, name="pantocosim-accept", daemon=True)
+        self._quiet_lock = threading.Lock()
+        self._quiet: dict[int, tuple] = {}  # fd -> (channel, nonce, conn, since): greeted, not yet spoken
+        self._selector = selectors.DefaultSelector()
+        self._silent = 0                     # connections closed for silence since the last event
+        self._silent_said = time.monotonic()
+        self._watcher = threading.Thread(target=self._watch_quiet, name="pantocosim-preauth", daemon=True)
 
     def start(self) -> None:
         self._acceptor.start()
+        self._watcher.start()
 
     def stop(self) -> None:
         self._stop.set()
         self._acceptor.join(timeout=2.0)
+        self._watcher.join(timeout=2.0)
+        with self._quiet_lock:
+            quiet, self._quiet = list(self._quiet.values()), {}
+        for ch, *_ in quiet:
+            ch.close()
+        self._selector.close()
+        self._say_silent(force=True)
         deadline = time.monotonic() + self.handshake_timeout + 1.0  # one deadline for all of them
         for t in self._threads:
             t.join(timeout=max(0.0, deadline - time.monotonic()))
@@ -68,8 +89,9 @@ class Admission:
     def _accept_loop(self) -> None:
         failures = 0
         while not self._stop.is_set():
-            if not self._slots.acquire(timeout=0.2):
-                continue  # MAX_HANDSHAKES strangers are mid-handshake: the rest wait in the backlog
+            if not self._slots.acquire(timeout=0.05):
+                self._evict_silent()  # MAX_HANDSHAKES in flight: silence makes room, else the rest wait
+                continue
             try:
                 conn = self.listener.accept(0.2)
             except E.PeerTimeout:
@@ -88,12 +110,17 @@ class Admission:
             if failures:
                 self.on_event("accept_recovered", failed_attempts=failures)
                 failures = 0
-            t = threading.Thread(target=self._handshake, args=(conn,), name="pantocosim-handshake",
-                                 daemon=True)
-            self._threads = [x for x in self._threads if x.is_alive()] + [t]
-            t.start()
+            if hasattr(conn, "fileno"):
+                self._greet_quietly(conn)  # no thread until it speaks
+                continue
+            self._start_thread(self._handshake, conn)
             if not self._rate.wait(self._stop):
                 return
+
+    def _start_thread(self, target, *args) -> None:
+        t = threading.Thread(target=target, args=args, name="pantocosim-handshake", daemon=True)
+        self._threads = [x for x in self._threads if x.is_alive()] + [t]
+        t.start()
 
     def _handshake(self, conn) -> None:
         try:
@@ -103,15 +130,111 @@ class Admission:
         if admitted is not None:
             self.on_admit(admitted)
 
-    def _greet(self, conn) -> Admitted | None:
-        """SERVER_HELLO, HELLO, then the checks in SPEC.md §6.4's order: WELCOME or REJECT."""
+    # --- before the first bytes: no thread, a deadline, room made by the oldest silent one -----
+
+    def _greet_quietly(self, conn) -> None:
+        ch, nonce = self._open(conn)
+        try:
+            ch.send(ServerHello(PROTOCOL, self.server_name, nonce))
+            fd = conn.fileno()
+            with self._quiet_lock:
+                self._quiet[fd] = (ch, nonce, conn, time.monotonic())
+                self._selector.register(fd, selectors.EVENT_READ)
+        except (E.PantocosimError, OSError, ValueError) as e:
+            self.on_event("bad_handshake", peer=ch.peer, error=str(e))
+            ch.close()
+            self._slots.release()
+
+    def _take_quiet(self, fd: int):
+        with self._quiet_lock:
+            entry = self._quiet.pop(fd, None)
+            if entry is not None:
+                try:
+                    self._selector.unregister(fd)
+                except (KeyError, ValueError, OSError):
+                    pass
+        return entry
+
+    def _watch_quiet(self) -> None:
+        while not self._stop.is_set():
+            try:
+                ready = self._selector.select(0.05)
+            except (OSError, ValueError):  # closed at stop
+                return
+            for key, _ in ready:
+                entry = self._take_quiet(key.fd)
+                if entry is None:
+                    continue
+                if not self._rate.wait(self._stop):
+                    entry[0].close()
+                    self._slots.release()
+                    return
+                self._start_thread(self._answered, *entry[:3])
+            now = time.monotonic()
+            with self._quiet_lock:
+                expired = [fd for fd, e in self._quiet.items() if now - e[3] >= self._first_bytes_s]
+            for fd in expired:
+                if (entry := self._take_quiet(fd)) is not None:
+                    self._close_silent(entry)
+            self._say_silent()
+
+    def _evict_silent(self) -> None:
+        """Every slot is taken: close the oldest connection that has said nothing for SILENT_EVICT_S."""
+        now = time.monotonic()
+        with self._quiet_lock:
+            old = [(e[3], fd) for fd, e in self._quiet.items() if now - e[3] >= SILENT_EVICT_S]
+        if old and (entry := self._take_quiet(min(old)[1])) is not None:
+            self._close_silent(entry)
+
+    def _close_silent(self, entry) -> None:
+        entry[0].close()
+        self._silent += 1
+        self._slots.release()
+
+    def _say_silent(self, force: bool = False) -> None:
+        """One event now and then for the connections closed for silence (not one each: a flood of them)."""
+        if self._silent and (force or time.monotonic() - self._silent_said >= 10.0):
+            self.on_event("silent_connections_closed", count=self._silent,
+                          rule=f"a connection must start its HELLO within {self._first_bytes_s:g} s of SERVER_HELLO; "
+                               f"when all {MAX_HANDSHAKES} handshake slots are taken, one silent for "
+                               f"{SILENT_EVICT_S:g} s makes room")
+            self._silent, self._silent_said = 0, time.monotonic()
+
+    @property
+    def _first_bytes_s(self) -> float:
+        return min(FIRST_BYTES_S, self.handshake_timeout)
+
+    def _answered(self, ch: Channel, nonce: bytes, conn) -> None:
+        try:
+            admitted = self._after_server_hello(ch, nonce, conn)
+        finally:
+            self._slots.release()
+        if admitted is not None:
+            self.on_admit(admitted)
+
+    # --- the handshake ----------------------------------------------------------------------
+
+    def _open(self, conn) -> tuple[Channel, bytes]:
         ch = Channel(conn, Side.SERVER)
         limit = getattr(conn, "limit_recv", None)  # framed transports: a HELLO is small
         if limit is not None:
             limit(PRE_AUTH_FRAME)
-        nonce = os.urandom(NONCE_SIZE)
+        return ch, os.urandom(NONCE_SIZE)
+
+    def _greet(self, conn) -> Admitted | None:
+        """SERVER_HELLO, HELLO, then the checks in SPEC.md §6.4's order: WELCOME or REJECT."""
+        ch, nonce = self._open(conn)
         try:
             ch.send(ServerHello(PROTOCOL, self.server_name, nonce))
+        except E.PantocosimError as e:
+            self.on_event("bad_handshake", peer=ch.peer, error=str(e))
+            ch.give_up(e)
+            return None
+        return self._after_server_hello(ch, nonce, conn)
+
+    def _after_server_hello(self, ch: Channel, nonce: bytes, conn) -> Admitted | None:
+        limit = getattr(conn, "limit_recv", None)
+        try:
             hello = ch.recv(self.handshake_timeout)
         except E.VersionMismatch as e:
             return self._refuse(ch, "version", e.message)

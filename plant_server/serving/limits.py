@@ -11,6 +11,8 @@ import time
 import unicodedata
 
 MAX_HANDSHAKES = 64        # connections between accept() and WELCOME/REJECT at any moment
+FIRST_BYTES_S = 3.0        # s a connection may stay silent after SERVER_HELLO (a client answers at once)
+SILENT_EVICT_S = 0.5       # s of silence after which, all slots taken, a connection makes room for the next
 MAX_OBSERVERS = 16         # observer feeds (a thread and a queue each) a run serves at once
 HANDSHAKE_RATE = 100.0     # handshakes started per second, sustained ...
 HANDSHAKE_BURST = 50       # ... after a burst of this many

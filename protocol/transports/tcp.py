@@ -143,7 +143,7 @@ class TcpConnection:
 
 
 class TcpListener:
-    def __init__(self, endpoint: Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, backlog: int = 16):
+    def __init__(self, endpoint: Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, backlog: int = 128):
         family = socket.AF_INET6 if ":" in endpoint.host else socket.AF_INET
         self._sock = socket.socket(family, socket.SOCK_STREAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

@@ -5,6 +5,7 @@ is dropped at once; one admitted after the last step gets BYE. Nothing here asse
 is asserted holds on any machine (the run completes, is not blamed on the plant, the count of
 observers and of the plant's threads stays bounded)."""
 import json
+import socket
 import subprocess
 import sys
 import threading
@@ -254,3 +255,70 @@ def test_an_observer_admitted_after_the_last_step_gets_bye(tmp_path):
             s.close()
         plant.kill(), c.kill()
         c.wait(30)
+
+
+# --- admission slots are not held by silence (TCP) ---------------------------------------------
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
+    """Another local user holds 400 connections that read SERVER_HELLO and say nothing (each one
+    the plant closes is opened again): the controller `plant-server run` starts still gets in."""
+    port = free_port()
+    stop = threading.Event()
+    opened = [0]
+
+    def squat(n):
+        socks = []
+        while not stop.is_set() and opened[0] < 20000:  # bounded in count, and in time by the run
+            socks = [s for s in socks if not _closed_by_plant(s)]
+            while len(socks) < n and not stop.is_set():
+                try:
+                    socks.append(socket.create_connection(("127.0.0.1", port), timeout=0.5))
+                    opened[0] += 1
+                except OSError:
+                    time.sleep(0.01)
+                    break
+            time.sleep(0.01)
+        for s in socks:
+            s.close()
+
+    squatters = [threading.Thread(target=squat, args=(50,), daemon=True) for _ in range(8)]
+    for t in squatters:
+        t.start()
+    try:
+        deadline = time.monotonic() + 30
+        while opened[0] == 0 and time.monotonic() < deadline:  # they are ready before the plant listens
+            time.sleep(0.01)
+        out = tmp_path / "locked"
+        r = subprocess.run([sys.executable, "-m", "plant_server", "run", str(CI / "passive.toml"), "--out", str(out),
+                            "--no-plots", "--quiet", "--set", "run.duration=1",
+                            "--set", f'transport.endpoint="tcp://127.0.0.1:{port}"'],
+                           capture_output=True, text=True, timeout=300)
+    finally:
+        stop.set()
+        for t in squatters:
+            t.join(30)
+    assert r.returncode == 0, r.stderr
+    assert summary(out)["complete"]
+    assert opened[0] > MAX_HANDSHAKES  # the squatters did hold the slots and came back
+
+
+def _closed_by_plant(s: socket.socket) -> bool:
+    """Read what came (SERVER_HELLO); True once the plant closed it."""
+    try:
+        s.setblocking(False)
+        while True:
+            data = s.recv(4096)
+            if not data:
+                s.close()
+                return True
+    except BlockingIOError:
+        return False
+    except OSError:
+        s.close()
+        return True
