@@ -9,6 +9,11 @@ backend has (dask_backend.DaskBackend is the other):
 
 A task whose process dies is started again, up to `retries` times, in a fresh pool; then
 its Outcome says so. A pool breaks as a whole, so every task it held gets a try counted.
+
+close(cancel=True) (Ctrl-C, SIGTERM, SIGHUP) leaves no process behind: the pool's stop flag
+is set (a queued task that a worker takes after it starts nothing), each worker gets SIGTERM
+(a running case ends at its next step boundary and stops its own controller processes), and a
+worker still there after CANCEL_WAIT_S is killed.
 """
 from __future__ import annotations
 
@@ -16,11 +21,19 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import signal
+import time
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any, Callable
 
-__all__ = ["Outcome", "LocalBackend", "one_line"]
+__all__ = ["Outcome", "LocalBackend", "one_line", "Cancelled"]
+
+CANCEL_WAIT_S = 10.0  # s a cancelled worker has to end its case (a step boundary, its controllers) before a kill
+_stop_flag = None     # in a worker: the pool's stop flag (a multiprocessing Event), set by close(cancel=True)
+
+
+class Cancelled(Exception):
+    """A queued task a worker took after the study was cancelled: nothing of it ran."""
 
 
 @dataclass
@@ -38,9 +51,11 @@ def one_line(text: str, limit: int = 400) -> str:
     return text if len(text) <= limit else text[:limit - 1] + "…"
 
 
-def _init_worker(cpus: list[int] | None, counter) -> None:
+def _init_worker(cpus: list[int] | None, counter, stop_flag=None) -> None:
     """Pool initializer: Ctrl-C is the parent's to handle (it stops the pool: without this every
     worker printed its own KeyboardInterrupt); this worker (and what it starts) on its own CPU."""
+    global _stop_flag
+    _stop_flag = stop_flag
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if cpus:
         with counter.get_lock():
@@ -52,6 +67,13 @@ def _init_worker(cpus: list[int] | None, counter) -> None:
             pass
 
 
+def _unless_stopped(fn: Callable, arg: Any):
+    """A task as a worker runs it: not at all once the pool was cancelled."""
+    if _stop_flag is not None and _stop_flag.is_set():
+        raise Cancelled("the study was stopped before this case started")
+    return fn(arg)
+
+
 class LocalBackend:
     def __init__(self, jobs: int, *, retries: int, mp_context=None, pin_cpus: list[int] | None = None):
         self.jobs, self.retries, self.ctx, self.cpus = max(1, jobs), max(0, retries), mp_context, pin_cpus
@@ -60,22 +82,26 @@ class LocalBackend:
         self._futures: dict[cf.Future, str] = {}
         self._calls: dict[str, tuple[Callable, Any]] = {}
         self._tries: dict[str, int] = {}
+        self._stop = None  # the pool's stop flag (made with the first pool)
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
-        counter = (self.ctx or mp).Value("i", 0) if self.cpus else None
+        ctx = self.ctx or mp.get_context()
+        counter = ctx.Value("i", 0) if self.cpus else None
+        if self._stop is None:
+            self._stop = ctx.Event()
         self._pool = cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=self.ctx, initializer=_init_worker,
-                                            initargs=(self.cpus, counter))
+                                            initargs=(self.cpus, counter, self._stop))
         return self._pool
 
     def submit(self, tid: str, fn: Callable, arg: Any) -> None:
         self._calls[tid] = (fn, arg)
         pool = self._pool or self._new_pool()
         try:
-            fut = pool.submit(fn, arg)
+            fut = pool.submit(_unless_stopped, fn, arg)
         except BrokenProcessPool:
-            fut = self._new_pool().submit(fn, arg)
+            fut = self._new_pool().submit(_unless_stopped, fn, arg)
         self._futures[fut] = tid
 
     def poll(self, timeout: float) -> list[Outcome]:
@@ -113,8 +139,24 @@ class LocalBackend:
     def close(self, cancel: bool = False) -> None:
         if self._pool is None:
             return
-        if cancel:  # Ctrl-C: the cases running now are not waited for (their results would be dropped)
-            for proc in list(getattr(self._pool, "_processes", {}).values()):
-                proc.terminate()
-        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        if not cancel:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+            return
+        # Ctrl-C, SIGTERM, SIGHUP: the cases running now are not waited for (their results would
+        # be dropped), and nothing queued starts; no worker, and no controller of one, outlives this
+        self._stop.set()
+        procs = list(getattr(self._pool, "_processes", {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            try:
+                proc.terminate()  # SIGTERM: its run stops at a step boundary and stops its controllers
+            except (OSError, ValueError):
+                pass
+        deadline = time.monotonic() + CANCEL_WAIT_S
+        for proc in procs:
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.kill()
+                proc.join(1.0)
         self._pool = None

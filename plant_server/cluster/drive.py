@@ -34,8 +34,9 @@ def open_backend(spec: ExecutorSpec, *, jobs: int, retries: int, unit: str = "ru
 
 @contextmanager
 def sigterm_as_interrupt():
-    """SIGTERM (`kill`, a batch system's stop) ends the runs as Ctrl-C does (KeyboardInterrupt):
-    what has finished stays recorded, what runs is cancelled, a Dask-local cluster is shut."""
+    """SIGTERM (`kill`, a batch system's stop) and SIGHUP (the terminal went away) end the runs as
+    Ctrl-C does (KeyboardInterrupt): what has finished stays recorded, what runs is cancelled and
+    its processes ended, a Dask-local cluster is shut."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -43,11 +44,13 @@ def sigterm_as_interrupt():
     def interrupt(signum, frame):
         raise KeyboardInterrupt
 
-    old = signal.signal(signal.SIGTERM, interrupt)
+    signals = [s for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None]
+    old = {s: signal.signal(s, interrupt) for s in signals}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 @contextmanager
