@@ -56,6 +56,8 @@ def _as_map(m: Message) -> dict[str, Any]:
         return {name: getattr(m, name) for name in m.__dataclass_fields__ if name != "watch"}
     if isinstance(m, Swap) and m.timeout is None:  # the optional key, sent only when it says something
         return {"to": m.to, "at_step": m.at_step}
+    if isinstance(m, ServerHello) and m.revision is None:  # as a server before revision 18 sent it
+        return {"protocol": m.protocol, "server": m.server, "nonce": m.nonce}
     return {name: getattr(m, name) for name in m.__dataclass_fields__}
 
 
@@ -110,7 +112,8 @@ def _optional_number(d, key, what) -> float | None:
 
 def _server_hello(d):
     return ServerHello(_field(d, "protocol", str, "SERVER_HELLO"), _field(d, "server", str, "SERVER_HELLO"),
-                       _field(d, "nonce", bytes, "SERVER_HELLO"))
+                       _field(d, "nonce", bytes, "SERVER_HELLO"),
+                       _field(d, "revision", (int, type(None)), "SERVER_HELLO", default=None))
 
 
 def _hello(d):

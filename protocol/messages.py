@@ -10,6 +10,7 @@ from enum import IntEnum
 from typing import Any, NamedTuple
 
 PROTOCOL = "pantocosim/1"
+REVISION = 18  # the compatible additions this code knows (SPEC.md §11): one integer, announced in SERVER_HELLO
 
 ROLES = ("controller", "admin", "observer")
 
@@ -35,6 +36,7 @@ class ServerHello:
     protocol: str
     server: str
     nonce: bytes
+    revision: int | None = None  # None: a server that announces none (before revision 18)
     type = MsgType.SERVER_HELLO
 
 

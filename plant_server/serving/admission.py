@@ -16,7 +16,7 @@ from protocol import errors as E
 from protocol.auth import NONCE_SIZE, verify
 from protocol.channel import Channel
 from protocol.lockstep import Side
-from protocol.messages import PROTOCOL, ROLES, Hello, Reject, ServerHello, Welcome
+from protocol.messages import PROTOCOL, REVISION, ROLES, Hello, Reject, ServerHello, Welcome
 
 from plant_server.serving.limits import (
     FIRST_BYTES_S, MAX_HANDSHAKES, PRE_AUTH_FRAME, SILENT_EVICT_S, RateLimit, name_problem, shown,
@@ -135,7 +135,7 @@ class Admission:
     def _greet_quietly(self, conn) -> None:
         ch, nonce = self._open(conn)
         try:
-            ch.send(ServerHello(PROTOCOL, self.server_name, nonce))
+            ch.send(ServerHello(PROTOCOL, self.server_name, nonce, REVISION))
             fd = conn.fileno()
             with self._quiet_lock:
                 self._quiet[fd] = (ch, nonce, conn, time.monotonic())
@@ -225,7 +225,7 @@ class Admission:
         """SERVER_HELLO, HELLO, then the checks in SPEC.md §6.4's order: WELCOME or REJECT."""
         ch, nonce = self._open(conn)
         try:
-            ch.send(ServerHello(PROTOCOL, self.server_name, nonce))
+            ch.send(ServerHello(PROTOCOL, self.server_name, nonce, REVISION))
         except E.PantocosimError as e:
             self.on_event("bad_handshake", peer=ch.peer, error=str(e))
             ch.give_up(e)

@@ -240,7 +240,7 @@ def test_every_state_is_described():
 
 # One full message of every map type: every optional field set away from its default.
 FULL = {
-    MsgType.SERVER_HELLO: ServerHello(PROTOCOL, "p", b"n" * 16),
+    MsgType.SERVER_HELLO: ServerHello(PROTOCOL, "p", b"n" * 16, 18),
     MsgType.HELLO: Hello(PROTOCOL, "controller", "pd", b"a" * 32, True, True, True, True),
     MsgType.WELCOME: Welcome("s", 0.001, 0.5, 10, (Signal("x", "m"),), (ControlSignal("f", "N", -1.0, 1.0),),
                              {"m": 1.0}, "h", False, 3, 1.5, {"kp": 2.0}),
