@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 
+import msgpack
 import pytest
 
 from conftest import ROOT, wait_for_rows
@@ -322,3 +323,14 @@ def _closed_by_plant(s: socket.socket) -> bool:
     except OSError:
         s.close()
         return True
+
+
+def test_the_server_announces_its_revision(long_plant):
+    plant, ep, out = long_plant
+    host, port = ep.removeprefix("tcp://").rsplit(":", 1)
+    with socket.create_connection((host, int(port)), timeout=10) as s:
+        buf = b""
+        while len(buf) < 4 or len(buf) < 4 + int.from_bytes(buf[:4], "big"):
+            buf += s.recv(4096)
+    kind, fields = msgpack.unpackb(buf[4:4 + int.from_bytes(buf[:4], "big")], raw=False)
+    assert kind == 1 and fields["revision"] == 18 and fields["protocol"] == "pantocosim/1"
