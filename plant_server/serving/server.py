@@ -244,8 +244,9 @@ class PlantServer(StepBoundaries):
         """raw+tcp: a peer that closed or was displaced before it ever answered was not the
         controller (a port probe, a silent squatter): drop it and wait for the next one, with the
         start deadline, instead of ending the run over it."""
-        if peer.proven or not getattr(self.listener, "anonymous", False) or isinstance(error, E.RemoteProtocolError):
-            return False
+        if (getattr(peer, "proven", True) or not getattr(self.listener, "anonymous", False)
+                or isinstance(error, E.RemoteProtocolError)):
+            return False  # (an in-process fallback is no Peer: it has no such flag and never goes here)
         if not peer.displaced and isinstance(error, E.PeerTimeout):
             return False  # it held the place for the whole start deadline and nobody came
         self.rec.event("controller_unproven", name=peer.name, peer=peer.channel.peer, step=k,
