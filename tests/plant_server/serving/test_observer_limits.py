@@ -267,7 +267,7 @@ def free_port() -> int:
 
 
 def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
-    """Another local user holds 400 connections that read SERVER_HELLO and say nothing (each one
+    """Another local user holds 900 connections that read SERVER_HELLO and say nothing (each one
     the plant closes is opened again): the controller `plant-server run` starts still gets in."""
     port = free_port()
     stop = threading.Event()
@@ -275,7 +275,7 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
 
     def squat(n):
         socks = []
-        while not stop.is_set() and opened[0] < 20000:  # bounded in count, and in time by the run
+        while not stop.is_set() and opened[0] < 40000:  # bounded in count, and in time by the run
             socks = [s for s in socks if not _closed_by_plant(s)]
             while len(socks) < n and not stop.is_set():
                 try:
@@ -288,7 +288,7 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
         for s in socks:
             s.close()
 
-    squatters = [threading.Thread(target=squat, args=(50,), daemon=True) for _ in range(8)]
+    squatters = [threading.Thread(target=squat, args=(50,), daemon=True) for _ in range(18)]
     for t in squatters:
         t.start()
     try:
@@ -298,6 +298,9 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
         out = tmp_path / "locked"
         r = subprocess.run([sys.executable, "-m", "plant_server", "run", str(CI / "passive.toml"), "--out", str(out),
                             "--no-plots", "--quiet", "--set", "run.duration=1",
+                            # below the 10 s handshake deadline: the controller cannot wait for the
+                            # squatters' handshakes to time out, silence must free the places
+                            "--set", "run.connect_timeout=8",
                             "--set", f'transport.endpoint="tcp://127.0.0.1:{port}"'],
                            capture_output=True, text=True, timeout=300)
     finally:
@@ -334,3 +337,29 @@ def test_the_server_announces_its_revision(long_plant):
             buf += s.recv(4096)
     kind, fields = msgpack.unpackb(buf[4:4 + int.from_bytes(buf[:4], "big")], raw=False)
     assert kind == 1 and fields["revision"] == 18 and fields["protocol"] == "pantocosim/1"
+
+
+def test_silent_connections_holding_every_place_make_room_for_one_that_speaks(long_plant):
+    """MAX_HANDSHAKES + 16 connections that say nothing take every handshake place (and the
+    backlog behind them); a client that speaks is still answered, long before their 10 s
+    handshake deadline would have freed a place."""
+    plant, ep, out = long_plant
+    host, port = ep.removeprefix("tcp://").rsplit(":", 1)
+    silent = []
+    try:
+        for _ in range(MAX_HANDSHAKES + 16):
+            silent.append(socket.create_connection((host, int(port)), timeout=5))
+        time.sleep(1.0)  # all of them silent for longer than the eviction age
+        t0 = time.monotonic()
+        try:
+            ch, _ = client_handshake(connect(ep, 5.0), name="speaks", role="observer", token=None,
+                                     timeout=5.0, watch=True)  # below the silent ones' 10 s deadline
+        except E.PantocosimError as e:
+            raise AssertionError(f"a client that speaks was kept out by silent connections: {e} "
+                                 f"(after {time.monotonic() - t0:.1f} s)") from None
+        assert isinstance(first_state(ch), State)
+        ch.close()
+    finally:
+        for s in silent:
+            s.close()
+    assert plant.poll() is None
