@@ -6,7 +6,11 @@ import json
 import socket
 import time
 
-from raw_kit import THESIS, THESIS_SETS, client, finish, start_plant
+import pytest
+
+from tests.plant_server.raw.raw_kit import THESIS, THESIS_SETS, client, finish, start_plant
+
+pytestmark = pytest.mark.processes
 
 N_Y, HEAD, FRAME = 18, 10, 8  # thesis-2mass: the order `plant-server describe` prints
 SETS = [*THESIS_SETS, "run.distance=30.0", "output.flush_every=0.01"]

@@ -14,13 +14,15 @@ import time
 import msgpack
 import pytest
 
-from conftest import ROOT, wait_for_rows
-from run_kit import controller, events, serve, summary
+from tests.kit import ROOT, wait_for_rows
+from tests.plant_server.run_kit import controller, events, serve, summary
 from protocol import errors as E
 from protocol.handshake import client_handshake
 from protocol.messages import Bye, State
 from protocol.transports import connect
 from plant_server.serving.limits import MAX_HANDSHAKES, MAX_OBSERVERS
+
+pytestmark = pytest.mark.processes
 
 CI = ROOT / "scenarios" / "ci"
 FIXED_THREADS = 16  # the plant's own: main, accept, recorder, … (generous: the bound is what matters)

@@ -6,7 +6,11 @@ import json
 import subprocess
 import sys
 
-from conftest import ROOT
+import pytest
+
+from tests.kit import ROOT
+
+pytestmark = pytest.mark.processes
 
 PARAMS = {
     "note": 'two\nlines, a "quote" and a \\ backslash',

@@ -10,7 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from run_kit import children_of
+from tests.plant_server.run_kit import children_of
+
+pytestmark = pytest.mark.processes
 
 STUDY = """[study]
 base = "base.toml"
