@@ -20,7 +20,7 @@ from protocol.transports.base import Listener
 from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
 from plant_server.serving.boundaries import StepBoundaries
-from plant_server.serving.observers import ObserverFeed
+from plant_server.serving.observers import Observers
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
 from plant_server.serving.pacing import Pacer
 from plant_server.serving.roster import Peer, Roster, SwapRequest
@@ -30,6 +30,7 @@ if TYPE_CHECKING:  # the contract only: plants/ imports the models, which servin
     from plant_server.plants.base import Plant
 
 CONTROL = int(MsgType.CONTROL)
+UNPROVEN_HOLD_S = 1.0  # raw+tcp: how long a connection that never answered holds the controller's place
 
 
 class PlantServer(StepBoundaries):
@@ -54,14 +55,14 @@ class PlantServer(StepBoundaries):
         self._pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
         self._shadows = Shadows(recorder, options.step_deadline, options.shadow_lag, lambda: self._k)
-        self._observers: tuple[ObserverFeed, ...] = ()  # replaced whole by the handshake threads
+        self.observers = Observers(recorder.event)  # feeds: a tuple, replaced whole under its lock
         self._history: deque = deque(maxlen=max(1, options.history))
         self._timeline: list[dict] = []
         self._k = 0
         self.admission = Admission(
             listener, server_name=options.server_name, token=options.token,
             handshake_timeout=options.handshake_timeout, make_welcome=self._welcome_for,
-            on_admit=self._admit, on_event=recorder.event, on_lost=self.roster.welcome_lost,
+            on_admit=self._admit, on_event=recorder.event, on_lost=self._welcome_lost,
             tap_for=recorder.tap_for, controller_token=options.controller_token)
 
     @property
@@ -79,16 +80,33 @@ class PlantServer(StepBoundaries):
             step_deadline=self.opts.step_deadline, params=dict(self.opts.controller_params))
 
     def _welcome_for(self, hello: Hello) -> Welcome | Reject:
-        if hello.role in ("admin", "observer"):
+        if hello.role == "observer":
+            return self.observers.reserve(hello) or self.welcome(active=False)
+        if hello.role == "admin":
             return self.welcome(active=False)
         if hello.role != "controller":
             return Reject("role", f"role {hello.role!r} is not served by this plant; "
                           "connect as a controller, an admin or an observer")
         decision = self.roster.decide(hello)
+        if isinstance(decision, Reject) and getattr(self.listener, "anonymous", False):
+            decision = self._displace(hello) or decision
         if isinstance(decision, Reject):
             return decision
         active, start = decision
         return self.welcome(active=active, start_step=start)
+
+    def _displace(self, hello: Hello) -> tuple[bool, int] | None:
+        """raw+tcp: peers have no credentials, so whoever connects first is not the controller
+        until it answers. A newcomer replaces an active one that has said nothing for
+        UNPROVEN_HOLD_S (a silent squatter); a port probe that closed is dropped by the loop."""
+        got = self.roster.displace_unproven(hello, UNPROVEN_HOLD_S)
+        if got is None:
+            return None
+        old, _ = got
+        self.rec.event("controller_displaced", name=old.name, peer=old.channel.peer,
+                       reason=f"it had not answered in {UNPROVEN_HOLD_S:g} s when another raw peer connected")
+        old.channel.close()  # wakes the loop, which waits for its first answer
+        return True, self._k
 
     def _admit(self, a: Admitted) -> None:
         if a.hello.role == "admin":
@@ -97,10 +115,16 @@ class PlantServer(StepBoundaries):
             return
         if a.hello.role == "observer":
             a.channel.tap = None  # its handshake is in the wire recording; copies of steps are not
-            self._observers = self._observers + (ObserverFeed(a.channel, a.hello, self.rec.event),)
+            self.observers.add(a.channel, a.hello)
             return
         peer = Peer(a.hello.name, a.channel, a.hello, shadow=a.hello.shadow)
         self.roster.admit(peer, active=a.active)
+
+    def _welcome_lost(self, hello: Hello) -> None:
+        if hello.role == "observer":
+            self.observers.release()
+        else:
+            self.roster.welcome_lost(hello)
 
     # --- the run -------------------------------------------------------------------------
 
@@ -116,8 +140,7 @@ class PlantServer(StepBoundaries):
                 ch.close()  # wakes the admin threads so that admission can join them
             for peer in list(self.roster.peers.values()):
                 peer.channel.close()
-            for feed in self._observers:
-                feed.ch.close()
+            self.observers.close()
             self.admission.stop()
 
     def _await_active(self, k: int, timeout: float) -> None:
@@ -173,8 +196,13 @@ class PlantServer(StepBoundaries):
                 u = active.channel.recv_step(deadline if active is warm else self._first_deadline(),
                                              CONTROL, step=k).values
                 t_got = clock()
+                if warm is None and pacer is not None:
+                    pacer.anchor(k + 1)  # the schedule starts after the run's first answer
                 warm = active
+                active.proven = True
             except (E.TransportError, E.RemoteProtocolError) as e:
+                if self._unproven_gone(active, k, e):
+                    continue  # a raw peer that never answered (a probe, a squatter): step k waits for the next
                 quiet = t_start - t_got if active is warm and t_got is not None else 0.0  # its wait, not a newcomer's
                 u = self._lost(active, k, y, e, times, quiet)
                 if u is None:
@@ -183,7 +211,7 @@ class PlantServer(StepBoundaries):
                     self._drop(peer, k, why)
             rec.step(k, y, u)
             hist.append((k, y))
-            for feed in self._observers:  # copies to watchers (serving/observers.py), usually none
+            for feed in self.observers.feeds:  # copies to watchers (serving/observers.py), usually none
                 feed.put(k, y, u, roster.active.name)
             try:
                 y = plant.step(u)
@@ -211,6 +239,27 @@ class PlantServer(StepBoundaries):
             raise RunFailed(f"real time lost at step {k}: it started {late_ms:.2f} ms late, the period is "
                             f"{period_ms:g} ms (realtime factor {pacer.factor:g}); run.overrun = \"warn\" goes on, "
                             "a smaller factor leaves each step more time", step=k)
+
+    def _unproven_gone(self, peer: Peer, k: int, error) -> bool:
+        """raw+tcp: a peer that closed or was displaced before it ever answered was not the
+        controller (a port probe, a silent squatter): drop it and wait for the next one, with the
+        start deadline, instead of ending the run over it."""
+        if (getattr(peer, "proven", True) or not getattr(self.listener, "anonymous", False)
+                or isinstance(error, E.RemoteProtocolError)):
+            return False  # (an in-process fallback is no Peer: it has no such flag and never goes here)
+        if not peer.displaced and isinstance(error, E.PeerTimeout):
+            return False  # it held the place for the whole start deadline and nobody came
+        self.rec.event("controller_unproven", name=peer.name, peer=peer.channel.peer, step=k,
+                       error=str(error), displaced=peer.displaced)
+        self.roster.drop(peer)
+        peer.channel.close()
+        last = self._timeline[-1] if self._timeline else None
+        if last is not None and last["name"] == peer.name and last["from_step"] == k and last["to_step"] is None:
+            self._timeline.pop()  # it never controlled a step
+        if not peer.displaced:
+            self.roster.open_vacancy(k)
+        self._await_active(k, self._first_deadline())
+        return True
 
     def _first_deadline(self) -> float:
         return max(self.opts.step_deadline, self.opts.start_deadline)
@@ -300,9 +349,7 @@ class PlantServer(StepBoundaries):
         raise RunFailed(f"the plant failed at step {k}: {why}", step=k) from e
 
     def _say_bye(self, n: int, wall: float) -> None:
-        for feed in self._observers:
-            if not feed.gone:
-                feed.finish(Bye("finished", {"steps": n, "wall_s": wall}))
+        self.observers.finish(Bye("finished", {"steps": n, "wall_s": wall}))
         for peer in self._shadows.finish(max(n - 1, 0)):
             self.roster.drop(peer)
             peer.channel.close()

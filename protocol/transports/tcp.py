@@ -115,6 +115,10 @@ class TcpConnection:
             if remaining <= 0:
                 raise PeerTimeout(self._timeout_message(timeout), peer=self.peer)
 
+    def fileno(self) -> int:
+        """The socket's descriptor, to wait on (-1 once closed)."""
+        return self._sock.fileno()
+
     def limit_send_buffer(self, nbytes: int) -> None:
         """Keep at most about `nbytes` queued in the kernel for this peer (Linux doubles it):
         a live view should lose old steps where they are counted, not lag behind in buffers."""
@@ -139,7 +143,7 @@ class TcpConnection:
 
 
 class TcpListener:
-    def __init__(self, endpoint: Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, backlog: int = 16):
+    def __init__(self, endpoint: Endpoint, *, max_frame: int = DEFAULT_MAX_FRAME, backlog: int = 128):
         family = socket.AF_INET6 if ":" in endpoint.host else socket.AF_INET
         self._sock = socket.socket(family, socket.SOCK_STREAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
