@@ -243,7 +243,8 @@ def test_two_runs_are_bit_identical():
 
 def test_the_control_force_acts_on_the_frame_within_the_limits():
     plant = make_fe_plant(model="en50318-2mass", catenary="fe:en50318", catenary_params=SHORT,
-                          speed_kmh=0.0, x0=150.0, actuator="frame")
+                          speed_kmh=0.0, x0=150.0, actuator="frame",
+                          actuator_params={"bandwidth_hz": math.inf})  # the limits, not the 10 Hz filter
     names = [n for n, _ in plant.measurements]
     lo, hi = plant.controls[0][2:]
     y = dict(zip(names, plant.step([1e9])))

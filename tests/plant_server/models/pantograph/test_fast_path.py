@@ -1,6 +1,7 @@
 """The unrolled two-body fast path gives the same bits as the generic chain path, through
 contact loss and stop impacts, with and without roll, for every actuator and substeps."""
 
+import copy
 import random
 import struct
 
@@ -12,7 +13,8 @@ from plant_server.plants.lumped import PantographPlant, make_plant
 def generic_twin(plant):
     return PantographPlant(params=plant.params, chain=plant.chain, catenary=plant.catenary,
                            catenary_name=plant.catenary_name, speed=plant.speed, direction=plant.direction,
-                           dt=plant.dt, substeps=plant.substeps, t0=plant.t0, x0=plant.x0, fast_path=False)
+                           dt=plant.dt, substeps=plant.substeps, t0=plant.t0, x0=plant.x0, fast_path=False,
+                           bandwidth=copy.deepcopy(plant._bw))  # the actuator's own filter state
 
 
 def bits(row):

@@ -85,7 +85,8 @@ def test_accelerations_are_what_an_accelerometer_reads():
     # az at step k against the central difference of vz around it: O(dt^2). The control
     # is constant here: az_k is taken with the control held over the step that ended at k.
     # No stagger: its kinks at the supports would kink the acceleration.
-    plant = make_plant(model="thesis-2mass", speed_kmh=250.0, preload=60.0, catenary_params={"zigzag": 0.0})
+    plant = make_plant(model="thesis-2mass", speed_kmh=250.0, preload=60.0, catenary_params={"zigzag": 0.0},
+                       actuator_params={"bandwidth_hz": float("inf")})  # the force constant, unfiltered
     y = run(plant, 3000, u=lambda k: 50.0)
     for body in ("frame", "head"):
         v, a = y[f"vz_{body}"], y[f"az_{body}"]
