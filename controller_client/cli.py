@@ -8,6 +8,7 @@ import tomllib
 
 from protocol import errors as E
 from protocol.about import version_line
+from protocol.pipes import quiet_when_stdout_closes
 from protocol.transports.token import load_token
 
 from .client import run_controller
@@ -79,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+@quiet_when_stdout_closes
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:

@@ -47,7 +47,7 @@ class Session:
         u = self.controller(k, y)
         try:
             self.ch.send_control(k, u)  # the lockstep checks u (length, finite) before sending
-        except E.LocalProtocolError:
+        except (E.LocalProtocolError, TypeError):  # TypeError: no sequence at all (a bare float)
             raise bad_answer(self.name, u, k, len(self.welcome.controls)) from None
         self.answered += 1
         self.last = k

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from protocol import errors as E
 from protocol.about import version_line
+from protocol.pipes import quiet_when_stdout_closes
 
 from .config.errors import ScenarioError
 
@@ -260,6 +261,7 @@ def _report(args) -> int:
     return EXIT_OK
 
 
+@quiet_when_stdout_closes
 def main(argv: list[str] | None = None) -> int:
     args = build_parser(argv).parse_args(argv)
     try:

@@ -201,7 +201,10 @@ def _serve_and_report(sc, plant, ep, opts, out, *, lock, kind, token, secret, fa
             error = None
             if failed is not None:
                 error = str(failed)
-                dead = [] if isinstance(failed, RunStopped) else children.dead()
+                # the controller's own words are in the error when it said them (ERROR): not twice
+                said = getattr(failed, "peer_said", False)
+                dead = [] if isinstance(failed, RunStopped) else [d for d in children.dead(tail=not said)
+                                                                  if d not in error]
                 if dead:
                     error += " [" + "; ".join(dead) + "]"
         finally:
@@ -210,7 +213,8 @@ def _serve_and_report(sc, plant, ep, opts, out, *, lock, kind, token, secret, fa
             for t in threads:
                 t.join(timeout=sc.run.step_deadline + 1.0)
             children.finish()
-        why = [f"the controller thread failed: {e}" for e in thread_errors if error and str(e) not in error]
+        why = [f"the controller thread failed: {e}" for e in thread_errors
+               if error and getattr(e, "message", str(e)) not in error]
         if why:  # in-process controllers: their own words (the plant may only have seen them go)
             error += " [" + "; ".join(why) + "]"
         final = run.finish(outcome, error)
@@ -256,7 +260,11 @@ def _controller_problems(sc: Scenario) -> list[str]:
         try:
             check_controller(spec, params)
         except ControllerLoadError as e:
-            key = f"{path}.params" if "bad parameters" in str(e) else \
+            if e.params:  # one line per wrong parameter, at its own key
+                problems += [f"{path}.params.{key}: controller {spec!r}: {why}" for key, why in e.params]
+                continue
+            refused = "refused its parameters" in str(e)
+            key = f"{path}.params" if refused else \
                 f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'name'}"
             problems.append(f"{key}: {e}")
     return problems

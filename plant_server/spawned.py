@@ -57,11 +57,13 @@ class ControllerProcess:
         self.proc = subprocess.Popen(self.cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT,
                                      env=child_env(self.secret), start_new_session=True)
 
-    def dead(self) -> str | None:
+    def dead(self, tail: bool = True) -> str | None:
+        """Why it is gone (None: it runs), with the last lines it printed unless `tail` is False
+        (the error says them already: the controller's own ERROR)."""
         rc = self.proc.poll()
         if rc is None:
             return None
-        return f"the controller process {self.name!r} exited with status {rc}: {self.tail()}"
+        return f"the controller process {self.name!r} exited with status {rc}" + (f": {self.tail()}" if tail else "")
 
     def tail(self) -> str:
         self._log.flush()
@@ -126,8 +128,8 @@ class Spawned:
         p.start()
         return None
 
-    def dead(self) -> list[str]:
-        return [why for p in self.procs if (why := p.dead())]
+    def dead(self, tail: bool = True) -> list[str]:
+        return [why for p in self.procs if (why := p.dead(tail))]
 
     def stop(self) -> None:
         for p in self.procs:

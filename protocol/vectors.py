@@ -30,6 +30,14 @@ def misfit(values, n: int) -> tuple[type[E.RemoteProtocolError], int] | None:
 
 
 def bad_answer(controller: str, u, k: int, n: int) -> E.LocalProtocolError:
-    """The error for a controller (our own code) whose answer to STATE k does not fit."""
-    return E.LocalProtocolError(f"controller {controller!r} returned {list(u)!r} for step {k}: it must "
+    """The error for a controller (our own code) whose answer to STATE k does not fit: also
+    one that is no sequence at all (a bare float where a list of n controls belongs)."""
+    try:
+        got = list(u)
+    except TypeError:
+        example = "[" + ", ".join(["0.0"] * n) + "]"
+        return E.LocalProtocolError(f"controller {controller!r} returned a {type(u).__name__} ({u!r}) for step {k} "
+                                    f"where a sequence of {n} control value(s) is needed: return a list, e.g. "
+                                    f"{example}, one finite float per control", step=k)
+    return E.LocalProtocolError(f"controller {controller!r} returned {got!r} for step {k}: it must "
                                 f"return {n} finite value(s)", step=k)

@@ -10,6 +10,7 @@ importable module ('os:system') with its parameters.
 """
 from __future__ import annotations
 
+import difflib
 import importlib
 import importlib.util
 import inspect
@@ -24,6 +25,7 @@ from .lqr_tv import LQRTimeVarying
 from .passive import Passive
 from .pd import PD
 from .pid import PIDIdeal
+from .signature import parameter_problems
 
 REGISTRY: dict[str, type] = {
     "passive": Passive,
@@ -37,7 +39,12 @@ REGISTRY: dict[str, type] = {
 
 
 class ControllerLoadError(ValueError):
-    pass
+    """A controller that cannot be built as asked; `params` lists (parameter, why) when
+    its parameters were the cause, one per wrong parameter."""
+
+    def __init__(self, message: str, params: list[tuple[str, str]] = ()):
+        super().__init__(message)
+        self.params = list(params)
 
 
 def _load_class(spec: str) -> type:
@@ -59,7 +66,11 @@ def _load_class(spec: str) -> type:
             raise ControllerLoadError(f"controller {spec!r}: cannot import {target}: {e}") from e
     cls = getattr(module, cls_name, None)
     if cls is None:
-        raise ControllerLoadError(f"controller {spec!r}: {target} has no {cls_name!r}")
+        classes = [n for n, v in vars(module).items() if inspect.isclass(v) and issubclass(v, Controller)
+                   and not n.startswith("_") and v is not Controller]
+        raise ControllerLoadError(f"controller {spec!r}: {target} has no {cls_name!r}"
+                                  f"{_did_you_mean(cls_name, classes)}"
+                                  + (f"; its controller classes: {', '.join(sorted(classes))}" if classes else ""))
     if not (inspect.isclass(cls) and issubclass(cls, Controller)):
         raise ControllerLoadError(f"controller {spec!r}: {cls_name!r} is not a controller class (a class with "
                                   "reset(welcome) and __call__(k, y) -> u); nothing of it was called")
@@ -72,17 +83,24 @@ def controller_class(spec: str) -> type:
         return _load_class(spec)
     if spec in REGISTRY:
         return REGISTRY[spec]
-    raise ControllerLoadError(f"unknown controller {spec!r}; registered: {', '.join(sorted(REGISTRY))}, "
+    raise ControllerLoadError(f"unknown controller {spec!r}{_did_you_mean(spec, REGISTRY)}; registered: "
+                              f"{', '.join(sorted(REGISTRY))}, "
                               "or give 'path/file.py:Class' / 'package.module:Class' / 'fmu:path/ctrl.fmu'")
 
 
+def _did_you_mean(name: str, choices) -> str:
+    """' (did you mean 'x'?)' for the nearest of `choices`, case aside ('SkyHook' -> 'Skyhook')."""
+    by_lower = {c.lower(): c for c in choices}
+    close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.6)
+    return f" (did you mean {by_lower[close[0]]!r}?)" if close else ""
+
+
 def _bind(spec: str, cls: type, params: dict) -> None:
-    try:
-        inspect.signature(cls).bind(**params)
-    except TypeError as e:
-        known = [n for n in inspect.signature(cls).parameters if n not in ("self", "args", "kwargs")]
-        raise ControllerLoadError(f"controller {spec!r}: bad parameters {sorted(params)}: {e}; "
-                                  f"it takes: {', '.join(known) or 'none'}") from None
+    """Every parameter by name and type against the class's signature (signature.py): only the
+    wrong ones are named, each with what is allowed."""
+    problems = parameter_problems(cls, params)
+    if problems:
+        raise ControllerLoadError(f"controller {spec!r}: " + "; ".join(why for _, why in problems), problems)
 
 
 def check_controller(spec: str, params: dict | None = None) -> None:
@@ -93,7 +111,10 @@ def check_controller(spec: str, params: dict | None = None) -> None:
         if not Path(spec.removeprefix("fmu:")).is_file():
             raise ControllerLoadError(f"controller {spec!r}: no file {spec.removeprefix('fmu:')}")
         return
-    _bind(spec, controller_class(spec), params)
+    cls = controller_class(spec)
+    _bind(spec, cls, params)
+    if spec in REGISTRY:  # our own classes check their values when built, and build cheaply (they design at reset)
+        _build(spec, cls, params)
 
 
 def make_controller(spec: str, params: dict | None = None):
@@ -104,7 +125,7 @@ def make_controller(spec: str, params: dict | None = None):
         return _make_fmu(spec, params)
     cls = controller_class(spec)
     _bind(spec, cls, params)
-    ctl = cls(**params)
+    ctl = _build(spec, cls, params)
     for method in ("reset", "__call__"):
         if not callable(getattr(ctl, method, None)):
             raise ControllerLoadError(f"controller {spec!r} has no {method}(); a controller needs "
@@ -118,3 +139,12 @@ def _make_fmu(spec: str, params: dict):
         return FMUController(spec.removeprefix("fmu:"), **params)
     except (ValueError, ImportError) as e:
         raise ControllerLoadError(f"controller {spec!r}: {e}") from None
+
+
+def _build(spec: str, cls: type, params: dict):
+    """cls(**params); a value the class refuses (ValueError, TypeError) is a bad parameter."""
+    try:
+        return cls(**params)
+    except (ValueError, TypeError) as e:
+        given = ", ".join(f"{k} = {v!r}" for k, v in params.items()) or "no parameters"
+        raise ControllerLoadError(f"controller {spec!r} refused its parameters ({given}): {e}") from None

@@ -45,6 +45,7 @@ class RunFailed(E.PantocosimError):
     """The run could not finish (controller lost, protocol violation, plant failure)."""
 
     code = "run-failed"
+    peer_said: bool = False  # the message carries the lost controller's own words (its ERROR)
 
     def _render(self) -> str:  # the message already names the controller and the step
         return self.message

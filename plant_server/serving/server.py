@@ -303,8 +303,10 @@ class PlantServer(StepBoundaries):
             return self._hold(peer, k, detail)
         if blame == "plant":
             raise RunFailed(f"run stopped at step {k}: {detail}", step=k) from None
-        raise RunFailed(f"controller {peer.name!r} lost at step {k} [{error.code}]: {detail} "
-                        f"({peer.channel.peer})", step=k) from None
+        lost = RunFailed(f"controller {peer.name!r} lost at step {k} [{error.code}]: {detail} "
+                         f"({peer.channel.peer})", step=k)
+        lost.peer_said = isinstance(error, E.PeerError)
+        raise lost from None
 
     def _fall_back(self, lost: Peer, k: int, y):
         from plant_server.serving.fallback import InProcessPeer

@@ -39,7 +39,7 @@ def test_params_pass_through_and_bad_ones_are_refused():
     c = make_controller("lqr", {"q_force": 2.0, "r": 0.1})
     assert (c.q_force, c.r) == (2.0, 0.1)
     assert make_controller("inertia", {"gains": "top"}).g_frame == 0.99
-    with pytest.raises(ControllerLoadError, match="bad parameters"):
+    with pytest.raises(ControllerLoadError, match="unknown parameter 'q_forse' .did you mean 'q_force'"):
         make_controller("lqr", {"q_forse": 1.0})
 
 

@@ -27,3 +27,27 @@ class Push:
 
     def __call__(self, k, y):
         return [self.force] * self.n
+
+
+class BareFloat:
+    """Answers a bare float (0.0) where the protocol needs a sequence ([0.0]): a user's slip."""
+
+    def reset(self, welcome) -> None:
+        pass
+
+    def __call__(self, k, y):
+        return 0.0
+
+
+class Refuses:
+    """Refuses its parameter when built (what the signature alone cannot tell)."""
+
+    def __init__(self, gain: float = 1.0):
+        if gain < 0:
+            raise ValueError(f"gain must be >= 0, got {gain}")
+
+    def reset(self, welcome) -> None:
+        pass
+
+    def __call__(self, k, y):
+        return [0.0]

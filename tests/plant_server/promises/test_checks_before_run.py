@@ -58,7 +58,7 @@ def test_every_problem_of_a_scenario_at_once_with_its_key_path(tmp_path):
 
 
 @pytest.mark.parametrize("sets, needle", [
-    (("--set", "controller.params.kpp=3"), "controller.params: controller 'pd': bad parameters ['kd', 'kp', 'kpp']"),
+    (("--set", "controller.params.kpp=3"), "controller.params.kpp: controller 'pd': unknown parameter 'kpp' (did you mean 'kp'?)"),
     (("--set", "run.duration=1e300"), "run.duration: 1e+300 s is 1e+303 steps of 0.001 s; at most"),
     (("--set", "run.duration=1e-7"), "run.duration: 1e-07 s is less than one step of run.dt = 0.001 s"),
 ])
