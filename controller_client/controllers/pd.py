@@ -11,6 +11,11 @@ aerodynamic uplift raises with speed (fighting that lowers the mean force and, t
 air spring, spends its 10 N of relief: saturated 54-94 % of the time on the 3-mass model
 with the first position held, 0-13 % with the running mean).
 
+Taking over a running plant (a live swap, --takeover) the running mean starts from ACTIVATE's
+history (warm_start), where it would be had this PD run all along: started at the head's
+position instead, it pushes the head back to wherever the head was at the swap, for seconds
+(docs/swap-and-replay.md#bumpless-takeover).
+
 Default gains kp 2000 N/m, kd 100 N s/m, scaled down (both by one factor) when their predicted
 control on the line would leave 70 % of the actuator's range (design/effort.py: the air
 spring's -10 N binds, an ideal +-2000 N does not); without a linear model in WELCOME they are
@@ -61,6 +66,20 @@ class PD:
         self._rest = [0.0] * (len(welcome.controls) - 1)
         self._ref = None
         self._a = 0.0 if self.mean_tau <= 0 else welcome.dt / (self.mean_tau + welcome.dt)
+
+    def warm_start(self, k: int, history) -> None:
+        """Take over bumpless (a live swap, --takeover): the running mean as if this controller had
+        been running. The mean of the rows stands in for the head's mean before them, then the
+        rows run through the filter; without rows it starts at the first position, as at step 0.
+        The mean needs about a span of rows to be right (the head rises and falls with the
+        stiffness over every span): ACTIVATE carries run.swap_history rows (default 2 s)."""
+        zs = [r[1 + self._i_head] for r in history if r[0] < k]
+        if not zs:
+            return
+        ref = sum(zs) / len(zs)
+        for z in zs:
+            ref += self._a * (z - ref)
+        self._ref = ref
 
     def __call__(self, k: int, y) -> list[float]:
         z = y[self._i_head]

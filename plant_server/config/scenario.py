@@ -46,7 +46,7 @@ class RunCfg:
     x0: float
     hold_timeout: float
     fallback: str
-    swap_history: int
+    swap_history: int | None  # None: the last 2 s of steps (serving/options.py history_rows)
     start_deadline: float
     shadow_lag: int
     max_restarts: int = 3
@@ -255,7 +255,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         on_controller_loss=r.choice("on_controller_loss", "abort", LOSS_POLICIES),
         t0=r.number("t0", 0.0, unit="s"), x0=r.number("x0", 0.0, unit="m"),
         hold_timeout=r.number("hold_timeout", 60.0, lo=0.0, lo_open=True, unit="s"),
-        fallback=r.string("fallback", "passive"), swap_history=r.integer("swap_history", 10, lo=1, hi=100000),
+        fallback=r.string("fallback", "passive"), swap_history=r.integer("swap_history", None, lo=1, hi=100000),
         start_deadline=r.number("start_deadline", 60.0, lo=0.0, lo_open=True, unit="s"),
         shadow_lag=r.integer("shadow_lag", 1000, lo=1),
         max_restarts=r.integer("max_restarts", 3, lo=0, hi=1000),

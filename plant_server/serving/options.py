@@ -8,6 +8,21 @@ from typing import Any, Protocol, Sequence, runtime_checkable
 
 from protocol import errors as E
 from protocol.channel import Tap
+from protocol.framing import DEFAULT_MAX_FRAME
+
+# ACTIVATE's history by default: the last 2 s of rows. A controller with a running state starts
+# from it where it would be had it run all along; pd's running mean (1 s) needs about a span
+# of rows (the head rises and falls with the stiffness over every span): 2 s is one span at
+# 117 km/h and more. A row costs 9 bytes per value (msgpack float 64).
+SWAP_HISTORY_S = 2.0
+
+
+def history_rows(asked: int | None, dt: float, n_measurements: int) -> int:
+    """The rows ACTIVATE carries: `asked` (run.swap_history), else SWAP_HISTORY_S of steps (at
+    least 10); never more than fill half a default frame (a client's limit: 1 MiB)."""
+    rows = asked if asked is not None else max(10, round(SWAP_HISTORY_S / dt))
+    fits = (DEFAULT_MAX_FRAME // 2) // (9 * (n_measurements + 1) + 3)
+    return max(1, min(rows, fits))
 
 
 @dataclass(frozen=True)
@@ -30,7 +45,7 @@ class ServeOptions:
     controller_params: dict[str, Any] = field(default_factory=dict)
     transport: str = "tcp"
     swaps: tuple[ScheduledSwap, ...] = ()
-    history: int = 10                 # measurement rows sent with ACTIVATE (bumpless transfer)
+    history: int | None = None        # rows sent with ACTIVATE (bumpless transfer); None: history_rows
     on_controller_loss: str = "abort"  # abort | hold | fallback
     hold_timeout: float = 60.0
     wait_for: tuple[str, ...] = ()    # controllers started with the run: all there before step 0

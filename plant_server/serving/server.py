@@ -21,7 +21,7 @@ from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
 from plant_server.serving.boundaries import StepBoundaries
 from plant_server.serving.observers import Observers
-from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
+from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions, history_rows
 from plant_server.serving.pacing import Pacer
 from plant_server.serving.roster import Peer, Roster, SwapRequest
 from plant_server.serving.shadows import Shadows
@@ -56,7 +56,7 @@ class PlantServer(StepBoundaries):
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
         self._shadows = Shadows(recorder, options.step_deadline, options.shadow_lag, lambda: self._k)
         self.observers = Observers(recorder.event)  # feeds: a tuple, replaced whole under its lock
-        self._history: deque = deque(maxlen=max(1, options.history))
+        self._history: deque = deque(maxlen=history_rows(options.history, options.dt, len(self.measurements)))
         self._timeline: list[dict] = []
         self._k = 0
         self.admission = Admission(
