@@ -107,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
                                 shadow=args.shadow, takeover=args.takeover,
                                 transport_options={"zenoh_config": args.zenoh_config}
                                 if args.zenoh_config and args.endpoint.startswith("zenoh://") else None)
+    except E.ConfigError as e:  # this controller cannot control this plant (ChecksPlant): a usage error
+        print(f"controller-client [{name}]: {e}", file=sys.stderr)
+        return EXIT_USAGE
     except E.PantocosimError as e:
         print(f"controller-client [{name}]: {e}", file=sys.stderr)
         return EXIT_FAILED

@@ -15,7 +15,7 @@ from protocol.messages import Activate, Bye, Deactivate, Message, MsgType, Welco
 from protocol.transports import connect
 from protocol.vectors import bad_answer
 
-from controller_client.controller import Closes, Controller, WarmStart
+from controller_client.controller import ChecksPlant, Closes, Controller, WarmStart
 
 STATE = int(MsgType.STATE)
 
@@ -39,6 +39,9 @@ class Session:
         self.answered = 0
         self.last = None  # the step this controller answered last
         self.active = welcome.active
+        cannot = type(controller).plant_problems(welcome.model or {}) if isinstance(controller, ChecksPlant) else []
+        if cannot:  # before reset: said at connect, not when a swap makes it active
+            raise E.ConfigError(f"controller {name!r} cannot control this plant: {'; '.join(cannot)}")
         controller.reset(welcome)
         # The plant may take a moment between WELCOME and step 0 (other peers, plots).
         self.wait = max(welcome.step_deadline, connect_timeout) if self.active else idle_timeout

@@ -9,7 +9,7 @@ from typing import Protocol, Sequence, runtime_checkable
 
 from protocol.messages import Welcome
 
-__all__ = ["Controller", "WarmStart", "Closes"]
+__all__ = ["Controller", "WarmStart", "Closes", "ChecksPlant", "actuator_kind"]
 
 
 @runtime_checkable
@@ -58,3 +58,24 @@ class Closes(Protocol):
     the run ends for it, however it ends (BYE, an error, the plant lost)."""
 
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class ChecksPlant(Protocol):
+    """Optional, beside Controller: a controller made for some plants only (pid-ideal: a force at
+    the head) says so from the model description alone, a classmethod, nothing built.
+
+    `plant_problems(model)` gets WELCOME's `model` (the plant's describe()) and returns what
+    about the plant it cannot control, each with the fix ([] = fine). The plant asks it before
+    a run starts, for every controller the run would start (its own, standbys, shadows, swap
+    targets); the client asks it on WELCOME, before reset, so that a controller connecting to a
+    plant it cannot control says so at once (exit 2), not at its swap."""
+
+    @classmethod
+    def plant_problems(cls, model: dict) -> list[str]: ...
+
+
+def actuator_kind(model: dict) -> str | None:
+    """The actuator of a model description: 'head', 'frame', 'air-spring', 'none' (None: not said)."""
+    act = (model or {}).get("actuator")
+    return act.get("kind") if isinstance(act, dict) else act if isinstance(act, str) else None

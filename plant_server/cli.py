@@ -208,6 +208,8 @@ def _run(args, serve: bool) -> int:
     from .config.scenario import load_scenario
     sets = args.sets + ([f"run.realtime={args.realtime!r}"] if args.realtime is not None else [])
     sc = load_scenario(args.scenario, sets)
+    for note in sc.notes:
+        print(f"plant-server: note: {note}", file=sys.stderr)
     bar = None if args.quiet else ProgressBar(sc.n_steps, label=sc.name)
     res = run_scenario(sc, out_dir=args.out, transport=getattr(args, "transport", None),
                        pin="none" if args.no_pin else args.pin, progress=bar, plots=False if args.no_plots else None,

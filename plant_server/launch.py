@@ -53,6 +53,9 @@ def build_plant(sc: Scenario):
                   substeps=sc.run.substeps, t0=sc.run.t0, x0=sc.run.x0)
     if p.actuator_params:
         kwargs["actuator_params"] = p.actuator_params
+    from .plants.parameters import plant_parameter_problems
+    if problems := plant_parameter_problems(p):  # a key the chosen models do not use: before building
+        raise ScenarioError(sc.source, problems)
     try:
         if p.catenary.startswith("fe:"):
             from .plants.fe import make_fe_plant
@@ -131,7 +134,7 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     if choice != "none" and kind != "inline":  # inline: one thread, nothing to keep together
         pin_to_one_cpu(choice)
     plant = build_plant(sc)
-    problems = plant_problems(sc, plant) + _controller_problems(sc) if spawn_controller else plant_problems(sc, plant)
+    problems = plant_problems(sc, plant) + (_controller_problems(sc, plant.describe()) if spawn_controller else [])
     if problems:
         raise ScenarioError(sc.source, problems)
     n = sc.n_steps
@@ -246,10 +249,11 @@ def _report(out: Path, plots: bool, signum: int | None) -> dict:
         return read_summary(out)
 
 
-def _controller_problems(sc: Scenario) -> list[str]:
-    """Every controller the run starts must load, with its parameters, before anything is
-    started (its class is imported here, not called: the same check the controller's process makes)."""
-    from controller_client.controllers import ControllerLoadError, check_controller
+def _controller_problems(sc: Scenario, model: dict) -> list[str]:
+    """Every controller the run starts must load, with its parameters, and be able to control
+    this plant (`model`: what WELCOME will carry) before anything is started: the same checks the
+    controller's process makes (check_controller, then plant_problems on WELCOME)."""
+    from controller_client.controllers import ControllerLoadError, check_controller, plant_problems
     problems = []
     declared = {x.name for x in sc.standby}
     entries = [("controller", sc.controller.name, sc.controller.params)] + \
@@ -257,16 +261,15 @@ def _controller_problems(sc: Scenario) -> list[str]:
               [(f"swap[{i}]", s.to, {}) for i, s in enumerate(sc.swaps) if s.to not in declared
                and s.to != sc.controller.name]
     for path, spec, params in entries:
+        name_key = f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'name'}"
         try:
             check_controller(spec, params)
+            problems += [f"{name_key}: {why}" for why in plant_problems(spec, model)]
         except ControllerLoadError as e:
             if e.params:  # one line per wrong parameter, at its own key
                 problems += [f"{path}.params.{key}: controller {spec!r}: {why}" for key, why in e.params]
-                continue
-            refused = "refused its parameters" in str(e)
-            key = f"{path}.params" if refused else \
-                f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'name'}"
-            problems.append(f"{key}: {e}")
+            else:
+                problems.append(f"{f'{path}.params' if 'refused its parameters' in str(e) else name_key}: {e}")
     return problems
 
 

@@ -16,7 +16,7 @@ import importlib.util
 import inspect
 from pathlib import Path
 
-from controller_client.controller import Controller
+from controller_client.controller import ChecksPlant, Controller
 
 from .inertia import Inertia
 from .lqr import LQR
@@ -148,3 +148,20 @@ def _build(spec: str, cls: type, params: dict):
     except (ValueError, TypeError) as e:
         given = ", ".join(f"{k} = {v!r}" for k, v in params.items()) or "no parameters"
         raise ControllerLoadError(f"controller {spec!r} refused its parameters ({given}): {e}") from None
+
+
+def plant_problems(spec: str, model: dict) -> list[str]:
+    """What the controller `spec` says it cannot control about the plant described by `model`
+    (ChecksPlant), with the registered controllers that can, from its class alone ([]: fine, or
+    a controller that does not say; an FMU is not asked)."""
+    if spec.startswith("fmu:"):
+        return []
+    cls = controller_class(spec)
+    if not isinstance(cls, ChecksPlant) and not callable(getattr(cls, "plant_problems", None)):
+        return []
+    problems = list(cls.plant_problems(model))
+    if problems:
+        fit = [n for n, c in sorted(REGISTRY.items())
+               if not (callable(getattr(c, "plant_problems", None)) and c.plant_problems(model))]
+        problems = [f"{p} (for this plant: {', '.join(fit)})" for p in problems]
+    return problems

@@ -40,6 +40,7 @@ import math
 
 import numpy as np
 
+from ..controller import actuator_kind
 from ..design.model import DesignError
 
 
@@ -140,6 +141,17 @@ def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: floa
 
 
 class PIDIdeal:
+    ACTUATOR = "head"  # it controls the contact force through a force at the head: the thesis's ideal case
+
+    @classmethod
+    def plant_problems(cls, model: dict) -> list[str]:
+        kind = actuator_kind(model)
+        if kind is None or kind == cls.ACTUATOR:
+            return []
+        return [f"pid-ideal needs the actuator at the head (plant.actuator = \"head\"), this plant's is {kind!r}: "
+                "through the suspension its loop on the contact force has no stable default gains; set "
+                "plant.actuator = \"head\", or choose a controller for this actuator"]
+
     def __init__(self, kp: float = 0.1, ki: float = 2.0, kd: float | None = None,
                  n_filter: float = 2 * math.pi * 100, f_ref: float | None = None, ref_samples: int = 200,
                  du_max: float | None = None, kb: float | None = None, force: str = "contact_force",

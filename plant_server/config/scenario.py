@@ -5,6 +5,7 @@ and reported at once, with what is allowed.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import datetime
 import hashlib
 import json
@@ -136,6 +137,7 @@ class Scenario:
     analysis: AnalysisCfg
     expect: tuple[Expectation, ...]
     raw: dict[str, Any] = field(repr=False)
+    notes: tuple[str, ...] = ()  # what loading changed that the user should hear of (a replaced catenary)
 
     @property
     def n_steps(self) -> int:
@@ -186,12 +188,49 @@ def load_scenario(path: str | Path, sets: list[str] = ()) -> Scenario:
 def scenario_from_dict(raw: dict, *, name: str = "scenario", source: str = "<scenario>",
                        sets: list[str] = ()) -> Scenario:
     raw = copy.deepcopy(raw)
+    before = _catenary_of(raw)
     problems = apply_sets(raw, list(sets))
+    notes = _catenary_replaced(raw, before, list(sets), source)
     c = Checker(raw, problems)
     sc = _build(c, name, source, raw)
     if problems:
         raise ScenarioError(source, problems)
-    return sc
+    return dataclasses.replace(sc, notes=tuple(notes)) if notes else sc
+
+
+def _catenary_of(raw: dict) -> tuple[str, dict]:
+    plant = raw.get("plant") if isinstance(raw.get("plant"), dict) else {}
+    params = plant.get("catenary_params")
+    return plant.get("catenary", "analytic"), dict(params) if isinstance(params, dict) else {}
+
+
+def _catenary_replaced(raw: dict, before: tuple[str, dict], sets: list[str], source: str) -> list[str]:
+    """--set plant.catenary=X choosing another catenary than the file's: the file's
+    plant.catenary_params describe the file's catenary (k0, alpha, span of 'analytic' mean
+    nothing to 'SYT 7.0/9.8'), so they go with it; keys given with --set
+    plant.catenary_params.KEY stay (and are checked against X). Returns the note that says so."""
+    old_name, old_params = before
+    new_name, _ = _catenary_of(raw)
+    if new_name == old_name or not old_params or not isinstance(raw.get("plant"), dict):
+        return []
+    table = raw["plant"].get("catenary_params")
+    if not isinstance(table, dict):
+        return []
+    set_keys = {item.partition("=")[0].strip().removeprefix("plant.catenary_params.") for item in sets
+                if item.partition("=")[0].strip().startswith("plant.catenary_params.")}
+    whole = any(item.partition("=")[0].strip() == "plant.catenary_params" for item in sets)
+    if whole:  # the table itself was given with --set: it is the new catenary's
+        return []
+    dropped = [k for k in old_params if k not in set_keys and table.get(k) == old_params[k]]
+    for k in dropped:
+        del table[k]
+    if not table:
+        del raw["plant"]["catenary_params"]
+    if not dropped:
+        return []
+    return [f"--set plant.catenary={new_name!r} replaces {source}'s catenary {old_name!r}, and its "
+            f"plant.catenary_params ({', '.join(dropped)}) with it; give the new catenary's with --set "
+            "plant.catenary_params.KEY=VALUE"]
 
 
 def _dates(node, path: str = ""):

@@ -45,7 +45,7 @@ CONTACT_DAMPING = 10.0
 AERO_KINDS = ("none", "thesis-table", "polynomial")
 CATENARY_RULES = ("damping_factor", "presag_design_force", "damping", "presag")
 
-__all__ = ["PantographParams", "load_params", "known_sets", "parse_polynomial"]
+__all__ = ["PantographParams", "load_params", "parameter_names", "known_sets", "parse_polynomial"]
 
 
 @dataclass(frozen=True)
@@ -104,6 +104,13 @@ class PantographParams:
 
 def known_sets() -> list[str]:
     return sorted([*_read_toml(PANTOGRAPHS_FILE), *DERIVED_SETS])
+
+
+def parameter_names(name_or_path: str | Path) -> tuple[str, ...]:
+    """The parameters of a set that [plant.overrides] may give (ValueError: no such set)."""
+    name, table, modal = _find_table(str(name_or_path))
+    flat, fixed = _flatten(name, table, modal)
+    return tuple(sorted({*flat, *fixed["optional"], "static_uplift"}))
 
 
 def load_params(name_or_path: str | Path, overrides: Mapping[str, float] | None = None) -> PantographParams:
