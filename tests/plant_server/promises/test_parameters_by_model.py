@@ -11,7 +11,6 @@ import pytest
 from conftest import ROOT
 from run_kit import controller, py, serve
 from plant_server.config.scenario import load_scenario
-from plant_server.plants.parameters import plant_parameter_problems
 
 QUICKSTART, PD = ROOT / "scenarios" / "quickstart.toml", ROOT / "scenarios" / "pd.toml"
 
@@ -61,11 +60,13 @@ def test_an_analytic_key_on_a_named_catenary_is_refused_the_same_way_on_every_mo
      "mode of catenary 'SYT 15/15', whose FE modal analysis does not take 'dropper_spacing'"),
 ])
 def test_a_key_the_chosen_model_does_not_use_names_its_path_and_model(sets, needle):
+    from plant_server.plants.parameters import plant_parameter_problems
     problems = plant_parameter_problems(load_scenario(QUICKSTART, sets).plant)
     assert any(p.startswith(needle) for p in problems), problems
 
 
 def test_every_shipped_scenario_uses_only_keys_its_models_take():
+    from plant_server.plants.parameters import plant_parameter_problems
     for f in sorted((ROOT / "scenarios").rglob("*.toml")):
         if "[study]" in f.read_text():
             continue
