@@ -1,7 +1,9 @@
 """Swap latency: from an admin's SWAP request to the step where the new controller answers,
 in steps and in wall time, with the plant running at full speed over TCP on one pinned CPU.
 
-    python bench/swap.py [--swaps 20]
+    python bench/swap.py [--swaps 20] [--history ROWS]
+
+--history: the rows ACTIVATE carries (run.swap_history; default: the scenario's, the last 2 s).
 """
 from __future__ import annotations
 
@@ -24,17 +26,24 @@ from plant_server.swap_cmd import request_swap  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--swaps", type=int, default=20)
+    ap.add_argument("--history", type=int, default=None, metavar="ROWS")
     args = ap.parse_args()
     pin_to_one_cpu()
     out = Path(tempfile.mkdtemp(prefix="bench-swap-"))
     serve = subprocess.Popen([sys.executable, "-m", "plant_server", "serve", str(ROOT / "scenarios/ci/passive.toml"),
                               "--endpoint", "tcp://127.0.0.1:0", "--out", str(out), "--no-plots", "--quiet",
-                              "--set", "run.duration=600"], stderr=subprocess.PIPE, text=True)
+                              "--set", "run.duration=600"]
+                             + (["--set", f"run.swap_history={args.history}"] if args.history else []),
+                             stderr=subprocess.PIPE, text=True)
     ep = serve.stderr.readline().split("listening on ")[1].split()[0]
     procs = [subprocess.Popen([sys.executable, "-m", "controller_client", "pd", "--endpoint", ep, "--standby",
                                "--quiet"]),
              subprocess.Popen([sys.executable, "-m", "controller_client", "passive", "--endpoint", ep, "--quiet"])]
-    time.sleep(2.0)
+    deadline = time.monotonic() + 120.0  # both controllers connected (a loaded machine takes a while)
+    while "pd" not in (out / "events.jsonl").read_text() if (out / "events.jsonl").exists() else True:
+        assert time.monotonic() < deadline, "the controllers did not connect within 120 s"
+        time.sleep(0.2)
+    time.sleep(1.0)
     walls = []
     for i in range(args.swaps):
         t = time.perf_counter()
