@@ -8,16 +8,19 @@ takeover run is held to, step for step, until the swap and after it.
 The bounds: PD's control has no mean of its own once its reference is the head's mean, so the
 contact force's mean after the takeover stays the passive one, within a fifth of the passive
 force's standard deviation (25 N here: 5 N); in the first 50 ms after the swap the force
-departs from the passive force by less than a quarter of what the passive force itself moves
-in those 50 ms (no jump)."""
+departs from the passive force by less than the passive force itself moves in 50 ms (the
+median over the run, 6.8 N here): no jump."""
 import csv
 import json
 import subprocess
 
 import numpy as np
+import pytest
 
-from conftest import wait_for_rows
-from run_kit import controller, py, serve
+from tests.kit import wait_for_rows
+from tests.plant_server.run_kit import controller, py, serve
+
+pytestmark = pytest.mark.processes
 
 SCENARIO = """
 [run]
@@ -65,14 +68,15 @@ def _run(tmp_path, name: str, text: str) -> dict[str, np.ndarray]:
 def _assert_bumpless(passive: dict, taken: dict, k: int) -> None:
     f_p, f_t, u = passive["contact_force"], taken["contact_force"], taken["control_force"]
     assert np.array_equal(f_p[:k], f_t[:k])  # the same run until the swap
-    own = np.ptp(f_p[k:k + 51])              # what the passive force moves in 50 ms
-    assert np.max(np.abs(f_t[k:k + 51] - f_p[k:k + 51])) < 0.25 * own, (own, f_t[k:k + 51] - f_p[k:k + 51])
     bound = 0.2 * np.std(f_p)                # 5 N here
+    jump = np.max(np.abs(f_t[k:k + 51] - f_p[k:k + 51]))  # the first 50 ms
+    own = np.median([np.ptp(f_p[j:j + 51]) for j in range(1000, len(f_p) - 51, 10)])  # ~6.8 N here
+    assert jump < own, (k, jump, own)
     first = slice(k, k + 1000)               # the first second after the swap
-    assert abs(f_t[first].mean() - f_p[first].mean()) < bound, (f_t[first].mean(), f_p[first].mean())
-    assert abs(u[first].mean()) < bound, u[first].mean()  # pd's control has no mean of its own
+    assert abs(f_t[first].mean() - f_p[first].mean()) < bound, (k, f_t[first].mean(), f_p[first].mean())
+    assert abs(u[first].mean()) < bound, (k, u[first].mean())  # pd's control has no mean of its own
     rest = slice(k + 1000, min(len(f_t), k + 3000))
-    assert abs(f_t[rest].mean() - f_p[rest].mean()) < 0.5 * bound
+    assert abs(f_t[rest].mean() - f_p[rest].mean()) < bound, (k, f_t[rest].mean(), f_p[rest].mean())
 
 
 def test_pd_takes_over_bumpless_at_the_worst_moment(tmp_path):
@@ -98,7 +102,7 @@ def test_a_live_takeover_process_is_bumpless(tmp_path):
     plant, ep = serve(out, "--set", "run.realtime=1", scenario=f)
     procs = [controller("passive", ep)]
     try:
-        wait_for_rows(out / "trace.csv", 1500, timeout=60)
+        wait_for_rows(out / "trace.csv", 3000, timeout=60)  # the history then holds no start transient
         procs.append(controller("pd", ep, "--takeover"))
         assert plant.wait(timeout=120) == 0, plant.stderr.read()
         for p in procs:

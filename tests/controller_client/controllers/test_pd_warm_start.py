@@ -4,7 +4,7 @@ head's position at the swap. The truth is the same first-order filter run over t
 run from its first step (what a pd "shadow" would hold)."""
 import numpy as np
 
-from ctl_helpers import plant, run_with_history, welcome_for
+from tests.controller_client.ctl_helpers import plant, run_with_history, welcome_for
 from controller_client.controllers import make_controller
 
 

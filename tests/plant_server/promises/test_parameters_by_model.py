@@ -8,9 +8,11 @@ import subprocess
 
 import pytest
 
-from conftest import ROOT
-from run_kit import controller, py, serve
+from tests.kit import ROOT
+from tests.plant_server.run_kit import controller, py, serve
 from plant_server.config.scenario import load_scenario
+
+pytestmark = pytest.mark.processes
 
 QUICKSTART, PD = ROOT / "scenarios" / "quickstart.toml", ROOT / "scenarios" / "pd.toml"
 

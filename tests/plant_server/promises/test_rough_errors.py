@@ -8,8 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT
-from run_kit import CI, py
+from tests.kit import ROOT
+from tests.plant_server.run_kit import CI, py
+
+pytestmark = pytest.mark.processes
 
 HERE = Path(__file__).parent
 PD = ROOT / "scenarios" / "pd.toml"
