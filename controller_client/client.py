@@ -39,7 +39,7 @@ class Session:
         self.answered = 0
         self.last = None  # the step this controller answered last
         self.active = welcome.active
-        cannot = type(controller).plant_problems(welcome.model or {}) if isinstance(controller, ChecksPlant) else []
+        cannot = controller.plant_problems(welcome.model or {}) if isinstance(controller, ChecksPlant) else []
         if cannot:  # before reset: said at connect, not when a swap makes it active
             raise E.ConfigError(f"controller {name!r} cannot control this plant: {'; '.join(cannot)}")
         controller.reset(welcome)

@@ -62,17 +62,17 @@ class Closes(Protocol):
 
 @runtime_checkable
 class ChecksPlant(Protocol):
-    """Optional, beside Controller: a controller made for some plants only (pid-ideal: a force at
-    the head) says so from the model description alone, a classmethod, nothing built.
+    """Optional, beside Controller: a controller made for some plants only says so from the model
+    description alone, before reset (pid-ideal: no actuator, or no stable default loop).
 
     `plant_problems(model)` gets WELCOME's `model` (the plant's describe()) and returns what
     about the plant it cannot control, each with the fix ([] = fine). The plant asks it before
     a run starts, for every controller the run would start (its own, standbys, shadows, swap
-    targets); the client asks it on WELCOME, before reset, so that a controller connecting to a
-    plant it cannot control says so at once (exit 2), not at its swap."""
+    targets: a class with the method is built for that); the client asks it on WELCOME, before
+    reset, so that a controller connecting to a plant it cannot control says so at once (exit
+    2), not at its swap."""
 
-    @classmethod
-    def plant_problems(cls, model: dict) -> list[str]: ...
+    def plant_problems(self, model: dict) -> list[str]: ...
 
 
 def actuator_kind(model: dict) -> str | None:

@@ -264,7 +264,7 @@ def _controller_problems(sc: Scenario, model: dict) -> list[str]:
         name_key = f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'name'}"
         try:
             check_controller(spec, params)
-            problems += [f"{name_key}: {why}" for why in plant_problems(spec, model)]
+            problems += [f"{name_key}: {why}" for why in plant_problems(spec, model, params)]
         except ControllerLoadError as e:
             if e.params:  # one line per wrong parameter, at its own key
                 problems += [f"{path}.params.{key}: controller {spec!r}: {why}" for key, why in e.params]

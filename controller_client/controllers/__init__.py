@@ -16,7 +16,7 @@ import importlib.util
 import inspect
 from pathlib import Path
 
-from controller_client.controller import ChecksPlant, Controller
+from controller_client.controller import Controller
 
 from .inertia import Inertia
 from .lqr import LQR
@@ -150,18 +150,15 @@ def _build(spec: str, cls: type, params: dict):
         raise ControllerLoadError(f"controller {spec!r} refused its parameters ({given}): {e}") from None
 
 
-def plant_problems(spec: str, model: dict) -> list[str]:
-    """What the controller `spec` says it cannot control about the plant described by `model`
-    (ChecksPlant), with the registered controllers that can, from its class alone ([]: fine, or
-    a controller that does not say; an FMU is not asked)."""
-    if spec.startswith("fmu:"):
+def plant_problems(spec: str, model: dict, params: dict | None = None) -> list[str]:
+    """What the controller `spec` with `params` says it cannot control about the plant described
+    by `model` (ChecksPlant; a class with the method is built for it), with the registered
+    controllers that can ([]: fine, or a controller that does not say; an FMU is not asked)."""
+    if spec.startswith("fmu:") or not callable(getattr(controller_class(spec), "plant_problems", None)):
         return []
-    cls = controller_class(spec)
-    if not isinstance(cls, ChecksPlant) and not callable(getattr(cls, "plant_problems", None)):
-        return []
-    problems = list(cls.plant_problems(model))
+    problems = list(make_controller(spec, params).plant_problems(model))
     if problems:
-        fit = [n for n, c in sorted(REGISTRY.items())
-               if not (callable(getattr(c, "plant_problems", None)) and c.plant_problems(model))]
-        problems = [f"{p} (for this plant: {', '.join(fit)})" for p in problems]
+        fit = [n for n, c in sorted(REGISTRY.items()) if n != spec and not (
+            callable(getattr(c, "plant_problems", None)) and c().plant_problems(model))]
+        problems = [f"{p} (controllers for this plant: {', '.join(fit)})" for p in problems]
     return problems

@@ -141,16 +141,19 @@ def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: floa
 
 
 class PIDIdeal:
-    ACTUATOR = "head"  # it controls the contact force through a force at the head: the thesis's ideal case
-
-    @classmethod
-    def plant_problems(cls, model: dict) -> list[str]:
+    def plant_problems(self, model: dict) -> list[str]:
+        """What reset would refuse, from the model alone: no actuator, or no stable default loop."""
         kind = actuator_kind(model)
-        if kind is None or kind == cls.ACTUATOR:
+        if kind == "none":
+            return ["pid-ideal has no actuator to act through (plant.actuator = \"none\"): set plant.actuator = "
+                    "\"head\" (the thesis's ideal case) or \"frame\""]
+        if self.kd_given is not None or not model.get("dt"):
             return []
-        return [f"pid-ideal needs the actuator at the head (plant.actuator = \"head\"), this plant's is {kind!r}: "
-                "through the suspension its loop on the contact force has no stable default gains; set "
-                "plant.actuator = \"head\", or choose a controller for this actuator"]
+        try:
+            derivative_gain(model, float(model["dt"]), self.kp, self.ki, self.n_filter)
+        except DesignError as e:
+            return [f"{e} (actuator {kind!r}); or set plant.actuator = \"head\""]
+        return []
 
     def __init__(self, kp: float = 0.1, ki: float = 2.0, kd: float | None = None,
                  n_filter: float = 2 * math.pi * 100, f_ref: float | None = None, ref_samples: int = 200,

@@ -80,23 +80,23 @@ def test_every_shipped_scenario_uses_only_keys_its_models_take():
     (['swap=[{at = 0.1, to = "pid-ideal"}]'], "swap[0].to"),
     (['standby=[{controller = "pid-ideal", shadow = true}]'], "standby[0].controller"),
 ])
-def test_a_controller_that_needs_another_actuator_is_refused_before_the_run(tmp_path, sets, key):
-    r = _run(PD, tmp_path, *sets)
+def test_a_controller_that_cannot_control_the_plant_is_refused_before_the_run(tmp_path, sets, key):
+    r = _run(PD, tmp_path, *sets, 'plant.actuator="none"', "controller.params={}")
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
-    assert (f'{key}: pid-ideal needs the actuator at the head (plant.actuator = "head"), this plant\'s is '
-            "'frame'") in r.stderr, r.stderr
-    assert "(for this plant: inertia, lqr, lqr-actuator, lqr-tv, passive, pd)" in r.stderr
+    assert (f'{key}: pid-ideal has no actuator to act through (plant.actuator = "none"): set plant.actuator = '
+            '"head"') in r.stderr, r.stderr
+    assert "(controllers for this plant: inertia, lqr, lqr-actuator, lqr-tv, passive, pd)" in r.stderr
     assert not (tmp_path / "out").exists()
     assert _run(PD, tmp_path, *sets, 'plant.actuator="head"', "controller.params={}").returncode == 0
 
 
 def test_a_controller_process_that_cannot_control_the_plant_says_so_at_connect(tmp_path):
-    plant, ep = serve(tmp_path / "out", "--set", "run.connect_timeout=60")
+    plant, ep = serve(tmp_path / "out", "--set", "run.connect_timeout=60", "--set", 'plant.actuator="none"')
     try:
         c = controller("pid-ideal", ep, "--standby")
         assert c.wait(timeout=60) == 2, c.stderr.read()
         err = c.stderr.read()
-        assert "Traceback" not in err and "cannot control this plant: pid-ideal needs the actuator at the head" in err
+        assert "Traceback" not in err and "cannot control this plant: pid-ideal has no actuator to act through" in err
     finally:
         plant.kill()
         plant.wait()
