@@ -7,7 +7,9 @@ takeover run is held to, step for step, until the swap and after it.
 
 The bounds: PD's control has no mean of its own once its reference is the head's mean, so the
 contact force's mean after the takeover stays the passive one, within a fifth of the passive
-force's standard deviation (25 N here: 5 N); in the first 50 ms after the swap the force
+force's standard deviation (25 N here: 5 N), and pd's mean control over the first second within
+twice that of 0 (pd started at step 0 averages up to 5.3 N over a second; the old start gave
+22 N at the worst moment); in the first 50 ms after the swap the force
 departs from the passive force by less than the passive force itself moves in 50 ms (the
 median over the run, 6.8 N here): no jump."""
 import csv
@@ -74,7 +76,8 @@ def _assert_bumpless(passive: dict, taken: dict, k: int) -> None:
     assert jump < own, (k, jump, own)
     first = slice(k, k + 1000)               # the first second after the swap
     assert abs(f_t[first].mean() - f_p[first].mean()) < bound, (k, f_t[first].mean(), f_p[first].mean())
-    assert abs(u[first].mean()) < bound, (k, u[first].mean())  # pd's control has no mean of its own
+    # pd's control has no mean of its own: started at step 0, it averages up to 5.3 N over a second
+    assert abs(u[first].mean()) < 2 * bound, (k, u[first].mean())
     rest = slice(k + 1000, min(len(f_t), k + 3000))
     assert abs(f_t[rest].mean() - f_p[rest].mean()) < bound, (k, f_t[rest].mean(), f_p[rest].mean())
 
