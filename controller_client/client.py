@@ -15,7 +15,7 @@ from protocol.messages import Activate, Bye, Deactivate, Message, MsgType, Welco
 from protocol.transports import connect
 from protocol.vectors import bad_answer
 
-from controller_client.controller import Closes, Controller, WarmStart
+from controller_client.controller import ChecksPlant, Closes, Controller, WarmStart
 
 STATE = int(MsgType.STATE)
 
@@ -39,6 +39,9 @@ class Session:
         self.answered = 0
         self.last = None  # the step this controller answered last
         self.active = welcome.active
+        cannot = controller.plant_problems(welcome.model or {}) if isinstance(controller, ChecksPlant) else []
+        if cannot:  # before reset: said at connect, not when a swap makes it active
+            raise E.ConfigError(f"controller {name!r} cannot control this plant: {'; '.join(cannot)}")
         controller.reset(welcome)
         # The plant may take a moment between WELCOME and step 0 (other peers, plots).
         self.wait = max(welcome.step_deadline, connect_timeout) if self.active else idle_timeout
@@ -47,7 +50,7 @@ class Session:
         u = self.controller(k, y)
         try:
             self.ch.send_control(k, u)  # the lockstep checks u (length, finite) before sending
-        except E.LocalProtocolError:
+        except (E.LocalProtocolError, TypeError):  # TypeError: no sequence at all (a bare float)
             raise bad_answer(self.name, u, k, len(self.welcome.controls)) from None
         self.answered += 1
         self.last = k

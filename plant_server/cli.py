@@ -7,6 +7,7 @@ from pathlib import Path
 
 from protocol import errors as E
 from protocol.about import version_line
+from protocol.pipes import quiet_when_stdout_closes
 
 from .config.errors import ScenarioError
 
@@ -207,6 +208,8 @@ def _run(args, serve: bool) -> int:
     from .config.scenario import load_scenario
     sets = args.sets + ([f"run.realtime={args.realtime!r}"] if args.realtime is not None else [])
     sc = load_scenario(args.scenario, sets)
+    for note in sc.notes:
+        print(f"plant-server: note: {note}", file=sys.stderr)
     bar = None if args.quiet else ProgressBar(sc.n_steps, label=sc.name)
     res = run_scenario(sc, out_dir=args.out, transport=getattr(args, "transport", None),
                        pin="none" if args.no_pin else args.pin, progress=bar, plots=False if args.no_plots else None,
@@ -260,6 +263,7 @@ def _report(args) -> int:
     return EXIT_OK
 
 
+@quiet_when_stdout_closes
 def main(argv: list[str] | None = None) -> int:
     args = build_parser(argv).parse_args(argv)
     try:

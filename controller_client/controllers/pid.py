@@ -40,6 +40,7 @@ import math
 
 import numpy as np
 
+from ..controller import actuator_kind
 from ..design.model import DesignError
 
 
@@ -140,6 +141,20 @@ def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: floa
 
 
 class PIDIdeal:
+    def plant_problems(self, model: dict) -> list[str]:
+        """What reset would refuse, from the model alone: no actuator, or no stable default loop."""
+        kind = actuator_kind(model)
+        if kind == "none":
+            return ["pid-ideal has no actuator to act through (plant.actuator = \"none\"): set plant.actuator = "
+                    "\"head\" (the thesis's ideal case) or \"frame\""]
+        if self.kd_given is not None or not model.get("dt"):
+            return []
+        try:
+            derivative_gain(model, float(model["dt"]), self.kp, self.ki, self.n_filter)
+        except DesignError as e:
+            return [f"{e} (actuator {kind!r}); or set plant.actuator = \"head\""]
+        return []
+
     def __init__(self, kp: float = 0.1, ki: float = 2.0, kd: float | None = None,
                  n_filter: float = 2 * math.pi * 100, f_ref: float | None = None, ref_samples: int = 200,
                  du_max: float | None = None, kb: float | None = None, force: str = "contact_force",

@@ -21,7 +21,7 @@ from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
 from plant_server.serving.boundaries import StepBoundaries
 from plant_server.serving.observers import Observers
-from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
+from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions, history_rows
 from plant_server.serving.pacing import Pacer
 from plant_server.serving.roster import Peer, Roster, SwapRequest
 from plant_server.serving.shadows import Shadows
@@ -56,7 +56,7 @@ class PlantServer(StepBoundaries):
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
         self._shadows = Shadows(recorder, options.step_deadline, options.shadow_lag, lambda: self._k)
         self.observers = Observers(recorder.event)  # feeds: a tuple, replaced whole under its lock
-        self._history: deque = deque(maxlen=max(1, options.history))
+        self._history: deque = deque(maxlen=history_rows(options.history, options.dt, len(self.measurements)))
         self._timeline: list[dict] = []
         self._k = 0
         self.admission = Admission(
@@ -303,8 +303,10 @@ class PlantServer(StepBoundaries):
             return self._hold(peer, k, detail)
         if blame == "plant":
             raise RunFailed(f"run stopped at step {k}: {detail}", step=k) from None
-        raise RunFailed(f"controller {peer.name!r} lost at step {k} [{error.code}]: {detail} "
-                        f"({peer.channel.peer})", step=k) from None
+        lost = RunFailed(f"controller {peer.name!r} lost at step {k} [{error.code}]: {detail} "
+                         f"({peer.channel.peer})", step=k)
+        lost.peer_said = isinstance(error, E.PeerError)
+        raise lost from None
 
     def _fall_back(self, lost: Peer, k: int, y):
         from plant_server.serving.fallback import InProcessPeer
