@@ -20,6 +20,8 @@ SUMMARY_SHAPE: dict = {
     "validity": ("wave_speed_kmh", "speed_kmh", "ratio", "limit", "warning"),  # a lumped run near the wave speed
     "contact_force": _STATS, "contact_force_unfiltered": _STATS,
     "head": ("span_index", "pp_per_span", "pp_max", "pp_mean", "mean", "std", "max", "min"),
+    "frame": ("span_index", "pp_per_span", "pp_max", "pp_mean", "mean", "std", "max", "min"),
+    "control": ("rms", "peak", "mean", "hf_share_pct", "above_hz", "saturated_pct"),
     "passing": ("speed_m_s", "speed_kmh", "span_m", "span_hz", "harmonics_hz", "n_droppers", "dropper_spacing_m",
                 "dropper_hz", "speed_varies"),
     "window": ("skip_spans", "span_m", "spans", "reduced", "x_start", "x_end", "first_span", "n", "t_start", "t_end",
