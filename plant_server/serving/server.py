@@ -159,8 +159,7 @@ class PlantServer(StepBoundaries):
             left = deadline - time.monotonic()
             if left <= 0:
                 raise RunFailed(f"no controller connected to {self.listener.address} within "
-                                f"{timeout:g} s; start one with "
-                                f"'controller-client NAME --endpoint {self.listener.address}'")
+                                f"{timeout:g} s; {how_to_connect(self.listener.address)}")
             self.roster.arrived.wait(min(0.05, left))
 
     def _run(self) -> RunOutcome:
@@ -359,3 +358,13 @@ class PlantServer(StepBoundaries):
             except E.PantocosimError as e:  # the run is complete; a peer gone at BYE is only noted
                 self.rec.event("bye_failed", peer=peer.channel.peer, error=str(e))
             peer.channel.close()
+
+
+def how_to_connect(address: str) -> str:
+    """What a user types to give a waiting plant its controller: a raw+tcp:// plant takes
+    Simulink's TCP/IP blocks (bare numbers), never a controller-client (the protocol)."""
+    if address.startswith("raw+tcp://"):
+        return (f"connect the Simulink model's TCP/IP blocks to {address.removeprefix('raw+tcp://')} "
+                f"(`plant-server describe SCENARIO --endpoint {address}` lists their settings; "
+                "examples/simulink_like_client.py plays that side)")
+    return f"start one with 'controller-client NAME --endpoint {address}'"

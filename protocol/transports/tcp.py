@@ -181,8 +181,7 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
     while True:
         remaining = deadline - time.monotonic()
         if remaining <= 0:
-            raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s ({last.strerror if last else 'timeout'}); "
-                               "is the plant server running and is the port right?")
+            raise ConnectError(not_listening(endpoint, timeout, refused=isinstance(last, ConnectionRefusedError)))
         try:
             sock = socket.create_connection((endpoint.host, endpoint.port), timeout=remaining)
         except (ConnectionRefusedError, socket.timeout) as e:
@@ -193,3 +192,15 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
             raise ConnectError(f"cannot connect to {endpoint}: {e.strerror or e}") from None
         sock.settimeout(None)
         return TcpConnection(sock, max_frame=max_frame, peer=f"server {endpoint}")
+
+
+def not_listening(endpoint: Endpoint, timeout: float, *, refused: bool) -> str:
+    """Why nothing answered, in the words that are true: a refused connection means no process
+    listens there any more (a served run stops listening when its steps are done)."""
+    if refused:
+        return (f"cannot connect to {endpoint} within {timeout:g} s: nothing listens there (connection refused): "
+                "no plant server runs at that endpoint, or its run has finished (a served run stops listening "
+                f"after its last step); start one with 'plant-server serve SCENARIO --endpoint {endpoint}' "
+                "(--realtime 1 paces it to the wall clock, giving you time to type), or check the port")
+    return (f"cannot connect to {endpoint} within {timeout:g} s: no answer (a firewall, or a host that does not "
+            "route there); check the host, the port and that a plant server is running there")

@@ -412,10 +412,12 @@ def connect(endpoint: Endpoint, timeout: float, *, max_frame: int = DEFAULT_MAX_
                         f"PANTOCOSIM_TOKEN (or set {ZENOH_LOGIN_ENV}=0)" if login else
                         "; a plant with a token refuses Zenoh sessions without it: set PANTOCOSIM_TOKEN")
                     raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s: no zenoh link came up "
-                                       "(nothing listens there, or it refused this session: check the zenoh "
-                                       f"config, user/password, TLS); is the plant server running?{hint}")
+                                       "(nothing listens there: no plant server runs at that endpoint, or its run "
+                                       "has finished; or it refused this session: check the zenoh config, "
+                                       f"user/password, TLS){hint}")
                 raise ConnectError(f"cannot connect to {endpoint} within {timeout:g} s: the zenoh link is up but "
-                                   f"{why} on {prefix}/accept; is the plant server running and is the port right?")
+                                   f"{why} on {prefix}/accept: no plant server runs behind that link, or its run has "
+                                   "finished; check the endpoint and the port")
             answer = None
             for reply in session.z.get(f"{prefix}/accept", payload=announce, timeout=min(remaining, 2.0),
                                        consolidation=z.ConsolidationMode.NONE):
