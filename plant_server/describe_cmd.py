@@ -55,7 +55,8 @@ def describe(measurements, controls, dt: float, settings: RawSettings, endpoint:
     lines += ["",
               "lockstep        the plant advances step k only when the controls of step k have arrived; nothing",
               "                checks the step on the wire, the order does: a value lost or added shifts every",
-              "                later one. A silent peer ends the run after run.step_deadline.",
+              "                later one. A silent peer ends the run: at step 0 after run.start_deadline,",
+              "                later after run.step_deadline.",
               f"security        loopback peers only, and the addresses in transport.raw.allow "
               f"({', '.join(settings.allow) or 'none'})",
               "", f"measurements ({n_y}, in this order; the trace's columns between t and the first u_):",

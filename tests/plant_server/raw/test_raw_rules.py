@@ -5,7 +5,7 @@ import signal
 
 import pytest
 
-from tests.kit import wait_for_rows
+from tests.kit import LOAD_SLACK, wait_for_rows
 from plant_server.config.scenario import load_scenario
 from plant_server.serving.security import check_raw_bind
 from protocol.endpoints import parse_endpoint
@@ -90,3 +90,27 @@ def test_describe_prints_the_block_settings(run_cli):
     lines = text.splitlines()
     assert any(line.split()[:3] == [str(HEAD + 1), str(HEAD), "z_head"] for line in lines)
     assert any(line.split()[:4] == ["1", "0", "force", "N"] for line in lines)
+
+
+@pytest.mark.parametrize("n_y, what", [(N_Y + 3, "shorter"), (N_Y - 5, "longer")])
+def test_the_simulink_like_client_names_a_wrong_frame_size(tmp_path, n_y, what):
+    """Nothing on the wire counts the values: a wrong --n-y used to hang (too many) or shift every
+    value (too few). The example checks the first frame and exits 1 saying what arrived."""
+    plant, endpoint = start_plant(THESIS, tmp_path / "r", THESIS_SETS)
+    sim = client(endpoint, n_y, HEAD, FRAME, "--timeout", "3")
+    try:
+        _, err = sim.communicate(timeout=60 + LOAD_SLACK)
+    finally:
+        plant.kill()
+        plant.communicate(timeout=30)
+    assert sim.returncode == 1, err
+    assert f"the plant's frame is {what}" in err and f"not --n-y {n_y} values" in err, err
+    assert "plant-server describe" in err, err
+
+
+def test_a_raw_run_nobody_joins_names_the_simulink_blocks_not_controller_client(tmp_path):
+    plant, endpoint = start_plant(THESIS, tmp_path / "r", [*THESIS_SETS, "run.connect_timeout=1.0"])
+    err = finish(plant)
+    assert plant.returncode == 1, err
+    assert "no controller connected" in err and "Simulink model's TCP/IP blocks" in err, err
+    assert f"plant-server describe SCENARIO --endpoint {endpoint}" in err and "controller-client" not in err, err

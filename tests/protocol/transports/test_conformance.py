@@ -159,6 +159,20 @@ def test_connect_to_nothing_fails_within_its_timeout(kind):
     raises_within(E.ConnectError, 1.0 + LOAD_SLACK, connect, ep, 1.0)
 
 
+def test_connect_to_a_finished_run_says_that_nothing_listens_any_more(kind):
+    """A served run stops listening after its last step: "cannot connect" must say so (it
+    asked "is the plant server running?" of a user whose plant had just finished)."""
+    if kind == "memory":
+        pytest.skip("an in-process endpoint: nothing to start in another terminal")
+    lst = listen(endpoint(kind))
+    ep = lst.address
+    lst.close()
+    err, _ = raises_within(E.ConnectError, 1.0 + LOAD_SLACK, connect, ep, 1.0)
+    assert "no plant server runs at that endpoint, or its run has finished" in str(err), err
+    if kind == "tcp":
+        assert "connection refused" in str(err) and f"plant-server serve SCENARIO --endpoint {ep}" in str(err), err
+
+
 def test_each_client_is_its_own_connection(kind):
     lst = listen(endpoint(kind))
     servers, clients = [], []
