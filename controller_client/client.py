@@ -7,6 +7,7 @@ for the messages, the inline transport (inline.py) is handed them by the plant's
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 from protocol import errors as E
 from protocol.channel import Channel, NotAStep
@@ -80,16 +81,20 @@ class Session:
 def run_controller(controller: Controller, endpoint: str, *, name: str = "controller", token: bytes | None = None,
                    connect_timeout: float = 10.0, idle_timeout: float = 3600.0, standby: bool = False,
                    shadow: bool = False, takeover: bool = False,
-                   transport_options: dict | None = None) -> ClientResult:
+                   transport_options: dict | None = None,
+                   on_welcome: Callable[[Welcome], None] | None = None) -> ClientResult:
     """Serve `controller` (see controller_client/controller.py) to the plant at `endpoint`
     until the run ends, then close it when it has a close() (Closes). Every wait for a STATE
-    has a deadline (Session.wait)."""
+    has a deadline (Session.wait). `on_welcome` is called once the plant has admitted it and
+    the controller is reset (the CLI says "connected" then)."""
     conn = connect(endpoint, connect_timeout, token=token, **(transport_options or {}))
     ch = None
     try:
         ch, welcome = handshake(conn, name=name, role="controller", token=token, timeout=connect_timeout,
                                 standby=standby, shadow=shadow, takeover=takeover)
         session = Session(controller, ch, welcome, name, connect_timeout, idle_timeout)
+        if on_welcome is not None:
+            on_welcome(welcome)
         while True:
             try:
                 k, y = ch.recv_step(session.wait, STATE)

@@ -311,6 +311,7 @@ def document(data: dict, cmd: str) -> str:
           "So one table cannot fully separate the pantograph from the catenary: the calibrated set is *one* "
           "physically possible explanation of Table 3.2 (its values inside physical bounds, its modes and head "
           "stroke plausible, its held-out speeds predicted as above), not the thesis's confidential numbers.", ""]
-    L += ["## Reproduce", "", "```", f"plant-server calibrate {data['table_rel']} --out {pp} --report docs/"
+    L += ["## Reproduce", "", "<!-- doc-test: skip a calibration and a validation of many runs (minutes to hours) "
+          "that rewrite this page and the calibrated set -->", "```bash", f"plant-server calibrate {data['table_rel']} --out {pp} --report docs/"
           f"{Path(pp).stem}.md  # the exact options: the header of {pp}", cmd, "```", ""]
     return "\n".join(L)

@@ -1,0 +1,146 @@
+"""Documentation that is executed: every shell block of README.md and docs/*.md, and every
+example's usage line, runs here as a user would type it (doc_run.py), or carries a marker that
+says why it cannot run here or what the test changes (doc_blocks.py describes the markers). A
+page or block added without either is run as it stands; a block that hides commands in another
+language, a marker that matches nothing, or a fence without a language fails."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from doc_blocks import (SHELL, Block, MarkerError, example_blocks, looks_like_commands, markdown_blocks,
+                        parse_marker, steps, unused_texts)
+from doc_run import ROOT, BlockFailed, repository_copy, run_block
+
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+EXAMPLES = sorted((ROOT / "examples").rglob("*.py"))
+
+# The examples' markers live here (a docstring is what `help()` shows: it stays as a user reads it).
+EXAMPLE_MARKERS = {
+    "examples/mass_spring.py": 'terminals; capture PORT "tcp://127\\.0\\.0\\.1:(\\d+)"',
+    "examples/my_controller.py": 'setup "plant-server serve scenarios/pd.toml --endpoint tcp://127.0.0.1:7447 '
+                                 '--no-plots &"; why the page has it connect to a plant it starts elsewhere',
+    "examples/simulink_like_client.py": 'terminals; why the describe line is typed while the plant waits',
+}
+
+
+def all_blocks() -> list[Block]:
+    blocks = [b for page in PAGES for b in markdown_blocks(page, ROOT)]
+    for example in EXAMPLES:
+        for b in example_blocks(example, ROOT):
+            blocks.append(Block(b.source, b.line, b.lang, b.text, EXAMPLE_MARKERS.get(b.source)))
+    return blocks
+
+
+SHELL_BLOCKS = [b for b in all_blocks() if b.lang in SHELL]
+
+
+def test_every_page_and_example_is_covered():
+    """The pages are globbed (a new page is in), and the examples' usage lines found: a page
+    without any shell block is fine, a shell block nobody runs is not possible."""
+    sources = {b.source for b in SHELL_BLOCKS}
+    assert "README.md" in sources and sum(s.startswith("docs/") for s in sources) >= 10
+    for example in EXAMPLES:
+        rel = str(example.relative_to(ROOT))
+        assert rel in sources, f"{rel}: its docstring has no usage line (an indented command) to run"
+    assert set(EXAMPLE_MARKERS) <= sources, "a marker for an example that has no usage line"
+
+
+def test_every_block_says_its_language_and_no_commands_hide_outside_shell_blocks():
+    bad = [f"{b.where}: a ``` block without a language (bash, text, toml, python, …)"
+           for b in all_blocks() if not b.lang]
+    bad += [f"{b.where}: ```{b.lang} holds commands: make it ```bash (and run it, or mark why not)"
+            for b in all_blocks() if looks_like_commands(b)]
+    assert bad == [], "\n".join(bad)
+
+
+def test_markers_are_read_and_match_their_blocks():
+    bad = []
+    for b in SHELL_BLOCKS:
+        try:
+            plan = parse_marker(b.marker, b.where)
+        except MarkerError as e:
+            bad.append(str(e))
+            continue
+        bad += [f"{b.where}: the marker names {t!r}, which no command of the block contains"
+                for t in unused_texts(b, plan)]
+        if not plan.skip and not [s for s in steps(b, plan) if s.skip is None]:
+            bad.append(f"{b.where}: every command is skipped: say `skip REASON` for the block")
+    for b in all_blocks():
+        if b.marker and b.lang not in SHELL:
+            bad.append(f"{b.where}: a doc-test marker on a ```{b.lang} block (only shell blocks run)")
+    assert bad == [], "\n".join(bad)
+
+
+@pytest.mark.slow
+@pytest.mark.processes
+@pytest.mark.parametrize("block", SHELL_BLOCKS, ids=[b.where for b in SHELL_BLOCKS])
+def test_the_documented_commands_work(block, tmp_path):
+    plan = parse_marker(block.marker, block.where)
+    if plan.skip:
+        pytest.skip(f"{block.where}: {plan.skip}")
+    run_block(block, plan, repository_copy(tmp_path / "repo"))
+
+
+# --- the harness can fail, and says where -----------------------------------------------------
+
+def page(tmp_path: Path, text: str) -> list[Block]:
+    p = tmp_path / "page.md"
+    p.write_text(text)
+    return markdown_blocks(p, tmp_path)
+
+
+def test_a_failing_command_is_named_with_its_file_and_line(tmp_path):
+    b, = page(tmp_path, "# t\n\n```bash\ntrue\nplant-server run no/such.toml --set run.duration=1\n```\n")
+    with pytest.raises(BlockFailed) as e:
+        run_block(b, parse_marker(None, b.where), tmp_path)
+    assert "page.md:5: `plant-server run no/such.toml --set run.duration=1` exited 2 (expected 0)" in str(e.value)
+
+
+def test_a_terminal_that_never_ends_fails_at_its_deadline(tmp_path):
+    b, = page(tmp_path, '<!-- doc-test: terminals; timeout 2 -->\n```bash\necho up; sleep 600\necho two\n```\n')
+    with pytest.raises(BlockFailed, match=r"page.md:3: `echo up; sleep 600` was still running 2 s after"):
+        run_block(b, parse_marker(b.marker, b.where), tmp_path)
+
+
+def test_terminals_start_in_order_and_adaptations_are_applied(tmp_path):
+    b, = page(tmp_path, '<!-- doc-test: terminals; replace "sleep 60" "sleep 0.2"; append "echo got" "+"; '
+                        'capture P "port 127.0.0.1:(\\d+)"; exit 3 "exit 3" -->\n'
+                        "```bash\necho port 127.0.0.1:7447; sleep 60  # first\necho got P\nbash -c 'exit 3'\n```\n")
+    procs = run_block(b, parse_marker(b.marker, b.where), tmp_path)
+    first, second, _ = procs
+    written = first.lines[0].rpartition(":")[2]
+    assert written != "7447" and written.isdigit()  # a free port, the same in every command
+    assert second.lines == [f"got {written} +"]
+    assert [p.popen.returncode for p in procs] == [0, 0, 3]
+
+
+@pytest.mark.parametrize("marker, error", [("skip", "needs a reason"), ("frobnicate x", "unknown doc-test"),
+                                           ("replace a", "takes 2 argument"), ('why "open', "No closing")])
+def test_a_bad_marker_is_refused_with_its_place(tmp_path, marker, error):
+    b, = page(tmp_path, f"text\n<!-- doc-test: {marker} -->\n```bash\ntrue\n```\n")
+    with pytest.raises(MarkerError, match=error):
+        parse_marker(b.marker, b.where)
+
+
+def test_a_marker_away_from_a_block_and_hidden_commands_are_found(tmp_path):
+    with pytest.raises(MarkerError, match="page.md:1: a doc-test marker must be"):
+        page(tmp_path, "<!-- doc-test: skip because -->\n\ntext\n```bash\ntrue\n```\n")
+    hidden, = page(tmp_path, "```text\nplant-server run x.toml\n```\n")
+    assert looks_like_commands(hidden)
+
+
+def test_the_annotated_scenario_runs(tmp_path):
+    """docs/scenarios.md's annotated scenario is a scenario: it runs, its swap included."""
+    from plant_server.config.scenario import load_scenario
+    from plant_server.launch import run_scenario
+    toml = next(b for b in markdown_blocks(ROOT / "docs" / "scenarios.md", ROOT) if b.lang == "toml")
+    path = tmp_path / "annotated.toml"
+    path.write_text(toml.text)
+    sc = load_scenario(path, ["run.duration=10.5", 'transport.kind="memory"'])
+    res = run_scenario(sc, out_dir=tmp_path / "out", transport="memory", pin=False, plots=False)
+    assert res.ok, res.error
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert [s["name"] for s in summary["segments"]] == [sc.controller.name, sc.swaps[0].to]
