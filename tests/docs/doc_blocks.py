@@ -47,7 +47,7 @@ COMMAND_WORDS = ("plant-server ", "controller-client ", "python ", "python3 ", "
                  "$ ")
 
 FENCE = re.compile(r"^(?P<indent> {0,3})(?P<fence>`{3,}|~{3,})(?P<info>[^`\n]*)$")
-MARKER = re.compile(r"<!--\s*doc-test:(?P<body>.*?)-->", re.S)
+MARKER = re.compile(r"^[ \t]*<!--\s*doc-test:(?P<body>.*?)-->[ \t]*$", re.S | re.M)  # on lines of its own
 
 
 class MarkerError(ValueError):
@@ -88,9 +88,10 @@ class Block:
         return out
 
 
-def markdown_blocks(path: Path, root: Path) -> list[Block]:
+def markdown_blocks(path: Path, root: Path, problems: list[str] | None = None) -> list[Block]:
     """Every fenced block of a Markdown page, with the doc-test marker that precedes it. A
-    marker with no block right after it is an error (a stale marker tests nothing)."""
+    marker with no block right after it is an error (a stale marker tests nothing): raised,
+    or added to `problems` when given."""
     text = path.read_text(encoding="utf-8")
     source = str(path.relative_to(root))
     markers = {}  # line number of the first line after the comment -> (body, comment's line)
@@ -115,7 +116,10 @@ def markdown_blocks(path: Path, root: Path) -> list[Block]:
         i = j + 1
     for after, (_, line) in markers.items():
         if after not in used:
-            raise MarkerError(f"{source}:{line}: a doc-test marker must be the line right before a ``` block")
+            error = f"{source}:{line}: a doc-test marker must be the line right before a ``` block"
+            if problems is None:
+                raise MarkerError(error)
+            problems.append(error)
     return blocks
 
 

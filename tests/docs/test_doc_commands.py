@@ -26,8 +26,11 @@ EXAMPLE_MARKERS = {
 }
 
 
+STRAY_MARKERS: list[str] = []  # reported by a test, not at collection (which would hide every other test)
+
+
 def all_blocks() -> list[Block]:
-    blocks = [b for page in PAGES for b in markdown_blocks(page, ROOT)]
+    blocks = [b for page in PAGES for b in markdown_blocks(page, ROOT, STRAY_MARKERS)]
     for example in EXAMPLES:
         for b in example_blocks(example, ROOT):
             blocks.append(Block(b.source, b.line, b.lang, b.text, EXAMPLE_MARKERS.get(b.source)))
@@ -57,7 +60,7 @@ def test_every_block_says_its_language_and_no_commands_hide_outside_shell_blocks
 
 
 def test_markers_are_read_and_match_their_blocks():
-    bad = []
+    bad = list(dict.fromkeys(STRAY_MARKERS))
     for b in SHELL_BLOCKS:
         try:
             plan = parse_marker(b.marker, b.where)
