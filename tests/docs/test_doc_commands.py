@@ -77,6 +77,32 @@ def test_markers_are_read_and_match_their_blocks():
     assert bad == [], "\n".join(bad)
 
 
+LATER_LINES = ("plant-server swap", "plant-server watch", "--standby", "--shadow", "--takeover")
+
+
+def unpaced_serves(blocks: list[Block]) -> list[str]:
+    """A served run that later lines act on (a swap, a watch, a standby) must be paced: unpaced,
+    a 60 s run is over in seconds on a fast machine, before the next line is typed. The run
+    test cannot see that on a loaded machine (where it is slow enough), so it is a rule."""
+    bad = []
+    for b in blocks:
+        cmds = b.commands()
+        for i, (line, cmd) in enumerate(cmds):
+            later = [c for _, c in cmds[i + 1:] if any(w in c for w in LATER_LINES)]
+            if cmd.startswith("plant-server serve") and later and "--realtime" not in cmd:
+                bad.append(f"{b.source}:{line}: `{cmd}` is acted on by `{later[0]}`: add --realtime 1 (and say why)")
+    return bad
+
+
+def test_a_served_run_that_later_lines_act_on_is_paced(tmp_path):
+    assert unpaced_serves(SHELL_BLOCKS) == []
+    before, = page(tmp_path, "```bash\nplant-server serve s.toml --endpoint tcp://127.0.0.1:7447\n"
+                             "plant-server swap --endpoint tcp://127.0.0.1:7447 --to passive\n```\n")
+    assert unpaced_serves([before]) == ["page.md:2: `plant-server serve s.toml --endpoint tcp://127.0.0.1:7447` "
+                                        "is acted on by `plant-server swap --endpoint tcp://127.0.0.1:7447 "
+                                        "--to passive`: add --realtime 1 (and say why)"]
+
+
 @pytest.mark.slow
 @pytest.mark.processes
 @pytest.mark.parametrize("block", SHELL_BLOCKS, ids=[b.where for b in SHELL_BLOCKS])
@@ -95,6 +121,7 @@ def page(tmp_path: Path, text: str) -> list[Block]:
     return markdown_blocks(p, tmp_path)
 
 
+@pytest.mark.processes
 def test_a_failing_command_is_named_with_its_file_and_line(tmp_path):
     b, = page(tmp_path, "# t\n\n```bash\ntrue\nplant-server run no/such.toml --set run.duration=1\n```\n")
     with pytest.raises(BlockFailed) as e:
@@ -102,12 +129,14 @@ def test_a_failing_command_is_named_with_its_file_and_line(tmp_path):
     assert "page.md:5: `plant-server run no/such.toml --set run.duration=1` exited 2 (expected 0)" in str(e.value)
 
 
+@pytest.mark.processes
 def test_a_terminal_that_never_ends_fails_at_its_deadline(tmp_path):
     b, = page(tmp_path, '<!-- doc-test: terminals; timeout 2 -->\n```bash\necho up; sleep 600\necho two\n```\n')
     with pytest.raises(BlockFailed, match=r"page.md:3: `echo up; sleep 600` was still running 2 s after"):
         run_block(b, parse_marker(b.marker, b.where), tmp_path)
 
 
+@pytest.mark.processes
 def test_terminals_start_in_order_and_adaptations_are_applied(tmp_path):
     b, = page(tmp_path, '<!-- doc-test: terminals; replace "sleep 60" "sleep 0.2"; append "echo got" "+"; '
                         'capture P "port 127.0.0.1:(\\d+)"; exit 3 "exit 3" -->\n'
@@ -135,6 +164,7 @@ def test_a_marker_away_from_a_block_and_hidden_commands_are_found(tmp_path):
     assert looks_like_commands(hidden)
 
 
+@pytest.mark.slow
 def test_the_annotated_scenario_runs(tmp_path):
     """docs/scenarios.md's annotated scenario is a scenario: it runs, its swap included."""
     from plant_server.config.scenario import load_scenario
