@@ -55,11 +55,12 @@ def _params_file(path: str) -> dict:
     return params
 
 
-def _say_connected(name: str, endpoint: str, shadow: bool):
+def _say_connected(name: str, endpoint: str, args: argparse.Namespace):
     """The line that tells a user at a terminal that this controller is in (and the next
     command, a swap to it say, can be typed)."""
     def say(welcome) -> None:
-        role = "active" if welcome.active else "shadow (answers every step, recorded only)" if shadow else "standby"
+        role = ("active" if welcome.active else "shadow (answers every step, recorded only)" if args.shadow
+                else "taking over at the next step" if args.takeover else "standby")
         print(f"controller-client [{name}]: connected to {endpoint}, {role} ({len(welcome.measurements)} "
               f"measurements, {len(welcome.controls)} control(s), {welcome.n_steps} steps of {welcome.dt:g} s)",
               flush=True)
@@ -116,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
                                 shadow=args.shadow, takeover=args.takeover,
                                 transport_options={"zenoh_config": args.zenoh_config}
                                 if args.zenoh_config and args.endpoint.startswith("zenoh://") else None,
-                                on_welcome=None if args.quiet else _say_connected(name, args.endpoint, args.shadow))
+                                on_welcome=None if args.quiet else _say_connected(name, args.endpoint, args))
     except E.PantocosimError as e:
         print(f"controller-client [{name}]: {e}", file=sys.stderr)
         return EXIT_FAILED

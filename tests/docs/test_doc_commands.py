@@ -6,6 +6,7 @@ language, a marker that matches nothing, or a fence without a language fails."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -110,7 +111,9 @@ def test_the_documented_commands_work(block, tmp_path):
     plan = parse_marker(block.marker, block.where)
     if plan.skip:
         pytest.skip(f"{block.where}: {plan.skip}")
-    run_block(block, plan, repository_copy(tmp_path / "repo"))
+    copy = repository_copy(tmp_path / "repo")
+    run_block(block, plan, copy)
+    shutil.rmtree(copy)  # a few MB a block; a failing block's copy stays for a look
 
 
 # --- the harness can fail, and says where -----------------------------------------------------
