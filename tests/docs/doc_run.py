@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from doc_blocks import Block, Plan, Step, steps
+from tests.docs.doc_blocks import Block, Plan, Step, steps
 
 ROOT = Path(__file__).resolve().parents[2]
 LOOPBACK_PORT = re.compile(r"(?<=127\.0\.0\.1:)(\d{4,5})\b")

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from doc_blocks import (SHELL, Block, MarkerError, example_blocks, looks_like_commands, markdown_blocks,
+from tests.docs.doc_blocks import (SHELL, Block, MarkerError, example_blocks, looks_like_commands, markdown_blocks,
                         parse_marker, steps, unused_texts)
-from doc_run import ROOT, BlockFailed, repository_copy, run_block
+from tests.docs.doc_run import ROOT, BlockFailed, repository_copy, run_block
 
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 EXAMPLES = sorted((ROOT / "examples").rglob("*.py"))
@@ -168,6 +168,7 @@ def test_a_marker_away_from_a_block_and_hidden_commands_are_found(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.processes  # the trace writer is a process
 def test_the_annotated_scenario_runs(tmp_path):
     """docs/scenarios.md's annotated scenario is a scenario: it runs, its swap included."""
     from plant_server.config.scenario import load_scenario
