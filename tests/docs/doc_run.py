@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import shutil
 import signal
 import socket
@@ -107,8 +108,17 @@ def environment(plan: Plan) -> dict[str, str]:
     return env
 
 
-def start(step: Step, command: str, cwd: Path, env: dict) -> Proc:
-    popen = subprocess.Popen(["bash", "-c", command], cwd=cwd, env=env, stdin=subprocess.DEVNULL,
+def in_one_shell(command: str, state: Path) -> str:
+    """The lines typed into one terminal share a shell: what one exports, activates or cd's
+    into holds for the next (bash's own `export -p` and $PWD carry it from line to line)."""
+    q = shlex.quote(str(state))
+    return (f"[ -f {q} ] && . {q}\n{command}\n__rc=$?\n"
+            f"{{ export -p; printf 'cd %q\\n' \"$PWD\"; }} > {q}\nexit $__rc")
+
+
+def start(step: Step, command: str, cwd: Path, env: dict, state: Path | None = None) -> Proc:
+    script = in_one_shell(command, state) if state is not None else command
+    popen = subprocess.Popen(["bash", "-c", script], cwd=cwd, env=env, stdin=subprocess.DEVNULL,
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                              start_new_session=True)
     proc = Proc(step, command, popen)
@@ -134,6 +144,7 @@ def run_block(block: Block, plan: Plan, workdir: Path) -> list[Proc]:
     todo = [s for s in steps(block, plan) if s.skip is None]
     commands, _ = with_free_ports([s.command for s in todo])
     env, procs, captured = environment(plan), [], {}
+    shell_state = workdir / ".doc-test-shell"
     try:
         for step, command in zip(todo, commands):
             if step.after_all:
@@ -144,7 +155,8 @@ def run_block(block: Block, plan: Plan, workdir: Path) -> list[Proc]:
                         raise failure(block, earlier, f"had not ended {plan.timeout:g} s later, when "
                                                       f"line {step.line} was to start", procs)
             command = fill_captures(block, plan, command, procs, captured, step)
-            proc = start(step, command, workdir, env)
+            # terminal lines each open a terminal; the others are typed into the first one
+            proc = start(step, command, workdir, env, None if step.terminal else shell_state)
             procs.append(proc)
             deadline = time.monotonic() + plan.timeout
             if step.terminal:  # the next line is typed once this one shows it is up

@@ -152,6 +152,14 @@ def test_terminals_start_in_order_and_adaptations_are_applied(tmp_path):
     assert [p.popen.returncode for p in procs] == [0, 0, 3]
 
 
+@pytest.mark.processes
+def test_lines_typed_into_one_terminal_share_its_shell(tmp_path):
+    b, = page(tmp_path, "```bash\nexport DOC_TEST_X=1 && mkdir -p sub && cd sub\n"
+                        "test \"$DOC_TEST_X\" = 1 && test \"$(basename \"$PWD\")\" = sub\n```\n")
+    procs = run_block(b, parse_marker(None, b.where), tmp_path)
+    assert [p.popen.returncode for p in procs] == [0, 0]
+
+
 @pytest.mark.parametrize("marker, error", [("skip", "needs a reason"), ("frobnicate x", "unknown doc-test"),
                                            ("replace a", "takes 2 argument"), ('why "open', "No closing")])
 def test_a_bad_marker_is_refused_with_its_place(tmp_path, marker, error):
