@@ -26,7 +26,9 @@ tests/controller_client/design/test_design.py):
 * how the catenary stiffness k enters A: without a modal catenary mass the contact force
   row of C is k_s(k_mean) e_head with k_s(k) = k k_c/(k + k_c) (so k_c follows from
   k_s(k_mean) and k_mean), and the head feels -F_c; with a modal mass (state z_cat) k acts
-  as the ground spring of z_cat and the contact row does not depend on k.
+  as the ground spring of z_cat (k itself, or k k_w / (k_w - k) when the operating point
+  gives the wire's local stiffness k_wire: the head reaches the modal mass through the
+  wire) and the contact row does not depend on k.
 
 This module reads the description (LinearPlant and the derived facts above, the catenary table,
 the reference speed, the actuator, the control channel) and reconstructs the model state from
@@ -73,6 +75,7 @@ class LinearPlant:
     f0: float  # contact force at the operating point [N]
     k_mean: float  # catenary stiffness at the operating point [N/m]
     masses: dict[str, float] = field(default_factory=dict)  # by position-state name (z_head: 7.2)
+    k_wire: float = float("inf")  # modal: the wire's local stiffness (operating_point.k_wire)
 
     @property
     def n(self) -> int:
@@ -134,10 +137,11 @@ class LinearPlant:
         return 1.0 / inv if inv > 0 else float("inf")
 
     def g(self, k) -> np.ndarray:
-        """The quantity k enters A through: k_s(k) = k k_c / (k + k_c), or k itself (modal)."""
+        """The quantity k enters A through: k_s(k) = k k_c / (k + k_c), or (modal) the modal
+        mass's spring, k itself or k k_w / (k_w - k) with the wire's local stiffness k_w."""
         k = np.asarray(k, dtype=float)
         if self.modal:
-            return k
+            return k if np.isinf(self.k_wire) else k * self.k_wire / (self.k_wire - k)
         kc = self.k_contact
         return k if np.isinf(kc) else k * kc / (k + kc)
 
@@ -208,7 +212,8 @@ def linear_plant(model: dict) -> LinearPlant:
     if k_mean is None:
         raise DesignError("the model description gives no mean catenary stiffness "
                           "(linear_model.operating_point.k_cat or catenary.k_mean)")
-    return LinearPlant(A, B, C, D, states, outputs, f0, float(k_mean), _derive_masses(A, B, states))
+    return LinearPlant(A, B, C, D, states, outputs, f0, float(k_mean), _derive_masses(A, B, states),
+                       float(op.get("k_wire", float("inf"))))
 
 
 def state_measurement_indices(lp: LinearPlant, welcome, states: list[str] | None = None) -> list[int]:

@@ -20,6 +20,14 @@ it follows a design rule: `presag_design_force` F_d [N] gives the pre-sag that m
 static uplift under F_d level along the span, p = F_d (1/k_mid - 1/k_support) (the
 thesis, 2.2.2: pre-sag is put in to reduce the stiffness variation at mid-span).
 
+`wire_stiffness` k_w [N/m]: the contact wire's local stiffness, the part of 1/k(x) that is
+the wire bending between its droppers, which the 3-mass model's contact reaches first
+(the head meets the wire, not the modal mass: models/pantograph/chain.py, docs/validation.md
+"The contact"). A point force at xi in a bay of length a between droppers held still meets
+T a / (xi (a - xi)); its compliance averaged over the bay is a / (6 T), so the default is
+k_w = 6 T / a with a = span / droppers per span (wire_local_stiffness). The analytic
+catenary has no wires: no local element unless `wire_stiffness` is given.
+
 describe() carries k(x) and w(x) on the same points over one span (x, k, w), for the
 controllers' designs. `at(x)` gives (k, w, y) in one call and `at_with_slopes(x)` adds dw/dx and dy/dx (the
 wire's vertical speed under a moving head is -dw/dx v): they run in the integrator's inner
@@ -37,10 +45,10 @@ import numpy as np
 from plant_server.models.presag import DESIGN_FORCE, presag_for_design_force
 
 __all__ = ["AnalyticCatenary", "TabulatedCatenary", "catenary_from_name", "stagger", "FE_NAMES",
-           "wire_impedance", "wave_speed", "merge_params", "ALTERNATIVES"]
+           "wire_impedance", "wave_speed", "wire_local_stiffness", "merge_params", "ALTERNATIVES"]
 
 FE_NAMES = ("SYT 7.0/9.8", "SYT 15/15")
-ANALYTIC_KEYS = ("k0", "alpha", "span", "zigzag", "presag", "presag_design_force", "damping")
+ANALYTIC_KEYS = ("k0", "alpha", "span", "zigzag", "presag", "presag_design_force", "damping", "wire_stiffness")
 TABLE_POINTS = 200  # at most this many points of k(x) in describe()
 # keys that say one thing two ways: giving one replaces the other
 ALTERNATIVES = (("presag", DESIGN_FORCE), ("damping", "damping_factor"))
@@ -70,6 +78,21 @@ def wave_speed(tension: float, mass_per_length: float) -> float:
     return math.sqrt(tension / mass_per_length)
 
 
+def wire_local_stiffness(tension: float, span: float, droppers_per_span: int) -> float:
+    """6 T / a [N/m], a = span / droppers_per_span: the contact wire's stiffness against a point
+    force between two droppers held still, from its compliance averaged over the bay (a / 6T)."""
+    return 6.0 * tension * droppers_per_span / span
+
+
+def _check_wire_stiffness(value, k_max: float, where: str) -> float:
+    if value is None:
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > k_max or math.isnan(value):
+        raise ValueError(f"{where}: wire_stiffness must be a number [N/m] above the largest catenary "
+                         f"stiffness {k_max:.1f} N/m (it is a part of it), got {value!r}")
+    return float(value)
+
+
 def stagger(x: float, span: float, zigzag: float) -> tuple[float, float]:
     """(y, dy/dx): triangle wave, +zigzag at even supports, -zigzag at odd ones."""
     p = (x / span) % 2.0
@@ -90,6 +113,7 @@ class AnalyticCatenary:
     presag: float | None = None
     presag_design_force: float | None = None
     damping: float = 0.0
+    wire_stiffness: float | None = None  # k_w [N/m]; None: no local wire element (no wires)
     kind: str = field(default="analytic", init=False)
 
     def __post_init__(self):
@@ -107,6 +131,8 @@ class AnalyticCatenary:
             object.__setattr__(self, "presag", presag_for_design_force(self.presag_design_force, k_mid, k_sup))
         elif self.presag is None:
             object.__setattr__(self, "presag", 0.0)
+        object.__setattr__(self, "wire_stiffness", _check_wire_stiffness(
+            self.wire_stiffness, self.k0 * (1.0 + self.alpha), "analytic catenary"))
 
     @property
     def k_mean(self) -> float:
@@ -134,7 +160,9 @@ class AnalyticCatenary:
         xs, ks = self.table()
         return {"kind": self.kind, "span": self.span, "k_mean": self.k_mean, "k0": self.k0,
                 "alpha": self.alpha, "zigzag": self.zigzag, "presag": self.presag,
-                "presag_design_force": self.presag_design_force, "damping": self.damping, "x": xs, "k": ks,
+                "presag_design_force": self.presag_design_force, "damping": self.damping,
+                "wire_stiffness": self.wire_stiffness if math.isfinite(self.wire_stiffness) else None,
+                "x": xs, "k": ks,
                 "w": [self.at(x)[1] for x in xs]}
 
 
@@ -148,7 +176,8 @@ class TabulatedCatenary:
     kind = "tabulated"
 
     def __init__(self, span, x, k, w, zigzag: float = 0.3, name: str = "tabulated", damping: float = 0.0,
-                 presag_design_force: float | None = None, wave_speed: float | None = None):
+                 presag_design_force: float | None = None, wave_speed: float | None = None,
+                 wire_stiffness: float | None = None):
         x, k, w = (np.asarray(a, dtype=float) for a in (x, k, w))
         span, zigzag = float(span), float(zigzag)
         if not (x.ndim == 1 and x.shape == k.shape == w.shape and x.size >= 2):
@@ -178,6 +207,7 @@ class TabulatedCatenary:
         xm = np.r_[x[x < span], span]
         km = np.interp(xm, x, k)
         self.k_mean = float(np.sum(0.5 * (km[1:] + km[:-1]) * np.diff(xm)) / span)
+        self.wire_stiffness = _check_wire_stiffness(wire_stiffness, float(k.max()), f"catenary {name!r}")
 
     def _segment(self, s: float) -> tuple[int, float]:
         if self._uniform:
@@ -217,6 +247,7 @@ class TabulatedCatenary:
         return {"kind": self.kind, "name": self.name, "span": self.span, "k_mean": self.k_mean,
                 "zigzag": self.zigzag, "k_min": float(self.k.min()), "k_max": float(self.k.max()),
                 "presag_max": float(-self.w.min()), "damping": self.damping,
+                "wire_stiffness": self.wire_stiffness if math.isfinite(self.wire_stiffness) else None,
                 "presag_design_force": self.presag_design_force, "wave_speed": self.wave_speed, "x": xs, "k": ks,
                 "w": [self.at(x)[1] for x in xs]}
 
@@ -243,6 +274,7 @@ def catenary_from_name(name: str, params_override: dict | None = None):
 
     table = merge_params(fe_static.load_catenary_params(fe_name), params)
     damping, factor = table.pop("damping", None), table.pop("damping_factor", None)
+    wire_k = table.pop("wire_stiffness", None)
     table, design_force = fe_static.resolve_presag(table)
     static = fe_static.static_catenary(table)
     if damping is not None and factor is not None:
@@ -253,9 +285,13 @@ def catenary_from_name(name: str, params_override: dict | None = None):
             raise ValueError(f"catenary {name!r}: damping_factor must be a number >= 0, got {factor!r}")
         damping = factor * wire_impedance(static.params["contact_tension"], static.params["contact_mass"])
     zigzag = float(static.params.get("zigzag", 0.3))
+    if wire_k is None:
+        wire_k = wire_local_stiffness(static.params["contact_tension"], static.span,
+                                      len(static.params["dropper_positions"]))
     try:
         return TabulatedCatenary(static.span, static.x, static.k, static.w, zigzag, name=name,
                                  damping=float(damping), presag_design_force=design_force,
-                                 wave_speed=wave_speed(static.params["contact_tension"], static.params["contact_mass"]))
+                                 wave_speed=wave_speed(static.params["contact_tension"], static.params["contact_mass"]),
+                                 wire_stiffness=wire_k)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"catenary {name!r}: {exc}") from None

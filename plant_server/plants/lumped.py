@@ -21,6 +21,7 @@ is the plant without the actuator, describe()["linear_with_actuator"] the two in
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Sequence
 
@@ -193,6 +194,8 @@ class PantographPlant:
         if chain.modal:
             out["modal_catenary"] = {"m_c": float(chain.m_c), "c_c": float(chain.c_c),
                                      "c_contact": float(chain.c_contact),
+                                     "k_wire": float(chain.k_wire) if math.isfinite(chain.k_wire) else None,
+                                     "k_link": float(chain.k_link), "c_link": float(chain.c_link),
                                      "target_hz": self.modal_target[0],
                                      "target_source": self.modal_target[1]}
         return out
@@ -223,7 +226,7 @@ def make_plant(*, model: str, catenary: str = "analytic", catenary_params: dict 
     ideal = actuator in ("frame", "head")
     chain = build_chain(params, actuator=actuator, k_mean=cat.k_mean, c_cat=cat.damping, direction=direction,
                         v_ref=speed.velocity(float(t0)), actuator_params=None if ideal else actuator_params,
-                        mode_hz=mode[0])
+                        mode_hz=mode[0], k_wire=cat.wire_stiffness if params.modal else math.inf)
     return PantographPlant(params=params, chain=chain, catenary=cat, catenary_name=catenary, speed=speed,
                            direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0),
                            modal_target=mode, bandwidth=make_bandwidth(actuator_params, dt) if ideal else None)

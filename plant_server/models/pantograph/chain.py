@@ -14,10 +14,19 @@ spring is neutral there: the preload is the air-spring force at that working hei
 every internal spring carries exactly the static load it needs and the static contact
 force is F0 = preload + aero uplift, whatever k_roof is. The wire's unloaded height in
 our coordinates is then w(x) - F0 / k_series(k_mean) (the static penetration).
+
+The modal catenary mass (3-mass) is reached through the link: the contact element
+(k_contact parallel c_contact) in series with the wire's local element (k_wire parallel
+the catenary damper c_cat, the waves the wire carries away from the contact point), folded
+to first order like the 2-mass contact (series, series_damping). m_c hangs on the rest of
+the catenary's stiffness, k_g(x) = k k_w / (k_w - k), so that the static stiffness the head
+meets is k(x) in series with k_contact, as in the 2-mass model (modal_spring). Without
+k_wire (infinite: the analytic catenary) the link is the contact element alone.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 from plant_server.models.actuator import STATE_NAMES as ACT_STATE_NAMES
@@ -29,11 +38,21 @@ from plant_server.models.pantograph.params import PantographParams
 
 ACTUATORS = ("none", "frame", "head", "air-spring")  # 'air-spring' appends actuator states
 
-__all__ = ["Chain", "assemble_chain", "stop_force", "series", "series_damping", "ACTUATORS"]
+__all__ = ["Chain", "assemble_chain", "stop_force", "series", "series_damping", "modal_spring", "ACTUATORS"]
 
 
 def series(k_a: float, k_b: float) -> float:
+    if math.isinf(k_a):
+        return k_b
+    if math.isinf(k_b):
+        return k_a
     return k_a * k_b / (k_a + k_b)
+
+
+def modal_spring(k: float, k_wire: float) -> float:
+    """The spring the modal mass hangs on, k_g = k k_w / (k_w - k): in series with the wire's
+    local stiffness k_w it gives the catenary's static stiffness k (k_w infinite: k itself)."""
+    return k if math.isinf(k_wire) else k * k_wire / (k_wire - k)
 
 
 def series_damping(k_cat: float, k_contact: float, c_cat: float, c_contact: float) -> float:
@@ -45,6 +64,8 @@ def series_damping(k_cat: float, k_contact: float, c_cat: float, c_contact: floa
     penalty spring adds its compliance, and the first-order element then differs from the
     exact series by about |k_cat + i w c_cat| / k_c (2 % at 1 Hz, 12 % at 5 Hz for the
     SYT 7.0/9.8 default damper; tests/models/test_model_contact_damping.py)."""
+    if math.isinf(k_cat):
+        return c_contact
     d = k_cat + k_contact
     return (k_contact * k_contact * c_cat + k_cat * k_cat * c_contact) / (d * d)
 
@@ -95,6 +116,9 @@ class Chain:
     state_names: tuple[str, ...]  # the whole integrated state, actuator states last
     air: AirSpring | None = None  # actuator 'air-spring': its dynamics and limits
     n_act: int = 0  # actuator states after the 2 n_q mechanical ones
+    k_wire: float = math.inf  # the wire's local stiffness (modal: in the head-to-m_c link)
+    k_link: float = 0.0  # modal: head to m_c, series(k_contact, k_wire)
+    c_link: float = 0.0  # modal: its damper, series_damping(k_wire, k_contact, c_cat, c_contact)
 
     @property
     def n_states(self) -> int:
@@ -118,11 +142,12 @@ class Chain:
 
 
 def assemble_chain(params: PantographParams, *, actuator: str, k_mean: float, c_cat: float = 0.0,
-                   direction: str = "closed", v_ref: float = 0.0, actuator_params: dict | None = None) -> Chain:
-    """The chain for a parameter set, actuator, mean catenary stiffness, catenary damper [N s/m]
-    and reference speed [m/s], with the modal catenary mass as the parameters give it
-    (build.build_chain chooses a missing one). The air spring acts on the lowest body (the
-    frame) and takes `actuator_params`."""
+                   direction: str = "closed", v_ref: float = 0.0, actuator_params: dict | None = None,
+                   k_wire: float = math.inf) -> Chain:
+    """The chain for a parameter set, actuator, mean catenary stiffness, catenary damper [N s/m],
+    reference speed [m/s] and the wire's local stiffness [N/m] (modal only), with the modal
+    catenary mass as the parameters give it (build.build_chain chooses a missing one). The air
+    spring acts on the lowest body (the frame) and takes `actuator_params`."""
     if actuator not in ACTUATORS:
         raise ValueError(f"unknown actuator {actuator!r}; allowed: {', '.join(ACTUATORS)}")
     if params.preload is None:
@@ -153,6 +178,10 @@ def assemble_chain(params: PantographParams, *, actuator: str, k_mean: float, c_
         q_names.append("z_cat")
     rates = [("vz_" + q[2:]) if q.startswith("z_") else "roll_rate" for q in q_names]
     kc = params.contact_stiffness
+    if not k_wire > k_mean:
+        raise ValueError(f"the wire's local stiffness {k_wire} N/m must exceed the mean catenary stiffness {k_mean}")
+    k_link = series(kc, k_wire)
+    c_link = series_damping(k_wire, kc, float(c_cat), params.contact_damping)
     k_head, c_head, b2 = params.stiffness[-1], params.damping[-1], params.b * params.b
     chain = Chain(
         body_names=names, masses=params.masses, inv_masses=tuple(1.0 / m for m in params.masses),
@@ -160,13 +189,14 @@ def assemble_chain(params: PantographParams, *, actuator: str, k_mean: float, c_
         j_roll=params.j1, k_roll=k_head * b2, c_roll=c_head * b2, b=params.b, ks=params.ks, ds=params.ds,
         k_contact=kc, modal=params.modal, m_c=params.m_c or 0.0, c_c=params.c_c or 0.0,
         c_contact=params.contact_damping, c_cat=float(c_cat), k_mean=float(k_mean), f_static=f_static,
-        pen_ref=f_static / (kc if params.modal else series(k_mean, kc)),
-        cat_ref=f_static / k_mean, preload=params.preload, aero=aero,
+        pen_ref=f_static / (k_link if params.modal else series(k_mean, kc)),
+        cat_ref=f_static / modal_spring(k_mean, k_wire), preload=params.preload, aero=aero,
         aero_body=names.index(params.aero_body) if params.aero_kind != "none" else n - 1,
         aero_ref=aero_ref, actuator=actuator,
         act_body={"none": -1, "frame": 0, "head": n - 1, "air-spring": 0}[actuator],
         n_bodies=n, n_q=len(q_names), i_roll=i_roll, i_cat=i_cat,
         state_names=tuple(q_names + rates + (list(ACT_STATE_NAMES) if air else [])),
         air=air, n_act=len(ACT_STATE_NAMES) if air else 0,
+        k_wire=float(k_wire), k_link=k_link, c_link=c_link,
     )
     return chain

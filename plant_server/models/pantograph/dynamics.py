@@ -16,8 +16,11 @@ Forces on the chain (positive up), in deviation from the reference:
     z_c = z_head + y(x) roll the contact point on the strip, p0 the static penetration and
     dp/dt = vz_head + y roll_rate + y' v roll - w' v: the damper sees the wire profile
     move under the head. F_c pushes the head down and gives the roll moment -F_c y;
-    modal (thesis ch. 8): F_c = max(0, k_c d + c_c' d') while d = z_c - z_cat + p0 > 0,
-    and m_c hangs on k(x) and a parallel damper to the moving unloaded wire w(x);
+    modal (thesis ch. 8): F_c = max(0, k_l d + c_l d') while d = z_c - z_cat + p0 > 0, the
+    link k_l = series(k_c, k_w), c_l = series_damping(k_w, k_c, c_cat, c_c) (the contact
+    element in series with the wire's local stiffness k_w and the catenary damper), and m_c
+    hangs on k_g(x) = k k_w / (k_w - k) (chain.modal_spring) and a parallel damper to the
+    moving unloaded wire w(x);
   - control: u on the actuated body (held over the exchange step); with the air spring
     (chain.air, models/actuator.py) u is the request (already clipped to the range by the
     plant), the body gets the delivered force clip(act_force) and the three actuator
@@ -29,7 +32,11 @@ operation (the results are bit-identical): change both together.
 
 from __future__ import annotations
 
+import math
+
 from plant_server.models.pantograph.chain import Chain
+
+_INF = math.inf
 
 __all__ = ["evaluate", "rhs"]
 
@@ -91,10 +98,12 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
             v_contact = s[nq + h]
             if i_roll >= 0:
                 v_contact += y * s[nq + i_roll] + dy_dx * v_train * theta
-            f_c = kc * gap + chain.c_contact * (v_contact - v_cat)
+            f_c = chain.k_link * gap + chain.c_link * (v_contact - v_cat)
             if f_c < 0.0:
                 f_c = 0.0
-        a_cat = (f_c - k_cat * (z_cat - w + chain.cat_ref) - chain.c_c * (v_cat - dw_dx * v_train)) / chain.m_c
+        k_w = chain.k_wire
+        k_g = k_cat if k_w == _INF else k_cat * k_w / (k_w - k_cat)  # chain.modal_spring, inlined
+        a_cat = (f_c - k_g * (z_cat - w + chain.cat_ref) - chain.c_c * (v_cat - dw_dx * v_train)) / chain.m_c
     else:
         pen = s[h] + y * theta - w + chain.pen_ref
         f_c = 0.0

@@ -26,7 +26,7 @@ __all__ = ["static_equilibrium"]
 def static_equilibrium(t: float, chain: Chain, catenary, speed, u: float = 0.0) -> list[float]:
     """The state [q, 0] with zero accelerations at time t (control u held)."""
     nq = chain.n_q
-    chain = replace(chain, c_cat=0.0, c_contact=0.0, c_c=0.0)  # static: no damper acts
+    chain = replace(chain, c_cat=0.0, c_contact=0.0, c_c=0.0, c_link=0.0)  # static: no damper acts
 
     def accelerations(q: np.ndarray) -> np.ndarray:
         return np.array(rhs(t, [*map(float, q), *([0.0] * nq)], u, chain, catenary, speed)[nq:])

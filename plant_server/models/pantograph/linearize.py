@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plant_server.models.pantograph.chain import Chain, series_damping
+from plant_server.models.pantograph.chain import Chain, modal_spring, series_damping
 
 __all__ = ["mck_matrices", "linear_model", "linear_model_with_actuator", "state_matrix"]
 
@@ -46,9 +46,9 @@ def mck_matrices(chain: Chain, k_cat: float | None = None):
     if chain.modal:
         c = chain.i_cat
         M[c, c] = chain.m_c
-        couple(K, h, c, chain.k_contact)
-        couple(C, h, c, chain.c_contact)
-        couple(K, c, -1, k_cat)
+        couple(K, h, c, chain.k_link)
+        couple(C, h, c, chain.c_link)
+        couple(K, c, -1, modal_spring(k_cat, chain.k_wire))
         couple(C, c, -1, chain.c_c)
     else:
         couple(K, h, -1, k_cat * chain.k_contact / (k_cat + chain.k_contact))
@@ -86,8 +86,8 @@ def linear_model(chain: Chain) -> dict:
     c_row = np.zeros(ns)
     if chain.modal:
         c = chain.i_cat
-        c_row[h], c_row[c] = chain.k_contact, -chain.k_contact
-        c_row[nq + h], c_row[nq + c] = chain.c_contact, -chain.c_contact
+        c_row[h], c_row[c] = chain.k_link, -chain.k_link
+        c_row[nq + h], c_row[nq + c] = chain.c_link, -chain.c_link
     else:
         c_row[h] = chain.k_series_mean
         c_row[nq + h] = chain.c_series_mean
@@ -108,7 +108,8 @@ def linear_model(chain: Chain) -> dict:
         "A": A.tolist(), "B": B.tolist(), "C": Cm.tolist(), "D": Dm.tolist(),
         "states": list(chain.state_names[:ns]), "inputs": ["actuator_force" if air else "force"],
         "outputs": names,
-        "operating_point": {"contact_force": chain.f_static, "k_cat": chain.k_mean},
+        "operating_point": {"contact_force": chain.f_static, "k_cat": chain.k_mean,
+                            **({"k_wire": chain.k_wire} if chain.modal and chain.k_wire < float("inf") else {})},
         "about": "deviations from the static equilibrium at the mean catenary stiffness; contact closed, "
                  "stop inactive, no stagger",
         "actuator_included": False,

@@ -111,7 +111,8 @@ def test_zoh_equals_python_control():
 def test_state_reader_puts_the_catenary_mass_under_the_contact_point():
     """Modal catenary + rolling head: with z_cat read relative to the roll offset at the
     stagger, the linear contact-force row reproduces the measured force deviation (without
-    it, the static roll alone reads as a ~300 N error)."""
+    it, the static roll alone reads as an error of k_link y roll: ~47 N through the 8.1 kN/m
+    link of contact spring and wire; ~300 N before the wire's local stiffness was in it)."""
     p = plant("frame", model="thesis-3mass")
     w = welcome_for(p)
     lp = linear_plant(w.model)
@@ -126,4 +127,5 @@ def test_state_reader_puts_the_catenary_mass_under_the_contact_point():
     assert np.sqrt(np.mean(np.square(err))) < 0.2  # N (measured 0.03)
     y = p.reset()  # at x = 0: stagger 0.3 m, static roll -0.02 rad
     raw = np.array([y[i] for i in state_measurement_indices(lp, w)])
-    assert abs(cf @ raw - (y[i_f] - lp.f0)) > 200.0
+    k_link = p.chain.k_link
+    assert abs(cf @ raw - (y[i_f] - lp.f0)) > 0.8 * k_link * 0.3 * 0.02
