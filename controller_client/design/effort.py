@@ -12,7 +12,8 @@ welcome.model['catenary']['w']; 0 if the plant does not give it), g the stiffnes
 is met with (design.LinearPlant.g: k in series with the contact spring, or k itself on a modal
 catenary mass), and the head's roll at the stagger y(x) (+-zigzag at the supports, linear in
 between): the contact point at y sinks by F y^2 / k_roll as the head rolls, which the linear
-model (no stagger) does not carry; k_roll = -A[roll_rate, roll] j1, j1 from the model's
+model (no stagger) does not carry (on a modal catenary mass the profile and the roll term
+lengthen the head-to-z_cat link, the compliance enters at z_cat's spring: two inputs); k_roll = -A[roll_rate, roll] j1, j1 from the model's
 parameter values (left out without them). The compliance is kept whole, not linearised in k:
 the pre-sag is designed to cancel it (F_d (1/k_mid - 1/k_support)), and what the cancellation
 leaves is the disturbance. Against the plant (tests/controller_client/design/test_effort.py)
@@ -47,18 +48,23 @@ HEADROOM = 0.7     # the predicted extremes may fill this fraction of each side 
 HARMONICS = 40     # of the span-passing frequency
 SAMPLES = 400      # points per period where the extremes are read
 
-__all__ = ["wire_disturbance", "disturbance_input", "periodic_extremes", "Predictor", "law_closed_loop",
+__all__ = ["wire_disturbance", "disturbance_input", "harmonic_response", "periodic_extremes", "Predictor",
+           "law_closed_loop",
            "fit_weight", "fit_scale", "HEADROOM"]
 
 
-def wire_disturbance(lp: LinearPlant, model: dict) -> tuple[np.ndarray, np.ndarray]:
-    """(omega [rad/s], complex amplitudes D_h) of d(v t) = sum_h 2 Re(D_h exp(i omega_h t))."""
+def wire_disturbance(lp: LinearPlant, model: dict, part: str = "all") -> tuple[np.ndarray, np.ndarray]:
+    """(omega [rad/s], complex amplitudes D_h) of d(v t) = sum_h 2 Re(D_h exp(i omega_h t)).
+    `part`: "all" (d whole), "path" (the wire's profile and the roll at the stagger: what
+    the contact itself meets), "compliance" (F0 / g(k(x)): what the catenary's spring meets)."""
     span, x, k = catenary_table(model)
     w_all = model.get("catenary", {}).get("w")
     w = np.zeros_like(x) if w_all is None else np.asarray(w_all, dtype=float)[: x.size]
     if w.shape != x.shape:
         raise DesignError("welcome.model['catenary']['w'] must have one value per point of 'x'")
-    d = w + lp.f0 / lp.g(k) + lp.f0 * _roll_compliance(lp, model, x / span)
+    path = w + lp.f0 * _roll_compliance(lp, model, x / span)
+    compliance = lp.f0 / lp.g(k)
+    d = {"all": path + compliance, "path": path, "compliance": compliance}[part]
     grid = np.linspace(0.0, span, 2 * HARMONICS + 2, endpoint=False)  # uniform: the FFT's samples
     dg = np.interp(grid, np.r_[x, span], np.r_[d, d[0]])
     coef = np.fft.rfft(dg - dg.mean()) / grid.size
@@ -76,30 +82,46 @@ def _roll_compliance(lp: LinearPlant, model: dict, s: np.ndarray) -> np.ndarray:
     return (zigzag * (1.0 - 2.0 * s)) ** 2 / k_roll
 
 
-def disturbance_input(lp: LinearPlant) -> tuple[np.ndarray, np.ndarray]:
-    """(e_pos, e_vel): x' = A x + B u + e_pos d + e_vel d'. The wire meets one body (z_cat
+def disturbance_input(lp: LinearPlant, where: str = "ground") -> tuple[np.ndarray, np.ndarray]:
+    """(e_pos, e_vel): x' = A x + B u + e_pos d + e_vel d'. "ground": d meets one body (z_cat
     on a modal catenary mass, else the head) through its springs and dampers to ground, which
-    are the row sums of its row of A (every other link joins two bodies and sums to zero)."""
-    body = "z_cat" if lp.modal else lp.head_state
-    row = lp.si(lp.rate_of(body))
+    are the row sums of its row of A (every other link joins two bodies and sums to zero).
+    "link" (modal only): d lengthens the link from the head to z_cat (the gap is
+    z_head - z_cat - d), whose entries are A's couplings of the two."""
     nq = lp.nq
     e_pos, e_vel = np.zeros(lp.n), np.zeros(lp.n)
+    if where == "link":
+        h, c = lp.si(lp.head_state), lp.si("z_cat")
+        rh, rc = lp.si(lp.rate_of(lp.head_state)), lp.si(lp.rate_of("z_cat"))
+        e_pos[rh], e_pos[rc] = float(lp.A[rh, c]), -float(lp.A[rc, h])
+        e_vel[rh], e_vel[rc] = float(lp.A[rh, nq + c]), -float(lp.A[rc, nq + h])
+        return e_pos, e_vel
+    body = "z_cat" if lp.modal else lp.head_state
+    row = lp.si(lp.rate_of(body))
     e_pos[row] = -float(np.sum(lp.A[row, :nq]))
     e_vel[row] = -float(np.sum(lp.A[row, nq:2 * nq]))
     return e_pos, e_vel
 
 
-def periodic_extremes(A_cl: np.ndarray, c_out: np.ndarray, e_pos: np.ndarray, e_vel: np.ndarray,
-                      omega: np.ndarray, D: np.ndarray) -> tuple[float, float]:
-    """(min, max) over a period of the steady-state output c_out x of x' = A_cl x + e_pos d + e_vel d'
-    (states beyond e_pos's length get no disturbance); (-inf, inf) if A_cl is not stable."""
+def harmonic_response(A_cl: np.ndarray, c_out: np.ndarray, parts, omega: np.ndarray) -> np.ndarray:
+    """Complex amplitudes Y_h of the steady-state output c_out x of x' = A_cl x + sum over the
+    parts (e_pos, e_vel, D) of e_pos d + e_vel d' (states beyond e_pos's length get none)."""
+    n = A_cl.shape[0]
+    Y = np.zeros(len(omega), dtype=complex)
+    for e_pos, e_vel, D in parts:
+        ep, ev = np.zeros(n), np.zeros(n)
+        ep[:e_pos.size], ev[:e_vel.size] = e_pos, e_vel
+        Y += np.array([c_out @ np.linalg.solve(1j * w * np.eye(n) - A_cl, (ep + 1j * w * ev) * dh)
+                       for w, dh in zip(omega, D)])
+    return Y
+
+
+def periodic_extremes(A_cl: np.ndarray, c_out: np.ndarray, parts, omega: np.ndarray) -> tuple[float, float]:
+    """(min, max) over a period of the steady-state output (harmonic_response); (-inf, inf) if
+    A_cl is not stable."""
     if np.max(np.linalg.eigvals(A_cl).real) >= 0.0:
         return -math.inf, math.inf
-    n = A_cl.shape[0]
-    ep, ev = np.zeros(n), np.zeros(n)
-    ep[:e_pos.size], ev[:e_vel.size] = e_pos, e_vel
-    Y = np.array([c_out @ np.linalg.solve(1j * w * np.eye(n) - A_cl, (ep + 1j * w * ev) * dh)
-                  for w, dh in zip(omega, D)])
+    Y = harmonic_response(A_cl, c_out, parts, omega)
     t = np.linspace(0.0, 2.0 * math.pi / omega[0], SAMPLES, endpoint=False)
     y = 2.0 * np.real(np.exp(1j * np.outer(t, omega)) @ Y)
     return float(y.min()), float(y.max())
@@ -120,11 +142,20 @@ class Predictor:
     """The predicted control extremes of designs on one WELCOME model."""
 
     def __init__(self, lp: LinearPlant, model: dict):
-        self.omega, self.D = wire_disturbance(lp, model)
-        self.e_pos, self.e_vel = disturbance_input(lp)
+        if lp.modal:  # the path meets the contact link, the compliance the catenary's spring
+            self.omega, d_path = wire_disturbance(lp, model, "path")
+            d_comp = wire_disturbance(lp, model, "compliance")[1]
+            self.parts = [(*disturbance_input(lp, "link"), d_path), (*disturbance_input(lp), d_comp)]
+        else:
+            self.omega, d = wire_disturbance(lp, model)
+            self.parts = [(*disturbance_input(lp), d)]
 
     def extremes(self, A_cl: np.ndarray, c_out: np.ndarray) -> tuple[float, float]:
-        return periodic_extremes(A_cl, c_out, self.e_pos, self.e_vel, self.omega, self.D)
+        return periodic_extremes(A_cl, c_out, self.parts, self.omega)
+
+    def amplitudes(self, A_cl: np.ndarray, c_out: np.ndarray, count: int) -> np.ndarray:
+        """|2 Y_h| of the first `count` span harmonics of the output."""
+        return 2.0 * np.abs(harmonic_response(A_cl, c_out, self.parts, self.omega[:count]))
 
 
 def _fits(ext: tuple[float, float], lo: float, hi: float) -> bool:

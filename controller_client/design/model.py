@@ -229,39 +229,21 @@ def state_measurement_indices(lp: LinearPlant, welcome, states: list[str] | None
 class StateReader:
     """The linear model's state from a measurement vector, by name.
 
-    One correction, for a modal catenary mass with a rolling head: the linear model has no
-    stagger, so its contact force is k_c (z_head - z_cat); the plant's is k_c (z_head + y roll
-    - z_cat) with the stagger y(x) (+-0.3 m) -- the static roll alone puts z_cat 6 mm below
-    z_head on the thesis 3-mass model, which the model would read as a ~300 N force error.
-    So z_cat is read relative to the contact point's roll offset, z_cat - y roll, and vz_cat
-    as vz_cat - y roll_rate - (dy/dt) roll, dy/dt from consecutive stagger samples.
+    Every state is measured as it is (z_cat, on a modal catenary mass, is the modal mass's
+    deflection from the unloaded wire: a body coordinate like the others). What the linear
+    model leaves out -- the wire's profile w(x) and the contact point's roll offset y(x) roll
+    at the stagger -- lengthens the contact link as a disturbance (design/effort.py), on the
+    2-mass model (head to wire) and the 3-mass one (head to z_cat) alike.
     """
 
     def __init__(self, lp: "LinearPlant", welcome):
         self.idx = state_measurement_indices(lp, welcome)
-        names = [s.name for s in welcome.measurements]
-        self.correct = (lp.modal and "roll" in lp.states and "stagger" in names)
-        if self.correct:
-            self.i_zc, self.i_vc = lp.si("z_cat"), lp.si("vz_cat")
-            self.m_y, self.m_roll = names.index("stagger"), names.index("roll")
-            self.m_rate = names.index("roll_rate")
-            self.dt = float(welcome.dt)
-        self.y_prev = None
 
     def __call__(self, y) -> np.ndarray:
-        x = np.fromiter((y[i] for i in self.idx), float, len(self.idx))
-        if self.correct:
-            st, roll = y[self.m_y], y[self.m_roll]
-            dst = 0.0 if self.y_prev is None else (st - self.y_prev) / self.dt
-            self.y_prev = st
-            x[self.i_zc] -= st * roll
-            x[self.i_vc] -= st * y[self.m_rate] + dst * roll
-        return x
+        return np.fromiter((y[i] for i in self.idx), float, len(self.idx))
 
     def prime(self, y) -> None:
-        """Take the stagger of a previous sample (a warm start), so the next rate is right."""
-        if self.correct:
-            self.y_prev = y[self.m_y]
+        """No memory: nothing to take from a previous sample (kept for the controllers' warm start)."""
 
 
 def catenary_table(model: dict) -> tuple[float, np.ndarray, np.ndarray]:

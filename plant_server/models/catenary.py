@@ -25,8 +25,9 @@ the wire bending between its droppers, which the 3-mass model's contact reaches 
 (the head meets the wire, not the modal mass: models/pantograph/chain.py, docs/validation.md
 "The contact"). A point force at xi in a bay of length a between droppers held still meets
 T a / (xi (a - xi)); its compliance averaged over the bay is a / (6 T), so the default is
-k_w = 6 T / a with a = span / droppers per span (wire_local_stiffness). The analytic
-catenary has no wires: no local element unless `wire_stiffness` is given.
+k_w = 6 T / a with a = span / droppers per span (wire_local_stiffness): 9.7 kN/m on SYT 15/15,
+6.9 kN/m on SYT 7.0/9.8, 4.8 and 5.0 times their mean stiffness. The analytic catenary has no
+wires: its default is WIRE_TO_MEAN = 5 times k0, the ratio of the named catenaries.
 
 describe() carries k(x) and w(x) on the same points over one span (x, k, w), for the
 controllers' designs. `at(x)` gives (k, w, y) in one call and `at_with_slopes(x)` adds dw/dx and dy/dx (the
@@ -52,6 +53,7 @@ ANALYTIC_KEYS = ("k0", "alpha", "span", "zigzag", "presag", "presag_design_force
 TABLE_POINTS = 200  # at most this many points of k(x) in describe()
 # keys that say one thing two ways: giving one replaces the other
 ALTERNATIVES = (("presag", DESIGN_FORCE), ("damping", "damping_factor"))
+WIRE_TO_MEAN = 5.0  # analytic catenary: k_w / k0 (SYT 15/15: 4.8, SYT 7.0/9.8: 5.0)
 
 
 def merge_params(table: dict, overrides: dict) -> dict:
@@ -104,7 +106,8 @@ def stagger(x: float, span: float, zigzag: float) -> tuple[float, float]:
 @dataclass(frozen=True)
 class AnalyticCatenary:
     """k(x) = k0 (1 + alpha cos 2 pi x / L); parabolic pre-sag of depth `presag` [m] at mid-span
-    (or the one `presag_design_force` [N] asks for); `damping` [N s/m] parallel to k(x)."""
+    (or the one `presag_design_force` [N] asks for); `damping` [N s/m] parallel to k(x);
+    `wire_stiffness` [N/m] the wire's local stiffness (default WIRE_TO_MEAN k0)."""
 
     k0: float = 2000.0
     alpha: float = 0.3
@@ -113,7 +116,7 @@ class AnalyticCatenary:
     presag: float | None = None
     presag_design_force: float | None = None
     damping: float = 0.0
-    wire_stiffness: float | None = None  # k_w [N/m]; None: no local wire element (no wires)
+    wire_stiffness: float | None = None  # k_w [N/m]; None: WIRE_TO_MEAN * k0
     kind: str = field(default="analytic", init=False)
 
     def __post_init__(self):
@@ -131,8 +134,9 @@ class AnalyticCatenary:
             object.__setattr__(self, "presag", presag_for_design_force(self.presag_design_force, k_mid, k_sup))
         elif self.presag is None:
             object.__setattr__(self, "presag", 0.0)
+        k_w = WIRE_TO_MEAN * self.k0 if self.wire_stiffness is None else self.wire_stiffness
         object.__setattr__(self, "wire_stiffness", _check_wire_stiffness(
-            self.wire_stiffness, self.k0 * (1.0 + self.alpha), "analytic catenary"))
+            k_w, self.k0 * (1.0 + self.alpha), "analytic catenary"))
 
     @property
     def k_mean(self) -> float:

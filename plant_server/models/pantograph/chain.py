@@ -21,7 +21,11 @@ the catenary damper c_cat, the waves the wire carries away from the contact poin
 to first order like the 2-mass contact (series, series_damping). m_c hangs on the rest of
 the catenary's stiffness, k_g(x) = k k_w / (k_w - k), so that the static stiffness the head
 meets is k(x) in series with k_contact, as in the 2-mass model (modal_spring). Without
-k_wire (infinite: the analytic catenary) the link is the contact element alone.
+k_wire (infinite: the analytic catenary) the link is the contact element alone. The state
+z_cat is the modal mass's deflection; the wire's unloaded profile w(x) belongs to the
+contact's kinematics (the gap is z_head - w(x) - z_cat, as the 2-mass penetration is
+z_head - w(x)), so its kinks at the droppers reach the head through the local link, not
+through the modal mass.
 """
 
 from __future__ import annotations

@@ -16,11 +16,11 @@ Forces on the chain (positive up), in deviation from the reference:
     z_c = z_head + y(x) roll the contact point on the strip, p0 the static penetration and
     dp/dt = vz_head + y roll_rate + y' v roll - w' v: the damper sees the wire profile
     move under the head. F_c pushes the head down and gives the roll moment -F_c y;
-    modal (thesis ch. 8): F_c = max(0, k_l d + c_l d') while d = z_c - z_cat + p0 > 0, the
+    modal (thesis ch. 8): F_c = max(0, k_l d + c_l d') while d = z_c - w(x) - z_cat + p0 > 0
+    (z_cat: the modal mass's deflection from the unloaded wire), the
     link k_l = series(k_c, k_w), c_l = series_damping(k_w, k_c, c_cat, c_c) (the contact
     element in series with the wire's local stiffness k_w and the catenary damper), and m_c
-    hangs on k_g(x) = k k_w / (k_w - k) (chain.modal_spring) and a parallel damper to the
-    moving unloaded wire w(x);
+    hangs on k_g(x) = k k_w / (k_w - k) (chain.modal_spring) and a parallel damper c_c;
   - control: u on the actuated body (held over the exchange step); with the air spring
     (chain.air, models/actuator.py) u is the request (already clipped to the range by the
     plant), the body gets the delivered force clip(act_force) and the three actuator
@@ -92,10 +92,10 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
     if chain.modal:
         ic = chain.i_cat
         z_cat, v_cat = s[ic], s[nq + ic]
-        gap = s[h] + y * theta - z_cat + chain.pen_ref
+        gap = s[h] + y * theta - w - z_cat + chain.pen_ref
         f_c = 0.0
         if gap > 0.0:
-            v_contact = s[nq + h]
+            v_contact = s[nq + h] - dw_dx * v_train
             if i_roll >= 0:
                 v_contact += y * s[nq + i_roll] + dy_dx * v_train * theta
             f_c = chain.k_link * gap + chain.c_link * (v_contact - v_cat)
@@ -103,7 +103,7 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
                 f_c = 0.0
         k_w = chain.k_wire
         k_g = k_cat if k_w == _INF else k_cat * k_w / (k_w - k_cat)  # chain.modal_spring, inlined
-        a_cat = (f_c - k_g * (z_cat - w + chain.cat_ref) - chain.c_c * (v_cat - dw_dx * v_train)) / chain.m_c
+        a_cat = (f_c - k_g * (z_cat + chain.cat_ref) - chain.c_c * v_cat) / chain.m_c
     else:
         pen = s[h] + y * theta - w + chain.pen_ref
         f_c = 0.0

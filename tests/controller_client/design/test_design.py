@@ -108,24 +108,27 @@ def test_zoh_equals_python_control():
     assert np.allclose(Ad, ref.A, atol=1e-13) and np.allclose(Bd, ref.B, atol=1e-15)
 
 
-def test_state_reader_puts_the_catenary_mass_under_the_contact_point():
-    """Modal catenary + rolling head: with z_cat read relative to the roll offset at the
-    stagger, the linear contact-force row reproduces the measured force deviation (without
-    it, the static roll alone reads as an error of k_link y roll: ~47 N through the 8.1 kN/m
-    link of contact spring and wire; ~300 N before the wire's local stiffness was in it)."""
+def test_the_modal_contact_link_carries_the_wire_path():
+    """Modal catenary + rolling head: the states are read as measured, and the linear contact
+    row plus the wire's path on the link (its profile w(x) and the roll offset y roll at the
+    stagger, which the linear model leaves to the disturbance: design/effort.py) reproduces
+    the measured force: F_c - F0 = row x - k_link (w - y roll) - c_link d/dt(w - y roll)
+    (exactly, while in contact)."""
     p = plant("frame", model="thesis-3mass")
     w = welcome_for(p)
     lp = linear_plant(w.model)
     read = StateReader(lp, w)
-    assert read.correct
     cf = lp.output_row("contact_force")[0]
-    i_f = w.measurement_index("contact_force")
+    names = [m.name for m in w.measurements]
+    i_x, i_f, i_r, i_rr = (names.index(n) for n in ("x", "contact_force", "roll", "roll_rate"))
+    k_link, c_link, v = p.chain.k_link, p.chain.c_link, p.speed.v
     y, err = p.reset(), []
     for _ in range(1500):
-        err.append(cf @ read(y) - (y[i_f] - lp.f0))
+        _, wire, stagger, dw_dx, dy_dx = p.catenary.at_with_slopes(y[i_x])
+        path = wire - stagger * y[i_r]
+        rate = dw_dx * v - stagger * y[i_rr] - dy_dx * v * y[i_r]
+        err.append(cf @ read(y) - k_link * path - c_link * rate - (y[i_f] - lp.f0))
         y = p.step([0.0])
-    assert np.sqrt(np.mean(np.square(err))) < 0.2  # N (measured 0.03)
-    y = p.reset()  # at x = 0: stagger 0.3 m, static roll -0.02 rad
-    raw = np.array([y[i] for i in state_measurement_indices(lp, w)])
-    k_link = p.chain.k_link
-    assert abs(cf @ raw - (y[i_f] - lp.f0)) > 0.8 * k_link * 0.3 * 0.02
+    assert np.max(np.abs(err)) < 1e-6  # N, of a force varying by ~+-20 N
+    x = read(p.reset())
+    assert np.array_equal(x, np.array(p.state[:len(x)]))  # as measured: the plant's own state

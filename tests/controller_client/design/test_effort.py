@@ -24,11 +24,7 @@ def control_harmonics(plant, ctl, count: int = 3):
         A_cl, c_u = ctl.A - ctl.B @ ctl.K, -ctl.K[0]
     else:
         A_cl, c_u = law_closed_loop(lp, actuator_model(d), ctl.K)
-    n = A_cl.shape[0]
-    ep, ev = np.zeros(n), np.zeros(n)
-    ep[:lp.n], ev[:lp.n] = pred.e_pos, pred.e_vel
-    predicted = [2 * abs(c_u @ np.linalg.solve(1j * om * np.eye(n) - A_cl, (ep + 1j * om * ev) * dh))
-                 for om, dh in zip(pred.omega[:count], pred.D[:count])]
+    predicted = pred.amplitudes(A_cl, c_u, count)
     span, v = plant.catenary.span, plant.speed.v
     steps = int(round(SPANS * span / v / plant.dt))
     names = [m for m, _ in plant.measurements]

@@ -103,10 +103,15 @@ def test_thesis_three_mass_lowest_is_0p80_hz_in_a_free_response():
                        overrides={"c1": 0.0, "c2": 0.0, "contact_damping": 0.0, "c_c": 0.0})
     m_c = plant.describe()["modal_catenary"]["m_c"]
     m1, k1, m2, k2, j1, b = 7.2, 4200.0, 15.0, 50.0, 1.0, 0.3
-    # frame, head, roll, modal mass: head - m_c through the contact spring, m_c - ground through k0
+    # frame, head, roll, modal mass: head - m_c through the contact spring in series with the
+    # wire's local stiffness k_w (the analytic catenary's default 5 k0), m_c - ground through
+    # the rest of k0, k_g = k0 k_w / (k_w - k0), so that k_g in series with k_w is k0
+    k_w = 5.0 * K0
+    k_link = K_CONTACT * k_w / (K_CONTACT + k_w)
+    k_g = K0 * k_w / (k_w - K0)
     M = np.diag([m2, m1, j1, m_c])
-    K = [[k2 + k1, -k1, 0, 0], [-k1, k1 + K_CONTACT, 0, -K_CONTACT], [0, 0, k1 * b * b, 0],
-         [0, -K_CONTACT, 0, K_CONTACT + K0]]
+    K = [[k2 + k1, -k1, 0, 0], [-k1, k1 + k_link, 0, -k_link], [0, 0, k1 * b * b, 0],
+         [0, -k_link, 0, k_link + k_g]]
     expected = hand_frequencies(M, K)
     assert expected[0] == pytest.approx(0.80, rel=1e-9)
     # all three together (the contact spring alone carries only F0 / k_c = 2 mm static penetration)

@@ -104,10 +104,16 @@ def test_three_mass_lowest_eigenfrequency_is_0p80_hz():
         low = lam[np.argmin(np.abs(lam))]
         return abs(low) / (2 * math.pi), -low.real / abs(low)
 
+    # head - m_c: the contact element (kc, ccon) in series with the wire's local stiffness k_w
+    # (analytic default 5 k0; no catenary damper here), folded to first order: kl, cl;
+    # m_c - ground: k_g = k0 k_w / (k_w - k0) (in series with k_w: k0)
+    kw = 5.0 * k0
+    kl, cl = kc * kw / (kc + kw), ccon * (kw / (kw + kc)) ** 2
+    kg = k0 * kw / (kw - k0)
     M = np.diag([m2, m1, j1, mc])
-    K = np.array([[k2 + k1, -k1, 0, 0], [-k1, k1 + kc, 0, -kc], [0, 0, k1 * b * b, 0], [0, -kc, 0, kc + k0]])
-    C = np.array([[c2 + c1, -c1, 0, 0], [-c1, c1 + ccon, 0, -ccon], [0, 0, c1 * b * b, 0],
-                  [0, -ccon, 0, ccon + cc]])
+    K = np.array([[k2 + k1, -k1, 0, 0], [-k1, k1 + kl, 0, -kl], [0, 0, k1 * b * b, 0], [0, -kl, 0, kl + kg]])
+    C = np.array([[c2 + c1, -c1, 0, 0], [-c1, c1 + cl, 0, -cl], [0, 0, c1 * b * b, 0],
+                  [0, -cl, 0, cl + cc]])
     f3, zeta3 = lowest(state_matrix(M, C, K))
     assert f3 == pytest.approx(0.80, rel=1e-9)
     # the damper keeps the damping ratio the two-mass system (catenary as a spring) had
