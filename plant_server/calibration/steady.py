@@ -76,18 +76,28 @@ def window_stats(plant, run: dict, *, skip_spans: int, filter_hz: float) -> dict
 
 def steady_stats(case: dict) -> dict:
     """One steady run (a picklable task): case = make_plant kwargs + spans, skip_spans, filter_hz
-    (and optionally distance [m] or n_steps instead of the run length `spans` gives).
+    (and optionally distance [m] or n_steps instead of the run length `spans` gives; bands:
+    True adds the variance's shares per band, analysis/bands.py).
     Returns the window statistics (mean, std, max, min, stat_max, stat_min, loss_pct, stop_pct,
     roll_max_deg, stroke_max, stroke_margin, ...)."""
     case = dict(case)
     spans, skip, filter_hz = case.pop("spans"), case.pop("skip_spans"), case.pop("filter_hz")
     distance, n = case.pop("distance", None), case.pop("n_steps", None)
+    bands = case.pop("bands", False)
     plant = make_plant(**case)
     v = plant.speed.v
     if n is None:
         dist = distance if distance is not None else run_distance(plant.catenary.span, spans, skip)
         n = int(math.ceil(dist / v / plant.dt))
-    out = window_stats(plant, passive_run(plant, n), skip_spans=skip, filter_hz=filter_hz)
+    run = passive_run(plant, n)
+    out = window_stats(plant, run, skip_spans=skip, filter_hz=filter_hz)
+    if bands:  # where the variance lies (analysis/bands.py)
+        from plant_server.analysis.bands import band_shares
+
+        span, x = plant.catenary.span, run["x"]
+        lo, hi = skip * span, (math.floor((x[-1] + 1e-9) / span) - skip) * span
+        out["bands"] = band_shares(run["t"], run["f"], (x >= lo) & (x < hi), speed_m_s=v, span=span,
+                                   droppers=getattr(plant.catenary, "droppers", ()), filter_hz=filter_hz)
     out["speed_kmh"] = v * 3.6
     out["static_force"] = float(plant.chain.f_static)
     out["m_c"] = float(plant.chain.m_c) if plant.chain.modal else None

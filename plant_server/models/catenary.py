@@ -181,7 +181,7 @@ class TabulatedCatenary:
 
     def __init__(self, span, x, k, w, zigzag: float = 0.3, name: str = "tabulated", damping: float = 0.0,
                  presag_design_force: float | None = None, wave_speed: float | None = None,
-                 wire_stiffness: float | None = None):
+                 wire_stiffness: float | None = None, droppers: tuple[float, ...] = ()):
         x, k, w = (np.asarray(a, dtype=float) for a in (x, k, w))
         span, zigzag = float(span), float(zigzag)
         if not (x.ndim == 1 and x.shape == k.shape == w.shape and x.size >= 2):
@@ -212,6 +212,7 @@ class TabulatedCatenary:
         km = np.interp(xm, x, k)
         self.k_mean = float(np.sum(0.5 * (km[1:] + km[:-1]) * np.diff(xm)) / span)
         self.wire_stiffness = _check_wire_stiffness(wire_stiffness, float(k.max()), f"catenary {name!r}")
+        self.droppers = tuple(float(d) for d in droppers)  # m from the support, within one span
 
     def _segment(self, s: float) -> tuple[int, float]:
         if self._uniform:
@@ -296,6 +297,6 @@ def catenary_from_name(name: str, params_override: dict | None = None):
         return TabulatedCatenary(static.span, static.x, static.k, static.w, zigzag, name=name,
                                  damping=float(damping), presag_design_force=design_force,
                                  wave_speed=wave_speed(static.params["contact_tension"], static.params["contact_mass"]),
-                                 wire_stiffness=wire_k)
+                                 wire_stiffness=wire_k, droppers=tuple(static.params["dropper_positions"]))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"catenary {name!r}: {exc}") from None
