@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from plant_server.validation.doc_spectrum import spectrum_section
+
 __all__ = ["figure", "document", "IMG"]
 
 IMG = "img/validation_std.png"
@@ -231,7 +233,11 @@ def _diagnosis(data: dict) -> list[str]:
           "std only where the damper is missing (as in the old plant, whose smaller pre-sag also left more of "
           "the stiffness contrast to the roll: the issue's audit found 5.1 → 18.8 N with b = 0.6 m there), "
           "while the damper, whose force grows with the speed, is what makes today's std rise like the "
-          "thesis's. Its size is therefore the first thing the calibration fits. It acts on the full slope "
+          "thesis's" + (". That is the representative set's story, with its frame damper c2 = 90 N s/m "
+          "holding the pantograph–catenary mode near critical damping; the calibration also fits c2 "
+          f"(to {data['cal_values']['c2']:.3g} N s/m), so that the rise comes from that mode's resonance, as "
+          "the thesis explains it (the spectrum section below). " if "c2" in data["fitted"] else
+          ". Its size is therefore the first thing the calibration fits. ") + "The damper acts on the full slope "
           "of the wire profile, whose scallops kink at every dropper: that is the dropper-passing content the "
           "finite-element plant has too (tests/plant_server/validation/test_lumped_dropper_content.py).", ""]
     return L
@@ -264,7 +270,7 @@ def document(data: dict, cmd: str) -> str:
     t, v, r = data["table"], data["speeds"], data["res"]
     pp = data["params_rel"]
     L = _intro(data, cmd) + _table_3_2(data) + _parameters(data) + _plausibility(data) + _diagnosis(data)
-    L += _predictions(data)
+    L += spectrum_section(data) + _predictions(data)
     mc = r["cal3"][0].get("m_c")
     L += ["## The 3-mass model (thesis ch. 8), SYT 7.0/9.8 open knee 50 N", "",
           f"`thesis-3mass` adds a modal catenary mass (m_c = {mc:.3g} kg with the calibrated values, chosen so "

@@ -42,6 +42,10 @@ SCEN = ROOT / "scenarios" / "thesis"
 CASES = {  # thesis table -> scenario (catenary, knee, preload)
     "3.1": "syt7-closed-50N", "3.2": "syt7-open-50N", "3.3": "syt15-closed-60N", "3.4": "syt15-open-60N"}
 EXIT_OK, EXIT_USAGE = 0, 2
+BAND_SPEEDS = (175.0, 250.0, 300.0)  # the spectrum without one damping element at a time
+DAMPING_VARIANTS = {  # name -> --set that removes one damping element from the calibrated set
+    "nocat": ["plant.catenary_params.damping=0.0"], "noc2": ["plant.overrides.c2=0.0"],
+    "noc1": ["plant.overrides.c1=0.0"], "nocontact": ["plant.overrides.contact_damping=0.0"]}
 
 
 def en50367_target(v_kmh: float) -> float:
@@ -107,6 +111,17 @@ def _modes(model: str, catenary: str, preload: float, direction: str, speeds) ->
             "damping": plant.catenary.damping, "presag": plant.catenary.describe()["presag_max"]}
 
 
+def _low_mode(case: dict) -> tuple[float, float]:
+    """(f [Hz], zeta) of the pantograph-catenary mode of a scenario case's linear model."""
+    from plant_server.models.pantograph.linearize import state_matrix
+    from plant_server.models.pantograph.modal import lowest_mode
+    from plant_server.plants.lumped import make_plant
+
+    keep = ("model", "catenary", "catenary_params", "direction", "preload", "speed_kmh", "actuator", "overrides")
+    plant = make_plant(**{k: case[k] for k in keep})
+    return lowest_mode(state_matrix(plant.chain)[0])
+
+
 def build(params_path: Path, workers: int = 2) -> dict:
     """Run every series; returns the data the document is made of."""
     table = load_table(TABLE)
@@ -130,10 +145,15 @@ def build(params_path: Path, workers: int = 2) -> dict:
         if tab != "3.2":
             series[f"cal_{tab}"] = (scen, [model])
             series[f"rep_{tab}"] = (scen, [])
+    # the spectrum with and without each damping element (doc_spectrum.py), at fewer speeds
+    variant_speeds = [v for v in speeds if v in BAND_SPEEDS]
+    for tab, scen in CASES.items():
+        for var, sets in DAMPING_VARIANTS.items():
+            series[f"cal_{tab}_{var}"] = (scen, [model, *sets])
     cases, keys = [], []
     for key, (scen, sets) in series.items():
-        for v in speeds:
-            cases.append(scenario_case(scen, [*sets, f"plant.speed={v!r}"]))
+        for v in (variant_speeds if key.split("_")[-1] in DAMPING_VARIANTS else speeds):
+            cases.append({**scenario_case(scen, [*sets, f"plant.speed={v!r}"]), "bands": True})
             keys.append(key)
     pool = ProcessPoolExecutor(workers) if workers > 1 else None
     try:
@@ -159,7 +179,12 @@ def build(params_path: Path, workers: int = 2) -> dict:
         if tab in ("3.2", "3.3"):  # one case per catenary
             for key, m in (("rep", "thesis-2mass"), ("cal", str(params_path))):
                 modes[(key, c["catenary"])] = _modes(m, c["catenary"], c["preload"], c["direction"], speeds)
-    return {"table": table, "speeds": speeds, "res": res, "series": series, "fitted": fitted, "info": info,
+    damping_modes = {}
+    for tab, scen in CASES.items():
+        for var, sets in {"all": [], **DAMPING_VARIANTS}.items():
+            damping_modes[(tab, var)] = _low_mode(scenario_case(scen, [model, *sets]))
+    return {"table": table, "speeds": speeds, "res": res, "damping_modes": damping_modes,
+            "variant_speeds": variant_speeds, "series": series, "fitted": fitted, "info": info,
             "params_rel": rel(params_path), "table_rel": f"{rel(Path(TABLE.partition('#')[0]))}#table_3_2",
             "rep": dict(load_params("thesis-2mass").values), "cases": case_info, "modes": modes,
             "cal_values": dict(load_params(str(params_path)).values),
