@@ -1,7 +1,8 @@
 """The penalty contact spring must not decide the result (issue 22, item 1).
 
 Truths: the finite-element plant, whose head meets a real wire, is insensitive to the contact
-stiffness (fe:SYT 15/15, 250 km/h: 29.8 / 29.2 / 28.3 N at 25 / 50 / 100 kN/m); the lumped
+stiffness (fe:SYT 15/15, 250 km/h: 30.1 / 29.5 / 28.5 N at 25 / 50 / 100 kN/m: `python -m
+plant_server.validation.contact --fe --speeds 250 --catenaries "SYT 15/15"`); the lumped
 models must be too. The reduced grid holds the worst case before the fix (3-mass, SYT 15/15,
 250 km/h: 13.7 / 32.1 / 13.25 N, the head resonating on the contact spring against the modal
 mass) and the stiffer catenary's (SYT 7.0/9.8, 250 km/h: 44.0 vs 23.0 N)."""
@@ -92,3 +93,39 @@ def test_low_mode_frequency_and_damping_against_hand_matrices():
     a, d, e = (k2 + k1) / m2, (k1 + ks) / m1, k1 * k1 / (m1 * m2)
     w2 = 0.5 * (a + d) - math.sqrt(0.25 * (a - d) ** 2 + e)
     assert f == pytest.approx(math.sqrt(w2) / (2 * math.pi), rel=0.1)  # damping shifts it (zeta ~0.6)
+
+
+def _std_and_share_above(t, x, force, span, skip=2, split_hz=5.0):
+    from plant_server.analysis.contact import lowpass
+    from plant_server.analysis.spectra import signal_band_rms
+
+    n_spans = int(x[-1] // span)
+    mask = (x >= skip * span) & (x < (n_spans - skip) * span)
+    filtered = lowpass(t, force, 20.0)
+    r = signal_band_rms(t, filtered, {"high": (split_hz, 20.0), "total": (1e-9, 20.0)}, mask)
+    return float(np.std(filtered[mask])), (r["high"] / r["total"]) ** 2
+
+
+@pytest.mark.slow
+def test_three_mass_against_the_fe_plant_on_syt_15_15_at_250():
+    """The 3-mass model (wire's local link) against the FE plant, same pantograph and catenary:
+    std within 20 % (the criterion docs/fe-validation.md uses; before: 32.1 N against the FE's
+    29.5 by luck at 50 kN/m, 13.7 / 13.25 N at 25 / 100 kN/m) and most of the variance above
+    5 Hz in both (dropper passing and waves; before: the FE 74 %, the 3-mass 1 % off resonance)."""
+    from plant_server.plants.fe import make_fe_plant
+    from plant_server.validation.runs import run_passive
+
+    spans = 8
+    fe = make_fe_plant(model="thesis-2mass", catenary="fe:SYT 15/15", catenary_params={"spans": spans},
+                       speed_kmh=250.0, actuator="none")
+    r = run_passive(fe, fe.model.mesh.span * spans)
+    fe_std, fe_high = _std_and_share_above(r["t"], r["x"], r["force"], fe.model.mesh.span)
+    p = make_plant(model="thesis-3mass", catenary="SYT 15/15", speed_kmh=250.0, actuator="none", substeps=2)
+    n = int(math.ceil(p.catenary.span * spans / p.speed.v / p.dt))
+    names = [m for m, _ in p.measurements]
+    rows = [p.reset()] + [p.step([0.0]) for _ in range(n)]
+    x = np.array([y[names.index("x")] for y in rows])
+    f = np.array([y[names.index("contact_force")] for y in rows])
+    l_std, l_high = _std_and_share_above(p.dt * np.arange(n + 1), x, f, p.catenary.span)
+    assert l_std == pytest.approx(fe_std, rel=0.20), (l_std, fe_std)
+    assert fe_high > 0.5 and l_high > 0.5, (fe_high, l_high)
