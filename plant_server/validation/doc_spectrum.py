@@ -34,7 +34,7 @@ def spectrum_section(data: dict) -> list[str]:
         L += [_row(["variant", "speed km/h", "std N", *BAND_NAMES, "largest", "low mode f_n Hz / ζ"]),
               "|" + "---:|" * (len(BAND_NAMES) + 5)]
         for var, label in VARIANT_LABELS.items():
-            stats = r[key] if var == "all" else r[f"{key}_{var}"]
+            stats = r[key] if var == "all" else r[f"cal_{tab}_{var}"]
             speeds = v if var == "all" else vs
             f, z = data["damping_modes"][(tab, var)]
             for sp, st in zip(speeds, stats):
