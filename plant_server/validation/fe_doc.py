@@ -330,7 +330,11 @@ def render_ch8(data) -> str:
     for key, label in (("l2", "2-mass"), ("l3", "3-mass")):
         p = ch8["parting"][key]
         if p["speed"] is None:
-            lines.append(f"- The lumped {label} model stays within {100 * rel:.0f} % of the FE std over the whole sweep.")
+            off = _below_parting(rows, key, float("inf"), rel)
+            lines.append(f"- The lumped {label} model stays within {100 * rel:.0f} % of the FE std over the whole sweep."
+                         if not off else f"- The lumped {label} model does not part from the FE one for good (within "
+                         f"{100 * rel:.0f} % at the highest speed of the sweep)." + off.replace("Below that it also",
+                                                                                               "It"))
         elif p["speed"] <= rows[0]["speed"]:
             lines.append(f"- The lumped {label} model differs from the FE one by more than {100 * rel:.0f} % already at "
                          f"the lowest speed of the sweep ({rows[0]['speed']:g} km/h, v/c = {rows[0]['frac']:.2f}).")
