@@ -26,7 +26,9 @@ tests/controller_client/design/test_design.py):
 * how the catenary stiffness k enters A: without a modal catenary mass the contact force
   row of C is k_s(k_mean) e_head with k_s(k) = k k_c/(k + k_c) (so k_c follows from
   k_s(k_mean) and k_mean), and the head feels -F_c; with a modal mass (state z_cat) k acts
-  as the ground spring of z_cat and the contact row does not depend on k.
+  as the ground spring of z_cat (k itself, or k k_w / (k_w - k) when the operating point
+  gives the wire's local stiffness k_wire: the head reaches the modal mass through the
+  wire) and the contact row does not depend on k.
 
 This module reads the description (LinearPlant and the derived facts above, the catenary table,
 the reference speed, the actuator, the control channel) and reconstructs the model state from
@@ -73,6 +75,7 @@ class LinearPlant:
     f0: float  # contact force at the operating point [N]
     k_mean: float  # catenary stiffness at the operating point [N/m]
     masses: dict[str, float] = field(default_factory=dict)  # by position-state name (z_head: 7.2)
+    k_wire: float = float("inf")  # modal: the wire's local stiffness (operating_point.k_wire)
 
     @property
     def n(self) -> int:
@@ -134,10 +137,11 @@ class LinearPlant:
         return 1.0 / inv if inv > 0 else float("inf")
 
     def g(self, k) -> np.ndarray:
-        """The quantity k enters A through: k_s(k) = k k_c / (k + k_c), or k itself (modal)."""
+        """The quantity k enters A through: k_s(k) = k k_c / (k + k_c), or (modal) the modal
+        mass's spring, k itself or k k_w / (k_w - k) with the wire's local stiffness k_w."""
         k = np.asarray(k, dtype=float)
         if self.modal:
-            return k
+            return k if np.isinf(self.k_wire) else k * self.k_wire / (self.k_wire - k)
         kc = self.k_contact
         return k if np.isinf(kc) else k * kc / (k + kc)
 
@@ -208,7 +212,8 @@ def linear_plant(model: dict) -> LinearPlant:
     if k_mean is None:
         raise DesignError("the model description gives no mean catenary stiffness "
                           "(linear_model.operating_point.k_cat or catenary.k_mean)")
-    return LinearPlant(A, B, C, D, states, outputs, f0, float(k_mean), _derive_masses(A, B, states))
+    return LinearPlant(A, B, C, D, states, outputs, f0, float(k_mean), _derive_masses(A, B, states),
+                       float(op.get("k_wire", float("inf"))))
 
 
 def state_measurement_indices(lp: LinearPlant, welcome, states: list[str] | None = None) -> list[int]:
@@ -224,39 +229,21 @@ def state_measurement_indices(lp: LinearPlant, welcome, states: list[str] | None
 class StateReader:
     """The linear model's state from a measurement vector, by name.
 
-    One correction, for a modal catenary mass with a rolling head: the linear model has no
-    stagger, so its contact force is k_c (z_head - z_cat); the plant's is k_c (z_head + y roll
-    - z_cat) with the stagger y(x) (+-0.3 m) -- the static roll alone puts z_cat 6 mm below
-    z_head on the thesis 3-mass model, which the model would read as a ~300 N force error.
-    So z_cat is read relative to the contact point's roll offset, z_cat - y roll, and vz_cat
-    as vz_cat - y roll_rate - (dy/dt) roll, dy/dt from consecutive stagger samples.
+    Every state is measured as it is (z_cat, on a modal catenary mass, is the modal mass's
+    deflection from the unloaded wire: a body coordinate like the others). What the linear
+    model leaves out -- the wire's profile w(x) and the contact point's roll offset y(x) roll
+    at the stagger -- lengthens the contact link as a disturbance (design/effort.py), on the
+    2-mass model (head to wire) and the 3-mass one (head to z_cat) alike.
     """
 
     def __init__(self, lp: "LinearPlant", welcome):
         self.idx = state_measurement_indices(lp, welcome)
-        names = [s.name for s in welcome.measurements]
-        self.correct = (lp.modal and "roll" in lp.states and "stagger" in names)
-        if self.correct:
-            self.i_zc, self.i_vc = lp.si("z_cat"), lp.si("vz_cat")
-            self.m_y, self.m_roll = names.index("stagger"), names.index("roll")
-            self.m_rate = names.index("roll_rate")
-            self.dt = float(welcome.dt)
-        self.y_prev = None
 
     def __call__(self, y) -> np.ndarray:
-        x = np.fromiter((y[i] for i in self.idx), float, len(self.idx))
-        if self.correct:
-            st, roll = y[self.m_y], y[self.m_roll]
-            dst = 0.0 if self.y_prev is None else (st - self.y_prev) / self.dt
-            self.y_prev = st
-            x[self.i_zc] -= st * roll
-            x[self.i_vc] -= st * y[self.m_rate] + dst * roll
-        return x
+        return np.fromiter((y[i] for i in self.idx), float, len(self.idx))
 
     def prime(self, y) -> None:
-        """Take the stagger of a previous sample (a warm start), so the next rate is right."""
-        if self.correct:
-            self.y_prev = y[self.m_y]
+        """No memory: nothing to take from a previous sample (kept for the controllers' warm start)."""
 
 
 def catenary_table(model: dict) -> tuple[float, np.ndarray, np.ndarray]:
