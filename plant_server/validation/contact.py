@@ -15,13 +15,10 @@ closed knee, passive, dt 1 ms with 2 RK4 substeps. Exit status 1 when a deviatio
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
-import numpy as np
 
-from plant_server.analysis.contact import contact_statistics
 
 __all__ = ["passive_std", "fe_passive_std", "sensitivity_rows", "CONTACT_STIFFNESSES", "DEFAULT_STIFFNESS", "main"]
 
@@ -36,22 +33,12 @@ def passive_std(model: str, catenary: str, speed_kmh: float, contact_stiffness: 
                 spans: int = 8, skip: int = 2, substeps: int = 2, direction: str = "closed") -> float:
     """std [N] of the passive contact force over `spans` evaluated spans (skip + spans + skip run)."""
     from plant_server.plants.lumped import make_plant
+    from plant_server.validation.runs import passive_force_std
 
     plant = make_plant(model=model, catenary=catenary, speed_kmh=speed_kmh, actuator="none",
                        direction=direction, substeps=substeps,
                        overrides={"contact_stiffness": float(contact_stiffness)})
-    span = plant.catenary.span
-    n = int(math.ceil(span * (spans + 2 * skip) / (speed_kmh / 3.6) / plant.dt))
-    names = [m for m, _ in plant.measurements]
-    ix, ifc = names.index("x"), names.index("contact_force")
-    y = plant.reset()
-    xs, fs = [y[ix]], [y[ifc]]
-    for _ in range(n):
-        y = plant.step([0.0])
-        xs.append(y[ix])
-        fs.append(y[ifc])
-    t = plant.dt * np.arange(n + 1)
-    return float(contact_statistics(t, np.asarray(xs), np.asarray(fs), span=span, skip_spans=skip)["std"])
+    return passive_force_std(plant, speed_kmh, spans + 2 * skip, skip)
 
 
 def fe_passive_std(model: str, catenary: str, speed_kmh: float, contact_stiffness: float, *,

@@ -86,9 +86,14 @@ def lumped_std(model: str, catenary: str, speed_kmh: float, spans: int, skip: in
     from plant_server.plants.lumped import make_plant
 
     plant = make_plant(model=model, catenary=catenary, speed_kmh=speed_kmh, actuator="none", substeps=substeps)
+    return passive_force_std(plant, speed_kmh, spans, skip)
+
+
+def passive_force_std(plant, speed_kmh: float, spans: float, skip: int) -> float:
+    """std [N] of a lumped plant's passive contact force over `spans` spans run at speed_kmh,
+    `skip` spans left out at each end (EN 50317's window)."""
     span = plant.catenary.span
-    v = speed_kmh / KMH
-    n = int(math.ceil(span * spans / v / plant.dt))
+    n = int(math.ceil(span * spans / (speed_kmh / KMH) / plant.dt))
     names = [m for m, _ in plant.measurements]
     ix, ifc = names.index("x"), names.index("contact_force")
     y = plant.reset()
