@@ -152,7 +152,8 @@ class PIDIdeal:
         try:
             derivative_gain(model, float(model["dt"]), self.kp, self.ki, self.n_filter)
         except DesignError as e:
-            return [f"{e} (actuator {kind!r}); or set plant.actuator = \"head\""]
+            other = "" if kind == "head" else "; or set plant.actuator = \"head\" (the thesis's ideal case)"
+            return [f"{e} (actuator {kind!r}){other}"]
         return []
 
     def __init__(self, kp: float = 0.1, ki: float = 2.0, kd: float | None = None,
