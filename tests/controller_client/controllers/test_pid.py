@@ -99,13 +99,17 @@ def test_the_old_derivative_is_unstable_on_the_damped_catenary():
     assert np.max(np.abs(ct.feedback(tustin_pid(0.3) * G, 1).poles())) > 1.0
 
 
-def test_no_default_pid_on_the_3mass_model_at_the_head():
-    """The head sits on the contact spring against the modal catenary mass (a 14.7 Hz mode with
-    the contact damper only): through the actuator's 10 Hz bandwidth no candidate loop is stable
-    there; the design says so."""
+def test_a_default_pid_on_the_3mass_model_at_the_head():
+    """Before the contact link (issue 22 item 1) the head sat on the contact spring against the
+    modal catenary mass, a 14.7 Hz mode with the contact damper only, and no loop through the
+    10 Hz bandwidth was stable. The head now reaches the modal mass through the wire's local
+    stiffness and damper: the design finds a stable loop, and a loop that is not stable on the
+    old 2-mass head (kp 2, ki 40) is still refused."""
     c = PIDIdeal()
+    c.reset(welcome_for(plant("head", model="thesis-3mass", bandwidth_hz=10.0)))
+    assert c.kd is not None and math.isfinite(c.kd)
     with pytest.raises(DesignError, match="give kd"):
-        c.reset(welcome_for(plant("head", model="thesis-3mass", bandwidth_hz=10.0)))
+        PIDIdeal(kp=2.0, ki=40.0).reset(welcome_for(plant("head", bandwidth_hz=10.0)))
 
 
 def test_reference_from_model_or_first_samples():
