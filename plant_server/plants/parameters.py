@@ -8,19 +8,22 @@ before anything is built (launch.build_plant), the same way on every model:
   damper), an 'fe:' catenary's (models/fe/params.py); a pantograph with a modal catenary mass
   tuned to a named catenary's lowest mode passes them to the FE modal analysis too, which
   takes fewer (models/fe/modes.py);
-- plant.actuator_params: the air spring's (models/actuator.py); the ideal actuators have none.
+- plant.actuator_params: the air spring's (models/actuator.py); the ideal actuators' bandwidth
+  (models/bandwidth.py: bandwidth_hz, bandwidth_order, bandwidth_zeta).
 """
 from __future__ import annotations
 
 import difflib
 
 from plant_server.models.actuator import ACTUATOR_PARAMS
+from plant_server.models.bandwidth import BANDWIDTH_PARAMS
 from plant_server.models.catenary import ANALYTIC_KEYS, FE_NAMES
 
 __all__ = ["plant_parameter_problems", "catenary_parameters"]
 
 LUMPED_DAMPER = ("damping", "damping_factor")  # the lumped plant's catenary damper (models/catenary.py)
-ACTUATOR_KEYS = {"air-spring": ACTUATOR_PARAMS, "frame": (), "head": (), "none": ()}
+# the ideal actuators deliver their force through a declared bandwidth (models/bandwidth.py)
+ACTUATOR_KEYS = {"air-spring": ACTUATOR_PARAMS, "frame": BANDWIDTH_PARAMS, "head": BANDWIDTH_PARAMS, "none": ()}
 
 
 def catenary_parameters(name: str) -> tuple[str, tuple[str, ...]]:
@@ -100,6 +103,7 @@ def plant_parameter_problems(plant) -> list[str]:
     for key in plant.actuator_params:
         if key not in act_keys:
             where = (f"its parameters: {', '.join(act_keys)}{_near(key, act_keys)}" if act_keys else
-                     f"it has none; the air spring's (actuator = \"air-spring\") are: {', '.join(ACTUATOR_PARAMS)}")
+                     f"it has none; the air spring's (actuator = \"air-spring\") are: {', '.join(ACTUATOR_PARAMS)}, "
+                     f"the ideal actuators' (frame, head): {', '.join(BANDWIDTH_PARAMS)}")
             problems.append(f"plant.actuator_params.{key}: not a parameter of actuator {plant.actuator!r}; {where}")
     return problems

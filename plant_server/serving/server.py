@@ -129,9 +129,9 @@ class PlantServer(StepBoundaries):
     # --- the run -------------------------------------------------------------------------
 
     def serve(self) -> RunOutcome:
+        self.rec.event("listening", address=self.listener.address)  # before any admission can say "connected"
         self.admission.start()
         try:
-            self.rec.event("listening", address=self.listener.address)
             self._await_active(0, self.opts.connect_timeout)
             return self._run()
         finally:

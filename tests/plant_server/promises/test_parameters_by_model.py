@@ -52,8 +52,10 @@ def test_an_analytic_key_on_a_named_catenary_is_refused_the_same_way_on_every_mo
                                 "(did you mean 'k1'?)"),
     (["plant.catenary_params.spam=1"], "plant.catenary_params.spam: not a parameter of the analytic catenary "
                                        "(did you mean 'span'?)"),
-    (["plant.actuator_params.rate=3"], "plant.actuator_params.rate: not a parameter of actuator 'frame'; it has "
-                                       "none; the air spring's"),
+    (["plant.actuator_params.rate=3"], "plant.actuator_params.rate: not a parameter of actuator 'frame'; its "
+                                       "parameters: bandwidth_hz"),
+    (['plant.actuator="none"', "plant.actuator_params.bandwidth_hz=5"],
+     "plant.actuator_params.bandwidth_hz: not a parameter of actuator 'none'; it has none"),
     (['plant.catenary="fe:SYT 15/15"', "plant.catenary_params.k0=1"],
      "plant.catenary_params.k0: not a parameter of the FE catenary 'fe:SYT 15/15' (a parameter of the analytic "
      "catenary)"),
@@ -65,6 +67,15 @@ def test_a_key_the_chosen_model_does_not_use_names_its_path_and_model(sets, need
     from plant_server.plants.parameters import plant_parameter_problems
     problems = plant_parameter_problems(load_scenario(QUICKSTART, sets).plant)
     assert any(p.startswith(needle) for p in problems), problems
+
+
+@pytest.mark.parametrize("actuator", ["frame", "head"])
+def test_the_ideal_actuators_take_their_bandwidth(actuator):
+    """models/bandwidth.py's keys are the ideal actuators' parameters (the check and the plant agree)."""
+    from plant_server.plants.parameters import plant_parameter_problems
+    sets = [f'plant.actuator="{actuator}"', "plant.actuator_params.bandwidth_hz=5",
+            "plant.actuator_params.bandwidth_order=1"]
+    assert plant_parameter_problems(load_scenario(QUICKSTART, sets).plant) == []
 
 
 def test_every_shipped_scenario_uses_only_keys_its_models_take():

@@ -80,6 +80,7 @@ controller = "pid-ideal"
 model = "thesis-2mass"
 speed = 250.0
 actuator = "head"
+params = { kp = 20.0, ki = 200.0 }   # the gains before the trade-off fronts: spikes to draw
 
 [run]
 distance = 260.0
@@ -89,6 +90,9 @@ step_deadline = 30.0
 [plant]
 catenary = "SYT 15/15"
 direction = "closed"
+
+[plant.actuator_params]
+bandwidth_hz = inf   # the ideal actuators unfiltered: pid-ideal's old gains chatter, as before the bandwidth
 
 [analysis]
 skip_spans = 1

@@ -123,7 +123,9 @@ def test_observer_churn_neither_aborts_nor_grows_the_run(tmp_path):
 @pytest.fixture(scope="module")
 def long_plant(tmp_path_factory):
     out = tmp_path_factory.mktemp("obs") / "obs"
-    plant, ep = serve(out, "--set", "run.duration=600")
+    # paced: unpaced, 600 s of simulated time end within a minute on a quiet machine, before the
+    # module's last test; at real time the plant outlives the module (and is killed after it)
+    plant, ep = serve(out, "--set", "run.duration=600", "--realtime", "1")
     c = controller("passive", ep)
     wait_for_rows(out / "trace.csv", 200, timeout=60)
     yield plant, ep, out
