@@ -114,6 +114,7 @@ class FEModel:
         self._x = mesh.x
         self._le = np.diff(mesh.x)
         self._sides: dict[tuple, Side] = {}
+        self._last_contact: tuple = (None, None)  # (x, contact_vector(x)) of the last call
 
     @property
     def length(self) -> float:
@@ -135,7 +136,17 @@ class FEModel:
         return e, (0.0 if s < 0.0 else (1.0 if s > 1.0 else s))  # past an end: at the anchor
 
     def contact_vector(self, x: float) -> tuple[np.ndarray, np.ndarray, float]:
-        """(reduced dofs, Hermite weights, static height U0 at x) of the contact wire at x."""
+        """(reduced dofs, Hermite weights, static height U0 at x) of the contact wire at x.
+        The last answer is kept: a step asks at its end position and the plant's observation
+        asks again at the same x. (One tuple, replaced whole: safe for plants sharing the model.)"""
+        last = self._last_contact
+        if last[0] == x:
+            return last[1]
+        out = self._contact_vector(x)
+        self._last_contact = (x, out)
+        return out
+
+    def _contact_vector(self, x: float) -> tuple[np.ndarray, np.ndarray, float]:
         e, s = self.element_at(x)
         le = self._le[e]
         s2, s3 = s * s, s * s * s
