@@ -55,6 +55,9 @@ static PyObject *pack_step(PyObject *self, PyObject *const *args, Py_ssize_t nar
         PyErr_SetString(PyExc_TypeError, "pack_step(code, k, values, n)");
         return NULL;
     }
+    /* code and k are exact ints (not bool, not float), as the twin requires: outside that the
+       full path answers */
+    if (!PyLong_CheckExact(args[0])) Py_RETURN_NONE;
     long code = PyLong_AsLong(args[0]);
     Py_ssize_t n = PyLong_AsSsize_t(args[3]);
     if ((code == -1 || n == -1) && PyErr_Occurred()) return NULL;
@@ -70,7 +73,6 @@ static PyObject *pack_step(PyObject *self, PyObject *const *args, Py_ssize_t nar
     if (seq == NULL) { PyErr_Clear(); Py_RETURN_NONE; }
     Py_ssize_t len = PySequence_Fast_GET_SIZE(seq);
     if (len != n) { Py_DECREF(seq); Py_RETURN_NONE; }
-    PyObject **items = PySequence_Fast_ITEMS(seq);
     /* 5 (array header) + 1 (code) + 9 (k) + 9 per value */
     PyObject *out = PyBytes_FromStringAndSize(NULL, 15 + 9 * len);
     if (out == NULL) { Py_DECREF(seq); return NULL; }
@@ -79,8 +81,15 @@ static PyObject *pack_step(PyObject *self, PyObject *const *args, Py_ssize_t nar
     *p++ = (char)code;
     p = put_uint(p, (uint64_t)kv);
     for (Py_ssize_t i = 0; i < len; i++) {
+        /* A list's items are borrowed, and a value's __float__ may change the list: hold the
+           item while converting it, then check the list still has the length packed. */
+        if (PySequence_Fast_GET_SIZE(seq) != len) { Py_DECREF(seq); Py_DECREF(out); Py_RETURN_NONE; }
+        PyObject *item = PySequence_Fast_GET_ITEM(seq, i);
+        Py_INCREF(item);
         double d;
-        if (as_double(items[i], &d) < 0 || !isfinite(d)) {
+        int bad = as_double(item, &d) < 0 || !isfinite(d);
+        Py_DECREF(item);
+        if (bad || PySequence_Fast_GET_SIZE(seq) != len) {
             Py_DECREF(seq);
             Py_DECREF(out);
             Py_RETURN_NONE;
@@ -168,6 +177,7 @@ static PyObject *unpack_step(PyObject *self, PyObject *const *args, Py_ssize_t n
         return NULL;
     }
     Py_buffer view;
+    if (!PyLong_CheckExact(args[1])) Py_RETURN_NONE;  /* as the twin: a code is an exact int */
     if (PyObject_GetBuffer(args[0], &view, PyBUF_SIMPLE) < 0) { PyErr_Clear(); Py_RETURN_NONE; }
     long code = PyLong_AsLong(args[1]);
     Py_ssize_t n = PyLong_AsSsize_t(args[2]);

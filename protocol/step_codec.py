@@ -29,7 +29,7 @@ _K_LIMIT = 1 << 63     # the compiled packer's range for k; a step index never c
 
 
 def py_pack_step(code: int, k: int, values, n: int) -> bytes | None:
-    if type(k) is not int or not 0 <= k < _K_LIMIT or not 0 <= code < 128:
+    if type(code) is not int or type(k) is not int or not 0 <= k < _K_LIMIT or not 0 <= code < 128:
         return None
     try:
         if len(values) != n:  # before converting, as the compiled one does
@@ -41,7 +41,7 @@ def py_pack_step(code: int, k: int, values, n: int) -> bytes | None:
 
 
 def py_unpack_step(payload, code: int, n: int) -> Step | None:
-    if n < 0:
+    if type(code) is not int or n < 0:  # a code is an exact int (not bool or float), as in C
         return None
     try:
         obj = msgpack.unpackb(payload)

@@ -56,6 +56,47 @@ def test_pack_step_declines_what_is_not_a_step_index_or_a_sequence_of_numbers(pa
         assert pack_step(STATE, 0, values, 1) == msgpack.packb([STATE, 0, float(values[0])]), values
 
 
+CODES_OUTSIDE_THE_CONTRACT = (-1, 128, True, False, 5.0, np.int64(5), None, "5")
+
+
+@pytest.mark.parametrize("pack_step", PACKERS)
+def test_pack_step_declines_a_code_that_is_not_an_exact_int(pack_step):
+    """Both twins decline alike (True once became 0x01 in C and 0xc3 in Python; 5.0 raised in
+    C): a code is the caller's own constant, so outside [0, 128) ints the full path answers."""
+    for code in CODES_OUTSIDE_THE_CONTRACT:
+        assert pack_step(code, 0, [1.0], 1) is None, code
+
+
+@pytest.mark.parametrize("unpack_step", UNPACKERS)
+def test_unpack_step_declines_a_code_that_is_not_an_exact_int(unpack_step):
+    payload = msgpack.packb([1, 3, 1.5])
+    for code in CODES_OUTSIDE_THE_CONTRACT:
+        assert unpack_step(payload, code, 1) is None, code
+    assert unpack_step(payload, 1, 1) == Step(3, [1.5])
+
+
+class _EmptiesItsList:
+    """A number whose float() empties the list holding it: the packer borrowed the list's items,
+    so a packer that kept pointers across the call read freed memory (found under ASan)."""
+
+    def __init__(self, holder: list):
+        self.holder = holder
+
+    def __float__(self):
+        self.holder.clear()
+        return 1.0
+
+
+@pytest.mark.parametrize("pack_step", PACKERS)
+def test_pack_step_survives_a_value_that_changes_the_list_it_is_in(pack_step):
+    for _ in range(200):  # freed items are reused quickly: many rounds make a stale read visible
+        values: list = []
+        values += [_EmptiesItsList(values), 2.5, 3.5]
+        out = pack_step(STATE, 0, values, 3)
+        assert out is None or decode(out) == State(0, [1.0, 2.5, 3.5])
+        assert values == []
+
+
 @NEEDS_COMPILED
 @given(values=st.lists(st.one_of(numbers, st.text(max_size=3), st.none()), max_size=6), n=st.integers(0, 6),
        k=st.one_of(st.integers(-3, 2**64), st.floats()))
