@@ -38,7 +38,24 @@ def plant_problems(sc, plant) -> list[str]:
         problems.append(f"plant.speed: {top:g} km/h is at or above the wave speed of {sc.plant.catenary!r} "
                         f"({wave * 3.6:.0f} km/h = sqrt(T/rho) of its contact wire): no lumped or FE "
                         "model of this catenary means anything there")
+    size = welcome_size(plant, sc.controller.params)
+    if size > sc.transport.max_frame:
+        problems.append(f"transport.max_frame: {sc.transport.max_frame} bytes is smaller than this plant's WELCOME "
+                        f"({size} bytes: its model description and the controller's parameters), so no "
+                        f"controller could join: give at least {size} (the default is 1 MiB)")
     return problems
+
+
+def welcome_size(plant, params: dict) -> int:
+    """Bytes of the WELCOME a controller of this plant receives (a full-length session id): the
+    largest frame of a run's start, so max_frame must take it."""
+    from protocol.codec import encode
+    from protocol.messages import ControlSignal, Signal, Welcome
+    w = Welcome(session="0" * 32, dt=float(plant.dt), t0=0.0, n_steps=2**62, scenario_hash="0" * 64,
+                measurements=tuple(Signal(n, u) for n, u in plant.measurements),
+                controls=tuple(ControlSignal(n, u, lo, hi) for n, u, lo, hi in plant.controls),
+                model=plant.describe(), active=True, start_step=2**62, step_deadline=1.0, params=dict(params))
+    return len(encode(w))
 
 
 def wave_speed(catenary: str) -> float | None:

@@ -10,7 +10,6 @@ import datetime
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from protocol.errors import ConfigError
 from protocol.raw_format import RawSettings
 
 from plant_server.config.errors import ScenarioError
+from plant_server.config.toml_file import read_toml
 
 from plant_server.config.expect import key_problem
 from plant_server.config.sets import apply_sets, parse_value, toml_value  # noqa: F401 (their home: sets.py)
@@ -174,14 +174,7 @@ def _check_trace_every(c: Checker, output: OutputCfg, analysis: AnalysisCfg, dt)
 
 def load_scenario(path: str | Path, sets: list[str] = ()) -> Scenario:
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ScenarioError(str(path), [f"cannot read the file: {e.strerror}"]) from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(str(path), [f"not valid TOML: {e}"]) from None
+    raw = read_toml(path)
     return scenario_from_dict(raw, name=path.stem, source=str(path), sets=list(sets))
 
 
@@ -347,7 +340,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
                              pin=_pin(t), raw=raw_settings)
 
     o = c.section("output", ("dir", "flush_every", "plots", "recording", "trace_every"))
-    output = OutputCfg(dir=o.string("dir", "results/{scenario}"),
+    output = OutputCfg(dir=o.folder_below("dir", "results/{scenario}"),
                        flush_every=o.number("flush_every", 1.0, lo=0.0, lo_open=True, unit="s"),
                        plots=o.boolean("plots", True), recording=o.boolean("recording", True),
                        trace_every=o.integer("trace_every", 1, lo=1))

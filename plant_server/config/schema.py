@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import datetime
 import difflib
+from pathlib import PurePath, PureWindowsPath
 from typing import Any
 
 
@@ -80,6 +81,18 @@ class Entry:
         v = self.t[key]
         if not isinstance(v, str) or not v:
             self._bad(key, v, "a non-empty string")
+            return default
+        return v
+
+    def folder_below(self, key, default):
+        """A relative folder that stays below the working folder: a scenario file decides where
+        its results go only there (a file from someone else must not write elsewhere); the
+        user's own --out (or out=) goes anywhere."""
+        v = self.string(key, default)
+        parts = PurePath(v).parts if v else ()
+        if v and (PurePath(v).is_absolute() or PureWindowsPath(v).anchor or ".." in parts):
+            self.problems.append(f"{self._p(key)}: {v!r} leaves the working folder; a scenario's results go "
+                                 "below it (e.g. \"results/{scenario}\"): give --out DIR for a folder elsewhere")
             return default
         return v
 

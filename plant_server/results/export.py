@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from plant_server.results.folder import read_folder
+from plant_server.results.json_file import replacing
 
 __all__ = ["FORMATS", "METADATA", "export_results", "variable_name"]
 
@@ -42,13 +43,13 @@ def export_results(results_dir, fmt: str, out: str | Path | None = None) -> Path
     units = {n: res.trace.units[n] for n in res.trace.names}
     summary = json.dumps(res.summary, allow_nan=False)
     scenario = json.dumps(res.meta.get("scenario", {}), allow_nan=False)
-    if fmt == "mat":
-        from scipy.io import savemat
-        data = {n: (_cellstr(a) if a.dtype.kind == "U" else a) for n, a in columns.items()}
-        savemat(target, {**data, "units": units, "summary": summary, "scenario": scenario},
-                oned_as="column", do_compression=False)
-    else:
-        with open(target, "wb") as fh:  # np.savez would append .npz to a name without it
+    with replacing(target) as tmp, open(tmp, "wb") as fh:  # savez would add .npz to a bare name
+        if fmt == "mat":
+            from scipy.io import savemat
+            data = {n: (_cellstr(a) if a.dtype.kind == "U" else a) for n, a in columns.items()}
+            savemat(fh, {**data, "units": units, "summary": summary, "scenario": scenario},
+                    oned_as="column", do_compression=False)
+        else:
             np.savez(fh, **columns, units=np.array(json.dumps(units)), summary=np.array(summary),
                      scenario=np.array(scenario))
     return target

@@ -9,13 +9,13 @@ from __future__ import annotations
 import copy
 import fnmatch
 import re
-import tomllib
 from dataclasses import dataclass, field
 from itertools import product
 from pathlib import Path
 from typing import Any
 
 from plant_server.config.errors import ScenarioError
+from plant_server.config.toml_file import read_toml
 from plant_server.studies.paths import resolve, resolve_sections
 
 __all__ = ["Case", "Study", "load_study", "slug", "STUDY_KEYS", "CASE_KEYS", "FACTORS"]
@@ -55,15 +55,6 @@ class Study:
 
 
 # --------------------------------------------------------------------------- loading
-def _read_toml(path: Path) -> dict:
-    try:
-        return tomllib.loads(path.read_text())
-    except OSError as e:
-        raise ScenarioError(str(path), [f"cannot read the file: {e.strerror}"]) from None
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(str(path), [f"not valid TOML: {e}"]) from None
-
-
 def _merge(base: dict, over: dict) -> dict:
     out = copy.deepcopy(base)
     for k, v in over.items():
@@ -131,7 +122,7 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
         else:
             bp = bp if bp.is_absolute() else path.parent / bp
             try:
-                base = _read_toml(bp)
+                base = read_toml(bp)
             except ScenarioError as e:
                 problems.append(f"study.base: {bp}: " + "; ".join(getattr(e, "problems", [str(e)])))
     own = copy.deepcopy({k: v for k, v in raw.items() if k != "study"})
@@ -233,7 +224,7 @@ def load_study(paths, sets=(), only: str | None = None) -> Study:
     sources = []
     baseline_set = False
     for p in map(Path, paths):
-        raw = _read_toml(p)
+        raw = read_toml(p)
         sources.append(str(p))
         if "study" in raw:
             problems: list[str] = []

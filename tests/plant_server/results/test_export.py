@@ -76,3 +76,19 @@ def test_bad_input_is_refused_clearly(tmp_path, run_cli):
         variable_name("2nd")
     with pytest.raises(ValueError, match="cannot be a MATLAB variable"):
         variable_name("summary")
+
+
+@pytest.mark.parametrize("fmt", ["mat", "npz"])
+def test_a_symlink_planted_at_the_export_name_is_replaced_not_written_through(run_dir, tmp_path, fmt):
+    """Someone who can write the results folder plants DIR/trace.<fmt> -> a file of the user's:
+    the export replaces the link (a new file in the folder) and the target is untouched."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("the user's own file\n")
+    link = run_dir / f"trace.{fmt}"
+    link.unlink(missing_ok=True)
+    link.symlink_to(victim)
+    assert export_results(run_dir, fmt) == link
+    assert victim.read_text() == "the user's own file\n"
+    assert not link.is_symlink() and link.stat().st_size > 1000
+    assert not list(run_dir.glob(".trace.*.tmp"))  # no temporary file left
+    link.unlink()
