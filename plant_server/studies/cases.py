@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import fnmatch
+import math
 import re
 from dataclasses import dataclass, field
 from itertools import product
@@ -21,6 +22,8 @@ from plant_server.studies.paths import resolve, resolve_sections
 __all__ = ["Case", "Study", "load_study", "slug", "STUDY_KEYS", "CASE_KEYS", "FACTORS"]
 
 STUDY_KEYS = ("name", "title", "description", "base", "baseline", "jobs", "set", "params", "case")
+MAX_CASES = 10_000  # cases per study: at ~1 s of CPU per short case, hours on a workstation
+
 CASE_KEYS = ("controller", "model", "speed", "actuator", "catenary", "params", "set", "name", "sweep")
 FACTORS = ("controller", "model", "speed", "actuator", "catenary")
 
@@ -137,7 +140,7 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
     if not isinstance(cases_raw, list) or not cases_raw:
         problems.append("study.case: give at least one [[study.case]] with controller/model/speed/actuator lists")
         cases_raw = []
-    out = []
+    out, total = [], 0
     for i, c in enumerate(cases_raw):
         where = f"study.case[{i}]"
         if not isinstance(c, dict):
@@ -161,6 +164,12 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
                 problems.append(f"{where}.{k}: expected a table")
         points = _sweep_points(c.get("sweep"), f"{where}.sweep", problems)
         keys = list(lists)
+        n_case = math.prod(len(v) for v in lists.values()) * len(points)
+        if total + n_case > MAX_CASES:  # counted before building: a huge grid costs nothing here
+            problems.append(f"{where}: {total + n_case:,} cases so far, more than a study runs ({MAX_CASES:,}; "
+                            "each case is a whole run): split the study or give fewer values")
+            break
+        total += n_case
         for combo, point in product(product(*(lists[k] for k in keys)), points):
             labels = dict(zip(keys, combo))
             sc = copy.deepcopy(base)

@@ -218,6 +218,21 @@ def test_a_study_file_expands_into_its_cartesian_product(tmp_path):
     assert "study.bogus" in str(err.value) and "controller" in str(err.value)
 
 
+def test_a_study_of_more_cases_than_it_can_run_is_refused_before_any_is_built(tmp_path):
+    """10^6 cases once took ~2 min and 2.4 GB before the first run; the count comes first now."""
+    from plant_server.config.errors import ScenarioError
+    from plant_server.studies.cases import MAX_CASES
+    study = tmp_path / "huge.toml"
+    speeds = [float(v) for v in range(150, 350)]
+    study.write_text(f'[study]\n[[study.case]]\ncontroller = ["pd", "lqr"]\nspeed = {speeds}\n'
+                     f'sweep = {{ kp = {[float(v) for v in range(1, 2501)]} }}\n')
+    with pytest.raises(ScenarioError) as err:
+        load_study([study])
+    assert f"study.case[0]: 1,000,000 cases so far, more than a study runs ({MAX_CASES:,}" in str(err.value)
+    study.write_text(f'[study]\n[[study.case]]\ncontroller = ["pd", "lqr"]\nspeed = {speeds[:5]}\n')
+    assert len([c for c in load_study([study]).cases if not c.added]) == 10
+
+
 def test_the_thesis_study_expands():
     s = load_study([THESIS_STUDY])
     assert not [c for c in s.cases if c.invalid]
