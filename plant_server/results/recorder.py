@@ -62,7 +62,8 @@ class Recorder:
         header = trace_header(measurements, controls)
         self._writer = subprocess.Popen(
             [sys.executable, "-m", "plant_server.results.trace_writer"], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, cwd=os.getcwd(), env=_child_env())
+            stdout=subprocess.PIPE, cwd=os.getcwd(), env=_child_env(),
+            process_group=0)  # a terminal's Ctrl-C is the run's to handle (even while this imports); EOF ends it
         _widen_pipe(self._writer.stdin.fileno())
         self._pump = PipePump(self._writer.stdin)
         rec_header = {"kind": RECORDING_KIND, "version": RECORDING_VERSION, "dt": dt, "t0": t0,

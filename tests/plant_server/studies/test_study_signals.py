@@ -43,15 +43,18 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, -signal.SIGINT], ids=["SIGTERM", "SIGHUP", "Ctrl-C"])
 def test_a_stopped_study_cancels_its_cases_and_leaves_no_process(tmp_path, sig):
+    """-SIGINT: a terminal's Ctrl-C, SIGINT to the study's whole process group (its workers and
+    everything they started too): still one message and no traceback from anyone."""
     (tmp_path / "base.toml").write_text(BASE)
     (tmp_path / "s.toml").write_text(STUDY)
     runs = tmp_path / "runs"
     study = subprocess.Popen([sys.executable, "-m", "plant_server", "study", str(tmp_path / "s.toml"),
                               "--out", str(tmp_path / "out"), "--runs", str(runs), "--jobs", "2", "--no-pin",
                               "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             cwd=tmp_path, start_new_session=True)
+                             cwd=tmp_path, start_new_session=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as from a shell
     seen: set[int] = set()
     try:
         deadline = time.monotonic() + 120
@@ -64,7 +67,10 @@ def test_a_stopped_study_cancels_its_cases_and_leaves_no_process(tmp_path, sig):
         else:
             raise AssertionError("two cases did not start")
         seen |= descendants(study.pid)
-        study.send_signal(sig)
+        if sig < 0:
+            os.killpg(study.pid, -sig)
+        else:
+            study.send_signal(sig)
         while study.poll() is None and time.monotonic() < deadline + 120:
             seen |= descendants(study.pid)  # a case that started after the signal would show here
             time.sleep(0.05)
