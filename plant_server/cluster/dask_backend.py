@@ -15,6 +15,7 @@ every task left ends with that reason: a study never waits for ever.
 from __future__ import annotations
 
 import collections
+import logging
 import time
 from asyncio import CancelledError
 import uuid
@@ -44,8 +45,12 @@ def open_dask(spec: ExecutorSpec, *, retries: int, unit: str = "run") -> "DaskBa
             # plant's lockstep loop needs (docs/cluster.md, measured)
             import dask
             with dask.config.set({"distributed.worker.profile.enabled": False}):
+                # silence_logs: the workers' and nannies' own warnings are about Dask's life, not
+                # the study's (a Ctrl-C made four: cancelled tasks, workers killed at close); what
+                # a case did is in its row, what went wrong in an ERROR line
                 cluster = LocalCluster(n_workers=spec.workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", scheduler_kwargs={"allowed_failures": retries})
+                                       dashboard_address=":0", scheduler_kwargs={"allowed_failures": retries},
+                                       silence_logs=logging.ERROR)
             client = Client(cluster, timeout=CONNECT_S)
             from plant_server.cluster.worker_plugin import IgnoreSigint
             client.register_plugin(IgnoreSigint())  # Ctrl-C is the client's to handle

@@ -39,6 +39,7 @@ def test_dask_local_study_interrupted_then_resumed_runs_only_the_missing_cases(l
     proc.send_signal(signal.SIGINT)  # Ctrl-C
     rc, _, err = finish(proc, 120)
     assert rc == 130 and "--reuse runs only the others" in err, err
+    assert "WARNING" not in err and "Traceback" not in err, err  # Dask's own noise stays Dask's
     assert not (tmp_path / "table.csv").exists()
     done = {e["id"] for e in entries(man) if e["status"] == "ok"}
     before = _began(man)
