@@ -15,39 +15,9 @@
  * to build this file). Rounding differs from the LAPACK path in the last bits only
  * (tests/plant_server/models/fe/test_fe_kernel.py holds the two to each other).
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
 
-typedef struct {
-    Py_buffer view;
-    int held;
-} Buf;
+#include "_febuf.h"
 
-/* A C-contiguous float64 (or int64) buffer of the caller's, writable when asked. */
-static int get_buf(PyObject *obj, Buf *b, const char *fmt, int writable, const char *name) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    b->held = 0;
-    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) return -1;
-    b->held = 1;
-    const char *f = b->view.format;
-    if (f[0] == '<' || f[0] == '=' || f[0] == '@') f++;
-    int same = fmt[0] == 'd' ? f[0] == 'd' : (f[0] == 'q' || f[0] == 'l'); /* int64 is 'l' on LP64 */
-    if (b->view.itemsize != 8 || !same || f[1] != 0) {
-        PyErr_Format(PyExc_TypeError, "%s: a C-contiguous %s array is needed", name,
-                     fmt[0] == 'd' ? "float64" : "int64");
-        return -1;
-    }
-    return 0;
-}
-
-static void release(Buf *bufs, int n) {
-    for (int i = 0; i < n; i++)
-        if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
-}
-
-#define LEN(b) ((b).view.len / 8)
-#define D(b) ((double *)(b).view.buf)
-#define I(b) ((long long *)(b).view.buf)
 
 /* Tiny relative to the largest |G| of a pass: below it the rest of a pass is left at 0. G = S^-1 g
  * decays exponentially away from the contact point (S is dominated by a0 M at a Newmark step), a
@@ -224,9 +194,12 @@ static PyObject *update(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+PyObject *fe_small(PyObject *self, PyObject *args); /* _fesmall.c */
+
 static PyMethodDef methods[] = {
     {"predict", predict, METH_VARARGS, "b = M wm + K wk; [u0 G] = S^-1 [b g] (models/fe/kernel.py)"},
     {"update", update, METH_VARARGS, "u, v, a advanced in place from u0 + F G + Z[:, s] c"},
+    {"small", fe_small, METH_VARARGS, "the contact/dropper/stop system, active sets iterated (_fesmall.c)"},
     {NULL, NULL, 0, NULL},
 };
 

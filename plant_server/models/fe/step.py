@@ -27,12 +27,13 @@ from __future__ import annotations
 import numpy as np
 
 from plant_server.models.pantograph.chain import Chain
-from plant_server.models.fe.kernel import StepKernel
+from plant_server.models.fe.kernel import StepKernel, compiled_kernel
 from plant_server.models.fe.model import NEWMARK_GAMMA, FEModel, newmark_constants
 from plant_server.models.pantograph.linearize import mck_matrices
 
 MAX_PASSES = 30
 _NO_SLACK, _NO_C = np.zeros(0, dtype=np.int64), np.zeros(0)
+_C = compiled_kernel()
 
 __all__ = ["CoupledStepper", "MAX_PASSES"]
 
@@ -71,7 +72,22 @@ class CoupledStepper:
         self.n, self.nd = model.n, nd
         self.on, self.slack, self.sigma = False, np.zeros(nd, dtype=bool), self._no_stop
         self.passes_max, self.unconverged = 0, 0
+        self._compiled_small = self._small_buffers() if self.kernel.compiled else None
         self.reset_state()
+
+    def _small_buffers(self) -> dict:
+        """The compiled small system's fixed inputs and its state, output and work arrays."""
+        m, nd, model = self.m, self.nd, self.model
+        units = self.stops if self.chain.ks else ()  # without a stop stiffness no stop can engage
+        size = m + 1 + nd
+        return {"Sp": np.ascontiguousarray(self.Sp, dtype=float),
+                "stop_dv": np.ascontiguousarray(np.array([dv for dv, _, _ in units]).reshape(len(units), m)),
+                "stop_k": np.array([k for _, k, _ in units], dtype=float), "ds": float(self.chain.ds or 0.0),
+                "BZ": np.ascontiguousarray(self.side.BZ), "d_up": np.ascontiguousarray(model.d_up, dtype=np.int64),
+                "d_cw": np.ascontiguousarray(model.d_cw, dtype=np.int64),
+                "N0": np.ascontiguousarray(model.N0, dtype=float), "on": np.zeros(1, dtype=np.int64),
+                "sigma": np.zeros(len(units), dtype=np.int64), "q": np.zeros(m), "s": np.zeros(nd, dtype=np.int64),
+                "c": np.zeros(nd), "info": np.zeros(5), "work": np.zeros(size * (size + 1) + 4 * nd)}
 
     def reset_state(self):
         n, m = self.model.n, self.m
@@ -197,6 +213,26 @@ class CoupledStepper:
         self.on, self.slack, self.sigma = on, slack, sigma
         return q, (F if on else 0.0), s, c, self._stop_force(q, sigma)
 
+    def _solve_compiled(self, bq, r, u0, G, gi, gv, h0):
+        """_solve_small's iteration in C (_fesmall.c), from the same state to the same state."""
+        b = self._compiled_small
+        b["on"][0] = self.on
+        if b["sigma"].size:
+            b["sigma"][:] = self.sigma
+        self.slack = np.ascontiguousarray(self.slack, dtype=bool)
+        _C.small(b["Sp"], bq, r, b["stop_dv"], b["stop_k"], b["ds"], self.kc, self.pen0 - h0, u0, G, gi, gv,
+                 self.kernel._Zt, b["BZ"], b["d_up"], b["d_cw"], b["N0"], self.model.kd, int(self.slack_on),
+                 MAX_PASSES, b["on"], self.slack, b["sigma"], b["q"], b["s"], b["c"], b["info"], b["work"])
+        F, f_stop, passes, converged, ns = b["info"].tolist()
+        self.on = bool(b["on"][0])
+        if b["sigma"].size:
+            self.sigma = tuple(b["sigma"].tolist())
+        if not converged:
+            self.unconverged += 1
+        self.passes_max = max(self.passes_max, int(passes))
+        ns = int(ns)
+        return b["q"].copy(), F, b["s"][:ns], b["c"][:ns], f_stop
+
     # -- static equilibrium ----------------------------------------------------------
     def static(self, x: float, y: float, f_ext: np.ndarray) -> None:
         """Static equilibrium at contact position x (stagger y) under the constant forces."""
@@ -215,17 +251,20 @@ class CoupledStepper:
     # -- one Newmark step --------------------------------------------------------------
     def step(self, x1: float, y1: float, f_ext1: np.ndarray) -> None:
         """Advance h to the state at contact position x1 (stagger y1) under forces f_ext1."""
-        model, side, kern = self.model, self.side, self.kernel
+        model, kern = self.model, self.kernel
         a0, a1, a2, a3, a4, a5 = self.c
         gi, gv, h0 = model.contact_vector(x1)
         kern.predict(self.u, self.v, self.a, gi, gv)
         q, qd, qdd = self.q, self.qd, self.qdd
         bq = f_ext1 + self.Mp @ (a0 * q + a2 * qd + a3 * qdd) + self.Cp @ (a1 * q + a4 * qd + a5 * qdd)
         r = self.r_vec(y1)
-        common = self.on and self.sigma == self._no_stop and not self.slack.any()
-        out = self._solve_common(bq, r, kern.u0, kern.G, gi, gv, h0) if common else None
-        if out is None:
-            out = self._solve_small(side, self.Sp, bq, r, kern.u0, kern.G, gi, gv, h0)
+        if self._compiled_small is not None:
+            out = self._solve_compiled(bq, r, kern.u0, kern.G, gi, gv, h0)
+        else:
+            common = self.on and self.sigma == self._no_stop and not self.slack.any()
+            out = self._solve_common(bq, r, kern.u0, kern.G, gi, gv, h0) if common else None
+            if out is None:
+                out = self._solve_small(self.side, self.Sp, bq, r, kern.u0, kern.G, gi, gv, h0)
         q1, F, s, c, f_stop = out
         w0, w1 = self._w
         kern.update(self.u, self.v, self.a, F, s, c, a0, a2, a3, w0, w1)
