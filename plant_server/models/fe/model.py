@@ -12,6 +12,7 @@ given). The Newmark family (beta_N, gamma_N) defaults to the average acceleratio
 
 from __future__ import annotations
 
+import bisect
 import functools
 import json
 
@@ -113,6 +114,10 @@ class FEModel:
         self.support_red = self.red[2 * mesh.support_nodes]  # -1 at the anchored ends
         self._x = mesh.x
         self._le = np.diff(mesh.x)
+        self._x_list, self._le_list = mesh.x.tolist(), self._le.tolist()  # bisect on floats: no numpy per step
+        full = 2 * np.arange(self._le.size)[:, None] + np.arange(4)[None, :]  # each CW element's 4 full dofs
+        self._elem_red, self._elem_U0 = self.red[full], self.U0[full].tolist()
+        self._elem_free = (self._elem_red >= 0).all(axis=1).tolist()  # False at the anchored ends
         self._sides: dict[tuple, Side] = {}
         self._last_contact: tuple = (None, None)  # (x, contact_vector(x)) of the last call
 
@@ -129,10 +134,10 @@ class FEModel:
         return self._sides[key]
 
     def element_at(self, x: float) -> tuple[int, float]:
-        xs = self._x
-        e = int(np.searchsorted(xs, x, side="right")) - 1
-        e = 0 if e < 0 else (xs.size - 2 if e > xs.size - 2 else e)
-        s = (x - xs[e]) / self._le[e]
+        xs = self._x_list
+        e = bisect.bisect_right(xs, x) - 1
+        e = 0 if e < 0 else (len(xs) - 2 if e > len(xs) - 2 else e)
+        s = (x - xs[e]) / self._le_list[e]
         return e, (0.0 if s < 0.0 else (1.0 if s > 1.0 else s))  # past an end: at the anchor
 
     def contact_vector(self, x: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -148,13 +153,15 @@ class FEModel:
 
     def _contact_vector(self, x: float) -> tuple[np.ndarray, np.ndarray, float]:
         e, s = self.element_at(x)
-        le = self._le[e]
+        le = self._le_list[e]
         s2, s3 = s * s, s * s * s
-        N = np.array([1.0 - 3.0 * s2 + 2.0 * s3, le * (s - 2.0 * s2 + s3), 3.0 * s2 - 2.0 * s3, le * (s3 - s2)])
-        full = np.arange(2 * e, 2 * e + 4)
-        h0 = float(N @ self.U0[full])
-        r = self.red[full]
-        keep = r >= 0
+        n = (1.0 - 3.0 * s2 + 2.0 * s3, le * (s - 2.0 * s2 + s3), 3.0 * s2 - 2.0 * s3, le * (s3 - s2))
+        u0 = self._elem_U0[e]
+        h0 = n[0] * u0[0] + n[1] * u0[1] + n[2] * u0[2] + n[3] * u0[3]
+        N, r = np.array(n), self._elem_red[e]
+        if self._elem_free[e]:
+            return r, N, h0
+        keep = r >= 0  # an anchored end: its w is held
         return r[keep], N[keep], h0
 
     def k_at(self, x: float) -> float:

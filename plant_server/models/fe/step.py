@@ -80,14 +80,16 @@ class CoupledStepper:
         m, nd, model = self.m, self.nd, self.model
         units = self.stops if self.chain.ks else ()  # without a stop stiffness no stop can engage
         size = m + 1 + nd
-        return {"Sp": np.ascontiguousarray(self.Sp, dtype=float),
+        consts = np.array(self.c + self._w + (float(self.chain.ds or 0.0), self.kc, model.kd, 0.0))
+        return {"mats": np.ascontiguousarray(np.stack((self.Sp, self.Mp, self.Cp)), dtype=float),
                 "stop_dv": np.ascontiguousarray(np.array([dv for dv, _, _ in units]).reshape(len(units), m)),
-                "stop_k": np.array([k for _, k, _ in units], dtype=float), "ds": float(self.chain.ds or 0.0),
-                "BZ": np.ascontiguousarray(self.side.BZ), "d_up": np.ascontiguousarray(model.d_up, dtype=np.int64),
+                "stop_k": np.array([k for _, k, _ in units], dtype=float), "consts": consts,
+                "Z": np.ascontiguousarray(self.side.Z), "BZ": np.ascontiguousarray(self.side.BZ),
+                "d_up": np.ascontiguousarray(model.d_up, dtype=np.int64),
                 "d_cw": np.ascontiguousarray(model.d_cw, dtype=np.int64),
                 "N0": np.ascontiguousarray(model.N0, dtype=float), "on": np.zeros(1, dtype=np.int64),
-                "sigma": np.zeros(len(units), dtype=np.int64), "q": np.zeros(m), "s": np.zeros(nd, dtype=np.int64),
-                "c": np.zeros(nd), "info": np.zeros(5), "work": np.zeros(size * (size + 1) + 4 * nd)}
+                "sigma": np.zeros(len(units), dtype=np.int64), "s": np.zeros(nd, dtype=np.int64), "c": np.zeros(nd),
+                "info": np.zeros(5), "work": np.zeros(size * (size + 1) + 4 * nd)}
 
     def reset_state(self):
         n, m = self.model.n, self.m
@@ -213,16 +215,19 @@ class CoupledStepper:
         self.on, self.slack, self.sigma = on, slack, sigma
         return q, (F if on else 0.0), s, c, self._stop_force(q, sigma)
 
-    def _solve_compiled(self, bq, r, u0, G, gi, gv, h0):
-        """_solve_small's iteration in C (_fesmall.c), from the same state to the same state."""
+    def _step_compiled(self, f_ext1, r, u0, G, gi, gv, h0) -> tuple:
+        """The pantograph's load, _solve_small's iteration and the pantograph's update in C
+        (_fesmall.c), from the same state to the same state; (F, slack droppers, corrections)."""
         b = self._compiled_small
         b["on"][0] = self.on
         if b["sigma"].size:
             b["sigma"][:] = self.sigma
+        b["consts"][11] = self.pen0 - h0
         self.slack = np.ascontiguousarray(self.slack, dtype=bool)
-        _C.small(b["Sp"], bq, r, b["stop_dv"], b["stop_k"], b["ds"], self.kc, self.pen0 - h0, u0, G, gi, gv,
-                 self.kernel._Zt, b["BZ"], b["d_up"], b["d_cw"], b["N0"], self.model.kd, int(self.slack_on),
-                 MAX_PASSES, b["on"], self.slack, b["sigma"], b["q"], b["s"], b["c"], b["info"], b["work"])
+        pq = np.empty((3, self.m))
+        _C.small(b["mats"], r, f_ext1, self.q, self.qd, self.qdd, b["stop_dv"], b["stop_k"], b["consts"], u0, G,
+                 gi, gv, b["Z"], b["BZ"], b["d_up"], b["d_cw"], b["N0"], self.slack_on, MAX_PASSES, b["on"],
+                 self.slack, b["sigma"], pq, b["s"], b["c"], b["info"], b["work"])
         F, f_stop, passes, converged, ns = b["info"].tolist()
         self.on = bool(b["on"][0])
         if b["sigma"].size:
@@ -230,8 +235,10 @@ class CoupledStepper:
         if not converged:
             self.unconverged += 1
         self.passes_max = max(self.passes_max, int(passes))
+        self.q, self.qd, self.qdd = pq
+        self.F, self.f_stop = F, f_stop
         ns = int(ns)
-        return b["q"].copy(), F, b["s"][:ns], b["c"][:ns], f_stop
+        return F, b["s"][:ns], b["c"][:ns]
 
     # -- static equilibrium ----------------------------------------------------------
     def static(self, x: float, y: float, f_ext: np.ndarray) -> None:
@@ -255,18 +262,19 @@ class CoupledStepper:
         a0, a1, a2, a3, a4, a5 = self.c
         gi, gv, h0 = model.contact_vector(x1)
         kern.predict(self.u, self.v, self.a, gi, gv)
+        r = self.r_vec(y1)
+        w0, w1 = self._w
+        if self._compiled_small is not None:
+            F, s, c = self._step_compiled(f_ext1, r, kern.u0, kern.G, gi, gv, h0)
+            kern.update(self.u, self.v, self.a, F, s, c, a0, a2, a3, w0, w1)
+            return
         q, qd, qdd = self.q, self.qd, self.qdd
         bq = f_ext1 + self.Mp @ (a0 * q + a2 * qd + a3 * qdd) + self.Cp @ (a1 * q + a4 * qd + a5 * qdd)
-        r = self.r_vec(y1)
-        if self._compiled_small is not None:
-            out = self._solve_compiled(bq, r, kern.u0, kern.G, gi, gv, h0)
-        else:
-            common = self.on and self.sigma == self._no_stop and not self.slack.any()
-            out = self._solve_common(bq, r, kern.u0, kern.G, gi, gv, h0) if common else None
-            if out is None:
-                out = self._solve_small(self.side, self.Sp, bq, r, kern.u0, kern.G, gi, gv, h0)
+        common = self.on and self.sigma == self._no_stop and not self.slack.any()
+        out = self._solve_common(bq, r, kern.u0, kern.G, gi, gv, h0) if common else None
+        if out is None:
+            out = self._solve_small(self.side, self.Sp, bq, r, kern.u0, kern.G, gi, gv, h0)
         q1, F, s, c, f_stop = out
-        w0, w1 = self._w
         kern.update(self.u, self.v, self.a, F, s, c, a0, a2, a3, w0, w1)
         qdd1 = a0 * (q1 - q) - a2 * qd - a3 * qdd
         self.qd = qd + w0 * qdd + w1 * qdd1
