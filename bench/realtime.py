@@ -1,9 +1,15 @@
-"""Real-time pacing: how well `--realtime` holds the wall clock. Runs the quickstart paced at
-the given factor over inline and TCP and prints the wall time against the simulated time,
-and how late the steps started (summary.json's `realtime`), beside the machine's own floor:
-a bare Python loop that only paces itself the same way (Pacer, nothing else), in the same run.
+"""Real-time pacing: how well `--realtime` holds the wall clock. Runs a scenario (the
+quickstart unless --scenario names another, e.g. scenarios/en50318_300.toml: the FE plant)
+paced at the given factor over inline and TCP and prints the wall time against the simulated
+time, how late the steps started (summary.json's `realtime`) and the plant's step time
+(summary.json's `step_time_us`), beside the machine's own floor: a bare Python loop that only
+paces itself the same way (Pacer, nothing else), in the same run.
 
-    python bench/realtime.py [--duration 10] [--factor 1] [--transports inline,tcp] [--spin-us 500]
+    python bench/realtime.py [--scenario scenarios/quickstart.toml] [--duration 10 | --distance M]
+                             [--factor 1] [--transports inline,tcp] [--spin-us 500]
+
+--distance sets run.distance instead of run.duration (for a scenario that gives a distance, as
+the EN 50318 ones do); the bare loop then runs the scenario's step count.
 
 Numbers, not assertions: docs/benchmarks.md quotes them.
 """
@@ -34,7 +40,9 @@ def bare_loop(n: int, factor: float) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "quickstart.toml"))
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
+    ap.add_argument("--distance", type=float, default=None, help="m: run.distance instead of run.duration")
     ap.add_argument("--factor", type=float, default=1.0)
     ap.add_argument("--transports", default="inline,tcp")
     ap.add_argument("--spin-us", type=float, default=None, help="override the spin before each slot")
@@ -43,8 +51,14 @@ def main() -> None:
         import plant_server.serving.pacing as pacing
         pacing.DEFAULT_SPIN = args.spin_us * 1e-6
         pacing.Pacer.__init__.__defaults__ = (pacing.DEFAULT_SPIN,)
-    print(f"load average {os.getloadavg()[0]:.2f}; {args.duration:g} s simulated at factor {args.factor:g}")
-    print(f"{'transport':>10s} {'wall s':>8s} {'late p50 µs':>12s} {'p99 µs':>8s} {'max µs':>9s} {'overruns':>9s}")
+    length = f"run.distance={args.distance}" if args.distance is not None else f"run.duration={args.duration}"
+    if args.distance is not None:
+        sc = load_scenario(Path(args.scenario), [length])
+        args.duration = sc.n_steps * sc.run.dt
+    print(f"load average {os.getloadavg()[0]:.2f}; {Path(args.scenario).name}, {args.duration:g} s simulated at "
+          f"factor {args.factor:g}")
+    print(f"{'transport':>10s} {'wall s':>8s} {'late p50 µs':>12s} {'p99 µs':>8s} {'max µs':>9s} {'overruns':>9s} "
+          f"{'step p50 µs':>12s} {'p99 µs':>8s}")
     for kind in ["bare loop"] + args.transports.split(","):
         if kind == "bare loop":
             s = bare_loop(round(args.duration / 0.001), args.factor)
@@ -52,12 +66,13 @@ def main() -> None:
             print(f"{kind:>10s} {s['wall_s']:8.3f} {lat['p50']:12.1f} {lat['p99']:8.1f} {lat['max']:9.1f} "
                   f"{rt['overruns']:9d}")
             continue
-        sc = load_scenario(ROOT / "scenarios" / "quickstart.toml",
-                           [f"run.duration={args.duration}", f"run.realtime={args.factor}", "output.plots=false"])
+        sc = load_scenario(Path(args.scenario),
+                           [length, f"run.realtime={args.factor}", "output.plots=false"])
         with tempfile.TemporaryDirectory() as tmp:
             s = run_scenario(sc, out_dir=Path(tmp), transport=kind, plots=False).summary
-        rt, lat = s["realtime"], s["realtime"]["lateness_us"]
-        print(f"{kind:>10s} {s['wall_s']:8.3f} {lat['p50']:12.1f} {lat['p99']:8.1f} {lat['max']:9.1f} {rt['overruns']:9d}")
+        rt, lat, st = s["realtime"], s["realtime"]["lateness_us"], s.get("step_time_us") or {}
+        print(f"{kind:>10s} {s['wall_s']:8.3f} {lat['p50']:12.1f} {lat['p99']:8.1f} {lat['max']:9.1f} {rt['overruns']:9d} "
+              f"{st.get('p50', float('nan')):12.1f} {st.get('p99', float('nan')):8.1f}")
     print(f"load average {os.getloadavg()[0]:.2f}")
 
 

@@ -29,6 +29,7 @@ from plant_server.analysis.en50318 import en50318_ranges
 from plant_server.models.fe import modes
 from plant_server.models.fe.params import fe_catenary_params
 from plant_server.plants.lumped import make_plant
+from plant_server.validation.fe_fast import fast_rows
 from plant_server.validation.runs import en50318_case, fe_std, lumped_std
 from plant_server.validation.wave import pulse_speed, pulse_speed_in_model
 from plant_server.validation.fe_doc import CH8_HEADING, PRESAG_BEFORE, render, render_ch8
@@ -72,7 +73,7 @@ def wave_rows() -> list[dict]:
     rows = []
     for name in ("en50318", "SYT 15/15", "SYT 7.0/9.8"):
         p = fe_catenary_params(name)
-        r = pulse_speed(p["contact_tension"], p["contact_mass"], p["contact_EI"])
+        r = pulse_speed(p["contact_tension"], p["contact_mass"], p["contact_EI"], element_size=p["element_size"])
         free = fe_model(fe_catenary_params(name, {"spans": 3, "dropper_stiffness": 1e-3, "steady_arm_stiffness": 0.0}))
         r["in_model"] = pulse_speed_in_model(free, 1.5 * free.mesh.span)["c_fe"]
         rows.append({"name": name, **r})
@@ -133,10 +134,12 @@ def parting(rows: list[dict], key: str) -> dict:
 
 def convergence() -> list[dict]:
     rows = []
-    for label, cp, sub in (("element 0.50 m, 1 ms", {"element_size": 0.5}, 1),
-                           ("element 0.25 m, 1 ms (default)", {}, 1),
-                           ("element 0.125 m, 1 ms", {"element_size": 0.125}, 1),
-                           ("element 0.25 m, 0.5 ms (substeps 2)", {}, 2)):
+    h = fe_catenary_params("en50318")["element_size"]
+    for label, cp, sub in ((f"element {2 * h:.2f} m, 1 ms", {"element_size": 2 * h}, 1),
+                           (f"element {h:.2f} m, 1 ms (default)", {}, 1),
+                           (f"element {h / 2:.2f} m, 1 ms", {"element_size": h / 2}, 1),
+                           (f"element {h / 4:.3f} m, 1 ms", {"element_size": h / 4}, 1),
+                           (f"element {h:.2f} m, 0.5 ms (substeps 2)", {}, 2)):
         r = en50318_case(300.0, cp, substeps=sub)
         rows.append({"case": label, **{k: r[k] for k in ("mean", "std", "max", "min", "uplift_at_support_mm",
                                                           "wall_s")}})
@@ -266,6 +269,8 @@ def collect(quick: bool = False) -> dict:
     data["static"] = static_rows()
     data["wave"] = wave_rows()
     data["convergence"] = [] if quick else convergence()
+    print("the fast plant against the direct integration ...", flush=True)
+    data["fast"] = fast_rows(data["cases"])
     data["sensitivity"] = [] if quick else sensitivity()
     print("chapter 8 sweep ...", flush=True)
     data["ch8"] = ch8(CH8_SPEEDS[::2] if quick else CH8_SPEEDS)

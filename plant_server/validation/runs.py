@@ -17,6 +17,7 @@ import numpy as np
 
 from plant_server.analysis.contact import contact_statistics
 from plant_server.analysis.summary import analyse
+from plant_server.models.fe.step import CoupledStepper
 from plant_server.plants.fe import make_fe_plant
 
 KMH = 3.6
@@ -56,11 +57,16 @@ def run_passive(plant, distance: float, *, supports: bool = False) -> dict:
 
 
 def en50318_case(speed_kmh: float, catenary_params: dict | None = None, substeps: int = 1,
-                 keep_trace: bool = False) -> dict:
-    """The EN 50318 reference case at ``speed_kmh``: statistics, uplift at the support, cost."""
+                 keep_trace: bool = False, compiled: bool | None = None) -> dict:
+    """The EN 50318 reference case at ``speed_kmh``: statistics, uplift at the support, cost.
+    compiled: True/False forces the compiled step or its numpy/LAPACK twin (models/fe/kernel.py)."""
     t_build = time.perf_counter()
     plant = make_fe_plant(model="en50318-2mass", catenary="fe:en50318", catenary_params=catenary_params,
                           speed_kmh=speed_kmh, actuator="none", substeps=substeps)
+    if compiled is not None:
+        plant.stepper = CoupledStepper(plant.model, plant.chain, plant.h, plant.model.p["slack_droppers"],
+                                       compiled=compiled)
+        plant.reset()
     build = time.perf_counter() - t_build
     span, spans = plant.model.mesh.span, plant.model.mesh.spans
     r = run_passive(plant, span * spans, supports=True)
@@ -71,7 +77,7 @@ def en50318_case(speed_kmh: float, catenary_params: dict | None = None, substeps
     res = analyse(trace, meta, {"skip_spans": (spans - 2) // 2, "filter_hz": 20.0})  # the two central spans
     out = {k: float(res["contact_force"][k]) for k in STAT_KEYS}
     cat = res["catenary"]
-    out.update(uplift_at_support_mm=float(cat["uplift_at_support_mm"]),
+    out.update(compiled=plant.stepper.kernel.compiled, dofs=int(plant.model.n), uplift_at_support_mm=float(cat["uplift_at_support_mm"]),
                uplift_each_mm=[p["max_mm"] for p in cat["per_support"]],
                uplift_support_x_m=[p["x_m"] for p in cat["per_support"]], window=res["window"],
                en50318=res.get("en50318"), build_s=build, wall_s=r["wall_s"], cpu_s=r["cpu_s"], steps=r["steps"],

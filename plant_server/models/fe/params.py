@@ -30,7 +30,7 @@ EN50318 = "en50318"
 
 FE_SETTINGS = {
     "spans": 10.0,            # spans modelled (whole model = spans * span, wires anchored at both ends)
-    "element_size": 0.25,     # m, target length of a wire element
+    "element_size": 0.5,      # m, target length of a wire element (docs/fe-validation.md: converged)
     "damping_f1_hz": 1.0,     # Rayleigh damping matched to damping_ratio at f1 and f2 (Hz)
     "damping_f2_hz": 20.0,
     "slack_droppers": 1.0,    # 1: a dropper in compression carries no force

@@ -33,3 +33,31 @@ def test_lqr_against_the_fe_plant_over_tcp_and_in_process_give_the_same_trace(tm
     assert 60.0 < cf["mean"] < 180.0 and cf["loss_pct"] == 0.0
     header = (tmp_path / "tcp" / "trace.csv").read_text().splitlines()[0]
     assert "uplift_support" in header and "control_force" in header
+
+
+def test_the_fe_plant_paced_at_real_time_reports_its_schedule(tmp_path, capsys):
+    """`plant-server run --realtime 1` on the FE catenary: summary.json's `realtime` block is
+    there and sane, the run takes at least its simulated time (the schedule's lower bound, not a
+    speed limit) and pacing changes nothing in the trace. How late the steps start on an idle
+    core is a measurement: docs/benchmarks.md ("The FE plant in real time")."""
+    from plant_server.cli import main
+
+    args = ["--transport", "inline", "--set", "plant.catenary_params.spans=3", "--set", "run.distance=25.0",
+            "--set", "analysis.skip_spans=0", "--no-plots"]
+    scenario = str(ROOT / "scenarios" / "en50318_300.toml")
+    assert main(["run", scenario, "--realtime", "1", "--out", str(tmp_path / "paced"), *args]) == 0
+    assert "real time x1: steps started late by p50" in capsys.readouterr().out
+    assert main(["run", scenario, "--out", str(tmp_path / "free"), *args]) == 0
+    import json
+
+    s = json.loads((tmp_path / "paced" / "summary.json").read_text())
+    free = json.loads((tmp_path / "free" / "summary.json").read_text())
+    rt, steps = s["realtime"], s["steps"]
+    assert steps == free["steps"] > 250 and free["realtime"] is None
+    assert rt["factor"] == 1.0 and set(rt["lateness_us"]) == {"p50", "p99", "max"}
+    lat = rt["lateness_us"]
+    assert 0.0 <= lat["p50"] <= lat["p99"] <= lat["max"]
+    assert isinstance(rt["overruns"], int) and 0 <= rt["overruns"] <= steps
+    assert s["wall_s"] >= (steps - 1) * 1e-3  # step k starts at k ms at the earliest
+    assert s["step_time_us"]["p50"] > 0.0
+    assert s["trace_sha256"] == free["trace_sha256"]
