@@ -59,7 +59,10 @@ def static_rows() -> list[dict]:
                  "messenger_support_stiffness": fe["messenger_support_stiffness"]}
     for name in ("en50318", "SYT 15/15", "SYT 7.0/9.8"):
         ref = fe_static.static_catenary(en_static if name == "en50318" else name, spans=5, points=261)
+        h = fe_catenary_params(name)["element_size"]
         for label, extra in (("tension only (EI = 0)", {"contact_EI": 0.0, "messenger_EI": 0.0}),
+                             (f"tension only, elements {h / 2:g} m", {"contact_EI": 0.0, "messenger_EI": 0.0,
+                                                                    "element_size": h / 2}),
                              ("with bending EI", {})):
             m = fe_model(fe_catenary_params(name, {"spans": 5, **extra}))
             k = np.interp(ref.x, m.k_x, m.k_tab)

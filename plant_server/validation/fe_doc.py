@@ -6,6 +6,7 @@ import math
 
 from plant_server.analysis.en50318 import QUANTITIES as EN_QUANTITIES
 from plant_server.analysis.en50318 import inside
+from plant_server.validation.fe_fast import render_fast
 
 QUANTITIES = tuple((key, label, unit) for key, _, label, unit in EN_QUANTITIES)
 CH8_HEADING = "## Thesis chapter 8: lumped against FE"
@@ -138,9 +139,9 @@ was); the run prints them (a test checks the run against the numbers here). Per 
 - **Mesh and step.** Elements of {p['element_size']:g} m on both wires (every dropper and stitch end on a
   node: {m.mesh.n_nodes} nodes, {m.n} dofs for the 10 EN 50318 spans), the scenario's 1 ms exchange step with
   one Newmark step (substeps = 1). Why that is enough: the band of interest is 0-20 Hz,
-  where the shortest wave on the CW is {math.sqrt(p['contact_tension'] / p['contact_mass']) / 20:.1f} m long (c / 20 Hz), ~24 elements, and
+  where the shortest wave on the CW is {math.sqrt(p['contact_tension'] / p['contact_mass']) / 20:.1f} m long (c / 20 Hz), ~{math.sqrt(p['contact_tension'] / p['contact_mass']) / 20 / p['element_size']:.0f} elements, and
   Newmark's period error at 20 Hz and 1 ms is (omega h)^2 / 12 = {((2 * math.pi * 20e-3) ** 2) / 12 * 100:.2f} %; at 300 km/h the
-  contact point moves a third of an element per step. The convergence study below confirms it.
+  contact point moves {300 / 3.6 * 1e-3 / p['element_size']:.2f} of an element per step. The convergence study below confirms it.
 - **Stops.** As in the lumped plant: a head without roll (`en50318-2mass`) has one stop on its
   stroke z_head - z_below (none in the reference set: ks = 0); a rolling head (`thesis-2mass`)
   has one stop of ks/2 in each suspension unit, on z_head +- b roll - z_below, so the stops
@@ -159,10 +160,12 @@ was); the run prints them (a test checks the run against the numbers here). Per 
 
 """)
     parts.append(_convergence(data))
+    parts.append(render_fast(data))
     parts.append(_wave(data))
     parts.append(_static(data))
     parts.append(render_ch8(data))
     parts.append(_cost(data))
+    parts.append(_plant_notes(data))
     parts.append(_representative(data))
     return "".join(parts)
 
@@ -258,16 +261,24 @@ def _convergence(data) -> str:
         lines.append(f"| {r['case']} | {_f(r['mean'], 2)} | {_f(r['std'], 2)} | {_f(r['max'], 1)} | {_f(r['min'], 1)} | "
                      f"{_f(r['uplift_at_support_mm'], 2)} | {_f(r['wall_s'], 1)} |")
     ref = data["convergence"][1]
-    worst = max(abs(r[k] - ref[k]) for r in data["convergence"] for k in ("mean", "std", "max", "min"))
-    worst_up = max(abs(r["uplift_at_support_mm"] - ref["uplift_at_support_mm"]) for r in data["convergence"])
-    return "\n".join(lines) + (f"\n\nAgainst the default (0.25 m, 1 ms), no statistic of the force moves by more than "
-                               f"{worst:.1f} N and the uplift by more than {worst_up:.2f} mm.\n\n")
+    finer = data["convergence"][2:]  # the finer meshes and the half step
+    worst = max(abs(r[k] - ref[k]) for r in finer for k in ("mean", "std", "max", "min"))
+    worst_up = max(abs(r["uplift_at_support_mm"] - ref["uplift_at_support_mm"]) for r in finer)
+    coarse = data["convergence"][0]
+    worst_c = max(abs(coarse[k] - ref[k]) for k in ("mean", "std", "max", "min"))
+    h = data["params"]["element_size"]
+    return "\n".join(lines) + (f"\n\nAgainst the default ({h:g} m, 1 ms), no finer mesh and not the half step moves "
+                               f"a statistic of the force by more than {worst:.1f} N or the uplift by more than "
+                               f"{worst_up:.2f} mm; elements of {2 * h:g} m move them by up to {worst_c:.1f} N. So "
+                               f"{h:g} m is the coarsest of these meshes that keeps every EN 50318 quantity "
+                               "within 2 % of the finer ones (the next section compares the traces). Run times: "
+                               "wall, in process, on the loaded machine.\n\n")
 
 
 def _wave(data) -> str:
     lines = ["## Wave speed", "",
-             "A Gaussian pulse (sigma = 2 m, 200 m beam pinned at both ends, the plant's elements, Newmark "
-             "rule and factorisation, 0.25 m, 1 ms) splits into two halves; the speed is the slope of the "
+             f"A Gaussian pulse (sigma = 2 m, 200 m beam pinned at both ends, the plant's elements, Newmark "
+             "rule and factorisation, {data['params']['element_size']:g} m, 1 ms) splits into two halves; the speed is the slope of the "
              "right-hand peak's position against time (`validation/wave.py` pulse_speed; test: within 2 %).", "",
              "Last column: the same pulse on the contact wire of the assembled catenary (the plant's own M, K, "
              "Rayleigh C; droppers made negligible so the wire runs free; `pulse_speed_in_model`).", "",
@@ -283,15 +294,20 @@ def _wave(data) -> str:
 def _static(data) -> str:
     lines = ["## Static stiffness against the static FE model (models/fe/static.py)", "",
              "The same wires in both models, 5 spans, the central span compared point by point "
-             "(models/fe/static.py: tensioned strings and bars). Test tolerances: tension only, 1 % max / 0.6 % mean; "
-             "with bending, 4 % max / 2 % mean.", "",
+             "(models/fe/static.py: tensioned strings and bars), at the default elements and, tension only, at half "
+             "of them. Test tolerances (`test_fe_dynamic.py`), at half the default elements: tension only, 1 % max / "
+             "0.6 % mean; with bending, 4 % max / 2 % mean; and the tension-only deviation at the default elements "
+             "1.5-2.5 times the one at half of them (the discretisation error of the kink, first order in the element).",
+             "",
              "| catenary | this model | k_mean fe_static [N/m] | k_mean here [N/m] | mean dev. | max dev. | k_min..k_max here |",
              "|---|---|---:|---:|---:|---:|---|"]
     for r in data["static"]:
         lines.append(f"| {r['name']} | {r['case']} | {r['k_mean_static']:.0f} | {r['k_mean_fe']:.0f} | "
                      f"{100 * r['mean_dev']:+.2f} % | {100 * r['max_dev']:.2f} % | {r['k_min']:.0f}..{r['k_max']:.0f} |")
     return "\n".join(lines) + ("\n\nTension only, the difference is the cubic elements' slight stiffening of the "
-                               "kink under a point load (it halves with the element). The bending stiffness "
+                               "kink under a point load (it halves with the element, the table's two tension-only "
+                               "rows). The dynamics do not feel it at the default elements (Convergence, above). "
+                               "The bending stiffness "
                                "adds a few per cent where the wire is short between holding points (near the "
                                "supports), as it physically does: its length scale sqrt(EI/T) is ~0.1 m.\n\n")
 
@@ -378,7 +394,60 @@ def _cost(data) -> str:
     return (f"## Cost\n\nEN 50318 at 300 km/h, 10 spans, {c300['steps']} steps of 1 ms: model build "
             f"{c300['build_s']:.2f} s (cached within a process), run {c300['wall_s']:.1f} s wall "
             f"({c300['wall_s'] / c300['steps'] * 1e6:.0f} us per step){cpu_txt}; in process, on this machine (2 cores "
-            "shared with other work while it ran). Budget: under 60 s. Measure again with `python bench/fe_plant.py`.\n\n")
+            "shared with other work while it ran). Budget: under 60 s. Measure again with `python bench/fe_plant.py` "
+            "(per step, the real-time factor, before and after: [benchmarks.md](benchmarks.md#the-finite-element-plant)).\n\n")
+
+
+def _plant_notes(data) -> str:
+    n = data["model"].n
+    return f"""## Parameter sets and run length on the FE catenary
+
+- **A parameter set's `[catenary]` rules** (a calibrated set's, e.g.
+  `plant_server/data/thesis-2mass-calibrated.toml`): the pre-sag rules (`presag_design_force`,
+  `presag`) shape the FE catenary's design state on the SYT catenaries as they shape the lumped
+  k(x) and w(x); the lumped dashpot (`damping`, `damping_factor`) is not applied, because it
+  stands in for the waves that the FE catenary carries itself (its own damping is Rayleigh's).
+  run.json's `plant.model.catenary.parameter_set_rules` says what was applied and what not, with
+  the reason; the scenario's own `[plant.catenary_params]` win, as on the lumped plant. On
+  `fe:en50318` a rule that would change the reference model's pre-sag is refused
+  (`tests/plant_server/plants/test_fe_parameter_sets.py`).
+- **Sized to the run**: without `catenary_params.spans` the model has as many spans as the run's
+  distance needs (its end position rounded up to whole spans, speed profiles included; at least
+  the catenary's default of 10, at most 100). The EN 50318 case's 600 m keep their 10 spans; the
+  thesis cases' 725 m on `fe:SYT 7.0/9.8` get 13
+  (`plant-server run scenarios/thesis/syt7-open-50N.toml --set 'plant.catenary="fe:SYT 7.0/9.8"'`
+  runs as it is).
+- **The lumped plant's limit**: a lumped run faster than 0.6 of its catenary's contact-wire wave
+  speed (the thesis's lumped-vs-FE agreement limit) warns on the console and in summary.json's
+  `validity` block, naming the FE catenary (`plant_server/analysis/validity.py`).
+
+## The step, compiled
+
+The step runs in C where a C compiler was there at install (optional; the numpy/LAPACK twin in
+`models/fe/kernel.py` and step.py's Python small system run otherwise, and under
+`PANTOCOSIM_PURE_PYTHON=1`): `models/fe/_fekernel.c`, the large linear part (the catenary's {n}
+dofs on EN 50318), and `models/fe/_fesmall.c`, the small system. The same equations, arranged
+for speed:
+
+- **No product with K.** With S = s_K K + s_M M (s_K = 1 + a1 beta, s_M = a0 + a1 alpha), the
+  right-hand side b = M w_m + K w_k gives S^-1 b = S^-1 M (w_m - s_M/s_K w_k) + w_k / s_K.
+- **A unit-diagonal factor.** S = U^T U = W^T D^2 W with W = D^-1 U: each row of the two
+  substitutions waits for the one before by one multiply-subtract, and the band product with M
+  is fused into the forward pass.
+- **The contact load's response on a window.** G = S^-1 g(x) decays exponentially away from
+  the contact point (a0 M dominates S at a 1 ms step): it is computed on the rows where it is
+  above 1e-30 of its peak (a few metres), exactly 0 elsewhere.
+- **The small system in one call**: the pantograph's load, the contact / slack-dropper / stop
+  system iterated over its active sets (Gaussian elimination with partial pivoting, as numpy's
+  solve), the pantograph's update; no allocation (the stepper's arrays).
+
+Compiled against the twin (`tests/plant_server/models/fe/test_fe_kernel.py`): over 2000 steps
+at 300 km/h with slack droppers the contact force agrees within 1e-6 N and the catenary within
+1e-10 m; through a rolling head's stops the active sets are the same at every step; u0 and G
+equal LAPACK's direct solves to 1e-12 relative, at the model's ends too (`python
+bench/fe_plant.py` prints the EN 50318 quantities of both).
+
+"""
 
 
 def _representative(data) -> str:

@@ -52,3 +52,71 @@ def fast_rows(fast_cases: dict) -> list[dict]:
         print(f"  fast vs direct at {speed:g} km/h: rms {cmp['rms_N']:.3f} N, worst quantity "
               f"{100 * cmp['worst_rel']:.2f} %", flush=True)
     return rows
+
+
+LABELS = {"mean": "mean [N]", "std": "std [N]", "stat_max": "stat_max [N]", "stat_min": "stat_min [N]",
+          "max": "actual max [N]", "min": "actual min [N]", "uplift_at_support_mm": "uplift at the support [mm]"}
+
+
+def render_fast(data: dict) -> str:
+    """The section "The fast plant" of docs/fe-validation.md."""
+    rows = data.get("fast") or []
+    if not rows:
+        return ""
+    h = data["params"]["element_size"]
+    r0 = rows[0]
+    lines = ["## The fast plant: method and error against the direct integration", "",
+             f"Issue 26 asked for the EN 50318 case at 4x real time or more (at most 250 us per 1 ms step) with every "
+             "EN 50318 quantity within 2 % of the plant's values before and inside its range. What does it "
+             "(`python bench/fe_plant.py`, [benchmarks.md](benchmarks.md#the-finite-element-plant)):",
+             "",
+             f"- **The coarsest converged mesh**: elements of {h:g} m instead of {REFERENCE_ELEMENT:g} m "
+             f"({r0['fast_dofs']} dofs instead of {r0['ref_dofs']} on the 10 spans). Every pass of the step over the "
+             "catenary (the band product, the two substitutions, the update) is linear in the dofs. At 20 Hz the "
+             f"contact wire's shortest wave (6.1 m) still spans {6.1 / h:.0f} cubic elements; the Convergence section "
+             "shows the statistics do not move.",
+             "- **The small system in C** (`models/fe/_fesmall.c`): the pantograph's Newmark load, the contact / "
+             "slack-dropper / stop system with its active-set iteration, and the pantograph's update, in one call. "
+             "In Python these are some thirty numpy calls on arrays of 2-100 numbers per step, which cost as much as "
+             "the catenary's solve. The Python iteration (`step.py` `_solve_small`) stays, as the reference and "
+             "for `PANTOCOSIM_PURE_PYTHON=1`; `test_fe_kernel.py` runs both in one process, through slack droppers "
+             "and a rolling head's stops, and finds the same active sets at every step.",
+             "- **The contact point's weights without numpy**: the element by bisection on a list, the Hermite "
+             "weights in floats (they are asked twice per step).",
+             "",
+             "Tried and left out: summing each substitution row off its dependency chain (only the last "
+             "multiply-subtract waiting for the row before): no difference measurable here, the passes at this size "
+             "are bound by throughput and memory, not by the chain. A modal or reduced basis was not needed, and "
+             "would have had to carry the droppers' slackening and the moving contact as forces.",
+             "",
+             f"Against the direct integration it replaced (elements of {REFERENCE_ELEMENT:g} m, the numpy/LAPACK "
+             "step: pbtrs and the Python small system), the same case run both ways in one process "
+             "(`validation/fe_fast.py`); traces: the contact force after the statistics' 20 Hz low-pass, "
+             f"sample by sample on the evaluation window x = 240-360 m:",
+             "",
+             "| quantity | " + " | ".join(f"{r['speed']:g} km/h direct | fast | difference" for r in rows) + " |",
+             "|---|" + "---:|---:|---:|" * len(rows)]
+    for q in QUANTITIES:
+        cells = []
+        for r in rows:
+            cells += [f"{r['ref'][q]:.2f}", f"{r['fast'][q]:.2f}", f"{100 * r['rel'][q]:+.2f} %"]
+        lines.append(f"| {LABELS[q]} | " + " | ".join(cells) + " |")
+    for label, key, fmt in (("trace: rms difference [N]", "rms_N", "{:.3f}"),
+                            ("trace: largest difference [N]", "max_abs_N", "{:.3f}"),
+                            ("trace: rms difference / std", "rms_over_std", "{:.2%}")):
+        cells = []
+        for r in rows:
+            cells += ["", "", fmt.format(r[key])]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    cells = []
+    for r in rows:
+        cells += [f"{r['ref_us']:.0f}", f"{r['fast_us']:.0f}", f"{r['ref_us'] / r['fast_us']:.1f}x"]
+    lines.append("| CPU per step [us] (this loaded machine) | " + " | ".join(cells) + " |")
+    worst = max(r["worst_rel"] for r in rows)
+    blocks = [c.get("en50318") or {} for c in data["cases"].values()]
+    n_in, n_of = sum(b.get("inside", 0) for b in blocks), sum(b.get("of", 0) for b in blocks)
+    lines += ["", f"Every quantity within {100 * worst:.2f} % of the direct integration's (the bound: 2 %); the "
+              f"EN 50318 table above is the fast plant's, {n_in} of {n_of} inside the ranges. The compiled step against "
+              "its numpy twin on the same mesh: to rounding (`python bench/fe_plant.py`: the quantities within "
+              "1e-11 relative).", "", ""]
+    return "\n".join(lines)

@@ -63,15 +63,24 @@ def test_a_pulse_on_the_assembled_catenarys_contact_wire_travels_at_sqrt_T_over_
 
 @pytest.mark.parametrize("name", ["en50318", "SYT 15/15", "SYT 7.0/9.8"])
 def test_static_stiffness_agrees_with_the_static_fe_model(name):
-    """Tension only (EI = 0): the same wires as fe_static's strings, within 1 % everywhere;
-    with the bending stiffness, within 4 % (bending stiffens the point load's kink)."""
+    """Tension only (EI = 0): the same wires as fe_static's strings, within 1 % everywhere at half
+    the default elements; with the bending stiffness, within 4 % (bending stiffens the point
+    load's kink). At the default elements the tension-only deviation doubles (the cubic's kink)."""
     static = (fe_static.static_catenary(en50318_static_params(), spans=5, points=241) if name == "en50318"
               else fe_static.static_catenary(name, spans=5))
-    for extra, tol_max, tol_mean in (({"contact_EI": 0.0, "messenger_EI": 0.0}, 0.01, 0.006), ({}, 0.04, 0.02)):
-        m = fe_model(fe_catenary_params("fe:" + name, {**SHORT, **extra}))
+    half = 0.5 * fe_catenary_params("fe:" + name)["element_size"]  # the kink's error halves with the element
+    no_ei = {"contact_EI": 0.0, "messenger_EI": 0.0}
+    devs = {}
+    for extra, tol_max, tol_mean in ((no_ei, 0.01, 0.006), ({}, 0.04, 0.02), ({**no_ei, "element_size": 2 * half},
+                                                                            None, None)):
+        m = fe_model(fe_catenary_params("fe:" + name, {**SHORT, "element_size": half, **extra}))
         k = np.interp(static.x, m.k_x, m.k_tab)
-        assert np.max(np.abs(k / static.k - 1.0)) < tol_max, (name, extra)
-        assert abs(m.k_mean / static.k_mean - 1.0) < tol_mean, (name, extra)
+        devs[extra.get("element_size", half), bool(extra)] = dev = np.max(np.abs(k / static.k - 1.0))
+        if tol_max is not None:
+            assert dev < tol_max, (name, extra)
+            assert abs(m.k_mean / static.k_mean - 1.0) < tol_mean, (name, extra)
+    # the default elements: the tension-only deviation is the same kink error, first order in the element
+    assert 1.5 < devs[2 * half, True] / devs[half, True] < 2.5, devs
 
 
 def test_the_contact_wire_hangs_at_the_designed_shape():

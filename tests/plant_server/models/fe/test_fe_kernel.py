@@ -98,6 +98,37 @@ def test_the_common_active_set_path_is_the_general_small_system():
     assert abs(fast[1] - general[1]) <= 1e-10 * abs(general[1])
 
 
+@NEEDS_COMPILED
+def test_the_compiled_small_system_follows_the_python_one_through_the_stops():
+    """_fesmall.c against step.py's Python small system, where the EN 50318 run does not go: a
+    rolling head (thesis-2mass: two suspension units, a stop of ks/2 on each) pushed by its frame
+    actuator onto its stops and off again, over a stitched catenary with slack droppers. Every
+    active set (contact, slack droppers, each unit's stop side) the same at every step, the
+    forces equal to rounding."""
+    def plant(compiled):
+        p = make_fe_plant(model="thesis-2mass", catenary="fe:SYT 15/15", catenary_params={"spans": 5},
+                          speed_kmh=250.0, x0=60.0, actuator="frame")
+        p.stepper = CoupledStepper(p.model, p.chain, p.h, p.model.p["slack_droppers"], compiled=compiled)
+        p.reset()
+        return p
+
+    a, b = plant(True), plant(False)
+    assert a.stepper._compiled_small is not None and b.stepper._compiled_small is None
+    sides, worst_f, worst_stop = set(), 0.0, 0.0
+    for k in range(1500):
+        u = [400.0 if (k // 250) % 2 else -100.0]  # onto the stops and back, every 0.25 s
+        ya, yb = a.step(u), b.step(u)
+        sa, sb = a.stepper, b.stepper
+        assert sa.on == sb.on and sa.sigma == sb.sigma and np.array_equal(sa.slack, sb.slack), f"step {k}"
+        sides.add(sa.sigma)
+        worst_f = max(worst_f, abs(ya[2] - yb[2]))
+        worst_stop = max(worst_stop, abs(sa.f_stop - sb.f_stop))
+        np.testing.assert_allclose(sa.q, sb.q, rtol=0, atol=1e-9)
+    assert len(sides - {(0, 0)}) >= 1, f"the run should engage a stop (sides seen: {sides})"
+    assert worst_f < 1e-6 and worst_stop < 1e-6, (worst_f, worst_stop)
+    assert a.stepper.unconverged == b.stepper.unconverged == 0
+
+
 def test_an_fe_model_is_sized_to_the_run():
     """Without catenary_params.spans the model covers the run's distance (issue: a 725 m run on
     10 spans of 60 m left the model at 601 m); the default stays where it covers the run."""
