@@ -7,7 +7,7 @@
 b = M wm + K wk is the Newmark right-hand side (wm = cm . (u, v, a), wk = ck . (u, v, a);
 C = alpha M + beta K folded in), g(x) the contact point's Hermite weights, and the update
 u1 = u0 + F G + Z[:, s] c with Newmark's a and v. The small system between the two (contact,
-slack droppers, stops) is models/fe/step.py's.
+slack droppers, stops) is models/fe/step.py's (compiled: _fesmall.c, in this same extension).
 
 Two implementations of one contract: the compiled one (_fekernel.c, built on install when a C
 compiler is there: a row-oriented substitution with the diagonal's reciprocals, the two

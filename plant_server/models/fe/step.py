@@ -17,6 +17,10 @@ system, and the catenary's matrix S = K + a0 M + a1 C stays factorised for the w
 So the contact stiffness (50 kN/m), the slack droppers and the stops are all treated
 implicitly and exactly (no lagged forces, no stability limit), and nothing is refactorised.
 
+With the compiled kernel the small system (the pantograph's load, the iteration, its update)
+is one call into _fesmall.c; the Python iteration here is its twin and reference (the
+numpy kernel uses it, and the static equilibrium always).
+
 Stops as in models/pantograph/dynamics.py: a head without roll has one stop of ks on its
 stroke d.q = z_head - z_below; a rolling head has one stop of ks/2 in each suspension unit,
 on the unit's stroke z_head +- b roll - z_below, so the stops bound the roll as well.
