@@ -68,6 +68,17 @@ def _say_connected(name: str, endpoint: str, args: argparse.Namespace):
     return say
 
 
+def _on_welcome(controller, name: str, say):
+    """Once admitted: the controller's notes (an FMU's inputs left at their start values, its
+    coarse step), also under --quiet (a spawned controller's log keeps them), then `say`."""
+    def welcomed(welcome) -> None:
+        for note in getattr(controller, "notes", ()):
+            print(f"controller-client [{name}]: note: {note}", file=sys.stderr, flush=True)
+        if say is not None:
+            say(welcome)
+    return welcomed
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="controller-client", description="Connect a controller to a pantocosim plant server and "
@@ -87,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--takeover", action="store_true", help="become active at the next step boundary")
     p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
                    help="seconds to keep trying to reach the plant (default 10)")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success (notes still go to stderr)")
     p.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config for zenoh:// endpoints")
     return p
 
@@ -119,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
                                 shadow=args.shadow, takeover=args.takeover,
                                 transport_options={"zenoh_config": args.zenoh_config}
                                 if args.zenoh_config and args.endpoint.startswith("zenoh://") else None,
-                                on_welcome=None if args.quiet else _say_connected(name, args.endpoint, args))
+                                on_welcome=_on_welcome(controller, name, None if args.quiet else
+                                                       _say_connected(name, args.endpoint, args)))
     except E.ConfigError as e:  # this controller cannot control this plant (ChecksPlant): a usage error
         print(f"controller-client [{name}]: {e}", file=sys.stderr)
         return EXIT_USAGE

@@ -137,6 +137,9 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     problems = plant_problems(sc, plant) + (_controller_problems(sc, plant.describe()) if spawn_controller else [])
     if problems:
         raise ScenarioError(sc.source, problems)
+    notes = _controller_notes(sc, plant.describe()) if spawn_controller else []
+    for note in notes:  # the console has the scenario's own notes from the CLI; these need the plant
+        print(f"plant-server: note: {note}", file=sys.stderr, flush=True)
     n = sc.n_steps
     # The controllers run starts are the only ones it admits: each proves a secret made for this run.
     secret = secrets.token_urlsafe(32).encode() if spawn_controller and kind not in ("memory", "inline") else None
@@ -158,17 +161,17 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
         if not replace:
             check_replaceable(out, by)
         return _serve_and_report(sc, plant, ep, opts, out, lock=lock, kind=kind, token=token, secret=secret,
-                                 fallback=fallback, progress=progress, plots=plots,
+                                 fallback=fallback, progress=progress, plots=plots, notes=sc.notes + tuple(notes),
                                  spawn_controller=spawn_controller, by=by)
 
 
 def _serve_and_report(sc, plant, ep, opts, out, *, lock, kind, token, secret, fallback, progress, plots,
-                      spawn_controller, by) -> RunResult:
+                      spawn_controller, by, notes=()) -> RunResult:
     """run_scenario's run, with its folder locked: start the controllers, serve, report."""
     threads: list[threading.Thread] = []
     thread_errors: list[BaseException] = []
     with stop_on_signals() as stops, PlantRun(
-            plant, ep, opts, out, run_meta={**scenario_meta(sc, plant), "run_by": by},
+            plant, ep, opts, out, run_meta={**scenario_meta(sc, plant), "run_by": by, "notes": list(notes)},
             max_frame=sc.transport.max_frame,
             flush_every=max(1, round(sc.output.flush_every / sc.run.dt)), fallback=fallback, progress=progress,
             recording=sc.output.recording, trace_every=sc.output.trace_every, raw=sc.transport.raw,
@@ -260,8 +263,10 @@ def _controller_problems(sc: Scenario, model: dict) -> list[str]:
               [(f"standby[{i}]", s.controller, s.params) for i, s in enumerate(sc.standby)] + \
               [(f"swap[{i}]", s.to, {}) for i, s in enumerate(sc.swaps) if s.to not in declared
                and s.to != sc.controller.name]
+    if sc.run.on_controller_loss == "fallback":  # built in the plant's process, called on a loss
+        entries.append(("run", sc.run.fallback, {}))
     for path, spec, params in entries:
-        name_key = f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'name'}"
+        name_key = f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'fallback' if path == 'run' else 'name'}"
         try:
             check_controller(spec, params)
             problems += [f"{name_key}: {why}" for why in plant_problems(spec, model, params)]
@@ -271,6 +276,12 @@ def _controller_problems(sc: Scenario, model: dict) -> list[str]:
             else:
                 problems.append(f"{f'{path}.params' if 'refused its parameters' in str(e) else name_key}: {e}")
     return problems
+
+
+def _controller_notes(sc: Scenario, model: dict) -> list[str]:
+    """What the run says about its FMU controllers on this plant (controllers/fmu_notes)."""
+    from controller_client.controllers import fmu_notes
+    return [note for c in controllers_of(sc) for note in fmu_notes(c.spec, model, c.params)]
 
 
 def _fallback_controller(sc: Scenario):

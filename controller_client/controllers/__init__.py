@@ -105,11 +105,10 @@ def _bind(spec: str, cls: type, params: dict) -> None:
 
 def check_controller(spec: str, params: dict | None = None) -> None:
     """Raise ControllerLoadError when `spec` with `params` could not be built; builds nothing
-    (an FMU: only that its file is there; its parameters are checked against the FMU when built)."""
+    (an FMU: its file, version, interface and parameters, from its model description)."""
     params = dict(params or {})
     if spec.startswith("fmu:"):
-        if not Path(spec.removeprefix("fmu:")).is_file():
-            raise ControllerLoadError(f"controller {spec!r}: no file {spec.removeprefix('fmu:')}")
+        _check_fmu(spec, params)
         return
     cls = controller_class(spec)
     _bind(spec, cls, params)
@@ -141,6 +140,30 @@ def _make_fmu(spec: str, params: dict):
         raise ControllerLoadError(f"controller {spec!r}: {e}") from None
 
 
+def _check_fmu(spec: str, params: dict) -> None:
+    """The FMU's file, FMI version, interface and parameters, from its model description (its
+    binary is not loaded: that happens only where the controller runs)."""
+    path = spec.removeprefix("fmu:")
+    if not Path(path).is_file():
+        raise ControllerLoadError(f"controller {spec!r}: no file {path}")
+    try:
+        from controller_client.fmu.binding import split_params, starts_for
+        from controller_client.fmu.description import describe_fmu
+        d = describe_fmu(path)
+        starts_for(d.label, list(d.variables), split_params(params)[2])
+    except (ValueError, ImportError) as e:
+        raise ControllerLoadError(f"controller {spec!r}: {e}") from None
+
+
+def fmu_notes(spec: str, model: dict, params: dict | None = None) -> list[str]:
+    """What a run says about an FMU controller on this plant (inputs left at their start values,
+    a step coarser than dt); [] for any other controller."""
+    if not spec.startswith("fmu:"):
+        return []
+    from controller_client.fmu.fit import plant_check
+    return plant_check(spec.removeprefix("fmu:"), dict(params or {}), model)[1]
+
+
 def _build(spec: str, cls: type, params: dict):
     """cls(**params); a value the class refuses (ValueError, TypeError) is a bad parameter."""
     try:
@@ -153,8 +176,12 @@ def _build(spec: str, cls: type, params: dict):
 def plant_problems(spec: str, model: dict, params: dict | None = None) -> list[str]:
     """What the controller `spec` with `params` says it cannot control about the plant described
     by `model` (ChecksPlant; a class with the method is built for it), with the registered
-    controllers that can ([]: fine, or a controller that does not say; an FMU is not asked)."""
-    if spec.startswith("fmu:") or not callable(getattr(controller_class(spec), "plant_problems", None)):
+    controllers that can ([]: fine, or a controller that does not say; an FMU: its binding, read
+    from its model description)."""
+    if spec.startswith("fmu:"):  # from its model description: its binary is not loaded here
+        from controller_client.fmu.fit import plant_check
+        return plant_check(spec.removeprefix("fmu:"), dict(params or {}), model)[0]
+    if not callable(getattr(controller_class(spec), "plant_problems", None)):
         return []
     problems = list(make_controller(spec, params).plant_problems(model))
     if problems:

@@ -1,58 +1,49 @@
-"""One FMU instance through FMPy: read the model description, extract, instantiate, set the
-start values, initialise at a start time, step with inputs -> outputs, terminate and free.
+"""One FMU instance through FMPy: extract, load, instantiate, set the start values, initialise
+at a start time, step with inputs -> outputs, terminate and free.
 
 FMI 2.0 and 3.0 co-simulation differ in names (setReal / setFloat64, setupExperiment folded
-into enterInitializationMode) and in what doStep returns; this file is the only place that knows.
+into enterInitializationMode) and in what doStep returns; this file is the only place that
+knows. What the FMU is (and whether it can be run at all) is decided before anything is
+extracted (description.py); whatever fails after the extraction removes it again.
 """
 from __future__ import annotations
 
 import shutil
 from pathlib import Path
 
-from controller_client.fmu.binding import Start, Variable
+from controller_client.fmu.binding import REAL_TYPES, Start
+from controller_client.fmu.description import FMUDescription, FMURefused, describe_fmu, fmpy_modules
 
-SETTERS = {  # FMI type -> (FMI 2.0 setter, FMI 3.0 setter)
-    "Real": "setReal", "Float64": "setFloat64", "Integer": "setInteger", "Int32": "setInt32",
-    "Boolean": "setBoolean",
-}
+FMI2_ACCESSOR = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"}  # FMI type -> set/get suffix
 
 
 class FMUFailed(RuntimeError):
     """An FMI call that did not return OK; the message names the FMU, the call and the step."""
 
 
-def _fmpy():
-    try:
-        import fmpy
-        from fmpy import fmi2, fmi3
-    except ImportError:
-        raise ImportError("FMU controllers need FMPy: pip install 'pantocosim[fmi]'") from None
-    return fmpy, fmi2, fmi3
-
-
 class FMUInstance:
-    def __init__(self, path: str | Path):
-        fmpy, fmi2, fmi3 = _fmpy()
-        self.path = Path(path)
-        self.label = self.path.name
-        try:
-            md = fmpy.read_model_description(str(self.path))
-        except Exception as e:  # a zip that is no FMU, a broken modelDescription.xml, ...
-            raise ValueError(f"FMU {self.path}: cannot read its model description: {e}") from None
-        if md.coSimulation is None:
-            raise ValueError(f"FMU {self.label} has no co-simulation interface (model exchange only); "
-                             "export it for co-simulation")
-        self.fmi3 = md.fmiVersion.startswith("3")
-        self.model = md
-        self.variables = [Variable(v.name, v.causality, v.type, v.valueReference) for v in md.modelVariables]
-        self.fixed_internal_step = getattr(md.coSimulation, "fixedInternalStepSize", None)
-        self.default_step = md.defaultExperiment.stepSize if md.defaultExperiment else None
-        self._unzipped = fmpy.extract(str(self.path))
-        cls = fmi3.FMU3Slave if self.fmi3 else fmi2.FMU2Slave
-        self._fmu = cls(guid=md.guid, unzipDirectory=self._unzipped,
-                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="pantocosim")
+    def __init__(self, path: str | Path | FMUDescription):
+        fmpy, fmi2, fmi3 = fmpy_modules()
+        d = path if isinstance(path, FMUDescription) else describe_fmu(path)
+        self.description = d
+        self.path, self.label, self.fmi3, self.model = d.path, d.label, d.fmi3, d.model
+        self.variables = list(d.variables)
+        self.fixed_internal_step, self.default_step = d.fixed_internal_step, d.default_step
+        self._fmu = None
         self._live = False
         self._instantiated = False
+        self._unzipped = fmpy.extract(str(self.path))
+        try:
+            cls = fmi3.FMU3Slave if self.fmi3 else fmi2.FMU2Slave
+            self._fmu = cls(guid=d.model.guid, unzipDirectory=self._unzipped,
+                            modelIdentifier=d.model.coSimulation.modelIdentifier, instanceName="pantocosim")
+        except Exception as e:  # a library that does not load (missing symbol, wrong architecture, ...)
+            self.close()
+            raise FMURefused(f"FMU {self.label}: its binary does not load: {e}") from None
+
+    def _accessor(self, kind: str, fmi_type: str):
+        """FMPy's setX/getX for an FMI type (FMI 3.0 names them by type, FMI 2.0 by family)."""
+        return getattr(self._fmu, kind + (fmi_type if self.fmi3 else FMI2_ACCESSOR[fmi_type]))
 
     # --- life cycle ------------------------------------------------------------------------
     def start(self, t: float, starts: list[Start]) -> None:
@@ -64,8 +55,7 @@ class FMUInstance:
         elif self._live:
             self._do("reset", f.reset)
         for s in starts:
-            setter = getattr(f, SETTERS[s.var.type])
-            self._do(f"setting {s.var.name} = {s.value!r}", setter, [s.var.vr], [s.value])
+            self._do(f"setting {s.var.name} = {s.value!r}", self._accessor("set", s.var.type), [s.var.vr], [s.value])
         if self.fmi3:
             self._do("enterInitializationMode", f.enterInitializationMode, startTime=t)
             self._do("exitInitializationMode", f.exitInitializationMode)
@@ -75,19 +65,44 @@ class FMUInstance:
             self._do("exitInitializationMode", f.exitInitializationMode)
         self._live = True
 
-    def step(self, k: int, t: float, dt: float, in_vrs, values, out_vrs) -> list[float]:
+    def output_reader(self, out_vrs, out_types):
+        """A function (where) -> the controls as doubles, one get call per FMI type: the
+        conversions are exact (binding.EXACT_TO_DOUBLE), a Boolean gives 0.0 or 1.0."""
+        real = "Float64" if self.fmi3 else "Real"
+        types = tuple(out_types) or (real,) * len(out_vrs)
+        if all(t in REAL_TYPES for t in types):  # the common case: one call, doubles as they are
+            get, vrs = self._accessor("get", real), list(out_vrs)
+            return lambda where: self._do(f"get{real}", get, vrs, where=where)
+        groups = {}
+        for i, (vr, t) in enumerate(zip(out_vrs, types)):
+            groups.setdefault(t, ([], []))
+            groups[t][0].append(vr)
+            groups[t][1].append(i)
+        plan = [(t, self._accessor("get", t), vrs, pos) for t, (vrs, pos) in groups.items()]
+
+        def read(where):
+            u = [0.0] * len(types)
+            for t, get, vrs, pos in plan:
+                for i, v in zip(pos, self._do(f"get {t}", get, vrs, where=where)):
+                    u[i] = float(v)
+            return u
+        return read
+
+    def step(self, k: int, t: float, dt: float, in_vrs, values, read_outputs) -> list[float]:
         """Inputs of step k, one communication step from t to t + dt, the outputs after it."""
         f = self._fmu
         where = f"at step {k} (t = {t:.9g} s, step {dt:g} s)"
         if self.fmi3:
-            self._do("setFloat64", f.setFloat64, in_vrs, values, where=where)
+            if in_vrs:
+                self._do("setFloat64", f.setFloat64, in_vrs, values, where=where)
             _, terminate, _, _ = self._do("doStep", f.doStep, t, dt, where=where)
             if terminate:
                 raise FMUFailed(f"FMU {self.label} asked to terminate the simulation {where}")
-            return self._do("getFloat64", f.getFloat64, out_vrs, where=where)
-        self._do("setReal", f.setReal, in_vrs, values, where=where)
+            return read_outputs(where)
+        if in_vrs:
+            self._do("setReal", f.setReal, in_vrs, values, where=where)
         self._do("doStep", f.doStep, t, dt, where=where)
-        return self._do("getReal", f.getReal, out_vrs, where=where)
+        return read_outputs(where)
 
     def close(self) -> None:
         """terminate + freeInstance (best effort: the run is over) and remove the extraction."""

@@ -73,7 +73,9 @@ def build_report(results_dir, *, plots: bool = True) -> dict:
     controls = [n for n in trace_names(trace_path) if n.startswith("u_")]
     trace = read_trace(trace_path, columns=TRACE_COLUMNS + tuple(controls))
     result = analyse(trace, meta, None, shadows=read_shadows(rdir / SHADOW_FILE))
-    result["notes"] = notes_extra + result.get("notes", [])
+    # the run's own notes first (run.json: the scenario's, an FMU's inputs left at their start values)
+    run_notes = [n for n in meta.get("notes") or [] if isinstance(n, str)]
+    result["notes"] = run_notes + notes_extra + result.get("notes", [])
 
     summary: dict[str, Any] = dict(old or {})
     for key in ANALYSIS_KEYS:

@@ -37,7 +37,8 @@ def build_fmi3(dest: Path, fixed_internal_step: float | None = None, name: str =
                     if n.startswith("fmi3") and n not in IMPLEMENTED)
     (work / "pd.c").write_text((FMI3 / "pd_fmi3.c").read_text() + "\n/* stubs */\n" + stubs)
     lib = work / "PD3.so"
-    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", "-o", str(lib), str(work / "pd.c")],
+    fixed = [f"-DFIXED_STEP={fixed_internal_step!r}"] if fixed_internal_step else []
+    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-ffp-contract=off", *fixed, "-o", str(lib), str(work / "pd.c")],
                    check=True, capture_output=True)
     step = f' fixedInternalStepSize="{fixed_internal_step!r}"' if fixed_internal_step else ""
     md = (FMI3 / "modelDescription.xml").read_text().replace("FIXED_STEP", step)

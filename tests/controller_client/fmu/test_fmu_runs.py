@@ -9,6 +9,7 @@ pytest.importorskip("pythonfmu")
 
 from tests.kit import ROOT  # noqa: E402
 from tests.controller_client.fmu.fmu_kit import PD_SCRIPT, SLAVES, build_fmu  # noqa: E402
+from plant_server.config.errors import ScenarioError  # noqa: E402
 from plant_server.config.scenario import load_scenario, toml_value  # noqa: E402
 from plant_server.launch import run_scenario  # noqa: E402
 
@@ -70,11 +71,15 @@ def test_an_explicit_mapping_binds_other_names(tmp_path, fmus):
     assert rows_without_controller(python.out_dir) == rows_without_controller(fmu.out_dir)
 
 
-def test_without_a_mapping_the_error_says_what_to_map(tmp_path, fmus):
-    r = run(tmp_path, "unmapped", f"fmu:{fmus['renamed']}", {}, sets=["run.distance=125.0"])
-    assert not r.ok
-    assert "RenamedPD.fmu" in r.error and "input 'head_position' matches no measurement" in r.error
-    assert "inputs = {head_position" in r.error
+def test_without_a_mapping_the_scenario_check_says_what_to_map(tmp_path, fmus):
+    """Its inputs fed by nothing would keep their start values, but no output gives the force:
+    refused before the run, naming both."""
+    with pytest.raises(ScenarioError) as e:
+        run(tmp_path, "unmapped", f"fmu:{fmus['renamed']}", {}, sets=["run.distance=125.0"])
+    text = str(e.value)
+    assert "controller.name: FMU RenamedPD.fmu: no output gives the control 'force'" in text
+    assert 'outputs = {FMU_OUTPUT = "force"}' in text and "its inputs head_position, frame_velocity are fed by nothing" in text
+    assert text.count("RenamedPD.fmu") == 1
 
 
 def test_an_fmu_that_fails_a_step_ends_the_run_naming_the_fmu_and_the_step(tmp_path, fmus):
@@ -99,10 +104,20 @@ def test_an_fmi3_fmu_gives_the_python_pd_trace_bit_for_bit(tmp_path):
     assert rows_without_controller(python.out_dir) == rows_without_controller(fmi3.out_dir)
 
 
-def test_an_fmu_that_cannot_step_at_dt_is_refused_with_what_would_work(tmp_path):
+def test_an_fmu_whose_steps_cannot_land_on_dt_is_refused_with_a_dt_that_works(tmp_path):
+    """A fixed internal step of 0.4 ms meets dt = 1 ms nowhere: refused by the scenario check,
+    with a run.dt the check accepts; with that dt (0.8 ms, two internal steps) it runs and
+    gives the Python PD's trace at that dt."""
     from tests.controller_client.fmu.fmu_kit import build_fmi3
     fmu = build_fmi3(tmp_path / "fmi3", fixed_internal_step=0.0004)
-    r = run(tmp_path, "coarse", f"fmu:{fmu}", GAINS, sets=["run.distance=125.0"])
-    assert not r.ok
-    assert "FMU PD3.fmu: it steps internally at 0.0004 s and cannot advance by the plant's dt = 0.001 s" in r.error
-    assert "set run.dt to a multiple of 0.0004 s" in r.error
+    with pytest.raises(ScenarioError) as e:
+        run(tmp_path, "off-grid", f"fmu:{fmu}", GAINS, sets=["run.distance=125.0"])
+    assert ("FMU PD3.fmu: it steps internally at 0.0004 s, and the plant's dt = 0.001 s is neither a whole "
+            "multiple nor a whole fraction") in str(e.value)
+    assert "set run.dt = 0.0008 s" in str(e.value)
+    sets = ["run.distance=125.0", "run.dt=0.0008"]
+    python = run(tmp_path, "python", "pd", PYTHON_PD, sets=sets)
+    fmi3 = run(tmp_path, "advised", f"fmu:{fmu}", GAINS, sets=sets)
+    assert fmi3.ok, fmi3.error
+    assert fmi3.summary["n_steps"] == python.summary["n_steps"] > 0
+    assert rows_without_controller(python.out_dir) == rows_without_controller(fmi3.out_dir)
