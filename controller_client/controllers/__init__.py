@@ -4,7 +4,8 @@ A controller is a small object with reset(welcome) and __call__(k, y) -> u. It l
 everything about the plant from the WELCOME message, never from plant code.
 
 Naming 'file.py:Class' or 'pkg.mod:Class' imports that file or module, which runs its code:
-a scenario that names one is code, not data. Only a class with the controller contract
+a scenario that names one is code, not data; so is 'fmu:ctrl.fmu' (its binary is loaded where
+the controller runs; checking it reads only its model description). Only a class with the controller contract
 (controller.Controller) is accepted, so that a scenario cannot call any other function of an
 importable module ('os:system') with its parameters.
 """

@@ -56,7 +56,7 @@ def test_feedthrough_gives_the_python_feed_through_trace(tmp_path, version):
 
 def test_an_fmi1_build_is_refused_by_name(tmp_path):
     if "1" not in FEEDTHROUGH:
-        pytest.skip(f"no FMI 1.0 Feedthrough.fmu under {FOLDER} (Reference-FMUs before v0.0.30 build FMI 1.0)")
+        pytest.skip(f"no FMI 1.0 Feedthrough.fmu under {FOLDER} (Reference-FMUs up to v0.0.39 build FMI 1.0)")
     with pytest.raises(ScenarioError, match="FMU Feedthrough.fmu is an FMI 1.0 FMU; pantocosim runs FMI 2.0 and 3.0"):
         run(tmp_path, "fmi1", f"fmu:{FEEDTHROUGH['1']}", MAP, sets=SHORT)
 
