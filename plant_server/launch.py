@@ -134,10 +134,11 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     if choice != "none" and kind != "inline":  # inline: one thread, nothing to keep together
         pin_to_one_cpu(choice)
     plant = build_plant(sc)
-    problems = plant_problems(sc, plant) + (_controller_problems(sc, plant.describe()) if spawn_controller else [])
+    model = plant.describe()
+    problems = plant_problems(sc, plant) + (_controller_problems(sc, model) if spawn_controller else [])
     if problems:
         raise ScenarioError(sc.source, problems)
-    notes = _controller_notes(sc, plant.describe()) if spawn_controller else []
+    notes = _controller_notes(sc, model) if spawn_controller else []
     for note in notes:  # the console has the scenario's own notes from the CLI; these need the plant
         print(f"plant-server: note: {note}", file=sys.stderr, flush=True)
     n = sc.n_steps
@@ -252,6 +253,9 @@ def _report(out: Path, plots: bool, signum: int | None) -> dict:
         return read_summary(out)
 
 
+NAME_KEY = {"swap": "to", "standby": "controller", "run": "fallback"}  # where each names its controller
+
+
 def _controller_problems(sc: Scenario, model: dict) -> list[str]:
     """Every controller the run starts must load, with its parameters, and be able to control
     this plant (`model`: what WELCOME will carry) before anything is started: the same checks the
@@ -266,7 +270,7 @@ def _controller_problems(sc: Scenario, model: dict) -> list[str]:
     if sc.run.on_controller_loss == "fallback":  # built in the plant's process, called on a loss
         entries.append(("run", sc.run.fallback, {}))
     for path, spec, params in entries:
-        name_key = f"{path}.{'to' if path.startswith('swap') else 'controller' if path.startswith('standby') else 'fallback' if path == 'run' else 'name'}"
+        name_key = f"{path}.{NAME_KEY.get(path.partition('[')[0], 'name')}"
         try:
             check_controller(spec, params)
             problems += [f"{name_key}: {why}" for why in plant_problems(spec, model, params)]

@@ -160,3 +160,13 @@ def test_an_fmu_failure_under_run_over_tcp_is_printed_once(tmp_path):
               *(f"--set={s}" for s in sets)], tmp_path, tmp_path)
     assert r.returncode == 1, r.stderr
     assert r.stderr.count("doStep failed at step 50") == 1, r.stderr
+
+
+def test_an_fmu_as_run_fallback_is_checked_before_the_run(tmp_path):
+    """run.fallback is built and run in the plant's process: the scenario check reads its model
+    description like any controller's (and loads nothing)."""
+    fmu = _description_only(tmp_path, "Old")
+    with pytest.raises(ScenarioError) as e:
+        run(tmp_path, "fallback", "pd", PYTHON_PD, sets=[*SHORT, 'run.on_controller_loss="fallback"',
+                                                        f'run.fallback="fmu:{fmu}"'])
+    assert f"run.fallback: controller 'fmu:{fmu}': {REFUSED['Old'][1]}" in str(e.value)
