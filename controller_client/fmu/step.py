@@ -5,8 +5,9 @@ The communication step is always the plant's dt: doStep(t_k, dt) once per plant 
 Per FMI 3.0 the importer chooses the communication step, so either works:
 - dt a whole multiple of h: n internal steps per plant step, nothing to say;
 - h a whole multiple of dt (h coarser): the FMU's internal steps still land on communication
-  points, but its outputs change only every h/dt plant steps (a staircase at 1/h Hz): run,
-  with a warning;
+  points, but what it computes per internal step changes only every h/dt plant steps (a
+  staircase at 1/h Hz; a direct feed-through computed on each get is not held): run, with a
+  warning;
 - neither: its internal steps fall between the plant's steps, which nothing can reach:
   refused, with a dt the scenario check accepts that would work.
 FMI 2.0 declares no internal step: its default experiment's step size, when coarser than dt,
@@ -44,8 +45,9 @@ def step_notes(fmu: str, dt: float, fixed_internal: float | None, default_step: 
         return []
     m = _whole(h / dt)
     if m is not None:
-        return [f"FMU {fmu}: it steps internally at {h:.12g} s, coarser than the plant's dt = {dt:g} s: its "
-                f"outputs change only every {m} plant steps (a staircase at {1.0 / h:.6g} Hz, the FMU's own rate)"]
+        return [f"FMU {fmu}: it steps internally at {h:.12g} s, coarser than the plant's dt = {dt:g} s: what it "
+                f"computes per internal step changes only every {m} plant steps (a staircase at {1.0 / h:.6g} Hz, "
+                "the FMU's own rate)"]
     raise BindingError(f"FMU {fmu}: it steps internally at {h:.12g} s, and the plant's dt = {dt:g} s is neither a "
                        f"whole multiple nor a whole fraction of that: its steps cannot land on the plant's step "
                        f"grid; set run.dt = {_advice(h, dt)} s (any dt for which dt / {h:.12g} or {h:.12g} / dt "

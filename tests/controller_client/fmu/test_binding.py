@@ -126,7 +126,7 @@ def test_a_fixed_internal_step_that_divides_dt_needs_no_word(h):
 def test_a_coarser_fixed_internal_step_on_the_dt_grid_runs_with_a_warning(h, every, hz):
     [warning] = step_notes("c.fmu", 0.001, h)
     assert f"steps internally at {h:g} s, coarser than the plant's dt = 0.001 s" in warning
-    assert f"change only every {every} plant steps (a staircase at {hz} Hz" in warning
+    assert f"changes only every {every} plant steps (a staircase at {hz} Hz" in warning
 
 
 @pytest.mark.parametrize("h, dt, advice", [(0.0004, 0.001, "0.0008"), (0.0015, 0.001, "0.00075"),

@@ -79,8 +79,9 @@ def test_a_fixed_internal_step_coarser_than_dt_runs_as_its_staircase_with_a_warn
     fmi3 = run(tmp_path, "coarse", f"fmu:{fmu}", GAINS, sets=SHORT)
     assert twin.ok and fmi3.ok, (twin.error, fmi3.error)
     assert rows_without_controller(twin.out_dir) == rows_without_controller(fmi3.out_dir)
-    assert any("FMU PD3.fmu: it steps internally at 0.005 s, coarser than the plant's dt = 0.001 s: its outputs "
-               "change only every 5 plant steps (a staircase at 200 Hz" in n for n in fmi3.summary["notes"])
+    assert any("FMU PD3.fmu: it steps internally at 0.005 s, coarser than the plant's dt = 0.001 s: what it computes "
+               "per internal step changes only every 5 plant steps (a staircase at 200 Hz" in n
+               for n in fmi3.summary["notes"])
 
 
 # --- FMUs that cannot be driven: refused by name, once, nothing left in TMPDIR ---------------

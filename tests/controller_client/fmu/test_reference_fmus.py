@@ -50,8 +50,8 @@ def test_feedthrough_gives_the_python_feed_through_trace(tmp_path, version):
     notes = " ".join(fmu.summary["notes"])
     assert "they keep their start values: " in notes and "Int32_input = 0" in notes and "Boolean_input = false" in notes
     if version == "3":
-        assert ("it steps internally at 0.1 s, coarser than the plant's dt = 0.001 s: its outputs change only every "
-                "100 plant steps") in notes
+        assert ("it steps internally at 0.1 s, coarser than the plant's dt = 0.001 s: what it computes per "
+                "internal step changes only every 100 plant steps") in notes
 
 
 def test_an_fmi1_build_is_refused_by_name(tmp_path):
