@@ -91,7 +91,9 @@ def starts_for(fmu: str, variables: list[Variable], values: dict) -> list[Start]
         var = by_name.get(name)
         if var is None or var.causality not in PARAMETER_CAUSALITIES:
             raise BindingError(f"FMU {fmu}: no parameter {name!r} to set; its parameters: "
-                               f"{', '.join(params) or '(none)'}")
+                               f"{', '.join(params) or '(none)'} (every key of [controller.params] but inputs "
+                               "and outputs sets an FMU parameter: a table written for another controller does "
+                               "not fit; --set controller.params={} empties it)")
         if var.type not in START_TYPES or var.array:
             raise BindingError(f"FMU {fmu}: parameter {name!r} is {'an array of ' if var.array else 'of type '}"
                                f"{var.type}; only scalar {', '.join(START_TYPES)} parameters can be set")
