@@ -278,7 +278,7 @@ def _convergence(data) -> str:
 def _wave(data) -> str:
     lines = ["## Wave speed", "",
              "A Gaussian pulse (sigma = 2 m, 200 m beam pinned at both ends, the plant's elements, Newmark "
-             "rule and factorisation, {data['params']['element_size']:g} m, 1 ms) splits into two halves; the speed is the slope of the "
+             f"rule and factorisation, {data['params']['element_size']:g} m, 1 ms) splits into two halves; the speed is the slope of the "
              "right-hand peak's position against time (`validation/wave.py` pulse_speed; test: within 2 %).", "",
              "Last column: the same pulse on the contact wire of the assembled catenary (the plant's own M, K, "
              "Rayleigh C; droppers made negligible so the wire runs free; `pulse_speed_in_model`).", "",

@@ -66,7 +66,7 @@ def render_fast(data: dict) -> str:
     h = data["params"]["element_size"]
     r0 = rows[0]
     lines = ["## The fast plant: method and error against the direct integration", "",
-             "Issue 26 asked for the EN 50318 case at 4x real time or more (at most 250 us per 1 ms step) with every "
+             "The aim: the EN 50318 case at 4x real time or more (at most 250 us per 1 ms step) with every "
              "EN 50318 quantity within 2 % of the plant's values before and inside its range. What does it "
              "(`python bench/fe_plant.py`, [benchmarks.md](benchmarks.md#the-finite-element-plant)):",
              "",
