@@ -14,7 +14,7 @@ from .codec import decode, encode
 from .lockstep import Lockstep, Side
 from .messages import Control, Error, Message, MsgType, State, Step
 from .step_codec import pack_step, unpack_step
-from .transports.base import Connection
+from .transports.base import Connection, TapsWire
 
 Tap = Callable[[str, bytes, "int | None"], None]  # (direction "tx"|"rx", payload, step)
 _step = Step._make
@@ -59,7 +59,7 @@ class Channel:
         """Sees every payload both ways. A connection that translates (transports/raw.py: the
         raw peer speaks no protocol) gets it too, for the bytes it really moved."""
         self._tap = tap
-        if hasattr(self.conn, "wire_tap"):
+        if isinstance(self.conn, TapsWire):
             self.conn.wire_tap = tap
 
     @property

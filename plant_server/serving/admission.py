@@ -17,6 +17,7 @@ from protocol.auth import NONCE_SIZE, verify
 from protocol.channel import Channel
 from protocol.lockstep import Side
 from protocol.messages import PROTOCOL, REVISION, ROLES, Hello, Reject, ServerHello, Welcome
+from protocol.transports.base import HasDescriptor, LimitsRecv
 
 from plant_server.serving.limits import (
     FIRST_BYTES_S, MAX_HANDSHAKES, PRE_AUTH_FRAME, SILENT_EVICT_S, RateLimit, name_problem, shown,
@@ -110,7 +111,7 @@ class Admission:
             if failures:
                 self.on_event("accept_recovered", failed_attempts=failures)
                 failures = 0
-            if hasattr(conn, "fileno"):
+            if isinstance(conn, HasDescriptor):
                 self._greet_quietly(conn)  # no thread until it speaks
                 continue
             self._start_thread(self._handshake, conn)
@@ -216,9 +217,8 @@ class Admission:
 
     def _open(self, conn) -> tuple[Channel, bytes]:
         ch = Channel(conn, Side.SERVER)
-        limit = getattr(conn, "limit_recv", None)  # framed transports: a HELLO is small
-        if limit is not None:
-            limit(PRE_AUTH_FRAME)
+        if isinstance(conn, LimitsRecv):  # framed transports: a HELLO is small
+            conn.limit_recv(PRE_AUTH_FRAME)
         return ch, os.urandom(NONCE_SIZE)
 
     def _greet(self, conn) -> Admitted | None:
@@ -233,7 +233,6 @@ class Admission:
         return self._after_server_hello(ch, nonce, conn)
 
     def _after_server_hello(self, ch: Channel, nonce: bytes, conn) -> Admitted | None:
-        limit = getattr(conn, "limit_recv", None)
         try:
             hello = ch.recv(self.handshake_timeout)
         except E.VersionMismatch as e:
@@ -259,8 +258,8 @@ class Admission:
             return self._refuse(ch, reply.code, reply.reason)
         if self.tap_for is not None:
             ch.tap = self.tap_for(hello.name)
-        if limit is not None:
-            limit(None)
+        if isinstance(conn, LimitsRecv):
+            conn.limit_recv(None)  # admitted: back to the configured frame limit
         try:
             ch.send(reply)
         except E.PantocosimError as e:  # incl. a WELCOME too big for the frame limit

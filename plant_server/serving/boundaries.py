@@ -1,25 +1,62 @@
 """The serving loop's step boundaries: what arrived between two steps (a new controller, a
-swap request) is applied there and only there, so the common step needs one check of the
-inbox. A part of PlantServer (server.py) kept in a file of its own: it uses the server's
-roster, recorder, options and timeline, and the loop calls `_boundary(k)` when the inbox or a
-due swap says so.
+swap request) is applied there and only there, so the common step needs one check
+(`StepBoundaries.due`). The boundaries own the swaps not yet applied (the scenario's, an
+admin's, a takeover's) and the Timeline of who was active when; PlantServer (server.py)
+composes one and calls `apply(k)` when `due(k)` says so.
 """
 from __future__ import annotations
 
 import time
+from collections import deque
+from typing import Callable
 
 from protocol import errors as E
 from protocol.messages import Activate, Deactivate, SwapResult
 
-from plant_server.serving.options import RunFailed
-from plant_server.serving.roster import Peer, SwapRequest
+from plant_server.serving.options import RunFailed, ServeOptions
+from plant_server.serving.roster import Peer, Roster, SwapRequest
+from plant_server.serving.shadows import Shadows
+from plant_server.serving.timeline import Timeline
+
+Drop = Callable[[Peer, int, E.PantocosimError], None]  # PlantServer's: record, leave the roster, tell it
 
 
 class StepBoundaries:
-    """Arrivals and swaps, applied at the boundary before step k (mixed into PlantServer)."""
+    """Arrivals and swaps, applied at the boundary before step k (on the loop's thread).
 
-    def _due(self, k: int) -> bool:
-        first = self._pending[0]
+    `history`: the rows ACTIVATE carries (the loop appends (k, y) to it); `drop`: how a
+    controller that failed at a swap leaves the run."""
+
+    def __init__(self, roster: Roster, shadows: Shadows, timeline: Timeline, options: ServeOptions,
+                 history: deque, drop: Drop, event: Callable[..., None]):
+        self.roster, self.shadows, self.timeline, self.opts = roster, shadows, timeline, options
+        self.history, self.drop, self.event = history, drop, event
+        self.pending: list[SwapRequest] = [
+            SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
+
+    def due(self, k: int) -> bool:
+        """Something to apply before step k: an arrival, a request, or a swap whose step came."""
+        return bool(self.roster.inbox) or (bool(self.pending) and self._swap_due(k))
+
+    def apply(self, k: int) -> None:
+        self._drain(k)
+        while self.pending and self._swap_due(k):
+            req = self.pending[0]
+            if req.to not in self.roster.peers and req.scheduled:
+                self._await_controller(req, k)
+            self.pending.pop(0)
+            if req.claim():  # else its admin withdrew it: it never happens
+                self._swap(req, k)
+
+    def refuse_open(self, k: int) -> None:
+        """The run ended at step k: every swap still waiting (admins' too) gets its answer now."""
+        reqs = self.pending + [item[1] for item in list(self.roster.inbox) if item[0] == "swap"]
+        for req in reqs:
+            req.finish(SwapResult(False, req.to, req.at_step, None, f"the run ended at step {k}"))
+        self.pending.clear()
+
+    def _swap_due(self, k: int) -> bool:
+        first = self.pending[0]
         return first.at_step is None or first.at_step <= k
 
     def _drain(self, k: int) -> None:
@@ -31,25 +68,15 @@ class StepBoundaries:
             else:
                 self._queue_swap(item[1], k)
 
-    def _boundary(self, k: int) -> None:
-        self._drain(k)
-        while self._pending and self._due(k):
-            req = self._pending[0]
-            if req.to not in self.roster.peers and req.scheduled:
-                self._await_controller(req, k)
-            self._pending.pop(0)
-            if req.claim():  # else its admin withdrew it: it never happens
-                self._swap(req, k)
-
     def _arrive(self, peer: Peer, active: bool, k: int) -> None:
         if active:
             self.roster.take_active(peer)
-            self._open_timeline(peer.name, k)
+            self.timeline.open(peer.name, k)
             self.roster.close_vacancy()
             return
         self.roster.add_standby(peer)
         if peer.shadow:
-            self._shadows.add(peer)
+            self.shadows.add(peer)
         if peer.hello.takeover:
             self._queue_swap(SwapRequest(peer.name, None, f"takeover by {peer.name!r}"), k)
 
@@ -66,8 +93,8 @@ class StepBoundaries:
             req.finish(SwapResult(False, req.to, req.at_step, None,
                                   f"no controller named {req.to!r} is connected (connected: {known})"))
             return
-        self._pending.append(req)
-        self._pending.sort(key=lambda r: -1 if r.at_step is None else r.at_step)
+        self.pending.append(req)
+        self.pending.sort(key=lambda r: -1 if r.at_step is None else r.at_step)
 
     def _await_controller(self, req: SwapRequest, k: int) -> None:
         """A scheduled swap waits for its controller: the swap step is part of the scenario."""
@@ -85,48 +112,33 @@ class StepBoundaries:
         if new is None:
             req.finish(SwapResult(False, req.to, req.at_step, None, f"{req.to!r} left before step {k}"))
             return
-        if new is not old:
-            if (why := self._shadows.activate(new, k)) is not None:
-                self._drop(new, k, why)
-                req.finish(SwapResult(False, req.to, req.at_step, None,
-                                      f"shadow {req.to!r} did not finish its last step within "
-                                      f"{self.opts.step_deadline:g} s"))
-                return
-            try:
-                history = tuple((float(j), *row) for j, row in self._history)
-                new.channel.send(Activate(k, history))
-            except E.PantocosimError as e:
-                self._drop(new, k, e)
-                req.finish(SwapResult(False, req.to, req.at_step, None, f"could not activate: {e.message}"))
-                return
-            if old is not None:
-                try:
-                    old.channel.send(Deactivate(k))
-                except E.PantocosimError as e:
-                    self._drop(old, k, e)
-            if old is not None and old.shadow and old in self.roster.peers.values():
-                self._shadows.add(old)
-            self.roster.take_active(new)
-            self._close_timeline(k - 1)
-            self._open_timeline(new.name, k)
-        else:  # already the active one: nothing to send, and the answer says so
+        if new is old:  # already the active one: nothing to send, and the answer says so
             req.finish(SwapResult(True, req.to, req.at_step, k, f"{req.to!r} is already active"))
             return
+        if (why := self.shadows.activate(new, k)) is not None:
+            self.drop(new, k, why)
+            req.finish(SwapResult(False, req.to, req.at_step, None,
+                                  f"shadow {req.to!r} did not finish its last step within "
+                                  f"{self.opts.step_deadline:g} s"))
+            return
+        try:
+            history = tuple((float(j), *row) for j, row in self.history)
+            new.channel.send(Activate(k, history))
+        except E.PantocosimError as e:
+            self.drop(new, k, e)
+            req.finish(SwapResult(False, req.to, req.at_step, None, f"could not activate: {e.message}"))
+            return
+        if old is not None:
+            try:
+                old.channel.send(Deactivate(k))
+            except E.PantocosimError as e:
+                self.drop(old, k, e)
+        if old is not None and old.shadow and old in self.roster.peers.values():
+            self.shadows.add(old)
+        self.roster.take_active(new)
+        self.timeline.close(k - 1)
+        self.timeline.open(new.name, k)
         took_ms = (time.perf_counter() - req.t_request) * 1e3
-        self.rec.event("swap", requested_by=req.requested_by, to=req.to, previous=old.name if old else None,
-                       requested_step=req.at_step, effective_step=k, took_ms=round(took_ms, 3))
+        self.event("swap", requested_by=req.requested_by, to=req.to, previous=old.name if old else None,
+                   requested_step=req.at_step, effective_step=k, took_ms=round(took_ms, 3))
         req.finish(SwapResult(True, req.to, req.at_step, k))
-
-    def _refuse_open_swaps(self) -> None:
-        reqs = self._pending + [item[1] for item in list(self.roster.inbox) if item[0] == "swap"]
-        for req in reqs:
-            req.finish(SwapResult(False, req.to, req.at_step, None, f"the run ended at step {self._k}"))
-        self._pending.clear()
-
-    def _open_timeline(self, name: str, k: int) -> None:
-        self._timeline.append({"name": name, "from_step": k, "to_step": None})
-        self.rec.active_controller(name)
-
-    def _close_timeline(self, k: int) -> None:
-        if self._timeline and self._timeline[-1]["to_step"] is None:
-            self._timeline[-1]["to_step"] = k

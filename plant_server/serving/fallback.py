@@ -53,6 +53,8 @@ class _DirectChannel:
 
 class InProcessPeer:
     shadow = False
+    proven = True  # it answers every step it is asked (serving/server.py trusts it like a Peer that did)
+    displaced = False
 
     def __init__(self, controller, welcome: Welcome, k: int, name: str | None = None):
         self.name = name or f"fallback:{type(controller).__name__.lower()}"

@@ -24,6 +24,7 @@ from typing import Callable
 from protocol import errors as E
 from protocol.channel import Channel
 from protocol.messages import Bye, Error, Hello, Notice, Reject
+from protocol.transports.base import HasDescriptor, LimitsSendBuffer, ReportsClosed
 
 from plant_server.serving.limits import MAX_OBSERVERS
 
@@ -39,10 +40,10 @@ class ObserverFeed:
         self.ch, self.name, self.watch = channel, hello.name, hello.watch
         self.on_event = on_event
         self.on_end = on_end  # the feed's thread is ending: whoever holds the feed lets go of it
-        self._fd = channel.conn.fileno() if hasattr(channel.conn, "fileno") else None
+        self._fd = channel.conn.fileno() if isinstance(channel.conn, HasDescriptor) else None
         self.queue: deque = deque()
         self.capacity = capacity
-        if hasattr(channel.conn, "limit_send_buffer"):
+        if isinstance(channel.conn, LimitsSendBuffer):
             channel.conn.limit_send_buffer(SEND_BUFFER)
         self.dropped = 0          # steps this observer lost (the feed's thread counts them)
         self._last_k: int | None = None
@@ -103,7 +104,7 @@ class ObserverFeed:
         an ERROR). Without a socket to wait on (Zenoh, memory) this is a plain sleep."""
         if self._fd is None:
             time.sleep(_POLL_S)
-            return self.ch.conn.closed if hasattr(self.ch.conn, "closed") else False
+            return self.ch.conn.closed if isinstance(self.ch.conn, ReportsClosed) else False
         try:
             return bool(select.select([self._fd], [], [], _POLL_S)[0])
         except (OSError, ValueError):  # closed under us (the end of the run)

@@ -5,7 +5,7 @@ import ipaddress
 
 from protocol.endpoints import IN_PROCESS, Endpoint
 from protocol.errors import ConfigError
-from protocol.transports.base import Listener
+from protocol.transports.base import Listener, LinksOut
 
 
 def is_loopback(host: str) -> bool:
@@ -45,7 +45,7 @@ def check_listening(listener: Listener, token: bytes | None) -> None:
     if token is not None:
         return
     links = [("listen on", loc) for loc in listener.locators] + \
-            [("connect to", loc) for loc in getattr(listener, "connects", ())]  # only a Zenoh session links out
+            [("connect to", loc) for loc in (listener.connects if isinstance(listener, LinksOut) else ())]
     for verb, loc in links:
         proto, _, rest = loc.partition("/")
         host = rest.split("?")[0].split("#")[0].rsplit(":", 1)[0].strip("[]") if rest else ""

@@ -15,7 +15,7 @@ from protocol import errors as E
 from protocol.messages import (
     Bye, ControlSignal, Hello, MsgType, Reject, Signal, Welcome,
 )
-from protocol.transports.base import Listener
+from protocol.transports.base import AnonymousPeers, Listener
 
 from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
@@ -23,8 +23,9 @@ from plant_server.serving.boundaries import StepBoundaries
 from plant_server.serving.observers import Observers
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions, history_rows
 from plant_server.serving.pacing import Pacer
-from plant_server.serving.roster import Peer, Roster, SwapRequest
+from plant_server.serving.roster import Peer, Roster
 from plant_server.serving.shadows import Shadows
+from plant_server.serving.timeline import Timeline
 
 if TYPE_CHECKING:  # the contract only: plants/ imports the models, which serving does not need
     from plant_server.plants.base import Plant
@@ -33,7 +34,7 @@ CONTROL = int(MsgType.CONTROL)
 UNPROVEN_HOLD_S = 1.0  # raw+tcp: how long a connection that never answered holds the controller's place
 
 
-class PlantServer(StepBoundaries):
+class PlantServer:
     """Serves one plant over one listener. `progress(k)` is called now and then."""
 
     def __init__(self, plant: Plant, listener: Listener, options: ServeOptions, recorder: RunRecorder,
@@ -52,12 +53,13 @@ class PlantServer(StepBoundaries):
         self.peer_alive: Callable[[], str | None] | None = None  # says why a spawned controller died
         self.on_hold: Callable[[str, int], None] | None = None  # run: may restart the lost one's process
         self.stop_reason: str | None = None  # set (by a signal handler) to end the run at the next step boundary
-        self._pending: list[SwapRequest] = [
-            SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
+        self.anonymous = isinstance(listener, AnonymousPeers) and listener.anonymous  # raw+tcp: no credentials
         self._shadows = Shadows(recorder, options.step_deadline, options.shadow_lag, lambda: self._k)
         self.observers = Observers(recorder.event)  # feeds: a tuple, replaced whole under its lock
         self._history: deque = deque(maxlen=history_rows(options.history, options.dt, len(self.measurements)))
-        self._timeline: list[dict] = []
+        self._timeline = Timeline(recorder.active_controller)
+        self.boundaries = StepBoundaries(self.roster, self._shadows, self._timeline, options, self._history,
+                                         self._drop, recorder.event)
         self._k = 0
         self.admission = Admission(
             listener, server_name=options.server_name, token=options.token,
@@ -68,7 +70,7 @@ class PlantServer(StepBoundaries):
     @property
     def timeline(self) -> list[dict]:
         """Who was active from which step so far ([{name, from_step, to_step}], the last open)."""
-        return [dict(seg) for seg in self._timeline]
+        return self._timeline.copy()
 
     # --- admission (handshake threads) -------------------------------------------------
 
@@ -88,7 +90,7 @@ class PlantServer(StepBoundaries):
             return Reject("role", f"role {hello.role!r} is not served by this plant; "
                           "connect as a controller, an admin or an observer")
         decision = self.roster.decide(hello)
-        if isinstance(decision, Reject) and getattr(self.listener, "anonymous", False):
+        if isinstance(decision, Reject) and self.anonymous:
             decision = self._displace(hello) or decision
         if isinstance(decision, Reject):
             return decision
@@ -135,7 +137,7 @@ class PlantServer(StepBoundaries):
             self._await_active(0, self.opts.connect_timeout)
             return self._run()
         finally:
-            self._refuse_open_swaps()  # admins waiting for a far-off step get their answer now
+            self.boundaries.refuse_open(self._k)  # admins waiting for a far-off step get their answer now
             for ch in list(self.roster.admins):
                 ch.close()  # wakes the admin threads so that admission can join them
             for peer in list(self.roster.peers.values()):
@@ -151,7 +153,7 @@ class PlantServer(StepBoundaries):
             if self.stop_reason is not None:
                 self._stop(k)
             self.roster.arrived.clear()  # before draining: a later arrival sets it again
-            self._boundary(k)
+            self.boundaries.apply(k)
             if self.roster.active is not None and wanted <= set(self.roster.peers):
                 return
             if self.peer_alive is not None and (why := self.peer_alive()):
@@ -163,7 +165,7 @@ class PlantServer(StepBoundaries):
             self.roster.arrived.wait(min(0.05, left))
 
     def _run(self) -> RunOutcome:
-        plant, rec, roster, shadows = self.plant, self.rec, self.roster, self._shadows
+        plant, rec, roster, shadows, boundaries = self.plant, self.rec, self.roster, self._shadows, self.boundaries
         n, deadline = self.opts.n_steps, self.opts.step_deadline
         times = array("d")
         hist = self._history
@@ -179,8 +181,8 @@ class PlantServer(StepBoundaries):
             self._k = k
             if self.stop_reason is not None:
                 self._stop(k)
-            if roster.inbox or (self._pending and self._due(k)):
-                self._boundary(k)
+            if boundaries.due(k):
+                boundaries.apply(k)
             if pacer is not None and pacer.overran(pacer.wait(k)):
                 self._overrun(k, pacer)
             t_start = clock()
@@ -221,11 +223,11 @@ class PlantServer(StepBoundaries):
                 self.progress(k)
             k += 1
         wall = clock() - wall0
-        self._close_timeline(n - 1)
+        self._timeline.close(n - 1)
         self._say_bye(n, wall)
         if self.progress is not None:
             self.progress(n)
-        return RunOutcome(steps=n, wall_s=wall, controllers=self._timeline, step_times=times,
+        return RunOutcome(steps=n, wall_s=wall, controllers=self._timeline.segments, step_times=times,
                           realtime=pacer.report() if pacer else None)
 
     def _overrun(self, k: int, pacer: Pacer) -> None:
@@ -243,18 +245,15 @@ class PlantServer(StepBoundaries):
         """raw+tcp: a peer that closed or was displaced before it ever answered was not the
         controller (a port probe, a silent squatter): drop it and wait for the next one, with the
         start deadline, instead of ending the run over it."""
-        if (getattr(peer, "proven", True) or not getattr(self.listener, "anonymous", False)
-                or isinstance(error, E.RemoteProtocolError)):
-            return False  # (an in-process fallback is no Peer: it has no such flag and never goes here)
+        if peer.proven or not self.anonymous or isinstance(error, E.RemoteProtocolError):
+            return False
         if not peer.displaced and isinstance(error, E.PeerTimeout):
             return False  # it held the place for the whole start deadline and nobody came
         self.rec.event("controller_unproven", name=peer.name, peer=peer.channel.peer, step=k,
                        error=str(error), displaced=peer.displaced)
         self.roster.drop(peer)
         peer.channel.close()
-        last = self._timeline[-1] if self._timeline else None
-        if last is not None and last["name"] == peer.name and last["from_step"] == k and last["to_step"] is None:
-            self._timeline.pop()  # it never controlled a step
+        self._timeline.forget_unstarted(peer.name, k)  # it never controlled a step
         if not peer.displaced:
             self.roster.open_vacancy(k)
         self._await_active(k, self._first_deadline())
@@ -294,7 +293,7 @@ class PlantServer(StepBoundaries):
                       "plant, or raise run.step_deadline")
         self.roster.drop(peer)
         peer.channel.give_up(error)
-        self._close_timeline(k - 1)
+        self._timeline.close(k - 1)
         policy = self.opts.on_controller_loss
         if policy == "fallback" and self.fallback is not None:
             return self._fall_back(peer, k, y)
@@ -311,7 +310,7 @@ class PlantServer(StepBoundaries):
         from plant_server.serving.fallback import InProcessPeer
         peer = InProcessPeer(self.fallback, self.welcome(active=True, start_step=k), k)
         self.roster.take_active(peer)
-        self._open_timeline(peer.name, k)
+        self._timeline.open(peer.name, k)
         self.rec.event("fallback", lost=lost.name, to=peer.name, step=k)
         return peer.answer(k, y)
 
@@ -334,7 +333,7 @@ class PlantServer(StepBoundaries):
         """Told to stop: every row before step k is recorded; tell the controllers and end."""
         why = f"stopped by {self.stop_reason} before step {k}"
         self.rec.event("interrupted", signal=self.stop_reason, step=k)
-        self._close_timeline(k - 1)
+        self._timeline.close(k - 1)
         for peer in list(self.roster.peers.values()):
             try:
                 peer.channel.send(Bye("stopped", {"steps": k, "reason": why}))

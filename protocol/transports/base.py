@@ -2,10 +2,14 @@
 Connection on both sides; protocol.channel.Channel runs on any Connection. tcp.py, memory.py
 and zenoh/ implement these two contracts, `protocol.transports.listen` / `connect` pick one
 by the endpoint's scheme, and tests/protocol/transports/test_conformance.py holds every
-transport to the text below (SPEC.md §2 is the wire side of it)."""
+transport to the text below (SPEC.md §2 is the wire side of it).
+
+Below the two contracts, the optional capabilities: small Protocols that some transports
+have and others do not. Code that can use one asks `isinstance(conn, LimitsRecv)`, never
+`hasattr`; tests/protocol/transports/test_capabilities.py lists which transport has which."""
 from __future__ import annotations
 
-from typing import Protocol, Sequence, runtime_checkable
+from typing import Callable, Protocol, Sequence, runtime_checkable
 
 
 @runtime_checkable
@@ -25,9 +29,8 @@ class Connection(Protocol):
     PeerClosed as soon as the transport can tell, not at the deadline. A frame above the
     limit is FrameTooLarge, raised without reading the announced body.
 
-    Optional: `limit_recv(n)` narrows the frame limit of recv to n bytes (None: back to the
-    configured one); the plant's admission uses it before WELCOME, where a HELLO is small
-    (tcp.py has it; a transport without it keeps its configured limit for strangers too).
+    Optional capabilities (below): LimitsRecv, LimitsSendBuffer, HasDescriptor, TapsWire,
+    ReportsClosed.
 
     `close()` may be called any number of times, from any thread, and never raises; a recv
     blocked on another thread wakes with a TransportError. Every error is one of
@@ -64,3 +67,68 @@ class Listener(Protocol):
     def accept(self, timeout: float) -> Connection: ...
 
     def close(self) -> None: ...
+
+
+# --- optional capabilities of a Connection ---------------------------------------------------
+
+
+@runtime_checkable
+class LimitsRecv(Protocol):
+    """`limit_recv(n)` narrows the frame limit of recv to n bytes (None: back to the configured
+    one). The plant's admission uses it before WELCOME, where a HELLO is small; a transport
+    without it keeps its configured limit for strangers too. (tcp)"""
+
+    def limit_recv(self, limit: int | None) -> None: ...
+
+
+@runtime_checkable
+class LimitsSendBuffer(Protocol):
+    """`limit_send_buffer(nbytes)` caps what the kernel holds for the peer, so that a slow
+    reader's lag shows up in our queue, not in megabytes of socket buffer. (tcp)"""
+
+    def limit_send_buffer(self, nbytes: int) -> None: ...
+
+
+@runtime_checkable
+class HasDescriptor(Protocol):
+    """`fileno()` is a descriptor that select() can wait on (readable: the peer said something
+    or left), so a quiet peer needs no thread of its own. (tcp)"""
+
+    def fileno(self) -> int: ...
+
+
+@runtime_checkable
+class TapsWire(Protocol):
+    """A connection that translates (the raw peer speaks no protocol) shows the bytes it really
+    moved to `wire_tap(direction, data, step)` when one is set; protocol.channel.Channel sets
+    it with its own tap. (raw+tcp)"""
+
+    wire_tap: Callable[[str, bytes, int], None] | None
+
+
+@runtime_checkable
+class ReportsClosed(Protocol):
+    """`closed` is True once the connection is closed: by this side, or by the peer as far as
+    the transport has seen. (tcp, raw+tcp, zenoh, inline)"""
+
+    closed: bool
+
+
+# --- optional capabilities of a Listener -----------------------------------------------------
+
+
+@runtime_checkable
+class LinksOut(Protocol):
+    """`connects` is every address the listener's session itself connects to (a Zenoh
+    session's connect endpoints: a router elsewhere lets whoever reaches the router in); the
+    bind check holds them to the rule of `locators`. (zenoh)"""
+
+    connects: Sequence[str]
+
+
+@runtime_checkable
+class AnonymousPeers(Protocol):
+    """Its peers carry no credentials (`anonymous` is True): whoever connects first is not
+    trusted as the controller until it answered a step. (raw+tcp)"""
+
+    anonymous: bool
