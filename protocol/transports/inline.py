@@ -61,5 +61,5 @@ def connect(endpoint: Endpoint, on_payload: Callable[[], None]) -> InlineEnd:
     plant = InlineEnd(f"inline client of {endpoint}", "no answer: an inline controller answers while the plant sends")
     client = InlineEnd(f"server {endpoint}", "nothing was handed to this inline client", on_payload)
     plant.other, client.other = client, plant
-    listener._offer(plant)
+    listener.offer(plant)
     return client

@@ -67,7 +67,8 @@ class MemoryListener:
                 raise ConnectError(f"{endpoint} is already in use in this process")
             _listeners[endpoint.name] = self
 
-    def _offer(self, conn: MemoryConnection) -> None:
+    def offer(self, conn: MemoryConnection) -> None:
+        """A connection for the next accept (memory.connect and inline.connect make them)."""
         with self._cond:
             if self._closed:
                 raise ConnectError(f"{self.address} is closed")
@@ -103,5 +104,5 @@ def connect(endpoint: Endpoint, timeout: float) -> MemoryConnection:
     if listener is None:
         raise ConnectError(f"nothing listens on {endpoint} in this process")
     a, b = _Pipe(), _Pipe()
-    listener._offer(MemoryConnection(b, a, peer=f"client of {endpoint}"))
+    listener.offer(MemoryConnection(b, a, peer=f"client of {endpoint}"))
     return MemoryConnection(a, b, peer=f"server {endpoint}")

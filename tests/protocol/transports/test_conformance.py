@@ -8,10 +8,12 @@ from __future__ import annotations
 import math
 import os
 import signal
+import socket
 import subprocess
 import threading
 import time
 from pathlib import Path
+from typing import Protocol
 
 import msgpack
 import pytest
@@ -24,7 +26,9 @@ from protocol import errors as E
 from protocol.codec import decode, encode_control
 from protocol.messages import Error, MsgType
 from protocol.transports import connect, listen
+from protocol.transports import base
 from protocol.transports.base import Connection, Listener
+from protocol.transports.inline import connect as inline_connect
 from tests.protocol.transports.transport_kit import KIT, ROOT, Gain, TinyPlant, child, endpoint, spawn
 
 pytestmark = pytest.mark.processes
@@ -360,3 +364,62 @@ def test_a_frozen_controller_process_runs_into_the_step_deadline(process_kind, t
     err, took = run_with_process(process_kind, tmp_path, lambda p: p.send_signal(signal.SIGSTOP), deadline=1.0)
     assert 0.9 <= took < 1.0 + LOAD_SLACK, f"gave up {took:.2f} s after the freeze (step deadline 1 s)"
     assert "'victim'" in str(err) and "[timeout]" in str(err)
+
+
+# --- the optional capabilities (protocol/transports/base.py): which transport has which ------
+CAPABILITIES = {  # a connection's (both ends where both are ours) and its listener's
+    "memory": set(),
+    "tcp": {"LimitsRecv", "LimitsSendBuffer", "HasDescriptor", "ReportsClosed"},
+    "zenoh": {"ReportsClosed", "LinksOut"},
+    "raw+tcp": {"TapsWire", "ReportsClosed", "AnonymousPeers"},  # its client is Simulink: a bare socket
+    "inline": {"ReportsClosed"},  # accepted by a MemoryListener, which has none
+}
+CONNECTION_CAPABILITIES = (base.LimitsRecv, base.LimitsSendBuffer, base.HasDescriptor, base.TapsWire,
+                           base.ReportsClosed)
+LISTENER_CAPABILITIES = (base.LinksOut, base.AnonymousPeers)
+
+
+def opened(kind: str):
+    """(listener, the plant's end, the client's end or None) of one connection on `kind`."""
+    if kind == "raw+tcp":
+        lst = listen("raw+tcp://127.0.0.1:0")
+        client = socket.create_connection(("127.0.0.1", lst.endpoint.port), timeout=10.0)
+        s = lst.accept(10.0)
+        client.close()
+        return lst, s, None
+    if kind == "inline":
+        lst = listen(f"inline://capabilities-{os.getpid()}")
+        c = inline_connect(lst.endpoint, lambda: None)
+        return lst, lst.accept(1.0), c
+    lst, s, c = open_pair(kind)
+    return lst, s, c
+
+
+def has(obj, capabilities) -> set[str]:
+    return {cap.__name__ for cap in capabilities if isinstance(obj, cap)}
+
+
+@pytest.mark.parametrize("transport", CAPABILITIES)
+def test_each_transport_has_the_capabilities_it_is_listed_with(transport):
+    lst, s, c = opened(transport)
+    try:
+        ends = [s] if c is None else [s, c]
+        assert all(isinstance(end, Connection) for end in ends) and isinstance(lst, Listener)
+        for end in ends:
+            assert has(end, CONNECTION_CAPABILITIES) | has(lst, LISTENER_CAPABILITIES) == CAPABILITIES[transport], end
+    finally:
+        for end in (s, c):
+            if end is not None:
+                end.close()
+        lst.close()
+    if isinstance(s, base.ReportsClosed):
+        assert s.closed  # what it reports is true: this side closed it
+
+
+def test_every_capability_in_base_is_in_the_table():
+    """A capability added to base.py is listed here with the transports that have it."""
+    declared = {name for name, obj in vars(base).items()
+                if isinstance(obj, type) and obj.__module__ == base.__name__ and Protocol in obj.__mro__
+                and name not in ("Connection", "Listener")}
+    assert declared == {cap.__name__ for cap in CONNECTION_CAPABILITIES + LISTENER_CAPABILITIES}
+    assert set().union(*CAPABILITIES.values()) == declared  # and each one is had by some transport
