@@ -398,6 +398,6 @@ def _pin(t) -> str | int:
     try:
         return parse_pin(value)
     except ConfigError:
-        t.problems.append(f"{t._p('pin')}: expected auto, none, true, false or a CPU number, got {value!r}")
+        t.problems.append(f"{t.key_path('pin')}: expected auto, none, true, false or a CPU number, got {value!r}")
         return "auto"
 

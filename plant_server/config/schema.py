@@ -30,14 +30,15 @@ class Entry:
         self.path, self.t, self.problems = path, table, problems
         for key in table:
             if key not in allowed:
-                problems.append(f"{self._p(key)}: unknown key{_suggest(key, allowed)}; "
+                problems.append(f"{self.key_path(key)}: unknown key{_suggest(key, allowed)}; "
                                 f"allowed here: {', '.join(allowed)}")
 
-    def _p(self, key: str) -> str:
+    def key_path(self, key: str) -> str:
+        """`key` in this table as the dotted path a message names (`run.dt`)."""
         return f"{self.path}.{key}" if self.path else key
 
     def _bad(self, key, v, want) -> None:
-        self.problems.append(f"{self._p(key)}: expected {want}, got {_kind(v)} {v!r}")
+        self.problems.append(f"{self.key_path(key)}: expected {want}, got {_kind(v)} {v!r}")
 
     def number(self, key, default, *, lo=None, hi=None, lo_open=False, unit=""):
         if key not in self.t:
@@ -49,14 +50,14 @@ class Entry:
         v = float(v)
         u = f" {unit}" if unit else ""
         if v != v or v in (float("inf"), float("-inf")):
-            self.problems.append(f"{self._p(key)}: must be finite, got {v}")
+            self.problems.append(f"{self.key_path(key)}: must be finite, got {v}")
             return default
         if lo is not None and (v < lo or (lo_open and v == lo)):
-            self.problems.append(f"{self._p(key)}: {v:g}{u} is out of range; it must be "
+            self.problems.append(f"{self.key_path(key)}: {v:g}{u} is out of range; it must be "
                                  f"{'>' if lo_open else '>='} {lo:g}{u}")
             return default
         if hi is not None and v > hi:
-            self.problems.append(f"{self._p(key)}: {v:g}{u} is out of range; it must be <= {hi:g}{u}")
+            self.problems.append(f"{self.key_path(key)}: {v:g}{u} is out of range; it must be <= {hi:g}{u}")
             return default
         return v
 
@@ -69,14 +70,14 @@ class Entry:
             return default
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
-            self.problems.append(f"{self._p(key)}: {v} is out of range; it must be {rng}")
+            self.problems.append(f"{self.key_path(key)}: {v} is out of range; it must be {rng}")
             return default
         return v
 
     def string(self, key, default, *, required=False):
         if key not in self.t:
             if required:
-                self.problems.append(f"{self._p(key)}: missing")
+                self.problems.append(f"{self.key_path(key)}: missing")
             return default
         v = self.t[key]
         if not isinstance(v, str) or not v:
@@ -99,7 +100,7 @@ class Entry:
     def choice(self, key, default, choices):
         v = self.string(key, default)
         if v is not None and v not in choices:
-            self.problems.append(f"{self._p(key)}: {v!r} is not one of {', '.join(map(repr, choices))}"
+            self.problems.append(f"{self.key_path(key)}: {v!r} is not one of {', '.join(map(repr, choices))}"
                                  f"{_suggest(v, choices)}")
             return default
         return v
@@ -142,10 +143,10 @@ class Entry:
             return None
         pts = tuple((float(a), float(b)) for a, b in v)
         if any(b[0] <= a[0] for a, b in zip(pts, pts[1:])):
-            self.problems.append(f"{self._p(key)}: times must increase strictly")
+            self.problems.append(f"{self.key_path(key)}: times must increase strictly")
             return None
         if any(p[1] < 0 for p in pts):
-            self.problems.append(f"{self._p(key)}: speeds must be >= 0 km/h")
+            self.problems.append(f"{self.key_path(key)}: speeds must be >= 0 km/h")
             return None
         return pts
 

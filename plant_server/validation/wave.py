@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from plant_server.models.fe.mesh import _coo, beam_elements
+from plant_server.models.fe.mesh import beam_elements, sparse_from_elements
 from plant_server.models.fe.model import NEWMARK_GAMMA, Side, newmark_constants
 
 __all__ = ["pulse_speed"]
@@ -28,7 +28,7 @@ def pulse_speed(T: float, rho: float, EI: float, *, element_size: float = 0.25, 
     e = np.arange(n_el)
     dofs = np.stack((2 * e, 2 * e + 1, 2 * e + 2, 2 * e + 3), axis=1)
     Ke, Me = beam_elements(np.diff(x), T, EI, rho)
-    K, M = _coo(dofs, Ke, 2 * n), _coo(dofs, Me, 2 * n)
+    K, M = sparse_from_elements(dofs, Ke, 2 * n), sparse_from_elements(dofs, Me, 2 * n)
     free = np.setdiff1d(np.arange(2 * n), [0, 2 * (n - 1)])  # w held at the ends; in position order
     K, M = K[free][:, free].tocsr(), M[free][:, free].tocsr()
     a0, a1, a2, a3, a4, a5 = newmark_constants(h)

@@ -90,8 +90,9 @@ def watch_with_plot(endpoint: str, on_message, kw: dict) -> LiveView:
         trace.draw(ax, line, time.monotonic())
         return (line,)
 
-    fig._pantocosim_animation = FuncAnimation(fig, redraw, interval=REDRAW_MS, cache_frame_data=False)  # kept alive
+    animation = FuncAnimation(fig, redraw, interval=REDRAW_MS, cache_frame_data=False)  # held: else it stops
     plt.show()  # until the window is closed
+    del animation
     if t.is_alive():  # closed before the run ended: the receiving thread ends with the process
         if trace.view is None:
             raise E.ConnectError("the window was closed before the plant sent anything")

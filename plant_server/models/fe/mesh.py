@@ -32,7 +32,7 @@ import scipy.sparse as sp
 
 G = 9.81
 
-__all__ = ["FEMesh", "build_mesh", "beam_elements", "assemble", "G"]
+__all__ = ["FEMesh", "build_mesh", "beam_elements", "sparse_from_elements", "assemble", "G"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,7 +145,8 @@ def beam_elements(le: np.ndarray, T: float, EI: float, rho: float) -> tuple[np.n
     return K, M
 
 
-def _coo(dofs: np.ndarray, mats: np.ndarray, n: int) -> sp.csr_matrix:
+def sparse_from_elements(dofs: np.ndarray, mats: np.ndarray, n: int) -> sp.csr_matrix:
+    """The n x n sparse sum of element matrices mats[e] placed at the dofs[e] of element e."""
     k = dofs.shape[1]
     rows = np.repeat(dofs, k, axis=1).ravel()
     cols = np.tile(dofs, (1, k)).ravel()
@@ -175,8 +176,9 @@ def assemble(mesh: FEMesh, p: dict) -> dict:
     mw_dofs = cw_dofs + 2 * n
     Kc, Mc = beam_elements(le, p["contact_tension"], p["contact_EI"], p["contact_mass"])
     Km, Mm = beam_elements(le, p["messenger_tension"], p["messenger_EI"], p["messenger_mass"])
-    K_cw, M = _coo(cw_dofs, Kc, nf), _coo(cw_dofs, Mc, nf) + _coo(mw_dofs, Mm, nf)
-    K_up = _coo(mw_dofs, Km, nf)
+    K_cw = sparse_from_elements(cw_dofs, Kc, nf)
+    M = sparse_from_elements(cw_dofs, Mc, nf) + sparse_from_elements(mw_dofs, Mm, nf)
+    K_up = sparse_from_elements(mw_dofs, Km, nf)
     f_cw, f_up = np.zeros(nf), np.zeros(nf)
     for dofs, rho, f in ((cw_dofs, p["contact_mass"], f_cw), (mw_dofs, p["messenger_mass"], f_up)):
         q = -rho * G
@@ -193,8 +195,8 @@ def assemble(mesh: FEMesh, p: dict) -> dict:
         ts, rs = p["stitch_tension"], p["stitch_mass"]
         ke = ts / ls[:, None, None] * np.array([[1.0, -1.0], [-1.0, 1.0]])[None]
         me = rs * ls[:, None, None] / 6.0 * np.array([[2.0, 1.0], [1.0, 2.0]])[None]
-        K_up = K_up + _coo(se, ke, nf)
-        M = M + _coo(se, me, nf)
+        K_up = K_up + sparse_from_elements(se, ke, nf)
+        M = M + sparse_from_elements(se, me, nf)
         np.add.at(f_up, se[:, 0], -0.5 * rs * G * ls)
         np.add.at(f_up, se[:, 1], -0.5 * rs * G * ls)
     cw_sup = 2 * mesh.support_nodes

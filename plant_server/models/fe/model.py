@@ -25,7 +25,7 @@ from plant_server.models.fe.initial import Design, central_compliance, design_st
 
 NEWMARK_BETA, NEWMARK_GAMMA = 0.25, 0.5
 
-__all__ = ["FEModel", "Side", "fe_model", "newmark_constants", "bandwidth", "upper_band", "NEWMARK_BETA",
+__all__ = ["FEModel", "Side", "fe_model", "forget_models", "newmark_constants", "bandwidth", "upper_band", "NEWMARK_BETA",
            "NEWMARK_GAMMA"]
 
 
@@ -199,3 +199,8 @@ def _cached(key: str) -> FEModel:
 def fe_model(p: dict) -> FEModel:
     """The model for a parameter dict (fe_dynamic_params.fe_catenary_params), cached."""
     return _cached(_key(p))
+
+
+def forget_models() -> None:
+    """Empty fe_model's cache: the next call builds its model again (a build time that is real)."""
+    _cached.cache_clear()
