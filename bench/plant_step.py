@@ -57,7 +57,7 @@ def main() -> None:
         rows: dict[str, list[float]] = {"fast": [], "generic": []}
         for sub in SUBSTEPS:
             plant = make_plant(speed_kmh=250.0, substeps=sub, **kwargs)
-            if plant._fast_step is not None:
+            if plant.fast:
                 rows["fast"].append(us_per_step(plant, args.steps))
                 plant = generic_copy(plant)
             rows["generic"].append(us_per_step(plant, args.steps))

@@ -9,9 +9,13 @@ from __future__ import annotations
 import importlib
 import sys
 
+_HOMES: dict[str, dict[str, str]] = {}  # package -> its `where`
+
 
 def lazy_exports(package: str, where: dict[str, str]):
     """(__getattr__, __dir__) for `package`, exporting each name from the module `where` gives."""
+    _HOMES[package] = dict(where)
+
     def __getattr__(name: str):
         if name in where:
             return getattr(importlib.import_module(where[name]), name)
@@ -21,3 +25,8 @@ def lazy_exports(package: str, where: dict[str, str]):
         return sorted(set(vars(sys.modules[package])) | set(where))
 
     return __getattr__, __dir__
+
+
+def home(package: str, name: str) -> str:
+    """The module that `package` (imported) exports `name` from; KeyError for a name it does not export."""
+    return _HOMES[package][name]

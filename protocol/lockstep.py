@@ -57,7 +57,7 @@ _STEP_IDLE = St.IDLE
 _STEP_OPEN = TRANSITIONS[(St.IDLE, S, T.STATE)]
 assert TRANSITIONS[(_STEP_OPEN, C, T.CONTROL)] is _STEP_IDLE
 _STATE, _CONTROL = int(T.STATE), int(T.CONTROL)
-_AFTER_WELCOME = {"controller": St.IDLE, "admin": St.ADMIN_IDLE, "observer": St.OBSERVING}
+AFTER_WELCOME = {"controller": St.IDLE, "admin": St.ADMIN_IDLE, "observer": St.OBSERVING}
 
 
 class Lockstep:
@@ -123,7 +123,7 @@ class Lockstep:
         if check is not None:
             check(self, m, remote)
         if t is T.WELCOME:
-            nxt = _AFTER_WELCOME[self.role]
+            nxt = AFTER_WELCOME[self.role]
         elif t is T.DEACTIVATE and m.leave:  # dismissed: nothing more on this connection (SPEC §4.10)
             nxt = St.CLOSED
         self.state = nxt

@@ -55,18 +55,18 @@ def py_unpack_step(payload, code: int, n: int) -> Step | None:
     return None
 
 
-def _compiled():
-    if os.environ.get("PANTOCOSIM_PURE_PYTHON") == "1":
-        return None
+def compiled_codec():
+    """The compiled codec (protocol/_stepcodec.c) bound to Step, or None where this install
+    did not build it (no C compiler: the Python twin does the same, slower)."""
     try:
         from . import _stepcodec
-    except ImportError:  # built without a C compiler: the Python twin does the same, slower
+    except ImportError:
         return None
     _stepcodec.bind(Step)
     return _stepcodec
 
 
-_c = _compiled()
+_c = None if os.environ.get("PANTOCOSIM_PURE_PYTHON") == "1" else compiled_codec()
 IMPLEMENTATION = "compiled" if _c is not None else "python"
 pack_step = _c.pack_step if _c is not None else py_pack_step
 unpack_step = _c.unpack_step if _c is not None else py_unpack_step

@@ -1,11 +1,12 @@
 """The shape rules of the repository, enforced: which package may import which (over the
-import graph of import_graph.py: every import statement, lazy ones included), and where
-I/O may happen."""
+import graph of import_graph.py: every import statement, lazy ones included), where
+I/O may happen, and that no private name crosses modules (private_names.py)."""
 import ast
 from pathlib import Path
 
 import pytest
 from tests.import_graph import import_graph, inside
+from tests.private_names import crossings, project_crossings
 
 ROOT = Path(__file__).resolve().parents[1]
 IO_MODULES = {"socket", "selectors", "asyncio", "threading", "zenoh", "ssl", "subprocess", "time"}
@@ -103,3 +104,45 @@ def test_package_rule_fails_on_a_violation(rule, graph):
     bad = {k: set(v) for k, v in graph.items()}
     bad.setdefault(a, set()).add(b)
     assert f"{a} -> {b}" in broken(rule, bad) and f"{a} -> {b}" not in broken(rule, graph)
+
+
+# --- private names stay in their module (tests/private_names.py says what counts) -----------
+
+
+def test_no_private_name_crosses_modules():
+    """A leading underscore is the module's own: elsewhere, ask for a public name (give its
+    owner the method you need). Every .py file of the project: packages, bench, examples, tests."""
+    found = project_crossings()
+    assert found == {}, "private names used outside their module:\n" + "\n".join(
+        f"  {path} {where}" for path, got in found.items() for where in got)
+
+
+CROSSINGS = {  # (source, the module it is): what the rule must report
+    "from plant_server.models.fe.model import _cached\n": ("plant_server.validation.fe", "from plant_server.models.fe.model import _cached"),
+    "from .config import _z\n": ("protocol.transports.zenoh.link", "from protocol.transports.zenoh.config import _z"),
+    "def f(conn):\n    return conn._pub\n": ("protocol.transports.zenoh.listener", "conn._pub"),
+    "def f(conn):\n    conn._gone = 'x'\n": ("protocol.transports.zenoh.listener", "conn._gone"),
+    "class A(B):\n    def f(self):\n        return self._inherited\n": ("tests.kit", "self._inherited"),
+    "from protocol import _stepcodec\n": ("tests.protocol.codec_kit", "from protocol import _stepcodec"),
+    "import protocol._stepcodec\n": ("plant_server.api", "import protocol._stepcodec"),
+}
+NOT_CROSSINGS = {  # each is this module's own, documented public, or a private module of the package
+    "class A:\n    def __init__(self):\n        self._x = 1\n    def same(self, other):\n        return other._x\n": "a.b",
+    "class A:\n    __slots__ = ('_x',)\n": "a.b",
+    "import os\nos._exit(0)\n": "tests.kit",
+    "from protocol.messages import Step\nStep._make([0, ()])\n": "protocol.channel",
+    "from . import _stepcodec\n": "protocol.step_codec",
+    "from plant_server.models.fe import _fekernel\n": "plant_server.models.fe.kernel",
+    "x = obj.__class__\n": "a.b",
+}
+
+
+@pytest.mark.parametrize("source", CROSSINGS)
+def test_the_private_name_rule_reports_a_crossing(source):
+    module, what = CROSSINGS[source]
+    assert [line.split(": ", 1)[1] for line in crossings(source, module)] == [what]
+
+
+@pytest.mark.parametrize("source", NOT_CROSSINGS)
+def test_the_private_name_rule_leaves_a_module_its_own(source):
+    assert crossings(source, NOT_CROSSINGS[source]) == []

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+from protocol.exports import home
 from tests.kit import ROOT
 
 PACKAGES = ("protocol", "plant_server", "controller_client", "pantocosim")
@@ -16,8 +17,7 @@ def test_every_exported_name_resolves_to_where_it_lives(package):
     assert pkg.__all__
     for name in pkg.__all__:
         obj = getattr(pkg, name)
-        home = pkg._WHERE[name]
-        assert getattr(importlib.import_module(home), name) is obj
+        assert getattr(importlib.import_module(home(package, name)), name) is obj
     with pytest.raises(AttributeError):
         getattr(pkg, "no_such_name")
 

@@ -67,6 +67,16 @@ class PD:
         self._ref = None
         self._a = 0.0 if self.mean_tau <= 0 else welcome.dt / (self.mean_tau + welcome.dt)
 
+    @property
+    def reference(self) -> float | None:
+        """z_ref: the head's running mean so far (None before the first step or warm start)."""
+        return self._ref
+
+    @property
+    def smoothing(self) -> float:
+        """The running mean's weight of each new position: dt / (mean_tau + dt) (0: held)."""
+        return self._a
+
     def warm_start(self, k: int, history) -> None:
         """Take over bumpless (a live swap, --takeover): the running mean as if this controller had
         been running. The mean of the rows stands in for the head's mean before them, then the

@@ -79,7 +79,7 @@ class FEPlant:
     def t(self) -> float:
         return self.t0 + self.k * self.dt
 
-    def _forces(self, t: float, force: float) -> np.ndarray:
+    def forces(self, t: float, force: float) -> np.ndarray:
         st = self.stepper
         f = st.e_head * self.chain.f_static + self._bu * force
         if not self.speed.constant:
@@ -99,7 +99,7 @@ class FEPlant:
         if self._bw is not None:
             self._bw.reset()
         x = self._position(self.t0)
-        self.stepper.static(x, stagger(x, self._span, self._zigzag)[0], self._forces(self.t0, 0.0))
+        self.stepper.static(x, stagger(x, self._span, self._zigzag)[0], self.forces(self.t0, 0.0))
         return self._observe(self.t0, x, 0.0)
 
     def step(self, u: Sequence[float]) -> list[float]:
@@ -111,7 +111,7 @@ class FEPlant:
         for i in range(1, self.substeps + 1):
             t = t_k + i * self.h if i < self.substeps else self.t0 + (self.k + 1) * self.dt
             x = self._position(t)
-            self.stepper.step(x, stagger(x, self._span, self._zigzag)[0], self._forces(t, force))
+            self.stepper.step(x, stagger(x, self._span, self._zigzag)[0], self.forces(t, force))
         self.k += 1
         return self._observe(self.t0 + self.k * self.dt, x, force)
 

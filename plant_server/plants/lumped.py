@@ -113,6 +113,16 @@ class PantographPlant:
     def t(self) -> float:
         return self.t0 + self.k * self.dt
 
+    @property
+    def fast(self) -> bool:
+        """Its steps take the unrolled two-body path (models/pantograph/fast_two_body.py)."""
+        return self._fast_step is not None
+
+    @property
+    def bandwidth(self):
+        """The actuator's bandwidth filter (models/bandwidth.py) with its state; None: ideal."""
+        return self._bw
+
     def reset(self) -> list[float]:
         """Back to t0, in static equilibrium at x0 on the local stiffness; y_0."""
         self.k = 0

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from plant_server.models.fe import static as fe_static
-from plant_server.models.fe.model import fe_model, forget_models
+from plant_server.models.fe.model import fe_model, clear_memory_cache
 from plant_server.analysis.en50318 import en50318_ranges
 from plant_server.models.fe import modes
 from plant_server.models.fe.params import fe_catenary_params
@@ -265,7 +265,7 @@ def collect(quick: bool = False) -> dict:
     t0 = time.perf_counter()
     data: dict = {"ranges": en50318_ranges()}
     print("EN 50318 cases ...", flush=True)
-    forget_models()  # so that the 300 km/h case's build time is a real one (the Cost section)
+    clear_memory_cache()  # so that the 300 km/h case's build time is a real one (the Cost section)
     data["cases"] = {v: en50318_case(v, keep_trace=True) for v in (300.0, 250.0)}
     data["windows"] = {v: windows(c) for v, c in data["cases"].items()}
     print("static stiffness, wave speed ...", flush=True)

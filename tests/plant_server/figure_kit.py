@@ -74,8 +74,8 @@ def checked_figures(*, window: tuple[float, float] | None = None, windows: dict 
         win = (windows or {}).get(short, window)
         checked.problems += figure_problems(self, name=short, window=win, stretch=stretch)
         checked.saved.append(short)
-        checked.titles[short] = ([self._suptitle.get_text()] if self._suptitle else []) + \
-            [ax.get_title() for ax in self.axes if ax.get_title()]
+        checked.titles[short] = [t.get_text() for t in self.texts if t.get_text()] + \
+            [ax.get_title() for ax in self.axes if ax.get_title()]  # the figure's texts: its suptitle
         checked.legends[short] = [[t.get_text() for t in ax.get_legend().get_texts()] for ax in self.axes
                                   if ax.get_legend() is not None]
         checked.ylims[short] = {ax.get_title(): tuple(ax.get_ylim()) for ax in self.axes}

@@ -7,11 +7,7 @@ import pytest
 
 from protocol import step_codec
 
-try:
-    from protocol import _stepcodec as compiled
-    compiled.bind(step_codec.Step)
-except ImportError:  # no C compiler where this was installed
-    compiled = None
+compiled = step_codec.compiled_codec()  # None: no C compiler where this was installed
 
 NEEDS_BUILD = shutil.which("cc") is not None or shutil.which("gcc") is not None
 # Only where no C compiler was there to build it (test_step_codec.py fails a machine that had one

@@ -230,7 +230,7 @@ def test_transition_table_is_exactly_lockstep_transitions():
 def test_state_after_welcome_by_role():
     documented = {role: St[code(state)] for role, state in table("after-welcome")}
     assert set(documented) == set(ROLES)
-    assert documented == lockstep._AFTER_WELCOME
+    assert documented == lockstep.AFTER_WELCOME
 
 
 def test_every_state_is_described():

@@ -68,7 +68,7 @@ class StepKernel:
             s_k, s_m = 1.0 + a1 * model.beta, a0 + a1 * model.alpha  # S = s_k K + s_m M
             self._scale = (1.0 / s_k, s_m / s_k)
             self._wm, self._wk, self._work = np.zeros(n), np.zeros(n), np.zeros(n)
-            self._win = np.zeros(2, dtype=np.int64)
+            self.window = np.zeros(2, dtype=np.int64)
             self._Zt = np.ascontiguousarray(side.Z.T)
         else:
             self._rhs = np.zeros((n, 2), order="F")
@@ -78,7 +78,7 @@ class StepKernel:
         if self.compiled:
             _C.predict(self._m_band, self._w_band, self._rdiag, self._scale, cm[0], cm[1], cm[2], ck[0], ck[1],
                        ck[2], u, v, a, np.asarray(gi, dtype=np.int64), np.asarray(gv, dtype=float), self.u0,
-                       self.G, self._wm, self._wk, self._win)
+                       self.G, self._wm, self._wk, self.window)
             return
         model = self.model
         b = model.M @ (cm[0] * u + cm[1] * v + cm[2] * a)

@@ -25,7 +25,7 @@ from plant_server.models.fe.initial import Design, central_compliance, design_st
 
 NEWMARK_BETA, NEWMARK_GAMMA = 0.25, 0.5
 
-__all__ = ["FEModel", "Side", "fe_model", "forget_models", "newmark_constants", "bandwidth", "upper_band", "NEWMARK_BETA",
+__all__ = ["FEModel", "Side", "fe_model", "clear_memory_cache", "newmark_constants", "bandwidth", "upper_band", "NEWMARK_BETA",
            "NEWMARK_GAMMA"]
 
 
@@ -201,6 +201,6 @@ def fe_model(p: dict) -> FEModel:
     return _cached(_key(p))
 
 
-def forget_models() -> None:
-    """Empty fe_model's cache: the next call builds its model again (a build time that is real)."""
+def clear_memory_cache() -> None:
+    """Empty fe_model's memory cache: the next call builds its model again (a build time that is real)."""
     _cached.cache_clear()

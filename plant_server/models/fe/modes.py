@@ -35,7 +35,7 @@ CACHE_KIND, CACHE_NAMES = "fe_modes", ("f",)
 # pre-sag (it shapes the design state, not the linear K and M)
 NOT_MODAL = ("damping", "damping_factor", "presag", "presag_design_force")
 
-__all__ = ["eigenfrequencies", "lowest_mode_hz", "band", "string_rule_hz", "MODES_VERSION"]
+__all__ = ["eigenfrequencies", "lowest_mode_hz", "band", "band_key", "clear_memory_cache", "string_rule_hz", "MODES_VERSION"]
 
 
 def eigenfrequencies(p: dict, count: int | None = None) -> np.ndarray:
@@ -74,7 +74,8 @@ def _modal_params(name: str, catenary_params: dict | None) -> dict:
                          f"parameters ({exc}); give the mode explicitly (catenary_mode_hz)") from None
 
 
-def _key(p: dict) -> str:
+def band_key(p: dict) -> str:
+    """The band's cache key (memory and disk, static_cache) for modal parameters `p`."""
     return json.dumps({"p": p, "model": MODES_VERSION}, sort_keys=True, separators=(",", ":"), default=str)
 
 
@@ -89,11 +90,16 @@ def _band(key: str) -> np.ndarray:
     return f
 
 
+def clear_memory_cache() -> None:
+    """Empty band's memory cache (the disk cache stays: the next call reads it)."""
+    _band.cache_clear()
+
+
 def band(name: str, catenary_params: dict | None = None) -> np.ndarray:
     """The first band (one eigenfrequency per span, Hz, ascending) of FE catenary `name`
     ('SYT 7.0/9.8', 'SYT 15/15', 'en50318', 'fe:' prefix optional) with the FE plant's
     settings (10 spans) and `catenary_params` (lumped-only keys are ignored), cached."""
-    return _band(_key(_modal_params(name.removeprefix("fe:"), catenary_params)))
+    return _band(band_key(_modal_params(name.removeprefix("fe:"), catenary_params)))
 
 
 def lowest_mode_hz(name: str, catenary_params: dict | None = None) -> float:

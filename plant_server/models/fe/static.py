@@ -212,13 +212,15 @@ def resolve_presag(table: dict) -> tuple[dict, float | None]:
     return table, float(force)
 
 
-def _canonical_key(p: dict, spans: int, points: int) -> str:
+def canonical_key(p: dict, spans: int, points: int) -> str:
+    """The cache key (memory and disk) of the static solution for table `p` on `spans` x `points`."""
     keyed = {key: p[key] for key in KEYED}
     keyed.update(spans=spans, points=points, model=MODEL_VERSION)
     return json.dumps(keyed, sort_keys=True, separators=(",", ":"))
 
 
-def _compute(key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def compute(key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, k, w) solved for a canonical_key, bypassing both caches."""
     keyed = json.loads(key)
     return solve_static_catenary(keyed, keyed["spans"], keyed["points"])
 
@@ -227,7 +229,7 @@ def _compute(key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _arrays(key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     arrays = fe_static_cache.load(key)
     if arrays is None:
-        arrays = _compute(key)
+        arrays = compute(key)
         fe_static_cache.store(key, arrays)
     for a in arrays:
         a.flags.writeable = False  # shared between callers through the memory cache
@@ -258,7 +260,7 @@ def static_catenary(name_or_params: str | dict, *, spans: int = 5, points: int =
     for key in ("damping", "damping_factor"):  # the lumped plant's catenary damper: not static
         params.pop(key, None)
     p = normalise_params(params)
-    x, k, w = _arrays(_canonical_key(p, spans, points))
+    x, k, w = _arrays(canonical_key(p, spans, points))
     if design_force is not None:
         p[DESIGN_FORCE] = design_force
     p.update(spans=spans, points=points, model_version=MODEL_VERSION)

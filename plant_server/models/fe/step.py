@@ -79,6 +79,11 @@ class CoupledStepper:
         self._compiled_small = self._small_buffers() if self.kernel.compiled else None
         self.reset_state()
 
+    @property
+    def compiled_small(self) -> bool:
+        """Its small system (contact, droppers, stops) is solved in C (_fesmall.c)."""
+        return self._compiled_small is not None
+
     def _small_buffers(self) -> dict:
         """The compiled small system's fixed inputs and its state, output and work arrays."""
         m, nd, model = self.m, self.nd, self.model
@@ -113,7 +118,7 @@ class CoupledStepper:
             units = tuple((self.d + sign * chain.b * e_roll, 0.5 * ks) for sign in (1.0, -1.0))
         return tuple((dv, k, np.outer(dv, dv)) for dv, k in units)
 
-    def _stop_terms(self, sigma) -> tuple:
+    def stop_terms(self, sigma) -> tuple:
         return self._free_terms if sigma == self._no_stop else self._compute_stop_terms(sigma)
 
     def _compute_stop_terms(self, sigma) -> tuple:
@@ -126,11 +131,11 @@ class CoupledStepper:
         mat = mats[0] if len(mats) == 1 else (mats[0] + mats[1] if mats else 0.0)
         return mat, (loads[0] if len(loads) == 1 else loads[0] + loads[1])
 
-    def _stop_sides(self, q) -> tuple:
+    def stop_sides(self, q) -> tuple:
         ds = self.chain.ds
         return tuple(1 if (rel := float(dv @ q)) > ds else (-1 if rel < -ds else 0) for dv, _, _ in self.stops)
 
-    def _stop_force(self, q, sigma) -> float:
+    def stop_force(self, q, sigma) -> float:
         """Vertical force of the stops on the head (the sum over the units), N."""
         if sigma == self._no_stop:
             return 0.0
@@ -146,11 +151,11 @@ class CoupledStepper:
         return r
 
     # -- the small system ----------------------------------------------------------
-    def _solve_common(self, bq, r, u0, G, gi, gv, h0):
+    def solve_common(self, bq, r, u0, G, gi, gv, h0):
         """The small system in its common active set -- contact closed, every dropper taut, no
         stop engaged -- by the Schur complement on the pantograph block (Sp^-1 once per run):
         q = Sp^-1 (bq - r F), F from the contact row. None when the answer leaves that set (then
-        _solve_small iterates from it as always). The same equations as _solve_small's pass in
+        solve_small iterates from it as always). The same equations as solve_small's pass in
         that set, a few small products instead of assembling and factorising its matrix."""
         model, kc = self.model, self.kc
         gG = float(gv @ G[gi])
@@ -166,12 +171,12 @@ class CoupledStepper:
             gZ = gv @ self.side.Z[gi]
             if np.any(model.N0 + model.kd * ((u0[model.d_up] - u0[model.d_cw]) + gZ * F) < 0.0):
                 return None
-        if self.chain.ks and self._stop_sides(q) != self._no_stop:
+        if self.chain.ks and self.stop_sides(q) != self._no_stop:
             return None
         self.passes_max = max(self.passes_max, 1)
         return q, F, _NO_SLACK, _NO_C, 0.0
 
-    def _solve_small(self, side, Sp, bq, r, u0, G, gi, gv, h0):
+    def solve_small(self, side, Sp, bq, r, u0, G, gi, gv, h0):
         model, kc, m = self.model, self.kc, self.m
         kd = model.kd
         gG = float(gv @ G[gi])
@@ -186,7 +191,7 @@ class CoupledStepper:
             ns = s.size
             A = np.zeros((m + 1 + ns, m + 1 + ns))
             b = np.zeros(m + 1 + ns)
-            stop_mat, stop_load = self._stop_terms(sigma)
+            stop_mat, stop_load = self.stop_terms(sigma)
             A[:m, :m] = Sp + stop_mat
             A[:m, m] = r
             b[:m] = bq + stop_load
@@ -209,7 +214,7 @@ class CoupledStepper:
             if self.slack_on:
                 n_lin = N0 + kd * (BTu0 + gZ * F + side.BZ[:, s] @ c)
                 new_slack = n_lin < 0.0
-            new_sigma = self._stop_sides(q) if ks else self._no_stop
+            new_sigma = self.stop_sides(q) if ks else self._no_stop
             if new_on == on and new_sigma == sigma and np.array_equal(new_slack, slack):
                 break
             on, slack, sigma = new_on, new_slack, new_sigma
@@ -217,10 +222,10 @@ class CoupledStepper:
             self.unconverged += 1
         self.passes_max = max(self.passes_max, passes)
         self.on, self.slack, self.sigma = on, slack, sigma
-        return q, (F if on else 0.0), s, c, self._stop_force(q, sigma)
+        return q, (F if on else 0.0), s, c, self.stop_force(q, sigma)
 
     def _step_compiled(self, f_ext1, r, u0, G, gi, gv, h0) -> tuple:
-        """The pantograph's load, _solve_small's iteration and the pantograph's update in C
+        """The pantograph's load, solve_small's iteration and the pantograph's update in C
         (_fesmall.c), from the same state to the same state; (F, slack droppers, corrections)."""
         b = self._compiled_small
         b["on"][0] = self.on
@@ -254,7 +259,7 @@ class CoupledStepper:
         rhs[gi] = gv
         G = side.solve(rhs)
         self.on = True
-        q, F, s, c, f_stop = self._solve_small(side, self.Kp, f_ext, self.r_vec(y), np.zeros(model.n), G,
+        q, F, s, c, f_stop = self.solve_small(side, self.Kp, f_ext, self.r_vec(y), np.zeros(model.n), G,
                                                gi, gv, h0)
         self.u = G * F + side.Z[:, s] @ c
         self.q, self.F, self.f_stop = q, F, f_stop
@@ -275,9 +280,9 @@ class CoupledStepper:
         q, qd, qdd = self.q, self.qd, self.qdd
         bq = f_ext1 + self.Mp @ (a0 * q + a2 * qd + a3 * qdd) + self.Cp @ (a1 * q + a4 * qd + a5 * qdd)
         common = self.on and self.sigma == self._no_stop and not self.slack.any()
-        out = self._solve_common(bq, r, kern.u0, kern.G, gi, gv, h0) if common else None
+        out = self.solve_common(bq, r, kern.u0, kern.G, gi, gv, h0) if common else None
         if out is None:
-            out = self._solve_small(self.side, self.Sp, bq, r, kern.u0, kern.G, gi, gv, h0)
+            out = self.solve_small(self.side, self.Sp, bq, r, kern.u0, kern.G, gi, gv, h0)
         q1, F, s, c, f_stop = out
         kern.update(self.u, self.v, self.a, F, s, c, a0, a2, a3, w0, w1)
         qdd1 = a0 * (q1 - q) - a2 * qd - a3 * qdd

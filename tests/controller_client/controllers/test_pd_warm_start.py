@@ -24,15 +24,15 @@ def test_the_running_mean_starts_where_it_would_be():
     pd.reset(welcome_for(p))
     i = [n for n, _ in p.measurements].index("z_head")
     zs = np.array([r[1 + i] for r in hist])
-    truth = _filtered(zs, pd._a)
+    truth = _filtered(zs, pd.smoothing)
     k = len(hist) + 1
     pd.warm_start(k, hist[-2000:])  # the default: the last 2 s
     swing = np.ptp(zs[-1000:])  # how far the head moves over a span
-    assert abs(pd._ref - truth) < 0.05 * swing, (pd._ref, truth, swing)
+    assert abs(pd.reference - truth) < 0.05 * swing, (pd.reference, truth, swing)
     cold = make_controller("pd")
     cold.reset(welcome_for(p))
     cold.warm_start(k, hist[-10:])  # 10 rows: the mean is the head's position, off by its swing
-    assert abs(cold._ref - truth) > 5 * abs(pd._ref - truth)
+    assert abs(cold.reference - truth) > 5 * abs(pd.reference - truth)
 
 
 def test_no_history_starts_as_at_step_zero():
@@ -41,4 +41,4 @@ def test_no_history_starts_as_at_step_zero():
     pd.reset(welcome_for(p))
     pd.warm_start(0, [])
     y = p.reset()
-    assert np.isfinite(pd(0, y)).all() and pd._ref == y[[n for n, _ in p.measurements].index("z_head")]
+    assert np.isfinite(pd(0, y)).all() and pd.reference == y[[n for n, _ in p.measurements].index("z_head")]

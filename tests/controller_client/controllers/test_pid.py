@@ -127,12 +127,13 @@ def test_reference_from_model_or_first_samples():
     y = p.reset()
     fs = []
     for k in range(60):
+        if k < 50:
+            fs.append(y[w.measurement_index("contact_force")])  # the 50 samples it learns from
         u = c(k, y)
         if k < 49:
             assert u == [0.0]
-            fs.append(y[w.measurement_index("contact_force")])
         y = p.step(u)
-    assert c.f_ref == pytest.approx(np.mean(fs + [c._acc[-1]]))
+    assert c.f_ref == pytest.approx(np.mean(fs))
 
 
 @pytest.mark.parametrize("bandwidth_hz", [math.inf, 10.0])

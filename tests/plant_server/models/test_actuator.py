@@ -238,4 +238,4 @@ def test_air_spring_runs_are_deterministic_and_start_at_rest():
         y = plant.step([0.0])
     names = [n for n, _ in plant.measurements]
     assert y[names.index("actuator_force")] == 0.0  # passive: the air spring holds the preload
-    assert plant._fast_step is None  # the actuator states take the generic path
+    assert not plant.fast  # the actuator states take the generic path

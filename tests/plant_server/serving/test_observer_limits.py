@@ -5,6 +5,7 @@ is dropped at once; one admitted after the last step gets BYE. Nothing here asse
 is asserted holds on any machine (the run completes, is not blamed on the plant, the count of
 observers and of the plant's threads stays bounded)."""
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -204,11 +205,11 @@ def test_fifty_slow_observers_cost_the_run_nothing_but_their_own_feeds(tmp_path)
         ch = observe(ep, f"slow-{i}")
         if isinstance(ch, E.Rejected):
             return
-        sock = ch.conn._sock  # read 200 B every 0.2 s, as the finding's observers did
+        fd = ch.conn.fileno()  # read 200 B every 0.2 s, as the finding's observers did
         socks.append(ch)
         try:
             while not stop.is_set():
-                if not sock.recv(200):
+                if not os.read(fd, 200):
                     return
                 time.sleep(0.2)
         except OSError:

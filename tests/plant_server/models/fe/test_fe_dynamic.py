@@ -170,7 +170,7 @@ def test_the_coupled_step_equals_a_monolithic_solve_of_the_same_system():
         plant.step([30.0])
     st = plant.stepper
     x1 = plant.speed.position(plant.t + plant.dt)
-    f_ext = plant._forces(plant.t + plant.dt, 30.0)
+    f_ext = plant.forces(plant.t + plant.dt, 30.0)
     saved = (st.u.copy(), st.v.copy(), st.a.copy(), st.q.copy(), st.qd.copy(), st.qdd.copy())
     st.step(x1, 0.0, f_ext)
     slack_idx = np.flatnonzero(st.slack)
@@ -260,7 +260,7 @@ def test_the_control_force_acts_on_the_frame_within_the_limits():
     assert y["control_force"] == hi
     # statically, 20 N more at the frame is 20 N more at the contact (less the roof spring's share)
     st = plant.stepper
-    st.static(150.0, 0.0, plant._forces(0.0, 20.0))
+    st.static(150.0, 0.0, plant.forces(0.0, 20.0))
     assert st.F == pytest.approx(140.0 - plant.chain.stiffness[0] * st.q[0], rel=1e-9)
     # the roof spring (50 N/m) takes k2 times the frame's rise, about the wire's static uplift F / k(x)
     assert st.F == pytest.approx(140.0 - 50.0 * 140.0 / plant.model.k_at(150.0), rel=0.01)

@@ -14,7 +14,7 @@ from plant_server.models.fe.step import CoupledStepper
 from plant_server.plants.fe import make_fe_plant
 
 NEEDS_BUILD = shutil.which("cc") is not None or shutil.which("gcc") is not None
-NEEDS_COMPILED = pytest.mark.skipif(kernel._C is None, reason="plant_server.models.fe._fekernel was not built (no C compiler)")
+NEEDS_COMPILED = pytest.mark.skipif(kernel.IMPLEMENTATION != "compiled", reason="plant_server.models.fe._fekernel was not built (no C compiler)")
 
 
 def _plant(compiled=None):
@@ -31,8 +31,7 @@ def test_the_compiled_kernel_is_built_where_there_is_a_compiler():
     if os.environ.get("PANTOCOSIM_PURE_PYTHON") == "1":
         assert kernel.IMPLEMENTATION == "python"
         return
-    assert kernel._C is not None, "pip install -e . should have built plant_server.models.fe._fekernel (setup.py)"
-    assert kernel.IMPLEMENTATION == "compiled"
+    assert kernel.IMPLEMENTATION == "compiled", "pip install -e . should have built plant_server.models.fe._fekernel (setup.py)"
 
 
 @NEEDS_COMPILED
@@ -72,13 +71,13 @@ def test_predict_is_the_direct_solve_of_the_newmark_system(x):
     u0, G = st.side.solve(b), st.side.solve(rhs)
     assert np.max(np.abs(k.u0 - u0)) <= 1e-12 * np.max(np.abs(u0))
     assert np.max(np.abs(k.G - G)) <= 1e-12 * np.max(np.abs(G))
-    lo, hi = k._win
+    lo, hi = k.window
     assert hi - lo < m.n // 10, "G is computed on a window around the contact point"
 
 
 def test_the_common_active_set_path_is_the_general_small_system():
-    """_solve_common (Schur complement, contact closed, droppers taut, no stop) and
-    _solve_small's pass in that set solve the same equations."""
+    """solve_common (Schur complement, contact closed, droppers taut, no stop) and
+    solve_small's pass in that set solve the same equations."""
     p = _plant()
     st = p.stepper
     for _ in range(50):
@@ -89,10 +88,10 @@ def test_the_common_active_set_path_is_the_general_small_system():
     st.kernel.predict(st.u, st.v, st.a, gi, gv)
     a0, a1, a2, a3, a4, a5 = st.c
     q, qd, qdd = st.q, st.qd, st.qdd
-    bq = p._forces(p.t + p.dt, 0.0) + st.Mp @ (a0 * q + a2 * qd + a3 * qdd) + st.Cp @ (a1 * q + a4 * qd + a5 * qdd)
+    bq = p.forces(p.t + p.dt, 0.0) + st.Mp @ (a0 * q + a2 * qd + a3 * qdd) + st.Cp @ (a1 * q + a4 * qd + a5 * qdd)
     r = st.r_vec(0.1)
-    fast = st._solve_common(bq, r, st.kernel.u0, st.kernel.G, gi, gv, h0)
-    general = st._solve_small(st.side, st.Sp, bq, r, st.kernel.u0, st.kernel.G, gi, gv, h0)
+    fast = st.solve_common(bq, r, st.kernel.u0, st.kernel.G, gi, gv, h0)
+    general = st.solve_small(st.side, st.Sp, bq, r, st.kernel.u0, st.kernel.G, gi, gv, h0)
     assert fast is not None
     np.testing.assert_allclose(fast[0], general[0], rtol=1e-12, atol=1e-15)
     assert abs(fast[1] - general[1]) <= 1e-10 * abs(general[1])
@@ -113,7 +112,7 @@ def test_the_compiled_small_system_follows_the_python_one_through_the_stops():
         return p
 
     a, b = plant(True), plant(False)
-    assert a.stepper._compiled_small is not None and b.stepper._compiled_small is None
+    assert a.stepper.compiled_small and not b.stepper.compiled_small
     sides, worst_f, worst_stop = set(), 0.0, 0.0
     for k in range(1500):
         u = [400.0 if (k // 250) % 2 else -100.0]  # onto the stops and back, every 0.25 s

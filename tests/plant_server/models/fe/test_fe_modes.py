@@ -61,9 +61,9 @@ def test_the_catenary_band_ends_at_the_string_rule_and_starts_lower():
 
 def test_the_band_is_cached_on_disk(monkeypatch):
     first = modes.band("en50318", {"spans": 4})
-    key = modes._key(fe_catenary_params("en50318", {"spans": 4}))
+    key = modes.band_key(fe_catenary_params("en50318", {"spans": 4}))
     assert static_cache.cache_path(key, modes.CACHE_KIND).exists()
-    modes._band.cache_clear()
+    modes.clear_memory_cache()
 
     def no_solve(*a, **k):
         raise AssertionError("solved again despite the cache")

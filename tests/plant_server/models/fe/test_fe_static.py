@@ -187,21 +187,21 @@ def test_disk_cache_is_bit_identical_and_a_corrupt_file_is_recomputed(tmp_path, 
     assert len(files) == 2 and not list(tmp_path.glob("*.tmp"))
     files = files[1:]
 
-    real_compute = fe_static._compute
+    real_compute = fe_static.compute
     calls = []
 
     def must_not_run(key):
         raise AssertionError("recomputed although cached on disk")
 
     fe_static.clear_memory_cache()
-    monkeypatch.setattr(fe_static, "_compute", must_not_run)
+    monkeypatch.setattr(fe_static, "compute", must_not_run)
     again = static_catenary("SYT 15/15")
     for name in ("x", "k", "w"):
         assert getattr(again, name).tobytes() == getattr(first, name).tobytes()
 
     files[0].write_bytes(b"PK\x03\x04 this is not a valid npz file")
     fe_static.clear_memory_cache()
-    monkeypatch.setattr(fe_static, "_compute", lambda key: calls.append(key) or real_compute(key))
+    monkeypatch.setattr(fe_static, "compute", lambda key: calls.append(key) or real_compute(key))
     healed = static_catenary("SYT 15/15")
     assert len(calls) == 1
     assert healed.k.tobytes() == first.k.tobytes() and healed.w.tobytes() == first.w.tobytes()
@@ -211,8 +211,8 @@ def test_disk_cache_is_bit_identical_and_a_corrupt_file_is_recomputed(tmp_path, 
 
 def test_results_are_deterministic():
     table, _ = fe_static.resolve_presag(load_catenary_params("SYT 7.0/9.8"))
-    key = fe_static._canonical_key(fe_static.normalise_params(table), 5, 521)
-    a, b = fe_static._compute(key), fe_static._compute(key)
+    key = fe_static.canonical_key(fe_static.normalise_params(table), 5, 521)
+    a, b = fe_static.compute(key), fe_static.compute(key)
     for u, v in zip(a, b):
         assert u.tobytes() == v.tobytes()
 

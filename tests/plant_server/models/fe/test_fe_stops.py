@@ -64,7 +64,7 @@ def test_fe_and_lumped_plants_agree_on_the_stop_forces_of_a_rolling_head(x0, u, 
     chain = fe.chain
     st = fe.stepper
     y = stagger(x0, fe.model.mesh.span, fe.model.p["zigzag"])[0]
-    st.static(x0, y, fe._forces(fe.t0, u))
+    st.static(x0, y, fe.forces(fe.t0, u))
     s = static_equilibrium(lumped.t0, lumped.chain, lumped.catenary, lumped.speed, u)
     _, f_c, f_stop, *_ = evaluate(lumped.t0, s, u, lumped.chain, lumped.catenary, lumped.speed)
     F0 = chain.f_static
@@ -85,7 +85,7 @@ def test_one_units_stop_bounds_the_roll_that_a_centre_stop_would_leave_free():
     def static_head(overrides):
         plant = make_fe_plant(model="thesis-2mass", catenary="fe:SYT 15/15", catenary_params=SHORT,
                               speed_kmh=0.0, x0=130.0, overrides={**NO_ROOF_SPRING, **overrides})
-        plant.stepper.static(130.0, 0.3, plant._forces(0.0, 120.0))
+        plant.stepper.static(130.0, 0.3, plant.forces(0.0, 120.0))
         return plant.chain, plant.stepper
     chain, stopped = static_head({})
     _, free = static_head({"ks": 0.0})
@@ -112,7 +112,7 @@ def one_stop_on_the_stroke(stepper) -> None:
         (side,) = sigma
         return -ks * (float(d @ q) - side * ds) if side else 0.0
 
-    stepper._stop_terms, stepper._stop_sides, stepper._stop_force = stop_terms, stop_sides, stop_force
+    stepper.stop_terms, stepper.stop_sides, stepper.stop_force = stop_terms, stop_sides, stop_force
 
 
 def run_without_roll(model: str, one_stop: bool = False) -> np.ndarray:

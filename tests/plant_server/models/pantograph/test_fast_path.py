@@ -14,7 +14,7 @@ def generic_twin(plant):
     return PantographPlant(params=plant.params, chain=plant.chain, catenary=plant.catenary,
                            catenary_name=plant.catenary_name, speed=plant.speed, direction=plant.direction,
                            dt=plant.dt, substeps=plant.substeps, t0=plant.t0, x0=plant.x0, fast_path=False,
-                           bandwidth=copy.deepcopy(plant._bw))  # the actuator's own filter state
+                           bandwidth=copy.deepcopy(plant.bandwidth))  # the actuator's own filter state
 
 
 def bits(row):
@@ -32,7 +32,7 @@ def test_fast_path_is_bit_identical(model, actuator, substeps):
                       speed_kmh=320.0, actuator=actuator, substeps=substeps, x0=3.0, t0=0.25,
                       overrides={"ks": 1e5, "ds": 0.01})
     slow = generic_twin(fast)
-    assert fast._fast_step is not None and slow._fast_step is None
+    assert fast.fast and not slow.fast
     assert bits(fast.reset()) == bits(slow.reset())
     rng = random.Random(7)
     lost = stopped = 0
@@ -55,6 +55,6 @@ def test_fast_path_on_a_tabulated_catenary():
 
 
 def test_fast_path_not_used_where_it_does_not_apply():
-    assert make_plant(model="dsa380-3mass", speed_kmh=200.0)._fast_step is None
-    assert make_plant(model="thesis-3mass", speed_kmh=200.0)._fast_step is None
-    assert make_plant(model="thesis-2mass", speed_profile=[[0.0, 200.0]])._fast_step is None
+    assert not make_plant(model="dsa380-3mass", speed_kmh=200.0).fast
+    assert not make_plant(model="thesis-3mass", speed_kmh=200.0).fast
+    assert not make_plant(model="thesis-2mass", speed_profile=[[0.0, 200.0]]).fast
