@@ -6,7 +6,7 @@ transport to the text below (SPEC.md §2 is the wire side of it).
 
 Below the two contracts, the optional capabilities: small Protocols that some transports
 have and others do not. Code that can use one asks `isinstance(conn, LimitsRecv)`, never
-`hasattr`; tests/protocol/transports/test_capabilities.py lists which transport has which."""
+`hasattr`; tests/protocol/transports/test_conformance.py lists which transport has which."""
 from __future__ import annotations
 
 from typing import Callable, Protocol, Sequence, runtime_checkable
