@@ -92,7 +92,7 @@ class Entry:
         v = self.string(key, default)
         parts = PurePath(v).parts if v else ()
         if v and (PurePath(v).is_absolute() or PureWindowsPath(v).anchor or ".." in parts):
-            self.problems.append(f"{self._p(key)}: {v!r} leaves the working folder; a scenario's results go "
+            self.problems.append(f"{self.key_path(key)}: {v!r} leaves the working folder; a scenario's results go "
                                  "below it (e.g. \"results/{scenario}\"): give --out DIR for a folder elsewhere")
             return default
         return v
