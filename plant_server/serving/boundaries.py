@@ -1,8 +1,9 @@
 """The serving loop's step boundaries: what arrived between two steps (a new controller, a
-swap request) is applied there and only there, so the common step needs one check
-(`StepBoundaries.due`). The boundaries own the swaps not yet applied (the scenario's, an
-admin's, a takeover's) and the Timeline of who was active when; PlantServer (server.py)
-composes one and calls `apply(k)` when `due(k)` says so.
+swap request) is applied there and only there, so the common step needs one check (the
+roster's inbox, then `pending`: both empty almost always). The boundaries own the swaps not
+yet applied (the scenario's, an admin's, a takeover's) and the Timeline of who was active
+when; PlantServer (server.py) composes one and calls `apply(k)` when there is something to
+apply.
 """
 from __future__ import annotations
 
@@ -34,13 +35,9 @@ class StepBoundaries:
         self.pending: list[SwapRequest] = [
             SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
 
-    def due(self, k: int) -> bool:
-        """Something to apply before step k: an arrival, a request, or a swap whose step came."""
-        return bool(self.roster.inbox) or (bool(self.pending) and self._swap_due(k))
-
     def apply(self, k: int) -> None:
         self._drain(k)
-        while self.pending and self._swap_due(k):
+        while self.pending and self.swap_due(k):
             req = self.pending[0]
             if req.to not in self.roster.peers and req.scheduled:
                 self._await_controller(req, k)
@@ -55,7 +52,8 @@ class StepBoundaries:
             req.finish(SwapResult(False, req.to, req.at_step, None, f"the run ended at step {k}"))
         self.pending.clear()
 
-    def _swap_due(self, k: int) -> bool:
+    def swap_due(self, k: int) -> bool:
+        """The first pending swap is for step k or before (call it only with swaps pending)."""
         first = self.pending[0]
         return first.at_step is None or first.at_step <= k
 

@@ -181,7 +181,7 @@ class PlantServer:
             self._k = k
             if self.stop_reason is not None:
                 self._stop(k)
-            if boundaries.due(k):
+            if roster.inbox or (boundaries.pending and boundaries.swap_due(k)):
                 boundaries.apply(k)
             if pacer is not None and pacer.overran(pacer.wait(k)):
                 self._overrun(k, pacer)
