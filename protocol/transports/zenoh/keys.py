@@ -31,6 +31,7 @@ LABEL = b"pantocosim zenoh v3\0"
 TAG = 16          # bytes of the announce tag and of the confirmation
 SEQ = 8           # bytes of the sequence number in front of every sample
 OVERHEAD = SEQ + 1 + 16  # sequence number, kind, GCM tag
+_NONCE_PAD = bytes(12 - SEQ)  # a GCM nonce is 12 bytes: zeros, then the sequence number
 
 
 def _transcript(prefix: str, cid: str, client_x: bytes, server_x: bytes = b"") -> bytes:
@@ -83,7 +84,7 @@ class Ephemeral:
 def seal(aead: AESGCM, seq: int, kind: bytes, payload: bytes) -> bytes:
     """One sample: its number in clear, then kind and payload encrypted and authenticated."""
     n = seq.to_bytes(SEQ, "big")
-    return n + aead.encrypt(b"\0\0\0\0" + n, kind + payload, None)
+    return n + aead.encrypt(_NONCE_PAD + n, kind + payload, None)
 
 
 def opened(aead: AESGCM, sample: bytes, want_seq: int) -> tuple[int, bytes, bytes] | None:
@@ -91,14 +92,15 @@ def opened(aead: AESGCM, sample: bytes, want_seq: int) -> tuple[int, bytes, byte
     (forged, foreign, damaged, or a replay: numbered before `want_seq`, not even decrypted)."""
     if len(sample) < OVERHEAD:
         return None
-    n = sample[:SEQ]
-    if int.from_bytes(n, "big") < want_seq:
+    seq = int.from_bytes(sample[:SEQ], "big")
+    if seq < want_seq:
         return None
+    view = memoryview(sample)  # decrypt in place of the sample: no copy of the ciphertext
     try:
-        plain = aead.decrypt(b"\0\0\0\0" + n, sample[SEQ:], None)
+        plain = aead.decrypt(_NONCE_PAD + sample[:SEQ], view[SEQ:], None)
     except InvalidTag:
         return None
-    return int.from_bytes(n, "big"), plain[:1], plain[1:]
+    return seq, plain[:1], plain[1:]
 
 
 def zenoh_login(token: bytes) -> tuple[str, str]:

@@ -21,6 +21,11 @@ LAST, CLOSE, MORE = b"d", b"c", b"m"  # kinds of sealed samples: a whole message
                                       # the in-band close, a piece with more to come
 
 
+def _is_wake(s) -> bool:
+    a = s.attachment  # read only for short samples: a sealed one never has an attachment
+    return a is not None and a.to_bytes() == WAKE
+
+
 class ZenohConnection:
     """One client <-> server conversation: a subscriber on the incoming key, an express
     publisher on the outgoing one, a liveliness token, and a watch on the peer's token."""
@@ -89,8 +94,10 @@ class ZenohConnection:
             if pub is None:
                 raise PeerClosed("connection closed", peer=self.peer)
             try:
-                if n <= CHUNK:
-                    self._put(pub, payload, LAST)
+                if n <= CHUNK:  # a lockstep message: _put inlined (this runs twice per step)
+                    seq = self._tx_seq
+                    pub.put(seal(self._tx, seq, LAST, payload))
+                    self._tx_seq = seq + 1
                 else:
                     view = memoryview(payload)
                     last = (n - 1) // CHUNK * CHUNK
@@ -108,9 +115,9 @@ class ZenohConnection:
     def _open(self, s) -> tuple[bytes, bytes | None]:
         """(kind, payload) of sample `s` if it is this connection's next one; (b"", None) if it
         does not open (dropped, counted); (WAKE, None) for the watchdog's wake."""
-        if s.attachment is not None:  # only the session-local wake has one
-            return (WAKE, None) if s.attachment.to_bytes() == WAKE else (b"", self._forged())
         raw = s.payload.to_bytes()
+        if len(raw) < OVERHEAD:  # too short to be sealed: the session-local wake (empty), or junk
+            return (WAKE, None) if not raw and _is_wake(s) else (b"", self._forged())
         got = opened(self._rx, raw, self._rx_seq) if len(raw) <= CHUNK + OVERHEAD else None
         if got is None:
             return b"", self._forged()
@@ -119,7 +126,7 @@ class ZenohConnection:
             self._gone = (f"{seq - self._rx_seq} samples of this connection were lost (the reader fell "
                           f"more than {self._ring} samples behind, or a flood on its key pushed them out)")
             raise PeerClosed(self._gone, peer=self.peer)
-        self._rx_seq += 1
+        self._rx_seq = seq + 1
         return kind, data
 
     def _forged(self) -> None:
