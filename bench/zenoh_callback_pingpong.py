@@ -34,8 +34,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from protocol.transports.zenoh.config import (CONFIG_ENV, LOW_LATENCY_RUNTIME, NOTES_RUNTIME, _free_port,
-                                              _z, make_config)  # noqa: E402
+from protocol.transports.zenoh.config import (CONFIG_ENV, LOW_LATENCY_RUNTIME, NOTES_RUNTIME, free_port,
+                                              zenoh_api, make_config)  # noqa: E402
 
 RUNTIMES = {"shipped": LOW_LATENCY_RUNTIME, "notes": NOTES_RUNTIME}
 WARMUP = 200
@@ -47,7 +47,7 @@ def pct(values, p):
 
 
 def _pub(zs, key):
-    z = _z()
+    z = zenoh_api()
     return zs.declare_publisher(key, express=True, congestion_control=z.CongestionControl.BLOCK)
 
 
@@ -85,7 +85,7 @@ def _next(sub, poll: bool):
 
 
 def responder(mode: str, indirect: bool, port: int, n: int, size: int, lowlat: bool) -> None:
-    z = _z()
+    z = zenoh_api()
     zs = z.open(make_config(connect=[f"tcp/127.0.0.1:{port}"], low_latency=lowlat))
     pub = _pub(zs, "bench/c2s")
     reply = b"c" * size
@@ -124,8 +124,8 @@ def responder(mode: str, indirect: bool, port: int, n: int, size: int, lowlat: b
 
 
 def initiator(mode: str, indirect: bool, n: int, size: int, lowlat: bool) -> list[float]:
-    z = _z()
-    port = _free_port("127.0.0.1")
+    z = zenoh_api()
+    port = free_port("127.0.0.1")
     zs = z.open(make_config(listen=[f"tcp/127.0.0.1:{port}"], low_latency=lowlat))
     pub = _pub(zs, "bench/s2c")
     ping, clock, times = b"s" * size, time.perf_counter, []

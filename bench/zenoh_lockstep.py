@@ -34,7 +34,7 @@ from lockstep import pct, plant_cost  # noqa: E402
 
 from plant_server.launch import pin_to_one_cpu  # noqa: E402
 from plant_server.config.scenario import load_scenario  # noqa: E402
-from protocol.transports.zenoh.config import CONFIG_ENV, NOTES_RUNTIME, _free_port, _z, make_config  # noqa: E402
+from protocol.transports.zenoh.config import CONFIG_ENV, NOTES_RUNTIME, free_port, zenoh_api, make_config  # noqa: E402
 
 ZENOH_DEFAULT_TRANSPORT = """{
   mode: "peer",
@@ -99,7 +99,7 @@ class _Rx:
     """One receive strategy on a subscriber; recv(timeout) -> bytes."""
 
     def __init__(self, zs, key: str, how: str):
-        z = _z()
+        z = zenoh_api()
         self.how = how
         if how == "callback":
             self.q, self.c = deque(), threading.Condition()
@@ -158,7 +158,7 @@ def _pp_conf(listen, connect):
 
 
 def _pp_echo(how: str, port: int, n: int) -> None:
-    z = _z()
+    z = zenoh_api()
     zs = z.open(_pp_conf([], [f"tcp/127.0.0.1:{port}"]))
     rx = _Rx(zs, "bench/s2c", how)
     pub = zs.declare_publisher("bench/c2s", express=True, congestion_control=z.CongestionControl.BLOCK)
@@ -174,8 +174,8 @@ def _pp_echo(how: str, port: int, n: int) -> None:
 
 
 def pingpong(how: str, n: int) -> list[float]:
-    z = _z()
-    port = _free_port("127.0.0.1")
+    z = zenoh_api()
+    port = free_port("127.0.0.1")
     zs = z.open(_pp_conf([f"tcp/127.0.0.1:{port}"], []))
     rx = _Rx(zs, "bench/c2s", how)
     pub = zs.declare_publisher("bench/s2c", express=True, congestion_control=z.CongestionControl.BLOCK)

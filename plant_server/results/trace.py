@@ -8,9 +8,9 @@ NUL bytes after a power loss); that line is *not* a complete row and is ignored.
 Every newline-terminated row must be well formed, otherwise :func:`read_trace`
 raises ``ValueError`` naming the file and the line.
 
-Parsing is one ``numpy.loadtxt`` call on the text (numpy's C parser), about
-6 s for 1e6 rows x 12 columns; pass ``columns=`` to convert only the columns
-you need.
+Parsing is ``numpy.loadtxt`` (numpy's C parser) on a few MB of rows at a time, about
+6 s for 1e6 rows x 12 columns; what stays in memory is the columns' arrays (8 bytes a
+value), so pass ``columns=`` to convert only the columns you need.
 """
 from __future__ import annotations
 
@@ -134,35 +134,13 @@ def _find_bad_line(path: str, lines: list[str], first_line_no: int, header: list
 
 
 
-def read_trace(path: str | os.PathLike, columns: Iterable[str] | None = None) -> Trace:
-    """Read ``trace.csv`` (complete rows only).
+_CHUNK_BYTES = 1 << 22  # rows parsed at a time (~4 MB of text): memory is the arrays, not the text
 
-    ``columns``: optional names (without units) to convert; the others are skipped
-    (``k`` and ``t`` are always read). Names asked for but absent are ignored, so a
-    caller can ask for optional columns and test ``name in trace``.
-    Raises ``ValueError`` (with the file and line) for a malformed file.
-    """
-    path = os.fspath(path)
-    with open(path, "rb") as fh:
-        data = fh.read()
 
-    if data.startswith(b"\xef\xbb\xbf"):
-        data = data[3:]
-        bom = 3
-    else:
-        bom = 0
-    stripped = data.rstrip(b"\x00")
-    nul_tail = len(stripped) != len(data)
-    data = stripped
-
-    if not data.strip():
-        raise ValueError(f"{path}:1: empty trace file (no header line)")
-    hdr_end = data.find(b"\n")
-    if hdr_end < 0:
-        raise ValueError(f"{path}:1: the header line is incomplete (no newline); "
-                         "the run stopped before writing its first row")
+def _header(path: str, line: bytes) -> tuple[list[str], list[str], dict[str, str]]:
+    """(fields, names, units) of the header line (without its newline)."""
     try:
-        header_text = data[:hdr_end].decode("utf-8").rstrip("\r")
+        header_text = line.decode("utf-8").rstrip("\r")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}:1: header is not UTF-8 text ({exc})") from None
     header = [h.strip() for h in header_text.split(",")]
@@ -178,50 +156,109 @@ def read_trace(path: str | os.PathLike, columns: Iterable[str] | None = None) ->
             raise ValueError(f"{path}:1: column name {name!r} appears twice in the header")
         names.append(name)
         units[name] = unit
+    return header, names, units
 
-    last_nl = data.rfind(b"\n")
-    body = data[hdr_end + 1:last_nl + 1]
-    tail = data[last_nl + 1:]
-    truncated = bool(tail.strip()) or nul_tail
-    complete_nbytes = bom + last_nl + 1
 
-    wanted = set(names) if columns is None else set(columns) | {"k", "t"}
-    text_cols = [i for i, n in enumerate(names) if n in TEXT_COLUMNS and n in wanted]
-    if columns is None and not text_cols:
-        usecols = None
-        keep = names
-    else:
-        usecols = [i for i, n in enumerate(names) if n in wanted and n not in TEXT_COLUMNS]
-        keep = [names[i] for i in usecols]
+def _complete_lines(fh, first: bytes) -> Iterator[tuple[list[bytes], bytes]]:
+    """(newline-terminated lines, b"") per ~_CHUNK_BYTES of the file, then ([], tail): the tail
+    is what follows the last newline (a row cut by a crash), b"" when the file ends with one."""
+    carry = first
+    while True:
+        block = fh.readlines(_CHUNK_BYTES)
+        if carry:
+            block.insert(0, carry)
+            carry = b""
+        if not block:
+            yield [], b""
+            return
+        if not block[-1].endswith(b"\n"):  # only at the end of the file
+            yield block[:-1], b""
+            yield [], block[-1]
+            return
+        yield block, b""
 
+
+def _parse_rows(path: str, lines: list[bytes], lineno: int, header: list[str], usecols, n_names: int):
+    """The float64 rows (ndmin 2) of complete lines that start at line `lineno`."""
+    raw = b"".join(lines)
     try:
-        text = body.decode("utf-8")
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        lineno = _line_number_of_offset(data, hdr_end + 1 + exc.start)
-        raise ValueError(f"{path}:{lineno}: not UTF-8 text") from None
+        raise ValueError(f"{path}:{lineno - 1 + _line_number_of_offset(raw, exc.start)}: not UTF-8 text") from None
+    if not text.strip():
+        return None, text
+    try:
+        arr = np.loadtxt(io.StringIO(text), delimiter=",", dtype=np.float64, ndmin=2, usecols=usecols,
+                         comments=None)
+    except ValueError:
+        arr = None
+    if arr is not None and usecols is None and arr.shape[1] != n_names:
+        arr = None
+    if arr is not None and text.count(",") != arr.shape[0] * (n_names - 1):
+        arr = None  # some row has a different number of fields (usecols hides it)
+    if arr is None:
+        raise ValueError(_find_bad_line(path, text.split("\n"), lineno, header, usecols))
+    return arr, text
 
-    if text.strip():
-        try:
-            arr = np.loadtxt(io.StringIO(text), delimiter=",", dtype=np.float64,
-                             ndmin=2, usecols=usecols, comments=None)
-        except ValueError:
-            arr = None
-        if arr is not None and usecols is None and arr.shape[1] != len(names):
-            arr = None
-        if arr is not None and text.count(",") != arr.shape[0] * (len(names) - 1):
-            arr = None  # some row has a different number of fields (usecols hides it)
-        if arr is None:
-            msg = _find_bad_line(path, text.split("\n"), 2, header, usecols)
-            raise ValueError(msg)
-    else:
-        arr = np.empty((0, len(keep)), dtype=np.float64)
 
-    cols = {name: np.ascontiguousarray(arr[:, j]) for j, name in enumerate(keep)}
-    for i in text_cols:  # e.g. the active controller's name: kept as strings
-        cols[names[i]] = np.array([line.split(",")[i] for line in text.split("\n") if line.strip()])
+def read_trace(path: str | os.PathLike, columns: Iterable[str] | None = None) -> Trace:
+    """Read ``trace.csv`` (complete rows only).
+
+    ``columns``: optional names (without units) to convert; the others are skipped
+    (``k`` and ``t`` are always read). Names asked for but absent are ignored, so a
+    caller can ask for optional columns and test ``name in trace``.
+    Raises ``ValueError`` (with the file and line) for a malformed file.
+
+    The rows are parsed a few MB at a time: what is held is the arrays of the columns
+    asked for (8 bytes a value), never the file's text, so a run of 10^7 steps can be read.
+    """
+    path = os.fspath(path)
+    with open(path, "rb") as fh:
+        first = fh.readline()
+        bom = 3 if first.startswith(b"\xef\xbb\xbf") else 0
+        if not first[bom:].rstrip(b"\x00").strip() and not fh.peek(1):
+            raise ValueError(f"{path}:1: empty trace file (no header line)")
+        if not first.endswith(b"\n"):
+            if not first[bom:].rstrip(b"\x00").strip():
+                raise ValueError(f"{path}:1: empty trace file (no header line)")
+            raise ValueError(f"{path}:1: the header line is incomplete (no newline); "
+                             "the run stopped before writing its first row")
+        header, names, units = _header(path, first[bom:-1])
+
+        wanted = set(names) if columns is None else set(columns) | {"k", "t"}
+        text_cols = [i for i, n in enumerate(names) if n in TEXT_COLUMNS and n in wanted]
+        if columns is None and not text_cols:
+            usecols = None
+            keep = names
+        else:
+            usecols = [i for i, n in enumerate(names) if n in wanted and n not in TEXT_COLUMNS]
+            keep = [names[i] for i in usecols]
+
+        pieces: list[np.ndarray] = []  # per chunk: its rows of the columns kept
+        texts: dict[int, list[np.ndarray]] = {i: [] for i in text_cols}
+        complete_nbytes, lineno, tail = len(first), 2, b""
+        for lines, tail in _complete_lines(fh, b""):
+            if not lines:
+                continue
+            arr, text = _parse_rows(path, lines, lineno, header, usecols, len(names))
+            complete_nbytes += sum(map(len, lines))
+            lineno += len(lines)
+            if arr is None:
+                continue
+            pieces.append(arr)
+            for i in text_cols:  # e.g. the active controller's name: kept as strings
+                texts[i].append(np.array([line.split(",")[i] for line in text.split("\n") if line.strip()]))
+    truncated = bool(tail.rstrip(b"\x00").strip()) or tail.endswith(b"\x00")
+
+    n_rows = sum(int(p.shape[0]) for p in pieces)
+    cols = {}
+    for j, name in enumerate(keep):  # one column at a time: the pieces go as it is built
+        cols[name] = np.concatenate([p[:, j] for p in pieces]) if pieces else np.empty(0, dtype=np.float64)
+    del pieces
+    for i in text_cols:
+        cols[names[i]] = np.concatenate(texts.pop(i)) if n_rows else np.array([], dtype=str)
         keep = keep + [names[i]]
         usecols = (usecols or []) + [i]
-    n_rows = int(arr.shape[0])
     last_k: int | None = None
     if n_rows and "k" in cols:
         kv = float(cols["k"][-1])

@@ -40,6 +40,6 @@ def connect(endpoint: str | Endpoint, timeout: float, *, max_frame: int = DEFAUL
         from .memory import connect as memory_connect
         return memory_connect(ep, timeout)
     if ep.kind == "zenoh":
-        from .zenoh.listener import connect as zenoh_connect
+        from .zenoh.client import connect as zenoh_connect
         return zenoh_connect(ep, timeout, max_frame=max_frame, token=token, **options)
     raise ConfigError(f"no transport for {ep}")

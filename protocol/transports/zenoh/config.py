@@ -1,5 +1,6 @@
 """The Zenoh config of one side (defaults, or a JSON5 file), the process-wide runtime
-settings, and the small helpers around them. Part of the zenoh transport (listener.py)."""
+settings, the user dictionary a listener checks logins against, and the small helpers
+around them. Part of the zenoh transport (the package docstring describes the protocol)."""
 from __future__ import annotations
 
 import os
@@ -8,6 +9,7 @@ import socket
 from pathlib import Path
 
 from protocol.errors import ConfigError
+from protocol.transports.zenoh.keys import zenoh_login
 
 # Every runtime task on one app worker thread: fewer threads to hand a message between on
 # one CPU. Measured (docs/zenoh.md) against the notes' "(rx: (worker_threads: 1), acc:
@@ -27,7 +29,7 @@ ZENOH_LOGIN_ENV = "PANTOCOSIM_ZENOH_LOGIN"
 _zenoh = None
 
 
-def _z():
+def zenoh_api():
     """Import zenoh lazily (tcp and memory runs never pay for it)."""
     global _zenoh
     if _zenoh is None:
@@ -39,11 +41,11 @@ def _z():
     return _zenoh
 
 
-def _locator(host: str, port: int) -> str:
+def locator(host: str, port: int) -> str:
     return f"tcp/[{host}]:{port}" if ":" in host else f"tcp/{host}:{port}"
 
 
-def _free_port(host: str) -> int:
+def free_port(host: str) -> int:
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
@@ -58,7 +60,7 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
     authentication when given: `login` (user, password) to present, `users` the dictionary
     file a listener checks them against. With a file: the file as written (its own
     authentication, TLS...), plus our locator where the file names none for that side."""
-    z = _z()
+    z = zenoh_api()
     if config_file is not None:
         path = Path(config_file)
         if not path.is_file():
@@ -66,7 +68,7 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
         try:
             conf = z.Config.from_file(str(path))
         except Exception as e:  # zenoh.ZError with the parser's message
-            raise ConfigError(f"zenoh config {path}: {_tidy(e)}") from None
+            raise ConfigError(f"zenoh config {path}: {tidy_error(e)}") from None
         if listen is not None and isinstance(_get(conf, "listen/endpoints"), dict):  # unset: per-mode defaults
             _set(conf, "listen/endpoints", listen)
         if connect is not None:
@@ -98,6 +100,18 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
     if users is not None:
         _set(conf, "transport/auth/usrpwd/dictionary_file", str(users))
     return conf
+
+
+def users_file(tokens) -> tuple:
+    """(its private directory, path): Zenoh's user/password dictionary of the logins the
+    tokens give (keys.zenoh_login), readable by us only; remove it once the session is open."""
+    import tempfile
+    folder = tempfile.TemporaryDirectory(prefix="pantocosim-zenoh-")  # mode 0700
+    path = Path(folder.name) / "users.txt"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.writelines(f"{user}:{password}\n" for user, password in map(zenoh_login, tokens))
+    return folder, path
 
 
 _MODES = ("router", "peer", "client")
@@ -134,7 +148,7 @@ def link_targets(conf, source=None) -> tuple[list[str], list[str]]:
     return listens, connects
 
 
-def _tidy(e: Exception) -> str:
+def tidy_error(e: Exception) -> str:
     """A zenoh error without the Rust source locations it carries."""
     return re.sub(r"\s+at /\S+?\.rs:\d+\.?", "", str(e)).strip()
 

@@ -4,15 +4,15 @@ sample sealed with the connection's keys (keys.py): what does not open is droppe
 counted (`forged`). On the plant's side the incoming samples wait in a bounded ring, never
 in a blocking queue: a subscriber nobody reads (an observer's, a standby's) or a flood of junk
 must never stall Zenoh's receive task, which the plant's whole session shares. Part of the zenoh transport
-(listener.py, whose docstring describes the protocol)."""
+(whose package docstring describes the protocol)."""
 from __future__ import annotations
 
 import threading
 import time
 from protocol.errors import FrameTooLarge, LocalProtocolError, MalformedMessage, PeerClosed, PeerTimeout
-from protocol.transports.zenoh.config import _z
+from protocol.transports.zenoh.config import zenoh_api
 from protocol.transports.zenoh.keys import OVERHEAD, Keys, opened, seal
-from protocol.transports.zenoh.session import _Session
+from protocol.transports.zenoh.session import ZenohSession
 
 CHUNK = 16 * 1024       # largest sample we publish; larger payloads go in pieces
 WAKE = b"w"             # attachment of the session-local wake sample (never sealed, never sent out)
@@ -30,9 +30,9 @@ class ZenohConnection:
     """One client <-> server conversation: a subscriber on the incoming key, an express
     publisher on the outgoing one, a liveliness token, and a watch on the peer's token."""
 
-    def __init__(self, session: _Session, *, in_key: str, out_key: str, token_key: str, peer: str,
+    def __init__(self, session: ZenohSession, *, in_key: str, out_key: str, token_key: str, peer: str,
                  max_frame: int, owns_session: bool, on_close=None):
-        z = _z()
+        z = zenoh_api()
         self._on_close = on_close
         self._s = session
         self._owns = owns_session
@@ -42,11 +42,12 @@ class ZenohConnection:
         self._tx_seq = 0
         self._rx_seq = 0
         self.forged = 0  # samples dropped because they did not open with the key
-        self._client_x = self._server_x = b""  # the public values the keys came from (listener side)
+        self.client_x = self.server_x = b""  # the X25519 public values the keys came from
+        self.confirm = b""  # the keys' confirmation (what the listener's reply carries)
         self.peer = peer
         self._max_frame = max_frame
-        self._deadline: float | None = None  # of the recv() waiting now, for the watchdog
-        self._woken_for: float | None = None  # the deadline the watchdog last woke us for
+        self.recv_deadline: float | None = None  # of the recv() waiting now, for the watchdog
+        self.woken_for: float | None = None  # the deadline the watchdog last woke us for
         self._gone: str | None = None   # why the peer is gone (liveliness), set from a zenoh thread
         self._parts: list[bytes] | None = None  # pieces of a message above CHUNK, until its last
         self.closed = False
@@ -65,19 +66,52 @@ class ZenohConnection:
         self._watch = None
         session.track(self)
 
-    def use_keys(self, keys: Keys) -> None:
+    @property
+    def session(self) -> ZenohSession:
+        """The Zenoh session this connection lives in (its own on a client's side)."""
+        return self._s
+
+    @property
+    def in_key(self) -> str:
+        """The key expression this connection receives on."""
+        return self._in_key
+
+    def use_keys(self, keys: Keys, client_x: bytes, server_x: bytes) -> None:
+        """Seal and open with the keys agreed from the public values client_x and server_x."""
         self._tx, self._rx = (keys.c2s, keys.s2c) if self._client_side else (keys.s2c, keys.c2s)
+        self.client_x, self.server_x, self.confirm = client_x, server_x, keys.confirm
 
     # --- the peer ----------------------------------------------------------------
 
-    def _peer_gone(self, why: str) -> None:
+    def peer_subscribed(self) -> bool:
+        """Whether the peer's subscriber to what we send is visible (nothing sent is lost)."""
+        pub = self._pub
+        return pub is not None and pub.matching_status.matching
+
+    def watch_peer_token(self, key_expr: str, on_sample) -> None:
+        """Call on_sample(sample) (on a zenoh thread) for each change of the peer's liveliness
+        token at key_expr, the current one included; undeclared when the connection closes."""
+        z = zenoh_api()
+        self._watch = self._s.z.liveliness().declare_subscriber(
+            key_expr, z.handlers.Callback(on_sample, indirect=False), history=True)
+
+    def peer_gone(self, why: str) -> None:
+        """The peer is gone (its liveliness token disappeared): wake a recv() to say so."""
         if self._gone is None and not self.closed:
             self._gone = why
             self._s.poke(self)
 
-    def _wake(self) -> None:
+    def refuse(self) -> None:
+        """Close without the in-band close sample: a half-made connection the listener gives
+        up on, whose client may announce again and must find its s2c clean."""
+        self._gone = "refused"
+        self.close()
+
+    def wake(self) -> None:
+        """Publish the session-local wake sample into our own subscription (the watchdog's
+        way to end a blocked recv(): it then checks its deadline, closed and gone)."""
         try:
-            self._s.z.put(self._in_key, b"", attachment=WAKE, allowed_destination=_z().Locality.SESSION_LOCAL)
+            self._s.z.put(self._in_key, b"", attachment=WAKE, allowed_destination=zenoh_api().Locality.SESSION_LOCAL)
         except Exception:
             pass  # the session is closing: recv() is being unblocked anyway
 
@@ -158,7 +192,7 @@ class ZenohConnection:
                     deadline = now + timeout
                 if now >= deadline:
                     raise PeerTimeout(self._timeout_message(timeout), peer=self.peer)
-                self._deadline = deadline
+                self.recv_deadline = deadline
                 if deadline < self._s.next_check:
                     self._s.poke()
                 try:
@@ -166,7 +200,7 @@ class ZenohConnection:
                 except Exception:
                     raise PeerClosed("the zenoh session was closed", peer=self.peer) from None
                 finally:
-                    self._deadline = None
+                    self.recv_deadline = None
             tag, data = self._open(s)
             if tag == LAST:  # a whole message, or the last piece of one
                 parts = self._parts
@@ -250,7 +284,7 @@ class ZenohConnection:
             finally:
                 self._rx_lock.release()
         else:
-            self._wake()  # a recv() on another thread: it wakes, sees closed, cleans up
+            self.wake()  # a recv() on another thread: it wakes, sees closed, cleans up
         self._s.untrack(self)
         if self._on_close is not None:
             self._on_close()

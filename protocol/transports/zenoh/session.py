@@ -1,5 +1,6 @@
 """One Zenoh session and its watchdog thread (recv deadlines, liveliness wake-ups), and
-the exit hook that closes sessions left open. Part of the zenoh transport (listener.py)."""
+the exit hook that closes sessions left open. Part of the zenoh transport (the package docstring
+describes the protocol)."""
 from __future__ import annotations
 
 import atexit
@@ -9,37 +10,37 @@ import weakref
 from typing import Protocol
 
 from protocol.errors import ConnectError
-from protocol.transports.zenoh.config import _tidy, _z
+from protocol.transports.zenoh.config import tidy_error, zenoh_api
 
 
-class _Watched(Protocol):
+class Watched(Protocol):
     """What the watchdog reads and calls on a connection it tracks (link.ZenohConnection)."""
 
-    _deadline: float | None
-    _woken_for: float | None
+    recv_deadline: float | None  # of the recv() waiting now, None when none waits
+    woken_for: float | None      # the deadline the watchdog last woke it for
 
-    def _wake(self) -> None: ...
+    def wake(self) -> None: ...
 
     def close(self) -> None: ...
 
 
-_sessions: "weakref.WeakSet[_Session]" = weakref.WeakSet()
+_sessions: "weakref.WeakSet[ZenohSession]" = weakref.WeakSet()
 
 
-class _Session:
+class ZenohSession:
     """A zenoh.Session plus the watchdog thread that enforces recv deadlines and turns
     liveliness losses into wake-ups. Shared by a listener's connections; a client has one
     per connection."""
 
     def __init__(self, conf, what: str):
         try:
-            self.z = _z().open(conf)
+            self.z = zenoh_api().open(conf)
         except Exception as e:
-            raise ConnectError(f"{what}: {_tidy(e)}") from None
+            raise ConnectError(f"{what}: {tidy_error(e)}") from None
         self.zid = str(self.z.zid())
         self._cond = threading.Condition(threading.Lock())
-        self._conns: set[_Watched] = set()
-        self._wake: list[_Watched] = []
+        self._conns: set[Watched] = set()
+        self._wake: list[Watched] = []
         self._stopped = False
         self.next_check = float("inf")  # when the watchdog will look next (read lock-free)
         self._thread = threading.Thread(target=self._watch, name="pantocosim-zenoh-watchdog", daemon=True)
@@ -57,11 +58,11 @@ class _Session:
                 due, nxt = self._wake, float("inf")
                 self._wake = []
                 for c in self._conns:
-                    d = c._deadline
-                    if d is None or d == c._woken_for:  # not waiting, or already woken for it
+                    d = c.recv_deadline
+                    if d is None or d == c.woken_for:  # not waiting, or already woken for it
                         continue
                     if d <= now:
-                        c._woken_for = d
+                        c.woken_for = d
                         due.append(c)
                     elif d < nxt:
                         nxt = d
@@ -69,26 +70,30 @@ class _Session:
                     cond.release()
                     try:
                         for c in due:
-                            c._wake()
+                            c.wake()
                     finally:
                         cond.acquire()
                     continue  # rescan: time has passed
                 self.next_check = nxt
                 cond.wait(None if nxt == float("inf") else nxt - now)
 
-    def poke(self, conn: "_Watched | None" = None) -> None:
+    def poke(self, conn: "Watched | None" = None) -> None:
         with self._cond:
             if conn is not None:
                 self._wake.append(conn)
             self._cond.notify()
 
-    def track(self, conn: "_Watched") -> None:
+    def track(self, conn: "Watched") -> None:
         with self._cond:
             self._conns.add(conn)
 
-    def untrack(self, conn: "_Watched") -> None:
+    def untrack(self, conn: "Watched") -> None:
         with self._cond:
             self._conns.discard(conn)
+
+    @property
+    def closed(self) -> bool:
+        return self._stopped
 
     def close(self) -> None:
         with self._cond:
@@ -105,6 +110,11 @@ class _Session:
             self.z.close()  # also unblocks any recv() still waiting in this session
         except Exception:
             pass
+
+
+def open_sessions() -> list[ZenohSession]:
+    """The sessions of this process not closed yet (tests check that none is left behind)."""
+    return [s for s in list(_sessions) if not s.closed]
 
 
 @atexit.register

@@ -11,9 +11,9 @@ from tests.protocol.transports.transport_kit import KINDS, PROCESS_KINDS, RUN_KI
 def every_zenoh_session_is_closed():
     """No test may leave a Zenoh session (or its watchdog thread) behind."""
     yield
-    from protocol.transports.zenoh.session import _sessions
+    from protocol.transports.zenoh.session import open_sessions
     deadline = time.monotonic() + 2.0
-    while (left := [s for s in list(_sessions) if not s._stopped]) and time.monotonic() < deadline:
+    while (left := open_sessions()) and time.monotonic() < deadline:
         time.sleep(0.02)  # a controller thread may still be closing after BYE
     assert not left, f"{len(left)} zenoh session(s) left open"
 

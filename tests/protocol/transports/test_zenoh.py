@@ -19,7 +19,7 @@ from protocol import errors as E
 from protocol.endpoints import parse_endpoint
 from protocol.transports import connect, listen
 from protocol.transports.zenoh.link import CHUNK, LAST, MORE
-from protocol.transports.zenoh.config import _free_port, _z
+from protocol.transports.zenoh.config import free_port, zenoh_api
 from tests.protocol.transports.transport_kit import ROOT
 from tests.protocol.transports.zenoh_kit import LISTEN, my_sockets, pair
 
@@ -61,12 +61,12 @@ def test_port_zero_gives_the_usable_address_and_close_frees_it():
 
 def test_sessions_and_watchdog_threads_are_gone_after_close():
     lst, s, c = pair()
-    sessions = [lst._s, c._s]
+    sessions = [lst.session, c.session]
     c.close()
     s.close()
     lst.close()
     gc.collect()
-    assert all(x._stopped and x.z.is_closed() for x in sessions)
+    assert all(x.closed and x.z.is_closed() for x in sessions)
     assert not [t for t in threading.enumerate() if t.name == "pantocosim-zenoh-watchdog" and t.is_alive()]
 
 
@@ -127,16 +127,16 @@ def test_a_repeated_announce_gets_the_same_answer_and_no_second_connection():
     import msgpack
     lst, s, c = pair()
     try:
-        cid = c._in_key.split("/")[-2]
-        announce = msgpack.packb({"v": 3, "cid": cid, "zid": c._s.zid, "x": c._client_x})
+        cid = c.in_key.split("/")[-2]
+        announce = msgpack.packb({"v": 3, "cid": cid, "zid": c.session.zid, "x": c.client_x})
         box: dict = {}
         t = threading.Thread(target=lambda: box.setdefault("e", pytest.raises(E.PeerTimeout, lst.accept, 1.0)))
         t.start()
-        replies = list(c._s.z.get(f"{lst.prefix}/accept", payload=announce, timeout=5.0,
-                                  consolidation=_z().ConsolidationMode.NONE))
+        replies = list(c.session.z.get(f"{lst.prefix}/accept", payload=announce, timeout=5.0,
+                                  consolidation=zenoh_api().ConsolidationMode.NONE))
         t.join(5.0)
         assert [msgpack.unpackb(r.ok.payload.to_bytes())["cid"] for r in replies] == [cid]
-        assert msgpack.unpackb(replies[0].ok.payload.to_bytes())["x"] == c._server_x == s._server_x
+        assert msgpack.unpackb(replies[0].ok.payload.to_bytes())["x"] == c.server_x == s.server_x
         assert box["e"]  # accept() saw no new connection
         c.send(b"same connection")
         assert s.recv(5.0) == b"same connection"
@@ -147,7 +147,7 @@ def test_a_repeated_announce_gets_the_same_answer_and_no_second_connection():
 
 
 def test_a_controller_started_before_its_plant_connects_when_the_plant_comes():
-    port = _free_port("127.0.0.1")
+    port = free_port("127.0.0.1")
     box: dict = {}
 
     def client():

@@ -12,8 +12,9 @@ import pytest
 
 import protocol.errors as E
 from protocol.transports import connect, listen
-from protocol.transports.zenoh.listener import _free_port, _z
+from protocol.transports.zenoh.config import free_port, zenoh_api
 from tests.kit import ROOT
+from tests.protocol.transports.zenoh_kit import OPEN_SESSION, ROUTER, open_session
 
 pytestmark = pytest.mark.processes
 
@@ -30,18 +31,13 @@ def _env(token: str | None):
 
 def _stranger(connect_to: str, mode: str = "peer"):
     """A bare Zenoh session of our own: what anyone who reaches the port can open."""
-    z = _z()
-    c = z.Config()
-    for key, value in (("mode", mode), ("scouting/multicast/enabled", False), ("scouting/gossip/enabled", False),
-                       ("listen/endpoints", []), ("connect/endpoints", [connect_to])):
-        c.insert_json5(key, json.dumps(value))
-    return z.open(c)
+    return open_session(mode, connect=[connect_to])
 
 
 # --- finding 2: junk on a connection's key nobody reads ---------------------------------------
 
 
-UNREAD = r"""
+UNREAD = OPEN_SESSION + r"""
 import json, sys, threading, zenoh
 from protocol.transports import connect, listen
 lst = listen("zenoh://127.0.0.1:0")  # no token: the stranger's session links
@@ -54,12 +50,8 @@ for _ in range(2):
     t.join(10.0)
     conns.append((box["s"], c))
 (unread, c1), (s2, c2) = conns
-conf = zenoh.Config()
-for key, value in (("mode", "peer"), ("scouting/multicast/enabled", False), ("scouting/gossip/enabled", False),
-                   ("listen/endpoints", []), ("connect/endpoints", [f"tcp/{lst.address.split('//')[1]}"])):
-    conf.insert_json5(key, json.dumps(value))
-stranger = zenoh.open(conf)
-junk = stranger.declare_publisher(unread._in_key)
+stranger = open_session(connect=[f"tcp/{lst.address.split('//')[1]}"])
+junk = stranger.declare_publisher(unread.in_key)
 for i in range(3000):
     junk.put(b"junk %d" % i)
 for i in range(50):  # the other connection's traffic goes through the same plant session
@@ -92,14 +84,10 @@ def test_junk_on_an_unread_connection_does_not_stall_the_plants_session():
     assert json.loads(r.stdout.strip().splitlines()[-1])["ok"]
 
 
-FLOODER = r"""
+FLOODER = OPEN_SESSION + r"""
 import json, sys, time, zenoh
 port = sys.argv[1]
-c = zenoh.Config()
-for key, value in (("mode", "peer"), ("scouting/multicast/enabled", False), ("scouting/gossip/enabled", False),
-                   ("listen/endpoints", []), ("connect/endpoints", [f"tcp/127.0.0.1:{port}"])):
-    c.insert_json5(key, json.dumps(value))
-s = zenoh.open(c)
+s = open_session(connect=[f"tcp/127.0.0.1:{port}"])
 seen, flooded = set(), []
 def on_token(sample):
     if sample.kind == zenoh.SampleKind.PUT:
@@ -157,26 +145,11 @@ def test_a_stranger_flooding_every_connection_of_a_run_with_a_token_changes_noth
 # --- finding 3: a party in the middle without the token ----------------------------------------
 
 
-ROUTER = """
-import json, sys, zenoh
-c = zenoh.Config()
-for key, value in (("mode", "router"), ("scouting/multicast/enabled", False),
-                   ("listen/endpoints", [f"tcp/127.0.0.1:{sys.argv[1]}"])):
-    c.insert_json5(key, json.dumps(value))
-with zenoh.open(c):
-    print("router up", flush=True)
-    sys.stdin.read()
-"""
-
-MIDDLE = r"""
+MIDDLE = OPEN_SESSION + r"""
 import json, sys, os, zenoh, msgpack
-from protocol.transports.zenoh import listener as L, keys as K
+from protocol.transports.zenoh import announce as L, keys as K
 port = sys.argv[1]
-c = zenoh.Config()
-for key, value in (("mode", "client"), ("scouting/multicast/enabled", False),
-                   ("connect/endpoints", [f"tcp/127.0.0.1:{port}"])):
-    c.insert_json5(key, json.dumps(value))
-s = zenoh.open(c)
+s = open_session("client", connect=[f"tcp/127.0.0.1:{port}"])
 P = f"pantocosim/{port}"
 kept, answered = [], [0]
 
@@ -206,7 +179,7 @@ def test_a_session_without_the_token_that_answers_the_announce_first_is_ignored(
     """docs/zenoh.md's router set-up, plant and controller with the token; a session without
     it answers every announce at once with its own key (the first step of the issue's man in
     the middle). The controller keeps to the plant that proves the token: the run completes."""
-    port = _free_port("127.0.0.1")
+    port = free_port("127.0.0.1")
     router = subprocess.Popen([sys.executable, "-c", ROUTER, str(port)], stdin=subprocess.PIPE,
                               stdout=subprocess.PIPE, text=True, env=_env(None))
     base = 'scouting: { multicast: { enabled: false }, gossip: { enabled: false } }'
@@ -283,10 +256,10 @@ def test_a_flood_of_announces_that_never_complete_does_not_keep_a_controller_out
     try:
         stranger = _stranger(f"tcp/{lst.address.split('//')[1]}")
         from protocol.transports.zenoh.keys import Ephemeral
-        from protocol.transports.zenoh.listener import ANNOUNCE_VERSION
+        from protocol.transports.zenoh.announce import ANNOUNCE_VERSION
         handles = [stranger.get(f"{lst.prefix}/accept", payload=msgpack.packb(
             {"v": ANNOUNCE_VERSION, "cid": os.urandom(8).hex(), "zid": "x", "x": Ephemeral().public}), timeout=30.0,
-            handler=_z().handlers.RingChannel(1))  # its replies must not block this process's runtime
+            handler=zenoh_api().handlers.RingChannel(1))  # its replies must not block this process's runtime
             for _ in range(300)]
         t.start()
         c = connect(lst.address, 10.0)

@@ -13,8 +13,8 @@ import pytest
 
 from protocol import errors as E
 from protocol.transports import connect, listen
-from protocol.transports.zenoh.config import CONFIG_ENV, _free_port
-from tests.protocol.transports.zenoh_kit import LISTEN, my_sockets, pair
+from protocol.transports.zenoh.config import CONFIG_ENV, free_port
+from tests.protocol.transports.zenoh_kit import BASE, LISTEN, ROUTER, my_sockets, pair
 
 pytestmark = pytest.mark.processes
 
@@ -37,7 +37,7 @@ def test_a_user_config_file_is_used_on_both_sides(tmp_path):
     a, b = write_config(tmp_path / "plant.json5", "a1a1a1a1a1a1a1a1"), write_config(tmp_path / "ctl.json5", "b2b2b2b2")
     lst, s, c = pair(listen={"zenoh_config": str(a)}, connect={"zenoh_config": b})
     try:
-        assert lst._s.zid == "a1a1a1a1a1a1a1a1" and c._s.zid == "b2b2b2b2"
+        assert lst.session.zid == "a1a1a1a1a1a1a1a1" and c.session.zid == "b2b2b2b2"
         payload = os.urandom(200_000)
         c.send(payload)
         assert s.recv(5.0) == payload
@@ -51,7 +51,7 @@ def test_the_environment_names_the_default_config_file(tmp_path, monkeypatch):
     monkeypatch.setenv(CONFIG_ENV, str(write_config(tmp_path / "env.json5", "c3c3c3c3")))
     lst = listen("zenoh://127.0.0.1:0")
     try:
-        assert lst._s.zid == "c3c3c3c3"
+        assert lst.session.zid == "c3c3c3c3"
     finally:
         lst.close()
 
@@ -65,7 +65,6 @@ def test_a_missing_or_broken_config_file_is_a_config_error(tmp_path):
         connect("zenoh://127.0.0.1:7447", 1.0, zenoh_config=bad)
 
 
-BASE = 'mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }'
 
 
 def test_user_and_password_from_the_config_files(tmp_path):
@@ -95,22 +94,10 @@ def test_user_and_password_from_the_config_files(tmp_path):
         lst.close()
 
 
-ROUTER = """
-import json, sys, time, zenoh
-c = zenoh.Config()
-for key, value in (("mode", "router"), ("scouting/multicast/enabled", False),
-                   ("listen/endpoints", [f"tcp/127.0.0.1:{sys.argv[1]}"])):
-    c.insert_json5(key, json.dumps(value))
-with zenoh.open(c):
-    print("router up", flush=True)
-    sys.stdin.read()  # until the test closes our stdin
-"""
-
-
 def test_through_a_zenoh_router_with_config_files(tmp_path):
     """Plant and controller both reach a router; neither listens. (The router is a Python
     process in router mode standing in for zenohd, with Zenoh's default runtime.)"""
-    port = _free_port("127.0.0.1")
+    port = free_port("127.0.0.1")
     env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
     router = subprocess.Popen([sys.executable, "-c", ROUTER, str(port)], stdin=subprocess.PIPE,
                               stdout=subprocess.PIPE, text=True, env=env)
@@ -136,7 +123,7 @@ def test_through_a_zenoh_router_with_config_files(tmp_path):
         assert s.recv(5.0) == b"via the router"
         s.send(b"r" * 200_000)
         assert c.recv(5.0) == b"r" * 200_000
-        c._s.z.close()  # the controller's session dies: the plant sees it through the router
+        c.session.z.close()  # the controller's session dies: the plant sees it through the router
         with pytest.raises(E.PeerClosed):
             s.recv(5.0)
         c.close()

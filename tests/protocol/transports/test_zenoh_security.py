@@ -9,11 +9,11 @@ import sys
 import pytest
 
 from tests.kit import ROOT
+from tests.protocol.transports.zenoh_kit import BASE, OPEN_SESSION
 
 pytestmark = pytest.mark.processes
 
 PASSIVE = ROOT / "scenarios" / "ci" / "passive.toml"
-BASE = 'mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }'
 
 
 def _serve(tmp_path, config: str, token: str | None):
@@ -63,14 +63,10 @@ def test_connecting_to_loopback_only_needs_no_token(tmp_path):
     assert "listening on" in r.stderr, r.stderr
 
 
-INJECTOR = r"""
-import json, sys, zenoh, msgpack
+INJECTOR = OPEN_SESSION + r"""
+import json, sys, msgpack
 port = sys.argv[1]
-c = zenoh.Config()
-for key, value in (("mode", "peer"), ("scouting/multicast/enabled", False), ("scouting/gossip/enabled", False),
-                   ("listen/endpoints", []), ("connect/endpoints", [f"tcp/127.0.0.1:{port}"])):
-    c.insert_json5(key, json.dumps(value))
-s = zenoh.open(c)
+s = open_session(connect=[f"tcp/127.0.0.1:{port}"])
 seen = {"states": 0}
 
 def on_state(sample):  # every sample to every connection: answer it with 1000 N, first if we can

@@ -8,7 +8,8 @@ import pytest
 
 import protocol.errors as E
 from protocol.transports import connect, listen
-from protocol.transports.zenoh.listener import _free_port
+from protocol.transports.zenoh.config import free_port
+from tests.protocol.transports.zenoh_kit import BASE
 
 pytestmark = pytest.mark.processes  # Zenoh sessions and sockets
 
@@ -51,12 +52,11 @@ def _certificates(folder):
     return paths
 
 
-BASE = 'mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }'
 
 
 def test_mutual_tls_carries_a_connection_and_refuses_a_client_without_a_certificate(tmp_path):
     c = _certificates(tmp_path)
-    port = _free_port("127.0.0.1")
+    port = free_port("127.0.0.1")
     plant = tmp_path / "plant.json5"
     plant.write_text(f'{{ {BASE}, listen: {{ endpoints: ["tls/127.0.0.1:{port}"] }}, transport: {{ link: {{ tls: {{ '
                      f'root_ca_certificate: "{c["ca"]}", listen_private_key: "{c["plant"][0]}", '

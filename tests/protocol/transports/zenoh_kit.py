@@ -1,12 +1,43 @@
-"""Shared pieces of the Zenoh transport tests: a connected pair of endpoints, and the sockets this process holds (to see what listens where)."""
+"""Shared pieces of the Zenoh transport tests: a connected pair of endpoints, the sockets this
+process holds (to see what listens where), and the Zenoh config of a test's own sessions and
+files (a bare session, a router process, the JSON5 base of a loopback peer)."""
 from __future__ import annotations
 
+import inspect
 import os
 import socket
 import threading
 from pathlib import Path
 
 from protocol.transports import connect, listen
+
+
+# The start of a JSON5 config file for a peer that finds nobody by itself.
+BASE = 'mode: "peer", scouting: { multicast: { enabled: false }, gossip: { enabled: false } }'
+
+
+def open_session(mode: str = "peer", listen=(), connect=()):
+    """A bare Zenoh session, no scouting: what anyone who reaches a port can open."""
+    import json
+
+    import zenoh
+    c = zenoh.Config()
+    for key, value in (("mode", mode), ("scouting/multicast/enabled", False), ("scouting/gossip/enabled", False),
+                       ("listen/endpoints", list(listen)), ("connect/endpoints", list(connect))):
+        c.insert_json5(key, json.dumps(value))
+    return zenoh.open(c)
+
+
+# The same function for the scripts tests start as processes (`python -c OPEN_SESSION + ...`).
+OPEN_SESSION = inspect.getsource(open_session) + "\n"
+
+# A router on 127.0.0.1:argv[1] (standing in for zenohd) until its stdin closes.
+ROUTER = OPEN_SESSION + """
+import sys
+with open_session("router", listen=[f"tcp/127.0.0.1:{sys.argv[1]}"]):
+    print("router up", flush=True)
+    sys.stdin.read()  # until the test closes our stdin
+"""
 
 
 def pair(**options):
