@@ -25,11 +25,21 @@ from plant_server.cluster.backends import Outcome, one_line
 from plant_server.cluster.on_worker import TOPIC, call, fingerprint
 from plant_server.cluster.spec import ClusterError, ExecutorSpec
 
-__all__ = ["DaskBackend", "open_dask", "ClusterError", "NO_WORKER_S", "CONNECT_S"]
+__all__ = ["DaskBackend", "open_dask", "local_security", "ClusterError", "NO_WORKER_S", "CONNECT_S"]
 
 NO_WORKER_S = 120.0  # s without any worker before the tasks left are given up
 CONNECT_S = 30.0  # s to reach the scheduler
 INSTALL = "pip install 'pantocosim[cluster]'"
+
+
+def local_security():
+    """Dask's own mutual TLS for a dask-local cluster: a CA and certificate made for this one
+    cluster, in memory, handed to its scheduler, workers and client only. Its ports are on
+    loopback, but any local user could reach them; a client or worker without this
+    certificate is refused before it can send a task (a pickled function) or a result (a
+    pickle this process would load)."""
+    from distributed.security import Security
+    return Security.temporary()
 
 
 def open_dask(spec: ExecutorSpec, *, retries: int, unit: str = "run") -> "DaskBackend":
@@ -44,14 +54,16 @@ def open_dask(spec: ExecutorSpec, *, retries: int, unit: str = "run") -> "DaskBa
             # statistical profiler: sampling every thread's stack each 10 ms holds the GIL the
             # plant's lockstep loop needs (docs/cluster.md, measured)
             import dask
+            security = local_security()
             with dask.config.set({"distributed.worker.profile.enabled": False}):
                 # silence_logs: the workers' and nannies' own warnings are about Dask's life, not
                 # the study's (a Ctrl-C made four: cancelled tasks, workers killed at close); what
                 # a case did is in its row, what went wrong in an ERROR line
                 cluster = LocalCluster(n_workers=spec.workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", scheduler_kwargs={"allowed_failures": retries},
+                                       host="127.0.0.1", protocol="tls://", security=security,
+                                       dashboard_address="127.0.0.1:0", scheduler_kwargs={"allowed_failures": retries},
                                        silence_logs=logging.ERROR)
-            client = Client(cluster, timeout=CONNECT_S)
+            client = Client(cluster, security=security, timeout=CONNECT_S)
             from plant_server.cluster.worker_plugin import IgnoreSigint
             client.register_plugin(IgnoreSigint())  # Ctrl-C is the client's to handle
         else:
