@@ -95,9 +95,8 @@ def opened(aead: AESGCM, sample: bytes, want_seq: int) -> tuple[int, bytes, byte
     seq = int.from_bytes(sample[:SEQ], "big")
     if seq < want_seq:
         return None
-    view = memoryview(sample)  # decrypt in place of the sample: no copy of the ciphertext
     try:
-        plain = aead.decrypt(_NONCE_PAD + sample[:SEQ], view[SEQ:], None)
+        plain = aead.decrypt(_NONCE_PAD + sample[:SEQ], sample[SEQ:], None)
     except InvalidTag:
         return None
     return seq, plain[:1], plain[1:]

@@ -91,6 +91,12 @@ class ZenohListener:
         """The listener's Zenoh session, shared by its connections."""
         return self._s
 
+    def backlog(self) -> tuple[int, int]:
+        """(announces queued for accept(), half-made connections): both bounded, whatever
+        strangers send."""
+        with self._cond:
+            return len(self._pending), len(self._half)
+
     # Both callbacks run on a zenoh thread: they only record and notify, and what they keep
     # is bounded (anyone on the network may declare tokens and send announces).
     def _on_liveliness(self, sample) -> None:

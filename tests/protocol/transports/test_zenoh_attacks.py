@@ -267,7 +267,8 @@ def test_a_flood_of_announces_that_never_complete_does_not_keep_a_controller_out
         t.join(10.0)
         c.send(b"in despite the flood")
         assert box["s"].recv(5.0) == b"in despite the flood"
-        assert len(lst._pending) <= 256 and len(lst._half) <= 64
+        pending, half = lst.backlog()
+        assert pending <= 256 and half <= 64
         del handles
         c.close()
         box["s"].close()
