@@ -1,8 +1,8 @@
-"""CPU time per lockstep step, plant and controller together: the figure a loaded machine
-cannot distort. Pinned to one CPU in lockstep, the plant waits while the controller works
-and the other way round, so a quiet machine's step takes about the CPU time of both
-processes' threads; on a machine shared with other work the wall clock stretches, the CPU
-time much less. Each row is the slope between a short and a long run in fresh processes
+"""CPU time per lockstep step, plant and controller together. Pinned to one CPU in lockstep,
+the plant waits while the controller works and the other way round, so a quiet machine's
+step takes about the CPU time of both processes' threads; on a machine shared with other
+work the wall clock stretches by the load, the CPU time less (caches and switches still
+stretch it: at load 45 TCP's figure spread 129-313 µs, docs/zenoh.md). Each row is the slope between a short and a long run in fresh processes
 (start-up, gain design and the report cancel out), interleaved, for every tree and transport.
 
     python bench/cpu_per_step.py [--transport tcp --transport zenoh] [--tree DIR ...]
