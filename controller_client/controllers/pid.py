@@ -1,13 +1,31 @@
-"""The thesis's "ideal" control: a PID on the contact-force error, applied at the head.
+"""The thesis's "ideal" control at the head: a PID on the contact-force error, with the head
+held to its mean position by a virtual spring and damper.
 
     e = F_ref - F_c
-    u = Kp e + Ki/s e - Kd N s/(s + N) F_c        (derivative on the measurement, filtered)
+    u = Kp e + Ki/s e - Kd N s/(s + N) F_c                  (derivative on the measurement, filtered)
+        - kz (z_head - z_mean) - cz vz_head                  (the head-displacement loop)
+    z_mean' = (z_head - z_mean) / tau_z                      (the mean position, tracked slowly)
 
-discretised with Tustin (integral and derivative filter), with back-calculation anti-windup
-(the integrator is bled by Kb (u_sat - v), Kb = Ki/Kp by default), output saturation to the
-control's limits and an optional rate limit du_max [N/s]. Unsaturated and with the
-derivative on the error it equals ct.sample_system(Kp + Ki/s + Kd N s/(s+N), dt, 'tustin')
-(tests/controller_client/controllers/test_pid.py).
+The PID is discretised with Tustin (integral and derivative filter), with back-calculation
+anti-windup (the integrator is bled by Kb (u_sat - v), Kb = Ki/Kp by default), output
+saturation to the control's limits and an optional rate limit du_max [N/s]. Unsaturated, with
+kz = cz = 0 and the derivative on the error it equals ct.sample_system(Kp + Ki/s + Kd N s/(s+N),
+dt, 'tustin') (tests/controller_client/controllers/test_pid.py).
+
+Why the head-displacement loop. A loop on the force alone holds F_c = k_s(x) (z_head - w(x) + p0)
+near F_ref, so it carries the head along the constant-force path w(x) + F_ref / k_s(x), which
+swings with the wire's stiffness over the span; through the actuator's 10 Hz bandwidth it can
+only do so at the span-passing harmonics, out of phase with the passive head, and the head's
+peak-to-peak rose above passive (15.1 -> 16.7 mm at 200 km/h, docs/control-study.md). The
+thesis's ideal PID reduced the head displacement and the force both. Pushing the head back to
+its mean with a spring kz = the catenary's mean stiffness (WELCOME model['catenary']['k_mean']:
+the head then sits between the wire and a spring as stiff as the wire, its span-periodic swing
+shared half and half) and a damper cz = 2 zeta_z sqrt(kz m_head) (zeta_z 0.5 of that spring on
+the head's mass, m_head from the linear model) lowers the head's peak-to-peak below passive at
+200-300 km/h and the force's std more than the force loop alone (kz = 0 gives the former
+controller; the front over kz: scenarios/study/fronts.toml). The force integrator still sets
+the mean contact force to F_ref (a constant kz term is integrated away); z_mean (tau_z 5 s)
+only keeps the spring from fighting the slow mean drift of the head's position.
 
 F_ref: the `f_ref` parameter, else the static contact force of the model description
 (welcome.model['static_contact_force'], the mean static force F0), else the mean of the
@@ -19,20 +37,24 @@ km/h; the former Kp 20, Ki 200 without a bandwidth was chatter above the analysi
 unstable with it), N = 2 pi 100 rad/s; Kd from the plant (kd None): the largest
 of KD_CANDIDATES (0.3 s down to 0) for which the discrete loop on WELCOME's linear model (ZOH
 plant at the exchange step, through the actuator's bandwidth when WELCOME's
-linear_with_actuator carries it, Tustin PID) is stable with max|S| <= 1.5 (modulus margin 0.67: gain
+linear_with_actuator carries it, Tustin PID and the head-displacement loop, broken at the
+plant's input) is stable with max|S| <= 1.5 (modulus margin 0.67: gain
 margins beyond x3 and /1.7, phase margin beyond 39 deg). The derivative is needed where the
 contact force has no rate term of its own (contact spring alone: Kd 0.3 s, max|S| 1.31 on the
 analytic catenary); where the catenary's damper gives it one (F_c = k_s p + c_s dp/dt, c_s =
 235 N s/m on SYT 15/15) a derivative of the force reaches the head's acceleration, i.e. the
-control itself, with the loop gain Kd c_s / m_head (9.8 for 0.3 s): there Kd = 0, max|S| 1.49.
+control itself, with the loop gain Kd c_s / m_head (9.8 for 0.3 s): there Kd is small or 0.
 No candidate on a plant: DesignError (give kd). tests/controller_client/controllers/test_pid.py
 checks the margins.
 
-Params: kp, ki [1/s], kd [s] (None: from the plant, above), n_filter [rad/s]; f_ref [N] (None: the model's F0); ref_samples
+Params: kp, ki [1/s], kd [s] (None: from the plant, above), n_filter [rad/s]; kz [N/m] (None: the
+catenary's mean stiffness, 0 without one; 0: the force loop alone), cz [N s/m] (None: from
+zeta_z), zeta_z (0.5), tau_z [s] (5.0); f_ref [N] (None: the model's F0); ref_samples
 (200, used only without F0); du_max [N/s] (None: no rate limit); kb (back-calculation gain,
-None: Ki/Kp); force ("contact_force") and applied ("control_force"): the measurements read.
-warm_start(k, history) reconstructs the filter and the integrator from the measured force
-and the applied control, so a live swap continues the control without a bump.
+None: Ki/Kp); force ("contact_force"), applied ("control_force"), displacement ("z_head") and
+velocity ("vz_head"): the measurements read.
+warm_start(k, history) reconstructs the filter, the integrator and the head's mean position from
+the measured rows and the applied control, so a live swap continues the control without a bump.
 """
 from __future__ import annotations
 
@@ -65,12 +87,14 @@ class DiscretePID:
         e = r - y
         self.e1, self.x1, self.primed = e, (-y if self.d_on_meas else e), True
 
-    def step(self, r: float, y: float) -> float:
+    def step(self, r: float, y: float, extra: float = 0.0) -> float:
+        """u for the sample y; `extra` (another loop's term) is added before the saturation, so
+        the anti-windup sees the sum."""
         e = r - y
         x = -y if self.d_on_meas else e
         self.I += 0.5 * self.Ki * self.Ts * (e + self.e1) + self.Ts * self.Kb * self.aw  # last step's excess
         self.D = self.a * self.D + self.b * (x - self.x1)
-        v = self.Kp * e + self.I + self.D
+        v = self.Kp * e + self.I + self.D + extra
         u = min(self.u_max, max(self.u_min, v))
         if self.du_max < math.inf:
             step = self.du_max * self.Ts
@@ -78,14 +102,16 @@ class DiscretePID:
         self.aw, self.e1, self.x1, self.u1 = u - v, e, x, u
         return u
 
-    def preset(self, r: float, ys, u_prev: float) -> None:
+    def preset(self, r: float, ys, u_prev: float, extras=None) -> None:
         """Bumpless start from measured history: ys = the measurements at steps j-m..j (oldest
         first) and u_prev = the control applied over the step ending at ys[-1] (u_j-1: what the
         plant measures as the applied force with y_j). The derivative filter is run over ys, the
         integrator set so that step j-1 would have output u_prev, then step j is taken: the
         state is then exactly that of this PID having run unsaturated all along (up to the
-        filter's start-up, which decays as a^m)."""
+        filter's start-up, which decays as a^m). `extras`: step()'s extra term at each of ys
+        (None: 0)."""
         ys = [float(v) for v in ys]
+        extras = [0.0] * len(ys) if extras is None else [float(v) for v in extras]
         self.clear(u_prev)
         if not ys:
             return
@@ -95,19 +121,66 @@ class DiscretePID:
             x = x_of(y)
             self.D = self.a * self.D + self.b * (x - self.x1)
             self.x1, self.e1 = x, r - y
-        self.I = u_prev - self.Kp * self.e1 - self.D
+        self.I = u_prev - self.Kp * self.e1 - self.D - extras[-2 if len(ys) > 1 else -1]
         if len(ys) > 1:
-            self.step(r, ys[-1])
+            self.step(r, ys[-1], extras[-1])
 
 
 KD_CANDIDATES = (0.3, 0.1, 0.03, 0.01, 0.003, 0.0)  # s, tried from the largest
 MAX_S = 1.5  # the largest |1 / (1 + L)| a default loop may have
+ZETA_Z = 0.5  # the head-displacement spring's damping ratio on the head's mass
+TAU_Z = 5.0   # s, the time constant of the mean head position the spring pushes back to
 
 
-def loop_quality(model: dict, dt: float, kp: float, ki: float, kd: float, n_filter: float) -> tuple[bool, float]:
-    """(closed loop stable, max|S|) of the Tustin PID on the force against the ZOH linear model
-    (force at the actuated body; through the actuator's declared bandwidth when WELCOME's
-    linear_with_actuator carries it) at the exchange step dt. In state space: a product of
+def head_loop_gains(model: dict, kz: float | None, cz: float | None, zeta_z: float) -> tuple[float, float]:
+    """(kz, cz) of the head-displacement loop: kz the given value, else the catenary's mean
+    stiffness (model['catenary']['k_mean'], else the linear model's; 0 without either); cz the
+    given value, else 2 zeta_z sqrt(kz m_head) with the head's mass from the linear model."""
+    from ..design.model import linear_plant
+
+    lp = None
+    if model.get("linear") or model.get("linear_model"):
+        try:
+            lp = linear_plant(model)
+        except DesignError:
+            lp = None
+    if kz is None:
+        k_mean = (model.get("catenary") or {}).get("k_mean")
+        if k_mean is None and lp is not None:
+            k_mean = lp.k_mean
+        kz = float(k_mean) if k_mean else 0.0
+    if cz is None:
+        m_head = lp.masses.get(lp.head_state) if lp is not None else None
+        cz = 2.0 * zeta_z * math.sqrt(kz * m_head) if kz > 0 and m_head else 0.0
+    return float(kz), float(cz)
+
+
+def _controller_ss(dt: float, kp: float, ki: float, kd: float, n_filter: float, kz: float, cz: float,
+                   tau_z: float):
+    """The discrete controller from (F_c, z_head, vz_head) to -u, as the controller computes it:
+    Tustin PID on F_c, kz (z - z_mean) with z_mean's forward-Euler recursion, cz vz."""
+    import control as ct
+
+    s = ct.tf("s")
+    pid = ct.ss(ct.sample_system(kp + ki / s + (kd * n_filter * s / (s + n_filter) if kd else 0), dt, "tustin"))
+    a = dt / tau_z
+    Ap, Bp, Cp, Dp = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (pid.A, pid.B, pid.C, pid.D))
+    n = Ap.shape[0]
+    A = np.zeros((n + 1, n + 1))
+    A[:n, :n], A[n, n] = Ap, 1.0 - a
+    B = np.zeros((n + 1, 3))
+    B[:n, 0], B[n, 1] = Bp[:, 0], a
+    C = np.hstack([Cp, [[-kz]]])
+    D = np.array([[Dp[0, 0], kz, cz]])
+    return ct.ss(A, B, C, D, dt)
+
+
+def loop_quality(model: dict, dt: float, kp: float, ki: float, kd: float, n_filter: float,
+                 kz: float = 0.0, cz: float = 0.0, tau_z: float = TAU_Z) -> tuple[bool, float]:
+    """(closed loop stable, max|S|) of the controller (Tustin PID on the force, the
+    head-displacement loop) against the ZOH linear model (force at the actuated body; through
+    the actuator's declared bandwidth when WELCOME's linear_with_actuator carries it) at the
+    exchange step dt, the loop broken at the plant's input. In state space: a product of
     transfer functions of this order loses the loop's poles to rounding."""
     import control as ct
 
@@ -118,11 +191,11 @@ def loop_quality(model: dict, dt: float, kp: float, ki: float, kd: float, n_filt
     if lw.get("actuator_included") and len(lw.get("states", ())) > lp.n:
         lp = LinearPlant(*(np.asarray(lw[k], dtype=float) for k in ("A", "B", "C", "D")), list(lw["states"]),
                          list(lw["outputs"]), lp.f0, lp.k_mean)
-    cf, df = lp.output_row("contact_force")
-    G = ct.sample_system(ct.ss(lp.A, lp.B, cf[None, :], df[None, :]), dt, "zoh")
-    s = ct.tf("s")
-    pid = kp + ki / s + (kd * n_filter * s / (s + n_filter) if kd else 0)
-    L = ct.series(ct.ss(ct.sample_system(pid, dt, "tustin")), G)
+    rows = [lp.output_row(name) for name in ("contact_force", lp.head_state, lp.rate_of(lp.head_state))]
+    C = np.vstack([np.ravel(c) for c, _ in rows])
+    D = np.vstack([np.ravel(d)[:1] for _, d in rows])
+    G = ct.sample_system(ct.ss(lp.A, lp.B, C, D), dt, "zoh")
+    L = ct.series(G, _controller_ss(dt, kp, ki, kd, n_filter, kz, cz, tau_z))
     if np.max(np.abs(np.linalg.eigvals(ct.feedback(L, 1).A))) >= 1.0:
         return False, math.inf
     w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 800)
@@ -130,65 +203,109 @@ def loop_quality(model: dict, dt: float, kp: float, ki: float, kd: float, n_filt
     return True, float(np.max(1.0 / np.abs(1.0 + resp)))
 
 
-def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: float) -> float:
+def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: float,
+                    kz: float = 0.0, cz: float = 0.0, tau_z: float = TAU_Z) -> float:
     """The largest of KD_CANDIDATES whose loop is stable with max|S| <= MAX_S."""
     for kd in KD_CANDIDATES:
-        stable, max_s = loop_quality(model, dt, kp, ki, kd, n_filter)
+        stable, max_s = loop_quality(model, dt, kp, ki, kd, n_filter, kz, cz, tau_z)
         if stable and max_s <= MAX_S:
             return kd
     raise DesignError(f"pid-ideal: no derivative gain of {KD_CANDIDATES} s gives a stable loop with "
-                      f"max|S| <= {MAX_S} on this plant (kp {kp:g}, ki {ki:g}); give kd (and kp, ki)")
+                      f"max|S| <= {MAX_S} on this plant (kp {kp:g}, ki {ki:g}, kz {kz:g}, cz {cz:g}); "
+                      "give kd (and kp, ki, kz, cz)")
 
 
 class PIDIdeal:
     def plant_problems(self, model: dict) -> list[str]:
-        """What reset would refuse, from the model alone: no actuator, or no stable default loop."""
+        """What reset would refuse, from the model alone: no actuator, a head loop without the
+        head's measurements, or no stable default loop."""
         kind = actuator_kind(model)
         if kind == "none":
             return ["pid-ideal has no actuator to act through (plant.actuator = \"none\"): set plant.actuator = "
                     "\"head\" (the thesis's ideal case) or \"frame\""]
+        kz, cz = head_loop_gains(model, self.kz_given, self.cz_given, self.zeta_z)
+        names = [m[0] for m in model.get("measurements") or ()]
+        missing = [n for n, g in ((self.displacement, kz), (self.velocity, cz)) if g and names and n not in names]
+        if missing:
+            return [f"pid-ideal's head-displacement loop reads {missing}, which this plant does not measure: "
+                    "set controller.params kz = 0 and cz = 0 (the force loop alone)"]
         if self.kd_given is not None or not model.get("dt"):
             return []
         try:
-            derivative_gain(model, float(model["dt"]), self.kp, self.ki, self.n_filter)
+            derivative_gain(model, float(model["dt"]), self.kp, self.ki, self.n_filter, kz, cz, self.tau_z)
         except DesignError as e:
             other = "" if kind == "head" else "; or set plant.actuator = \"head\" (the thesis's ideal case)"
             return [f"{e} (actuator {kind!r}){other}"]
         return []
 
     def __init__(self, kp: float = 0.1, ki: float = 2.0, kd: float | None = None,
-                 n_filter: float = 2 * math.pi * 100, f_ref: float | None = None, ref_samples: int = 200,
+                 n_filter: float = 2 * math.pi * 100, kz: float | None = None, cz: float | None = None,
+                 zeta_z: float = ZETA_Z, tau_z: float = TAU_Z, f_ref: float | None = None, ref_samples: int = 200,
                  du_max: float | None = None, kb: float | None = None, force: str = "contact_force",
-                 applied: str = "control_force"):
+                 applied: str = "control_force", displacement: str = "z_head", velocity: str = "vz_head"):
         self.kp, self.ki, self.n_filter = float(kp), float(ki), float(n_filter)
         self.kd_given = self.kd = None if kd is None else float(kd)
+        self.kz_given = None if kz is None else float(kz)
+        self.cz_given = None if cz is None else float(cz)
+        self.zeta_z, self.tau_z = float(zeta_z), float(tau_z)
+        if not self.tau_z > 0.0:
+            raise ValueError(f"pid-ideal: tau_z must be > 0 s (got {tau_z!r})")
+        self.kz = self.cz = 0.0
         self.f_ref_param = None if f_ref is None else float(f_ref)
         self.ref_samples = int(ref_samples)
         self.du_max = math.inf if du_max is None else float(du_max)
         self.kb = None if kb is None else float(kb)
         self.force, self.applied = force, applied
+        self.displacement, self.velocity = displacement, velocity
 
     def reset(self, welcome) -> None:
+        model = welcome.model or {}
         self._i = welcome.measurement_index(self.force)
         names = [s.name for s in welcome.measurements]
         self._i_applied = names.index(self.applied) if self.applied in names else None
         c = welcome.controls[0]
         self._rest = [0.0] * (len(welcome.controls) - 1)
+        self.kz, self.cz = head_loop_gains(model, self.kz_given, self.cz_given, self.zeta_z)
+        for name, gain in ((self.displacement, self.kz), (self.velocity, self.cz)):
+            if gain and name not in names:
+                raise DesignError(f"pid-ideal's head-displacement loop reads {name!r}, which this plant does not "
+                                  "measure: set controller.params kz = 0 and cz = 0 (the force loop alone)")
+        self._i_z = names.index(self.displacement) if self.kz else None
+        self._i_v = names.index(self.velocity) if self.cz else None
         self.kd = self.kd_given
         if self.kd is None:
-            self.kd = derivative_gain(welcome.model or {}, welcome.dt, self.kp, self.ki, self.n_filter)
+            self.kd = derivative_gain(model, welcome.dt, self.kp, self.ki, self.n_filter, self.kz, self.cz,
+                                      self.tau_z)
         self.pid = DiscretePID(self.kp, self.ki, self.kd, self.n_filter, welcome.dt, c.lo, c.hi,
                                Kb=self.kb, du_max=self.du_max, d_on_meas=True)
+        self._a_z = welcome.dt / self.tau_z
+        self.z_mean = None
         self.f_ref = self.f_ref_param
         if self.f_ref is None:
-            f0 = (welcome.model or {}).get("static_contact_force")
+            f0 = model.get("static_contact_force")
             self.f_ref = None if f0 is None else float(f0)
         self._acc: list[float] = []
 
+    def _head_term(self, y) -> float:
+        """-kz (z - z_mean) - cz vz at this sample, then z_mean's step (forward Euler, tau_z)."""
+        if self._i_z is None and self._i_v is None:
+            return 0.0
+        term = 0.0
+        if self._i_z is not None:
+            z = y[self._i_z]
+            if self.z_mean is None:
+                self.z_mean = z
+            term -= self.kz * (z - self.z_mean)
+            self.z_mean += self._a_z * (z - self.z_mean)
+        if self._i_v is not None:
+            term -= self.cz * y[self._i_v]
+        return term
+
     def warm_start(self, k: int, history) -> None:
         """Start bumpless from measured rows [k, y...] (oldest first) before step k (a row for
-        step k itself is left for __call__): the derivative filter on the measured force, the
-        integrator continuing from the applied control (measurement `applied`, control_force)."""
+        step k itself is left for __call__): the head's mean position run over the rows, the
+        derivative filter on the measured force, the integrator continuing from the applied
+        control (measurement `applied`, control_force) less the head loop's share."""
         rows = [list(r) for r in history]
         past = [r for r in rows if r[0] < k]
         if not past:
@@ -197,7 +314,9 @@ class PIDIdeal:
         if self.f_ref is None:
             self.f_ref = sum(ys) / len(ys)
         u_prev = past[-1][1 + self._i_applied] if self._i_applied is not None else 0.0
-        self.pid.preset(self.f_ref, ys, u_prev)
+        self.z_mean = None
+        extras = [self._head_term(r[1:]) for r in past]  # the head loop's term at each row, z_mean run over them
+        self.pid.preset(self.f_ref, ys, u_prev, extras)
 
     def __call__(self, k: int, y) -> list[float]:
         f = y[self._i]
@@ -209,4 +328,4 @@ class PIDIdeal:
             self.pid.preset(self.f_ref, self._acc[-3:], 0.0)
         if not self.pid.primed:
             self.pid.prime(self.f_ref, f)
-        return [self.pid.step(self.f_ref, f), *self._rest]
+        return [self.pid.step(self.f_ref, f, self._head_term(y)), *self._rest]
