@@ -130,6 +130,7 @@ KD_CANDIDATES = (0.3, 0.1, 0.03, 0.01, 0.003, 0.0)  # s, tried from the largest
 MAX_S = 1.5  # the largest |1 / (1 + L)| a default loop may have
 ZETA_Z = 0.5  # the head-displacement spring's damping ratio on the head's mass
 TAU_Z = 5.0   # s, the time constant of the mean head position the spring pushes back to
+HEAD_SCALES = (1.0, 0.5, 0.25, 0.1, 0.0)  # the default head loop, weakened until a kd candidate holds
 
 
 def head_loop_gains(model: dict, kz: float | None, cz: float | None, zeta_z: float) -> tuple[float, float]:
@@ -187,32 +188,38 @@ def loop_quality(model: dict, dt: float, kp: float, ki: float, kd: float, n_filt
     from ..design.model import LinearPlant, linear_plant
 
     lp = linear_plant(model)
+    head = (lp.head_state, lp.rate_of(lp.head_state))  # named on the mechanical model (its states are q, q')
     lw = model.get("linear_with_actuator") or {}
     if lw.get("actuator_included") and len(lw.get("states", ())) > lp.n:
         lp = LinearPlant(*(np.asarray(lw[k], dtype=float) for k in ("A", "B", "C", "D")), list(lw["states"]),
                          list(lw["outputs"]), lp.f0, lp.k_mean)
-    rows = [lp.output_row(name) for name in ("contact_force", lp.head_state, lp.rate_of(lp.head_state))]
+    rows = [lp.output_row(name) for name in ("contact_force", *head)]
     C = np.vstack([np.ravel(c) for c, _ in rows])
     D = np.vstack([np.ravel(d)[:1] for _, d in rows])
     G = ct.sample_system(ct.ss(lp.A, lp.B, C, D), dt, "zoh")
     L = ct.series(G, _controller_ss(dt, kp, ki, kd, n_filter, kz, cz, tau_z))
     if np.max(np.abs(np.linalg.eigvals(ct.feedback(L, 1).A))) >= 1.0:
         return False, math.inf
-    w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 800)
+    w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 4000)  # dense: the undamped head mode is a narrow peak
     resp = np.asarray(L(np.exp(1j * w * dt))).reshape(-1)
     return True, float(np.max(1.0 / np.abs(1.0 + resp)))
 
 
 def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: float,
-                    kz: float = 0.0, cz: float = 0.0, tau_z: float = TAU_Z) -> float:
-    """The largest of KD_CANDIDATES whose loop is stable with max|S| <= MAX_S."""
-    for kd in KD_CANDIDATES:
-        stable, max_s = loop_quality(model, dt, kp, ki, kd, n_filter, kz, cz, tau_z)
-        if stable and max_s <= MAX_S:
-            return kd
+                    kz: float = 0.0, cz: float = 0.0, tau_z: float = TAU_Z, scalable: bool = False
+                    ) -> tuple[float, float, float]:
+    """(kd, kz, cz): the largest of KD_CANDIDATES whose loop is stable with max|S| <= MAX_S, with
+    the head loop as given or, when `scalable` (its gains are the defaults), the first of
+    HEAD_SCALES (kz x scale, cz x sqrt(scale): the same damping ratio) that has such a kd."""
+    for scale in HEAD_SCALES if scalable else (1.0,):
+        kzs, czs = kz * scale, cz * math.sqrt(scale)
+        for kd in KD_CANDIDATES:
+            stable, max_s = loop_quality(model, dt, kp, ki, kd, n_filter, kzs, czs, tau_z)
+            if stable and max_s <= MAX_S:
+                return kd, kzs, czs
     raise DesignError(f"pid-ideal: no derivative gain of {KD_CANDIDATES} s gives a stable loop with "
-                      f"max|S| <= {MAX_S} on this plant (kp {kp:g}, ki {ki:g}, kz {kz:g}, cz {cz:g}); "
-                      "give kd (and kp, ki, kz, cz)")
+                      f"max|S| <= {MAX_S} on this plant (kp {kp:g}, ki {ki:g}, kz {kz:g}, cz {cz:g}"
+                      f"{', the head loop scaled down to 0' if scalable else ''}); give kd (and kp, ki, kz, cz)")
 
 
 class PIDIdeal:
@@ -232,7 +239,8 @@ class PIDIdeal:
         if self.kd_given is not None or not model.get("dt"):
             return []
         try:
-            derivative_gain(model, float(model["dt"]), self.kp, self.ki, self.n_filter, kz, cz, self.tau_z)
+            derivative_gain(model, float(model["dt"]), self.kp, self.ki, self.n_filter, kz, cz, self.tau_z,
+                            self.head_scalable)
         except DesignError as e:
             other = "" if kind == "head" else "; or set plant.actuator = \"head\" (the thesis's ideal case)"
             return [f"{e} (actuator {kind!r}){other}"]
@@ -257,6 +265,7 @@ class PIDIdeal:
         self.kb = None if kb is None else float(kb)
         self.force, self.applied = force, applied
         self.displacement, self.velocity = displacement, velocity
+        self.head_scalable = kz is None and cz is None
 
     def reset(self, welcome) -> None:
         model = welcome.model or {}
@@ -270,12 +279,12 @@ class PIDIdeal:
             if gain and name not in names:
                 raise DesignError(f"pid-ideal's head-displacement loop reads {name!r}, which this plant does not "
                                   "measure: set controller.params kz = 0 and cz = 0 (the force loop alone)")
-        self._i_z = names.index(self.displacement) if self.kz else None
-        self._i_v = names.index(self.velocity) if self.cz else None
         self.kd = self.kd_given
         if self.kd is None:
-            self.kd = derivative_gain(model, welcome.dt, self.kp, self.ki, self.n_filter, self.kz, self.cz,
-                                      self.tau_z)
+            self.kd, self.kz, self.cz = derivative_gain(model, welcome.dt, self.kp, self.ki, self.n_filter,
+                                                        self.kz, self.cz, self.tau_z, self.head_scalable)
+        self._i_z = names.index(self.displacement) if self.kz else None
+        self._i_v = names.index(self.velocity) if self.cz else None
         self.pid = DiscretePID(self.kp, self.ki, self.kd, self.n_filter, welcome.dt, c.lo, c.hi,
                                Kb=self.kb, du_max=self.du_max, d_on_meas=True)
         self._a_z = welcome.dt / self.tau_z
@@ -314,8 +323,10 @@ class PIDIdeal:
         if self.f_ref is None:
             self.f_ref = sum(ys) / len(ys)
         u_prev = past[-1][1 + self._i_applied] if self._i_applied is not None else 0.0
-        self.z_mean = None
-        extras = [self._head_term(r[1:]) for r in past]  # the head loop's term at each row, z_mean run over them
+        # the head's mean position: the rows' mean (the old controller's 5 s mean is not in 50 rows),
+        # then run over them with the head loop's term at each row
+        self.z_mean = (sum(r[1 + self._i_z] for r in past) / len(past)) if self._i_z is not None else None
+        extras = [self._head_term(r[1:]) for r in past]
         self.pid.preset(self.f_ref, ys, u_prev, extras)
 
     def __call__(self, k: int, y) -> list[float]:

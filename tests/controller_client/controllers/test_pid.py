@@ -65,27 +65,36 @@ def test_rate_limit():
 
 
 @pytest.mark.filterwarnings("ignore:stability_margins")
-@pytest.mark.parametrize("catenary, params, kd", [("SYT 15/15", None, 0.03), ("analytic", UNDAMPED, 0.01)])
-def test_default_loop_margins_on_the_head_actuated_model(catenary, params, kd):
+@pytest.mark.parametrize("catenary, params, kd, head_scale", [("SYT 15/15", None, 0.03, 1.0),
+                                                              ("analytic", UNDAMPED, 0.003, 0.1)])
+def test_default_loop_margins_on_the_head_actuated_model(catenary, params, kd, head_scale):
     """The default's derivative gain comes from the plant through the ideal actuator's declared
     bandwidth (10 Hz, WELCOME's linear_with_actuator): the largest candidate whose loop (ZOH plant
-    and low-pass at 1 ms, Tustin PID kp 0.1, ki 2) is stable with max|S| <= 1.5. Checked here in
-    state space, independently of the design's own code: stable and max|S| <= 1.5 (a modulus margin of 0.67: ct.stability_margins misreads this loop's many
-    crossings near |L| = 1)."""
+    and low-pass at 1 ms, Tustin PID kp 0.1, ki 2, the head held by kz = the catenary's mean
+    stiffness and cz = 2 x 0.5 sqrt(kz m_head)) is stable with max|S| <= 1.5; on the undamped
+    analytic catenary no kd holds with the full head loop and the design weakens it (kz x 0.1).
+    Checked here in state space, independently of the design's own code, the loop broken at the
+    plant's input: stable and max|S| <= 1.5 (a modulus margin of 0.67: ct.stability_margins
+    misreads this loop's many crossings near |L| = 1)."""
     p = make_plant(model="thesis-2mass", catenary=catenary, catenary_params=params, speed_kmh=250.0,
                    actuator="head")
     c = PIDIdeal()
     c.reset(welcome_for(p))
+    k_mean, m_head = p.describe()["catenary"]["k_mean"], 7.2
+    kz, cz = head_scale * k_mean, 2 * 0.5 * math.sqrt(head_scale * k_mean * m_head)
     assert (c.kp, c.ki, c.kd) == (0.1, 2.0, kd)
+    assert c.kz == pytest.approx(kz, rel=1e-6) and c.cz == pytest.approx(cz, rel=1e-6)
     lw = p.describe()["linear_with_actuator"]
     A, B, C = (np.asarray(lw[k], float) for k in "ABC")
     assert lw["states"][-2:] == ["bw_force", "bw_force_rate"]
-    cf = C[lw["outputs"].index("contact_force")]
-    G = ct.sample_system(ct.ss(A, B, cf[None, :], 0), TS, "zoh")
+    rows = C[[lw["outputs"].index(n) for n in ("contact_force", "z_head", "vz_head")]]
+    G = ct.sample_system(ct.ss(A, B, rows, np.zeros((3, 1))), TS, "zoh")
     s = ct.tf("s")
     N = 2 * math.pi * 100
-    pid = ct.ss(ct.sample_system(0.1 + 2.0 / s + kd * N * s / (s + N), TS, "tustin"))
-    L = ct.series(pid, G)
+    a = TS / 5.0  # z_mean' = (z - z_mean) / 5 s, forward Euler: z - z_mean = (q - 1) / (q - 1 + a) z_head
+    hp = ct.tf([1.0, -1.0], [1.0, a - 1.0], TS)
+    pid = ct.sample_system(0.1 + 2.0 / s + kd * N * s / (s + N), TS, "tustin")
+    L = ct.series(G[0, 0], ct.ss(pid)) + ct.series(G[1, 0], ct.ss(kz * hp)) + cz * G[2, 0]
     assert np.max(np.abs(np.linalg.eigvals(ct.feedback(L, 1).A))) < 1.0
     w = np.logspace(-1, np.log10(0.999 * math.pi / TS), 2000)
     Lw = np.asarray(L(np.exp(1j * w * TS))).reshape(-1)
@@ -137,25 +146,28 @@ def test_reference_from_model_or_first_samples():
 
 
 @pytest.mark.parametrize("bandwidth_hz", [math.inf, 10.0])
-def test_warm_start_is_bumpless(bandwidth_hz):
+@pytest.mark.parametrize("head_loop", [{}, {"kz": 0.0, "cz": 0.0}], ids=["default", "force-only"])
+def test_warm_start_is_bumpless(bandwidth_hz, head_loop):
     """After 1 s of pid-ideal, a fresh controller warm-started on the last 50 rows continues the
     control without a jump (the swap engineer passes history = recent [k, y...] rows). Without
-    a bandwidth the measured applied force is the old PID's output and its state is rebuilt
-    exactly; through the 10 Hz low-pass the measurement is the delivered force, and the new
-    PID continues from that (no bigger than a normal step), not from the old one's request."""
+    a bandwidth the measured applied force is the old PID's output and the force loop's state is
+    rebuilt exactly; the head's mean position (tau_z 5 s) is the mean of the 50 rows, not the
+    old one's, which moves the next step by kz dt/tau_z times their difference (< 0.01 N here).
+    Through the 10 Hz low-pass the measurement is the delivered force, and the new PID continues
+    from that (no bigger than a normal step), not from the old one's request."""
     p = make_plant(model="thesis-2mass", catenary="SYT 15/15", speed_kmh=250.0, actuator="head",
                    actuator_params={"bandwidth_hz": bandwidth_hz})
     w = welcome_for(p)
-    a = PIDIdeal()
+    a = PIDIdeal(**head_loop)
     a.reset(w)
     y, hist, us = run_with_history(p, a, 1000)
-    b = PIDIdeal()
+    b = PIDIdeal(**head_loop)
     b.reset(w)
     b.warm_start(1000, hist[-50:])
     ub, ua = b(1000, y)[0], a(1000, y)[0]
     u_last = hist[-1][1 + w.measurement_index("control_force")]
     if math.isinf(bandwidth_hz):
-        assert ub == pytest.approx(ua, abs=1e-6)  # the same PID: its state reconstructed exactly
+        assert ub == pytest.approx(ua, abs=1e-6 if head_loop else 1e-2)  # the force loop's state rebuilt exactly
         assert u_last == us[-1]
     assert abs(ub - u_last) <= np.max(np.abs(np.diff(us[-200:])))  # no bigger than a normal step
 
@@ -184,3 +196,27 @@ def test_pid_ideal_lowers_the_std_with_force_the_filter_sees():
     delivered = Y[:, [n for n, _ in p.measurements].index("control_force")]  # through the low-pass
     t = np.arange(delivered.size) * TS
     assert hf_share_pct(t, delivered, t >= 1.0, 20.0) < 30.0
+
+
+@pytest.mark.parametrize("speed", [200.0, 300.0])
+def test_pid_ideal_lowers_the_head_displacement_and_the_unfiltered_force(speed):
+    """The thesis's ideal PID reduced the contact force's variation and the head's displacement
+    both. A force loop alone carries the head along the constant-force path F_ref / k_s(x) and
+    raised its peak-to-peak above passive (15.1 -> 16.7 mm at 200 km/h); the head held to its
+    mean by kz = k_mean, cz = 2 x 0.5 sqrt(kz m_head) lowers it (measured 15.1 -> 12.4 mm at
+    200 km/h, 18.2 -> 13.8 mm at 300 over 8 spans), with the std lower filtered and unfiltered."""
+    from plant_server.analysis.summary import per_span
+    p = plant("head", speed_kmh=speed, bandwidth_hz=10.0)
+    names = [n for n, _ in p.measurements]
+    span = p.describe()["catenary"]["span"]
+
+    def head_pp(Y):
+        idx, pp = per_span(Y[:, names.index("x")], Y[:, names.index("z_head")], span)
+        idx, pp = np.asarray(idx), np.asarray(pp)
+        return float(np.nanmax(pp[(idx >= 2) & (idx < 6)]))  # the evaluation window's spans
+
+    Y0 = run(p, make_controller("passive"))[0]
+    Y = run(p, make_controller("pid-ideal"))[0]
+    assert head_pp(Y) <= 0.9 * head_pp(Y0)
+    assert stats(p, Y)["std"] <= 0.85 * stats(p, Y0)["std"]
+    assert stats(p, Y, filter_hz=None)["std"] <= 0.95 * stats(p, Y0, filter_hz=None)["std"]
