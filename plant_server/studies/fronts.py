@@ -22,7 +22,7 @@ from typing import Mapping, Sequence
 from plant_server.results.plots import figure, save_png
 from plant_server.studies.cases import slug
 
-__all__ = ["front_points", "front_choice", "plot_fronts", "fronts_table", "FRONT_RULE",
+__all__ = ["front_points", "front_choice", "front_best", "plot_fronts", "fronts_table", "FRONT_RULE",
            "PEAK_SHARE", "HF_MAX_PCT", "SAT_MAX_PCT", "KNEE_GAIN_PER_DOUBLING"]
 
 PEAK_SHARE = 0.7        # of the actuator's limit (the range the designs keep their prediction in)
@@ -43,12 +43,16 @@ def _limit(actuator: str) -> float:
 
 
 def front_points(rows: Sequence[Mapping]) -> dict[tuple, list[Mapping]]:
-    """{(model, catenary, actuator, controller, speed): [sweep rows by u RMS]} of the ok sweep rows."""
+    """{(model, catenary, actuator, controller, swept, speed): [sweep rows by u RMS]} of the ok
+    sweep rows; `swept` names the parameters swept ("ki, kp"): two sweeps of one controller are
+    two fronts."""
     out: dict[tuple, list[Mapping]] = {}
     for r in rows:
         if r.get("sweep") and r.get("status") == "ok" and r.get("std_reduction_pct") is not None \
                 and r.get("control_rms") is not None:
-            out.setdefault((r["model"], r["catenary"], r["actuator"], r["controller"], r["speed"]), []).append(r)
+            swept = ", ".join(sorted(r["sweep"]))
+            out.setdefault((r["model"], r["catenary"], r["actuator"], r["controller"], swept, r["speed"]),
+                           []).append(r)
     for pts in out.values():
         pts.sort(key=lambda r: r["control_rms"])
     return out
@@ -58,6 +62,13 @@ def _admissible(r: Mapping, limit: float) -> bool:
     peak, hf, sat = r.get("control_peak"), r.get("control_hf_pct"), r.get("saturated_pct")
     return (peak is None or peak <= PEAK_SHARE * limit) and (hf is None or hf <= HF_MAX_PCT) \
         and (sat is None or sat <= SAT_MAX_PCT)
+
+
+def front_best(points: Sequence[Mapping], limit: float) -> Mapping | None:
+    """The point of largest std reduction among the admissible ones (inside the range, little
+    force above the filter): the most a controller reaches on this front within the actuator."""
+    ok = [r for r in points if _admissible(r, limit)]
+    return max(ok, key=lambda r: r["std_reduction_pct"]) if ok else None
 
 
 def front_choice(points: Sequence[Mapping], limit: float) -> Mapping | None:
@@ -87,18 +98,20 @@ def fronts_table(rows: Sequence[Mapping]) -> str:
     if not fronts:
         return ""
     lines = ["| model | actuator | controller | speed [km/h] | swept | rule's pick | its std red. [%] | "
-             "its head pp red. [%] | its u RMS [N] | default's std red. [%] | default's head pp red. [%] | "
-             "default's u RMS [N] |", "|---|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|"]
+             "its head pp red. [%] | its u RMS [N] | best inside the range | its std red. [%] | "
+             "default's std red. [%] | default's head pp red. [%] | default's u RMS [N] |",
+             "|---|---|---|---:|---|---|---:|---:|---:|---|---:|---:|---:|---:|"]
     f = (lambda v, spec: "" if v is None else format(v, spec))  # noqa: E731
     for key, pts in sorted(fronts.items(), key=lambda kv: tuple(map(str, kv[0]))):
-        model, _, act, ctl, speed = key
-        pick = front_choice(pts, _limit(act))
-        d = defaults.get(key, {})
-        swept = ", ".join(sorted({k for p in pts for k in p["sweep"]}))
+        model, cat, act, ctl, swept, speed = key
+        pick, best = front_choice(pts, _limit(act)), front_best(pts, _limit(act))
+        d = defaults.get((model, cat, act, ctl, speed), {})
         lines.append(f"| {model} | {act} | {ctl} | {speed:g} | {swept} {len(pts)} pts | "
                      f"{pick['sweep_text'] if pick else 'none admissible'} | "
                      f"{f(pick and pick['std_reduction_pct'], '+.1f')} | "
                      f"{f(pick and pick.get('head_pp_reduction_pct'), '+.1f')} | {f(pick and pick['control_rms'], '.1f')} | "
+                     f"{best['sweep_text'] if best else 'none admissible'} | "
+                     f"{f(best and best['std_reduction_pct'], '+.1f')} | "
                      f"{f(d.get('std_reduction_pct'), '+.1f')} | {f(d.get('head_pp_reduction_pct'), '+.1f')} | "
                      f"{f(d.get('control_rms'), '.1f')} |")
     return "\n".join(lines)
@@ -110,24 +123,25 @@ def plot_fronts(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
     fronts, defaults = front_points(rows), _defaults(rows)
     groups: dict[tuple, list[tuple]] = {}
     for key in fronts:
-        groups.setdefault(key[:4], []).append(key)
+        groups.setdefault(key[:5], []).append(key)
+    several = {g[:4] for g in groups if sum(1 for h in groups if h[:4] == g[:4]) > 1}
     figures = []
-    for (model, cat, act, ctl), keys in sorted(groups.items()):
+    for (model, cat, act, ctl, swept), keys in sorted(groups.items()):
         fig, axes = figure(1, 2, height=4.8)
         for ax, col, what in ((axes[0, 0], "std_reduction_pct", "contact-force std reduction [%]"),
                               (axes[0, 1], "head_pp_reduction_pct", "head peak-to-peak reduction [%]")):
             shown = [p[col] for k in keys for p in fronts[k] if p.get(col) is not None]
             lo = max(min(shown + [0.0]), FLOOR_PCT) - 5.0  # an unstable point far below is drawn at the edge
             hi = max(shown + [0.0]) + 5.0
-            for i, key in enumerate(sorted(keys, key=lambda k: float(k[4]))):
+            for i, key in enumerate(sorted(keys, key=lambda k: float(k[5]))):
                 pts, color = fronts[key], f"C{i}"
                 xy = [(p["control_rms"], p[col]) for p in pts if p.get(col) is not None]
                 ax.plot([x for x, _ in xy], [max(y, lo) for _, y in xy], "o-", color=color, ms=4,
-                        label=f"{key[4]:g} km/h ({', '.join(pts[0]['sweep'])} swept)")
+                        label=f"{key[5]:g} km/h ({swept} swept)")
                 off = [(x, y) for x, y in xy if y < lo]
                 if off:
                     ax.plot([x for x, _ in off], [lo] * len(off), "v", color=color, ms=9)
-                d = defaults.get(key)
+                d = defaults.get((model, cat, act, ctl, key[5]))
                 if d is not None and d.get(col) is not None:
                     ax.plot([d["control_rms"]], [max(d[col], lo)], "*", color=color, ms=14, mec="k")
                 pick = front_choice(pts, _limit(act))
@@ -144,7 +158,8 @@ def plot_fronts(rows: Sequence[Mapping], out: Path) -> list[tuple[str, str]]:
             ax.set_ylabel(what)
             ax.set_title(f"{ctl}, {model}, {act}, {cat}: {what.split(' [')[0]}", fontsize=9)
             ax.legend(fontsize=7)
-        path = out / f"front_{slug(ctl)}_{slug(model)}_{slug(act)}_{slug(cat)}.png"
-        figures.append((f"Trade-off front of {ctl} ({model}, {act} on {cat}): reductions against control effort, "
+        tail = f"_{slug(swept)}" if (model, cat, act, ctl) in several else ""
+        path = out / f"front_{slug(ctl)}_{slug(model)}_{slug(act)}_{slug(cat)}{tail}.png"
+        figures.append((f"Trade-off front of {ctl} ({model}, {act} on {cat}, {swept} swept): reductions against control effort, "
                         "a line per speed; star: the default run, square: the rule's pick", save_png(fig, path)))
     return figures

@@ -13,7 +13,7 @@ import pytest
 from plant_server.config.errors import ScenarioError
 from plant_server.studies.cases import load_study
 from plant_server.studies.compare import lumped_vs_fe_table
-from plant_server.studies.fronts import front_choice
+from plant_server.studies.fronts import front_best, front_choice, front_points, fronts_table
 
 SWEEP = """
 [study]
@@ -91,6 +91,27 @@ def test_the_rule_picks_the_knee_inside_the_range():
     pts[2]["control_hf_pct"] = 35.0
     assert front_choice(pts[:3], 2000.0)["sweep_text"] == "b"
     assert front_choice([point(10, 1.0, peak=5000.0)], 2000.0) is None
+
+
+def test_the_best_inside_the_range_and_one_front_per_swept_parameter():
+    """The table's "best inside the range": the largest std reduction among the admissible points
+    (what a controller reaches at the actuator's limit); two sweeps of one controller (pid-ideal's
+    kp/ki and its kz) are two fronts, not one line through both."""
+    pts = [point(10, 2.0, name="a"), point(20, 6.0, name="b"), point(40, 12.0, name="c"), point(80, 9.0, name="d")]
+    assert front_best(pts, 2000.0)["sweep_text"] == "c"
+    assert front_best(pts, 100.0)["sweep_text"] == "b"  # c's peak 80 N is beyond 0.7 x 100 N
+    assert front_best([point(10, 1.0, peak=5000.0)], 2000.0) is None
+
+    def row(sweep, rms, red):
+        return {"status": "ok", "controller": "pid-ideal", "model": "m", "catenary": "c", "actuator": "head",
+                "speed": 250.0, "sweep": sweep, "sweep_text": " ".join(f"{k}={v:g}" for k, v in sweep.items()),
+                "std_reduction_pct": red, "control_rms": rms, "control_peak": 2 * rms, "control_hf_pct": 0.0}
+    rows = [row({"kp": 0.1, "ki": 2.0}, 10, 5.0), row({"kp": 1.0, "ki": 20.0}, 20, 3.0),
+            row({"kz": 0.0}, 10, 5.0), row({"kz": 2000.0}, 12, 9.0)]
+    fronts = front_points(rows)
+    assert sorted(k[4] for k in fronts) == ["ki, kp", "kz"] and all(len(v) == 2 for v in fronts.values())
+    table = fronts_table(rows)
+    assert "| ki, kp 2 pts | kp=0.1 ki=2 |" in table and "| kz 2 pts | kz=2000 |" in table
 
 
 def test_lumped_and_fe_side_by_side():

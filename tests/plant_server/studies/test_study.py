@@ -131,9 +131,19 @@ def test_the_ci_study_writes_one_table_with_the_columns(study_run):
     print(f"study wall time {study_run['wall']:.1f} s")
 
 
+def assert_ideal_pid_lowers_the_head(rows: dict, speed: int) -> None:
+    """pid-ideal, the thesis's upper reference, lowers the head's peak-to-peak displacement as
+    the thesis's did, and its unfiltered std reduction is reported and positive."""
+    r = rows[f"pid-ideal_thesis-2mass_head_{speed}"]
+    ref = rows[r["reference"]]
+    assert float(r["head_pp_mm"]) < float(ref["head_pp_mm"]) and float(r["head_pp_reduction_pct"]) > 0.0, r
+    assert float(r["std_unfiltered_reduction_pct"]) > 0.0, r
+
+
 def test_every_default_controller_beats_passive_at_250(study_run):
     """Each a separate controller-client process over TCP, with its default parameters."""
     assert_each_beats_passive(study_run["rows"], CONTROLLER_ROWS)
+    assert_ideal_pid_lowers_the_head(study_run["rows"], 250)
 
 
 @pytest.mark.slow
@@ -143,6 +153,8 @@ def test_every_default_controller_beats_passive_at_200_and_300(tmp_path):
     rows = {r["scenario"]: r for r in csv.DictReader((tmp_path / "out" / "table.csv").open())}
     assert set(rows) == {*passive_rows(200), *passive_rows(300), *controller_rows(200), *controller_rows(300)}
     assert_each_beats_passive(rows, controller_rows(200) | controller_rows(300))
+    for speed in (200, 300):
+        assert_ideal_pid_lowers_the_head(rows, speed)
 
 
 def test_reduction_is_against_passive_and_positive_means_less_variation(study_run):
