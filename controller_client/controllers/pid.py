@@ -43,7 +43,10 @@ margins beyond x3 and /1.7, phase margin beyond 39 deg). The derivative is neede
 contact force has no rate term of its own (contact spring alone: Kd 0.3 s, max|S| 1.31 on the
 analytic catenary); where the catenary's damper gives it one (F_c = k_s p + c_s dp/dt, c_s =
 235 N s/m on SYT 15/15) a derivative of the force reaches the head's acceleration, i.e. the
-control itself, with the loop gain Kd c_s / m_head (9.8 for 0.3 s): there Kd is small or 0.
+control itself, with the loop gain Kd c_s / m_head (9.8 for 0.3 s): there Kd is small (0.03 s
+on SYT 15/15). Where no candidate holds with the default head loop (the undamped analytic
+catenary), the head loop is weakened along HEAD_SCALES (kz x 0.5, 0.25, 0.1, 0; cz keeps its
+damping ratio) until one does; a head loop given in the params is kept as given.
 No candidate on a plant: DesignError (give kd). tests/controller_client/controllers/test_pid.py
 checks the margins.
 
