@@ -179,33 +179,71 @@ def _controller_ss(dt: float, kp: float, ki: float, kd: float, n_filter: float, 
     return ct.ss(A, B, C, D, dt)
 
 
+class _Loop:
+    """The ZOH plant from u to (F_c, z_head, vz_head) at dt, with its frequency response on the
+    grid max|S| is read on: computed once, then each candidate controller costs little."""
+
+    def __init__(self, model: dict, dt: float):
+        import control as ct
+
+        from ..design.model import LinearPlant, linear_plant
+
+        lp = linear_plant(model)
+        head = (lp.head_state, lp.rate_of(lp.head_state))  # named on the mechanical model (states q, q')
+        lw = model.get("linear_with_actuator") or {}
+        if lw.get("actuator_included") and len(lw.get("states", ())) > lp.n:
+            lp = LinearPlant(*(np.asarray(lw[k], dtype=float) for k in ("A", "B", "C", "D")), list(lw["states"]),
+                             list(lw["outputs"]), lp.f0, lp.k_mean)
+        rows = [lp.output_row(name) for name in ("contact_force", *head)]
+        C = np.vstack([np.ravel(c) for c, _ in rows])
+        D = np.vstack([np.ravel(d)[:1] for _, d in rows])
+        G = ct.sample_system(ct.ss(lp.A, lp.B, C, D), dt, "zoh")
+        self.A, self.B, self.C, self.D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (G.A, G.B, G.C, G.D))
+        self.dt = dt
+        w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 4000)  # dense: the undamped head mode is a narrow peak
+        self.zs = np.exp(1j * w * dt)
+        self.Gz = _frequency_response(self.A, self.B, self.C, self.D, self.zs)  # (3, points)
+
+    def quality(self, K) -> tuple[bool, float]:
+        Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (K.A, K.B, K.C, K.D))
+        # u = -(Ck xc + Dk y), y = C x (+ D u, zero for these outputs of a force input through ZOH)
+        if np.any(self.D):
+            raise DesignError("pid-ideal: the linear model's force, head and head-rate outputs feed through the "
+                              "control directly; the loop check assumes they do not")
+        top = np.hstack([self.A - self.B @ Dk @ self.C, -self.B @ Ck])
+        bottom = np.hstack([Bk @ self.C, Ak])
+        if np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))) >= 1.0:
+            return False, math.inf
+        Kz = _frequency_response(Ak, Bk, Ck, Dk, self.zs)  # (1 x 3 inputs) flattened per input below
+        L = np.einsum("ip,ip->p", Kz.reshape(3, -1), self.Gz)
+        return True, float(np.max(1.0 / np.abs(1.0 + L)))
+
+
 def loop_quality(model: dict, dt: float, kp: float, ki: float, kd: float, n_filter: float,
-                 kz: float = 0.0, cz: float = 0.0, tau_z: float = TAU_Z) -> tuple[bool, float]:
+                 kz: float = 0.0, cz: float = 0.0, tau_z: float = TAU_Z, loop: _Loop | None = None
+                 ) -> tuple[bool, float]:
     """(closed loop stable, max|S|) of the controller (Tustin PID on the force, the
     head-displacement loop) against the ZOH linear model (force at the actuated body; through
     the actuator's declared bandwidth when WELCOME's linear_with_actuator carries it) at the
     exchange step dt, the loop broken at the plant's input. In state space: a product of
     transfer functions of this order loses the loop's poles to rounding."""
-    import control as ct
+    loop = loop or _Loop(model, dt)
+    return loop.quality(_controller_ss(dt, kp, ki, kd, n_filter, kz, cz, tau_z))
 
-    from ..design.model import LinearPlant, linear_plant
 
-    lp = linear_plant(model)
-    head = (lp.head_state, lp.rate_of(lp.head_state))  # named on the mechanical model (its states are q, q')
-    lw = model.get("linear_with_actuator") or {}
-    if lw.get("actuator_included") and len(lw.get("states", ())) > lp.n:
-        lp = LinearPlant(*(np.asarray(lw[k], dtype=float) for k in ("A", "B", "C", "D")), list(lw["states"]),
-                         list(lw["outputs"]), lp.f0, lp.k_mean)
-    rows = [lp.output_row(name) for name in ("contact_force", *head)]
-    C = np.vstack([np.ravel(c) for c, _ in rows])
-    D = np.vstack([np.ravel(d)[:1] for _, d in rows])
-    G = ct.sample_system(ct.ss(lp.A, lp.B, C, D), dt, "zoh")
-    L = ct.series(G, _controller_ss(dt, kp, ki, kd, n_filter, kz, cz, tau_z))
-    if np.max(np.abs(np.linalg.eigvals(ct.feedback(L, 1).A))) >= 1.0:
-        return False, math.inf
-    w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 4000)  # dense: the undamped head mode is a narrow peak
-    resp = np.asarray(L(np.exp(1j * w * dt))).reshape(-1)
-    return True, float(np.max(1.0 / np.abs(1.0 + resp)))
+def _frequency_response(A, B, C, D, zs: np.ndarray) -> np.ndarray:
+    """C (z I - A)^-1 B + D at the points zs, (outputs x inputs, points) flattened to
+    (outputs * inputs, points), through A's eigenvectors (one decomposition, not a solve per point)."""
+    n = A.shape[0]
+    if n == 0:
+        return np.repeat(D.reshape(-1, 1), zs.size, axis=1).astype(complex)
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > 1e8:  # nearly defective: solve per point
+        return np.stack([(C @ np.linalg.solve(z * np.eye(n) - A, B) + D).reshape(-1) for z in zs], axis=1)
+    CV, VB = C @ V, np.linalg.solve(V, B)
+    inv = 1.0 / (zs[None, :] - lam[:, None])  # (n, points)
+    out = np.einsum("on,ni,np->oip", CV, VB, inv) + D[:, :, None]
+    return out.reshape(-1, zs.size)
 
 
 def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: float,
@@ -214,10 +252,11 @@ def derivative_gain(model: dict, dt: float, kp: float, ki: float, n_filter: floa
     """(kd, kz, cz): the largest of KD_CANDIDATES whose loop is stable with max|S| <= MAX_S, with
     the head loop as given or, when `scalable` (its gains are the defaults), the first of
     HEAD_SCALES (kz x scale, cz x sqrt(scale): the same damping ratio) that has such a kd."""
+    loop = _Loop(model, dt)
     for scale in HEAD_SCALES if scalable else (1.0,):
         kzs, czs = kz * scale, cz * math.sqrt(scale)
         for kd in KD_CANDIDATES:
-            stable, max_s = loop_quality(model, dt, kp, ki, kd, n_filter, kzs, czs, tau_z)
+            stable, max_s = loop_quality(model, dt, kp, ki, kd, n_filter, kzs, czs, tau_z, loop)
             if stable and max_s <= MAX_S:
                 return kd, kzs, czs
     raise DesignError(f"pid-ideal: no derivative gain of {KD_CANDIDATES} s gives a stable loop with "
