@@ -85,7 +85,9 @@ def reach_table(out: Path, edges=EDGES, only: str | None = None) -> str:
             b0 = bands(ref)
             removed = [f"{100.0 * (p - q) / p:+.0f}" if p > 0 else "" for p, q in zip(b0, b)]
         total = sum(b)
-        lines.append(f"| {name} | {r['controller']} | {float(r['speed_kmh']):g} | {r.get('std_reduction_pct') or ''} | "
+        red = r.get("std_reduction_pct")
+        red = f"{float(red):+.1f}" if red not in (None, "") else ""
+        lines.append(f"| {name} | {r['controller']} | {float(r['speed_kmh']):g} | {red} | "
                      + " | ".join(f"{v:.1f} ({100 * v / total:.0f} %)" for v in b) + " | "
                      + " | ".join(removed) + " |")
     return "\n".join(lines)
