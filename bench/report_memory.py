@@ -16,7 +16,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.plant_server.results.test_report_memory import _peak_kb, _trace  # noqa: E402
+from tests.plant_server.results.memory_kit import report_peak_kb, write_trace  # noqa: E402
 
 
 def main() -> None:
@@ -25,8 +25,8 @@ def main() -> None:
     ap.add_argument("--large", type=int, default=250_000)
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        small = _peak_kb(_trace(Path(tmp) / "small", a.small))
-        large = _peak_kb(_trace(Path(tmp) / "large", a.large))
+        small = report_peak_kb(write_trace(Path(tmp) / "small", a.small))
+        large = report_peak_kb(write_trace(Path(tmp) / "large", a.large))
     per_step = (large["kb"] - small["kb"]) * 1024 / (a.large - a.small)
     print(f"report peak RSS above start-up: {small['kb'] / 1024:.0f} MB for {a.small:,} steps, "
           f"{large['kb'] / 1024:.0f} MB for {a.large:,} steps: {per_step:,.0f} bytes per step "

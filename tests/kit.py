@@ -10,6 +10,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "mass_spring.py"
+# The thesis case with an ideal force at the frame; 4 spans keep it short, 1 skipped at each end.
+THESIS = ROOT / "scenarios" / "thesis" / "syt7-open-50N.toml"
+THESIS_SETS = ["plant.actuator=frame", "run.distance=245.0", "analysis.skip_spans=1"]
 
 # What a loaded 2-core machine may add to a wait that honours its timeout. An upper bound in a
 # test is `timeout + LOAD_SLACK`: it tells a wait that honours its timeout from one that ignores
@@ -31,3 +34,9 @@ def wait_for_rows(path: Path, n: int, timeout: float = 10.0) -> None:
             return
         time.sleep(0.01)
     raise AssertionError(f"{path} did not reach {n} rows in {timeout} s")
+
+
+def rows_without_controller(out: Path) -> list[str]:
+    """Every trace row of a results folder but its last field (the controller's name, which
+    differs by design between two runs compared bit for bit)."""
+    return [line.rpartition(",")[0] for line in (out / "trace.csv").read_text().splitlines()]

@@ -141,6 +141,17 @@ class ZenohConnection:
             except Exception as e:
                 raise PeerClosed(f"zenoh could not send ({e})", peer=self.peer) from None
 
+    def send_piece(self, data: bytes, last: bool) -> None:
+        """One piece of a message as its own sealed sample (send() cuts a long message into
+        them): a message ends with its `last` piece. For a peer that streams a message out
+        piece by piece, and for the tests of a peer that stops in the middle of one."""
+        if len(data) > CHUNK:
+            raise LocalProtocolError(f"a piece is at most {CHUNK} bytes, got {len(data)}")
+        with self._tx_lock:
+            if self._pub is None or self.closed or self._gone:
+                raise PeerClosed(self._gone or "connection closed", peer=self.peer)
+            self._put(self._pub, data, LAST if last else MORE)
+
     def _put(self, pub, data: bytes, kind: bytes) -> None:
         """One sealed sample (the caller holds _tx_lock)."""
         pub.put(seal(self._tx, self._tx_seq, kind, data))

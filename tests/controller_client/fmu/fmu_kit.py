@@ -2,7 +2,11 @@
 pythonfmu wrapper library that its wheel ships)."""
 from pathlib import Path
 
-from tests.kit import ROOT
+from tests.kit import ROOT, THESIS, THESIS_SETS, rows_without_controller  # noqa: F401 (the FMU tests' own)
+
+GAINS = {"kp": 1500.0, "kd": 120.0}
+# The FMU PD holds the first head position as its reference; the Python pd does so with mean_tau = 0.
+PYTHON_PD = {**GAINS, "mean_tau": 0.0}
 
 SLAVES = Path(__file__).resolve().parent / "slaves"
 PD_SCRIPT = ROOT / "examples" / "fmu" / "pd_fmu.py"
@@ -47,3 +51,12 @@ def build_fmi3(dest: Path, fixed_internal_step: float | None = None, name: str =
         z.writestr("modelDescription.xml", md)
         z.write(lib, "binaries/x86_64-linux/PD3.so")
     return fmu
+
+
+def run(tmp_path, name, spec, params, transport="memory", sets=()):
+    """The short thesis case with controller `spec` and its params, run in this process."""
+    from plant_server.config.scenario import load_scenario, toml_value
+    from plant_server.launch import run_scenario
+    sc = load_scenario(THESIS, [*THESIS_SETS, f'controller.name="{spec}"', *sets,
+                                *(f"controller.params.{k}={toml_value(v)}" for k, v in params.items())])
+    return run_scenario(sc, out_dir=tmp_path / name, transport=transport, plots=False, pin=False)

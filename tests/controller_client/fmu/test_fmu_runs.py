@@ -1,43 +1,21 @@
 """FMU controllers end to end: real FMUs built by pythonfmu, loaded by FMPy, serving a
 thesis scenario. The truth: the Python PD with the same gains gives the same trace, bit for bit."""
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
-from tests.kit import ROOT  # noqa: E402
-from tests.controller_client.fmu.fmu_kit import PD_SCRIPT, SLAVES, build_fmu  # noqa: E402
+from tests.controller_client.fmu.fmu_kit import (GAINS, PD_SCRIPT, PYTHON_PD, SLAVES, build_fmu,  # noqa: E402
+                                                 rows_without_controller, run)
 from plant_server.config.errors import ScenarioError  # noqa: E402
-from plant_server.config.scenario import load_scenario, toml_value  # noqa: E402
-from plant_server.launch import run_scenario  # noqa: E402
 
 pytestmark = pytest.mark.processes
-
-THESIS = ROOT / "scenarios" / "thesis" / "syt7-open-50N.toml"
-# The thesis case with an ideal force at the frame; 4 spans keep it short, 1 skipped at each end.
-THESIS_SETS = ["plant.actuator=frame", "run.distance=245.0", "analysis.skip_spans=1"]
-GAINS = {"kp": 1500.0, "kd": 120.0}
-# The FMU PD holds the first head position as its reference; the Python pd does so with mean_tau = 0.
-PYTHON_PD = {**GAINS, "mean_tau": 0.0}
-
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("fmus")
     return {"pd": build_fmu(PD_SCRIPT, d), "renamed": build_fmu(SLAVES / "renamed_pd.py", d)}
-
-
-def run(tmp_path, name, spec, params, transport="memory", sets=()):
-    sc = load_scenario(THESIS, [*THESIS_SETS, f'controller.name="{spec}"', *sets,
-                                *(f"controller.params.{k}={toml_value(v)}" for k, v in params.items())])
-    return run_scenario(sc, out_dir=tmp_path / name, transport=transport, plots=False, pin=False)
-
-
-def rows_without_controller(out: Path) -> list[str]:
-    """Every trace row but its last field (the controller's name, which differs by design)."""
-    return [line.rpartition(",")[0] for line in (out / "trace.csv").read_text().splitlines()]
 
 
 def test_pd_fmu_gives_the_python_pd_trace_bit_for_bit(tmp_path, fmus):

@@ -15,7 +15,7 @@ pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 
 from tests.controller_client.fmu.fmu_kit import SLAVES, build_fmi3, build_fmu  # noqa: E402
-from tests.controller_client.fmu.test_fmu_runs import (GAINS, PYTHON_PD, THESIS, THESIS_SETS,  # noqa: E402
+from tests.controller_client.fmu.fmu_kit import (GAINS, PYTHON_PD, THESIS, THESIS_SETS,  # noqa: E402
                                                        rows_without_controller, run)
 from plant_server.config.errors import ScenarioError  # noqa: E402
 from plant_server.config.scenario import toml_value  # noqa: E402

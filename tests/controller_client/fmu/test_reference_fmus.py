@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("fmpy")
 
 from tests.controller_client.fmu.fmu_kit import SLAVES  # noqa: E402
-from tests.controller_client.fmu.test_fmu_runs import rows_without_controller, run  # noqa: E402
+from tests.controller_client.fmu.fmu_kit import rows_without_controller, run  # noqa: E402
 from plant_server.config.errors import ScenarioError  # noqa: E402
 
 pytestmark = pytest.mark.processes

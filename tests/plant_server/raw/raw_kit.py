@@ -6,11 +6,9 @@ import sys
 import time
 from pathlib import Path
 
-from tests.kit import ROOT
+from tests.kit import ROOT, THESIS, THESIS_SETS  # noqa: F401 (the raw tests' case)
 
 CLIENT = ROOT / "examples" / "simulink_like_client.py"
-THESIS = ROOT / "scenarios" / "thesis" / "syt7-open-50N.toml"
-THESIS_SETS = ["plant.actuator=frame", "run.distance=245.0", "analysis.skip_spans=1"]
 
 
 def wire_order(trace_csv: Path) -> list[str]:

@@ -12,8 +12,7 @@ import pytest
 from plant_server.config.scenario import load_scenario
 from plant_server.launch import run_scenario
 from tests.plant_server.raw.raw_kit import THESIS, THESIS_SETS, finish, start_plant, wire_order
-from tests.kit import ROOT
-from tests.plant_server.raw.test_raw_simulink import rows
+from tests.kit import ROOT, rows_without_controller
 
 pytestmark = pytest.mark.processes
 
@@ -69,9 +68,9 @@ def test_the_octave_script_gives_the_msgpack_trace(tmp_path, reference, byte_ord
     out = octave.stdout.read()
     assert plant.returncode == 0, err + octave.stderr.read()
     assert octave.returncode == 0, octave.stderr.read()
-    assert rows(tmp_path / "raw") == rows(ref)
+    assert rows_without_controller(tmp_path / "raw") == rows_without_controller(ref)
     assert wire_order(tmp_path / "raw" / "trace.csv") == names
-    assert f"pd_raw_tcp: {len(rows(ref)) - 1} samples, the plant closed the connection" in out
+    assert f"pd_raw_tcp: {len(rows_without_controller(ref)) - 1} samples, the plant closed the connection" in out
 
 
 def test_a_script_with_the_wrong_byte_order_is_stopped_by_the_plant(tmp_path, reference):  

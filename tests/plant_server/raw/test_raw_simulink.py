@@ -13,6 +13,7 @@ from plant_server.config.scenario import load_scenario
 from plant_server.api import serve_plant
 from plant_server.launch import build_plant, run_scenario
 from plant_server.results.wire_recording import read_recording
+from tests.kit import rows_without_controller
 from tests.plant_server.raw.raw_kit import THESIS, THESIS_SETS, client, finish, start_plant, wire_order
 
 pytestmark = pytest.mark.processes
@@ -33,10 +34,6 @@ def reference(tmp_path_factory):
     return out, names
 
 
-def rows(out):
-    return [line.rpartition(",")[0] for line in (out / "trace.csv").read_text().splitlines()]
-
-
 @pytest.mark.parametrize("byte_order, connections", [("big", 1), ("little", 2)])
 def test_a_simulink_like_client_gives_the_msgpack_trace(tmp_path, reference, byte_order, connections):
     ref, names = reference
@@ -47,7 +44,7 @@ def test_a_simulink_like_client_gives_the_msgpack_trace(tmp_path, reference, byt
     err = finish(plant, sim)
     assert plant.returncode == 0, err
     assert sim.returncode == 0, sim.stderr.read()
-    assert rows(tmp_path / "raw") == rows(ref)
+    assert rows_without_controller(tmp_path / "raw") == rows_without_controller(ref)
     summary = json.loads((tmp_path / "raw" / "summary.json").read_text())
     assert summary["transport"] == "raw" and summary["controllers"][0]["name"] == "simulink"
     assert wire_order(tmp_path / "raw" / "trace.csv") == names
@@ -126,7 +123,7 @@ def test_other_block_settings_match_the_controller_that_computes_the_same(tmp_pa
     err = finish(plant, sim)
     assert plant.returncode == 0, err
     sc = load_scenario(THESIS, [*THESIS_SETS, "run.distance=125.0"])
-    assert rows(tmp_path / "raw") == rows(memory_run(tmp_path / "mem", sc, law))
+    assert rows_without_controller(tmp_path / "raw") == rows_without_controller(memory_run(tmp_path / "mem", sc, law))
 
 
 def memory_run(out, sc, law):

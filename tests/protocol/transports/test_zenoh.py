@@ -18,7 +18,7 @@ from tests.kit import LOAD_SLACK
 from protocol import errors as E
 from protocol.endpoints import parse_endpoint
 from protocol.transports import connect, listen
-from protocol.transports.zenoh.link import CHUNK, LAST, MORE
+from protocol.transports.zenoh.link import CHUNK
 from protocol.transports.zenoh.config import free_port, zenoh_api
 from tests.protocol.transports.transport_kit import ROOT
 from tests.protocol.transports.zenoh_kit import LISTEN, my_sockets, pair
@@ -74,10 +74,10 @@ def test_a_message_in_pieces_survives_a_timeout_in_its_middle():
     lst, s, c = pair()
     try:
         first, last = b"a" * CHUNK, b"b" * 100
-        c._put(c._pub, first, MORE)  # as send() does, but stopping after one piece
+        c.send_piece(first, last=False)  # as send() does, but stopping after one piece
         with pytest.raises(E.PeerTimeout, match=f"{CHUNK} bytes of an unfinished message"):
             s.recv(0.2)
-        c._put(c._pub, last, LAST)
+        c.send_piece(last, last=True)
         assert s.recv(5.0) == first + last
         c.send(b"next")
         assert s.recv(5.0) == b"next"
