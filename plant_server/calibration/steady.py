@@ -1,6 +1,8 @@
 """Steady passive runs in-process: the rows the serving loop records for a passive
 controller, and their EN 50317 statistics. One run is a picklable task (a dict), so
 calibration and validation spread runs over a ProcessPoolExecutor. No sockets.
+A case on an 'fe:' catenary runs the FE plant (plants/fe.py, sized to the run as
+`plant-server run` sizes it), so lumped and wave model are measured by the same code.
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from plant_server.analysis.contact import contact_statistics
 from plant_server.plants.lumped import make_plant
 
 __all__ = ["run_distance", "passive_run", "window_stats", "steady_stats", "steady_stats_or_error", "simulate_many",
-           "RUN_MARGIN_M"]
+           "line_geometry", "RUN_MARGIN_M"]
 
 RUN_MARGIN_M = 5.0  # run a little past the last whole span so that it is complete
 
@@ -50,12 +52,29 @@ def passive_run(plant, n_steps: int) -> dict:
     return out
 
 
+def line_geometry(plant) -> tuple[float, tuple[float, ...]]:
+    """(span [m], dropper positions in a span [m]) of a lumped or an FE plant's catenary."""
+    if hasattr(plant, "catenary"):
+        return float(plant.catenary.span), tuple(getattr(plant.catenary, "droppers", ()))
+    return float(plant.model.mesh.span), tuple(float(d) for d in plant.model.p["dropper_positions"])
+
+
+def _make(case: dict, n_steps: int | None, dt: float):
+    """The plant of a case: the FE plant on an 'fe:' catenary (as many spans as the run needs:
+    n_steps, or its distance), the lumped one otherwise."""
+    if not str(case.get("catenary", "")).startswith("fe:"):
+        return make_plant(**case)
+    from plant_server.plants.fe import make_fe_plant  # lazy: the FE model's imports
+
+    return make_fe_plant(**case, duration=n_steps * dt if n_steps is not None else None)
+
+
 def window_stats(plant, run: dict, *, skip_spans: int, filter_hz: float) -> dict:
     """EN 50317 statistics plus how the head used its stroke in the window: stop engagement
     (stop_pct, stop_max [N]), the largest |roll| (roll_max_deg), the largest stroke of a
     suspension unit |z_head +- b roll - z_below| (stroke_max [m]) and what is left of the free
     stroke ds before a stop (stroke_margin [m], negative = on the stop)."""
-    span = plant.catenary.span
+    span = line_geometry(plant)[0]
     x = run["x"]
     st = contact_statistics(run["t"], x, run["f"], span=span, skip_spans=skip_spans, filter_hz=filter_hz)
     win = st.pop("window")
@@ -84,20 +103,23 @@ def steady_stats(case: dict) -> dict:
     spans, skip, filter_hz = case.pop("spans"), case.pop("skip_spans"), case.pop("filter_hz")
     distance, n = case.pop("distance", None), case.pop("n_steps", None)
     bands = case.pop("bands", False)
-    plant = make_plant(**case)
+    if n is None and distance is not None and str(case.get("catenary", "")).startswith("fe:"):
+        n = int(math.ceil(distance / (float(case["speed_kmh"]) / 3.6) / case.get("dt", 1e-3)))
+    plant = _make(case, n, case.get("dt", 1e-3))
     v = plant.speed.v
+    span, droppers = line_geometry(plant)
     if n is None:
-        dist = distance if distance is not None else run_distance(plant.catenary.span, spans, skip)
+        dist = distance if distance is not None else run_distance(span, spans, skip)
         n = int(math.ceil(dist / v / plant.dt))
     run = passive_run(plant, n)
     out = window_stats(plant, run, skip_spans=skip, filter_hz=filter_hz)
     if bands:  # where the variance lies (analysis/bands.py)
         from plant_server.analysis.bands import band_shares
 
-        span, x = plant.catenary.span, run["x"]
+        x = run["x"]
         lo, hi = skip * span, (math.floor((x[-1] + 1e-9) / span) - skip) * span
         out["bands"] = band_shares(run["t"], run["f"], (x >= lo) & (x < hi), speed_m_s=v, span=span,
-                                   droppers=getattr(plant.catenary, "droppers", ()), filter_hz=filter_hz)
+                                   droppers=droppers, filter_hz=filter_hz)
     out["speed_kmh"] = v * 3.6
     out["static_force"] = float(plant.chain.f_static)
     out["m_c"] = float(plant.chain.m_c) if plant.chain.modal else None

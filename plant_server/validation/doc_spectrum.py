@@ -1,5 +1,6 @@
 """The spectrum section of docs/validation.md: where the variance of the contact force lies,
-per band, on the thesis cases with the calibrated set, and without each damping element
+per band, on the thesis cases with the calibrated set, without each damping element, and with
+the same set on the FE catenary, the wave model that is the truth for where the variance lies
 (pure formatting of what validation.build returns; the bands: analysis/bands.py)."""
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ __all__ = ["spectrum_section"]
 
 VARIANT_LABELS = {"all": "calibrated", "nocat": "no catenary damper", "noc2": "no frame damper c2",
                   "noc1": "no head damper c1", "nocontact": "no contact damper"}
+FE_LABEL = "FE catenary, same set"
 
 
 def _row(cells) -> str:
@@ -38,12 +40,78 @@ def spectrum_section(data: dict) -> list[str]:
             speeds = v if var == "all" else vs
             f, z = data["damping_modes"][(tab, var)]
             for sp, st in zip(speeds, stats):
-                b = st["bands"]
-                L.append(_row([label, f"{sp:g}", f"{st['std']:.2f}", *[f"{100 * b[n]:.0f} %" for n in BAND_NAMES],
-                               _largest(b), f"{f:.2f} / {z:.2f}"]))
+                L.append(_band_row(label, sp, st, f"{f:.2f} / {z:.2f}"))
+        for sp, st in zip(v, r.get(f"fe_{tab}", ())):
+            L.append(_band_row(FE_LABEL, sp, st, "(waves)"))
         L.append("")
     cal = [(tab, "cal" if tab == "3.2" else f"cal_{tab}") for tab in data["cases"]]
     top = {tab: [_largest(st["bands"]) for sp, st in zip(v, r[key]) if sp >= 250.0] for tab, key in cal}
     L += ["Largest band of the calibrated set at 250–300 km/h: "
           + "; ".join(f"Table {tab}'s case {', '.join(names)}" for tab, names in top.items()) + ".", ""]
+    if all(f"fe_{tab}" in r for tab in data["cases"]):
+        L += _against_fe(data)
+    return L
+
+
+def _band_row(label: str, speed: float, st: dict, mode: str) -> str:
+    b = st["bands"]
+    return _row([label, f"{speed:g}", f"{st['std']:.2f}", *[f"{100 * b[n]:.0f} %" for n in BAND_NAMES],
+                 _largest(b), mode])
+
+
+def _pct_range(xs) -> str:
+    lo, hi = 100 * min(xs), 100 * max(xs)
+    return f"{lo:.0f} %" if round(lo) == round(hi) else f"{lo:.0f}–{hi:.0f} %"
+
+
+def _against_fe(data: dict) -> list[str]:
+    """Lumped against FE, band by band, per catenary: where the first span harmonic stands."""
+    r, v, cases = data["res"], data["speeds"], data["cases"]
+    hi = [i for i, sp in enumerate(v) if sp >= 250.0]
+    L = ["### Lumped against the FE catenary", "",
+         f"Rows *{FE_LABEL}*: the calibrated pantograph on the finite-element catenary of the same line "
+         "(`catenary = \"fe:<name>\"`, [fe-validation.md](fe-validation.md)): wires with mass, droppers, "
+         "waves; the set's pre-sag rule applies, its catenary dashpot does not (it stands in for the waves "
+         "the FE catenary carries itself). Same scenario, window, filter and bands as the lumped rows. "
+         "Where the variance lies is the wave model's to say, not the lumped model's; the std of the two is "
+         "compared in fe-validation.md (chapter 8: the lumped model parts from the FE one near 0.55 of the "
+         "wave speed).", "",
+         _row(["case", "speed km/h", "v / c", "largest band lumped / FE", "span_1 lumped / FE",
+               "dropper lumped / FE", "std N lumped / FE"]), "|---|" + "---:|" * 6]
+    for tab, case in cases.items():
+        key = "cal" if tab == "3.2" else f"cal_{tab}"
+        c = data["catenaries"][case["catenary"]].get("wave_speed")
+        for i in hi:
+            a, b = r[key][i], r[f"fe_{tab}"][i]
+            L.append(_row([f"Table {tab}", f"{v[i]:g}", f"{v[i] / 3.6 / c:.2f}" if c else "",
+                           f"{_largest(a['bands'])} / {_largest(b['bands'])}",
+                           f"{100 * a['bands']['span_1']:.0f} / {100 * b['bands']['span_1']:.0f} %",
+                           f"{100 * a['bands']['dropper']:.0f} / {100 * b['bands']['dropper']:.0f} %",
+                           f"{a['std']:.1f} / {b['std']:.1f}"]))
+    L.append("")
+    by_cat: dict[str, list[str]] = {}
+    for tab, case in cases.items():
+        by_cat.setdefault(case["catenary"], []).append(tab)
+    for cat, tabs in by_cat.items():
+        fe = [r[f"fe_{t}"][i]["bands"] for t in tabs for i in hi]
+        lumped = [r["cal" if t == "3.2" else f"cal_{t}"][i]["bands"] for t in tabs for i in hi]
+        fe_top = sorted({_largest(b) for b in fe})
+        fe_first = sum(_largest(b) == "span_1" for b in fe)
+        lumped_first = sum(_largest(b) == "span_1" for b in lumped)
+        over = sum(a["span_1"] > b["span_1"] for a, b in zip(lumped, fe))
+        cases_txt = " and ".join(f"Table {t}" for t in tabs)
+        L.append(f"- **{cat}** ({cases_txt}'s cases, 250–300 km/h): the FE catenary puts span_1 first in "
+                 f"{fe_first} of {len(fe)} runs (its largest bands: {', '.join(fe_top)}; span_1 "
+                 f"{_pct_range([b['span_1'] for b in fe])} of the variance), the lumped one in {lumped_first} of "
+                 f"{len(lumped)} (span_1 {_pct_range([b['span_1'] for b in lumped])}). The lumped span_1 share is "
+                 f"above the FE one in {over} of {len(fe)} runs"
+                 + (": the lumped catenary over-states the first span harmonic against the wave model (the "
+                    "thesis compares its own lumped models with an FE program on that harmonic: chapter 8, "
+                    "figures 8.7 and 8.11)." if over * 2 > len(fe) else "."))
+    L += ["", "So the criterion *span_1 the largest band at 250–300 km/h* is the wave model's on a catenary "
+          "where the FE plant puts span_1 first, and not a target for the lumped model where it does not: "
+          "on such a catenary the lumped result that span_1 is not first is the physics, and fitting the "
+          "lumped model to put it first would be tuning against the truth. The comparison is a test "
+          "(`tests/plant_server/validation/test_spectrum_fe.py`: the bands and tolerances it holds are "
+          "stated there).", ""]
     return L

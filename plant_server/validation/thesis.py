@@ -2,6 +2,7 @@
 the thesis's Table 3.2 speed by speed, for the representative and a calibrated parameter set
 (what was fitted, the leave-speeds-out check recorded in the set's file, plausibility: roll,
 head stroke, eigenmodes), predictions on the cases the fit never saw (Tables 3.1, 3.3, 3.4),
+the variance per band with and without each damping element and on the FE catenary,
 what made the old std flat (head units at the stagger, no catenary damper), the EN 50367
 mean-force check and one figure.
 
@@ -59,7 +60,8 @@ def register(sub) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="The calibrated set's fitted parameters (pantograph and catenary.* rules), its\n"
                               "leave-speeds-out check and bounds come from its file's [calibration] table (written\n"
-                              "by plant-server calibrate); validate runs the rest itself (90 steady runs, a few minutes).\n"
+                              "by plant-server calibrate); validate runs the rest itself (162 steady runs, 24 of them on the\n"
+                              "FE catenaries; ~10 minutes on 2 cores).\n"
                               "examples:\n  plant-server validate\n  plant-server validate --params my-fit.toml "
                               "--out /tmp/validation.md\nexit status: 0 written; 2 bad --params or missing files.")
     p.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE",
@@ -150,6 +152,8 @@ def build(params_path: Path, workers: int = 2) -> dict:
     for tab, scen in CASES.items():
         for var, sets in DAMPING_VARIANTS.items():
             series[f"cal_{tab}_{var}"] = (scen, [model, *sets])
+        # the same pantograph on the FE catenary (the waves the lumped dashpot stands in for)
+        series[f"fe_{tab}"] = (scen, [model, f'plant.catenary="fe:{scenario_case(scen, [])["catenary"]}"'])
     cases, keys = [], []
     for key, (scen, sets) in series.items():
         for v in (variant_speeds if key.split("_")[-1] in DAMPING_VARIANTS else speeds):
@@ -170,7 +174,7 @@ def build(params_path: Path, workers: int = 2) -> dict:
         d = c.describe()
         cats[name] = {"span": c.span, "k_mean": c.k_mean, "k_min": d["k_min"], "k_max": d["k_max"],
                       "presag": d["presag_max"], "presag_design_force": d["presag_design_force"],
-                      "damping": d["damping"]}
+                      "damping": d["damping"], "wave_speed": c.wave_speed}
     case_info, modes = {}, {}
     for tab, scen in CASES.items():
         c = scenario_case(scen, [])
