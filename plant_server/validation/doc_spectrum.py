@@ -5,6 +5,7 @@ the same set on the FE catenary, the wave model that is the truth for where the 
 from __future__ import annotations
 
 from plant_server.analysis.bands import BAND_NAMES
+from plant_server.analysis.validity import LUMPED_WAVE_FRACTION
 
 __all__ = ["spectrum_section"]
 
@@ -92,26 +93,59 @@ def _against_fe(data: dict) -> list[str]:
     by_cat: dict[str, list[str]] = {}
     for tab, case in cases.items():
         by_cat.setdefault(case["catenary"], []).append(tab)
+    physics = {"first": [], "not": [], "agree": [0, 0], "lumped_not": [0, 0]}
     for cat, tabs in by_cat.items():
-        fe = [r[f"fe_{t}"][i]["bands"] for t in tabs for i in hi]
-        lumped = [r["cal" if t == "3.2" else f"cal_{t}"][i]["bands"] for t in tabs for i in hi]
-        fe_top = sorted({_largest(b) for b in fe})
-        fe_first = sum(_largest(b) == "span_1" for b in fe)
-        lumped_first = sum(_largest(b) == "span_1" for b in lumped)
-        over = sum(a["span_1"] > b["span_1"] for a, b in zip(lumped, fe))
-        cases_txt = " and ".join(f"Table {t}" for t in tabs)
-        L.append(f"- **{cat}** ({cases_txt}'s cases, 250–300 km/h): the FE catenary puts span_1 first in "
-                 f"{fe_first} of {len(fe)} runs (its largest bands: {', '.join(fe_top)}; span_1 "
-                 f"{_pct_range([b['span_1'] for b in fe])} of the variance), the lumped one in {lumped_first} of "
-                 f"{len(lumped)} (span_1 {_pct_range([b['span_1'] for b in lumped])}). The lumped span_1 share is "
-                 f"above the FE one in {over} of {len(fe)} runs"
-                 + (": the lumped catenary over-states the first span harmonic against the wave model (the "
-                    "thesis compares its own lumped models with an FE program on that harmonic: chapter 8, "
-                    "figures 8.7 and 8.11)." if over * 2 > len(fe) else "."))
-    L += ["", "So the criterion *span_1 the largest band at 250–300 km/h* is the wave model's on a catenary "
-          "where the FE plant puts span_1 first, and not a target for the lumped model where it does not: "
-          "on such a catenary the lumped result that span_1 is not first is the physics, and fitting the "
-          "lumped model to put it first would be tuning against the truth. The comparison is a test "
+        L.append(_catenary_verdict(data, cat, tabs, hi, physics))
+    (a, n), (k, m) = physics["agree"], physics["lumped_not"]
+    L += ["", "So the criterion *span_1 the largest band at 250–300 km/h* is the wave model's"
+          + (f" on {', '.join(physics['first'])}" if physics["first"] else " nowhere here")
+          + (f" and not on {', '.join(physics['not'])}" if physics["not"] else "") + "."
+          + (f" Where the wave model puts span_1 first, the lumped model does too in {a} of {n} runs." if n else "")
+          + (f" On {', '.join(physics['not'])} the lumped model does not put it first in {k} of {m} runs: that is "
+             "the physics, and fitting the lumped model to put span_1 first there would be tuning against the "
+             "truth." if physics["not"] else "")
+          + " The calibrated set is not refitted for it. The comparison is a test "
           "(`tests/plant_server/validation/test_spectrum_fe.py`: the bands and tolerances it holds are "
           "stated there).", ""]
     return L
+
+
+def _catenary_verdict(data: dict, cat: str, tabs: list[str], hi: list[int], physics: dict) -> str:
+    """One bullet: how often each model puts span_1 first on `cat` at the speeds `hi`, and what
+    the wave model says about the criterion there (physics: catenaries by verdict, filled in)."""
+    r, v = data["res"], data["speeds"]
+    c = data["catenaries"][cat].get("wave_speed")
+    runs = [(t, i) for t in tabs for i in hi]
+    fe = [r[f"fe_{t}"][i]["bands"] for t, i in runs]
+    lumped = [r["cal" if t == "3.2" else f"cal_{t}"][i]["bands"] for t, i in runs]
+    fe_first = sum(_largest(b) == "span_1" for b in fe)
+    lumped_first = sum(_largest(b) == "span_1" for b in lumped)
+    over = sum(a["span_1"] > b["span_1"] for a, b in zip(lumped, fe))
+    cases_txt = " and ".join(f"Table {t}" for t in tabs)
+    text = (f"- **{cat}** ({cases_txt}'s cases, 250–300 km/h): the FE catenary puts span_1 first in "
+            f"{fe_first} of {len(fe)} runs (its largest bands: {', '.join(sorted({_largest(b) for b in fe}))}; "
+            f"span_1 {_pct_range([b['span_1'] for b in fe])} of the variance), the lumped one in {lumped_first} "
+            f"of {len(lumped)} (span_1 {_pct_range([b['span_1'] for b in lumped])}). The lumped span_1 share is "
+            f"above the FE one in {over} of {len(fe)} runs"
+            + (": the lumped catenary over-states the first span harmonic against the wave model (the thesis "
+               "compares its own lumped models with an FE program on that harmonic: chapter 8, figures 8.7 "
+               "and 8.11)." if over * 2 > len(fe) else "."))
+    both = sum(_largest(a) == "span_1" == _largest(b) for a, b in zip(lumped, fe))
+    physics["agree"][0] += both
+    physics["agree"][1] += fe_first
+    if fe_first == 0:
+        physics["not"].append(cat)
+        physics["lumped_not"][0] += len(lumped) - lumped_first
+        physics["lumped_not"][1] += len(lumped)
+        return text + " The first span harmonic is not where this catenary's variance lies in the wave model."
+    on = sorted({v[i] for (t, i), b in zip(runs, fe) if _largest(b) == "span_1"})
+    physics["first"].append(cat if fe_first == len(fe) else f"{cat} at {', '.join(f'{sp:g}' for sp in on)} km/h")
+    if fe_first == len(fe):
+        return text + " The wave model puts span_1 first at every one of these speeds."
+    off = sorted({v[i] for (t, i), b in zip(runs, fe) if _largest(b) != "span_1"})
+    where = ", ".join(f"{sp:g} km/h" + (f" ({sp / 3.6 / c:.2f} of the wave speed)" if c else "") for sp in off)
+    return text + (f" The wave model puts span_1 first except at {where}, above the {LUMPED_WAVE_FRACTION:g} "
+                   "of the wave speed up to which a lumped catenary agrees with the waves "
+                   "(`plant_server/analysis/validity.py`)."
+                   if c and all(sp / 3.6 / c > LUMPED_WAVE_FRACTION for sp in off)
+                   else f" The wave model puts span_1 first except at {where}.")

@@ -14,7 +14,7 @@ through the same steady_stats -- what `plant-server validate` tabulates in docs/
   10 points of the variance (measured 27 / 32 / 31 % against 18 / 29 / 34 %) and its span_1 share
   lies between the FE's and the FE's + 20 points (12 / 21 / 32 % against 3 / 11 / 15 %: the
   over-statement the thesis reports for its own lumped model). Without the catenary damper
-  the lumped dropper band falls to 3 % at 250 km/h: the dropper tolerance fails then.
+  the lumped dropper band falls to 5 % and span_1 to 0 % at 250 km/h: both checks fail then.
 """
 import pytest
 
