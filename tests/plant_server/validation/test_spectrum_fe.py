@@ -11,7 +11,7 @@ through the same steady_stats -- what `plant-server validate` tabulates in docs/
 - SYT 15/15 (Table 3.4's case) at 250-300 km/h: the FE catenary does not put span_1 first
   (3 / 11 / 15 %: span_3, dropper, dropper lead), so the lumped model's "span_1 not first" there
   is the physics, not a defect to fit away. The lumped dropper band holds the FE's share within
-  10 points of the variance (measured 27 / 32 / 31 % against 18 / 29 / 34 %) and its span_1 share
+  10 points of the variance (measured 27 / 32 / 31 % against 18 / 29 / 35 %) and its span_1 share
   lies between the FE's and the FE's + 20 points (12 / 21 / 32 % against 3 / 11 / 15 %: the
   over-statement the thesis reports for its own lumped model). Without the catenary damper
   the lumped dropper band falls to 5 % and span_1 to 0 % at 250 km/h: both checks fail then.
