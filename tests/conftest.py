@@ -5,12 +5,13 @@ import sys
 import pytest
 from hypothesis import HealthCheck, settings
 
-from tests import leftovers, process_marker
+from tests import leftovers, process_marker, workers
 
 
 def pytest_configure(config):
-    # No files left behind (tests/leftovers.py); the `processes` marker kept true (tests/process_marker.py).
-    for plugin in (leftovers, process_marker):
+    # No files left behind (tests/leftovers.py); the `processes` marker kept true (tests/process_marker.py);
+    # the tests that share a module fixture kept on one xdist worker (tests/workers.py).
+    for plugin in (leftovers, process_marker, workers):
         if not config.pluginmanager.is_registered(plugin):
             config.pluginmanager.register(plugin, plugin.__name__)
 

@@ -5,7 +5,12 @@ folder of this session, made at the start inside the machine's temporary folder.
 that folder must be empty: whatever is still in it is reported with the test during which it
 appeared, removed, and the session fails (exit 1). Other sessions on the machine (another
 checkout's suite, a user's runs) use their own temporary folders, so nothing of theirs is
-counted. pytest's own tmp_path folders stay where they always were (PYTEST_DEBUG_TEMPROOT)."""
+counted. pytest's own tmp_path folders stay where they always were (PYTEST_DEBUG_TEMPROOT).
+
+Under pytest-xdist (pyproject's addopts run the suite on workers) every worker is a session of
+its own, with its own folder inside the main process's: a worker's exit status does not reach
+the main process, so each worker hands its report over (config.workeroutput) and the main
+process shows it and fails the run."""
 from __future__ import annotations
 
 import os
@@ -20,6 +25,7 @@ import pytest
 KEPT_EMPTY = {"dask-scratch-space"}
 
 _state: dict = {}
+WORKER_KEY = "pantocosim_files_left_behind"
 
 
 def _entries(folder: Path) -> set[str]:
@@ -72,8 +78,19 @@ def pytest_sessionfinish(session, exitstatus):
     else:
         os.environ["TMPDIR"] = tmpdir
     _state.pop("folder")
-    if left and session.exitstatus == pytest.ExitCode.OK:
+    workeroutput = getattr(session.config, "workeroutput", None)
+    if workeroutput is not None:  # an xdist worker: the main process reports it (pytest_testnodedown)
+        workeroutput[WORKER_KEY] = _state.pop("report")
+    _state["report"] = _state.get("report", []) + _state.pop("from_workers", [])
+    if _state["report"] and session.exitstatus == pytest.ExitCode.OK:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    """xdist's main process: a worker ended; keep what it found left behind."""
+    found = getattr(node, "workeroutput", {}).get(WORKER_KEY, [])
+    _state.setdefault("from_workers", []).extend(found)
 
 
 def pytest_terminal_summary(terminalreporter):

@@ -30,12 +30,12 @@ def test_a_child_process_leaves_a_file():
 '''
 
 
-def suite(tmp_path, tests: str) -> subprocess.CompletedProcess:
+def suite(tmp_path, tests: str, *options: str) -> subprocess.CompletedProcess:
     (tmp_path / "conftest.py").write_text(CONFTEST)
     (tmp_path / "test_small.py").write_text(tests)
     env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--basetemp",
-                           str(tmp_path / "basetemp"), "test_small.py"], cwd=tmp_path, env=env,
+                           str(tmp_path / "basetemp"), *options, "test_small.py"], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -53,3 +53,17 @@ def test_a_file_left_behind_fails_the_session_and_names_the_test(tmp_path):
 def test_a_tidy_session_passes(tmp_path):
     r = suite(tmp_path, TESTS.split("def test_untidy")[0])
     assert r.returncode == 0 and "1 passed" in r.stdout and "left behind" not in r.stdout, r.stdout
+
+
+def test_on_xdist_workers_a_file_left_behind_still_fails_the_session(tmp_path):
+    """The suite runs on two workers (pyproject's addopts): each worker is a session of its own,
+    whose exit status xdist drops, so the main process must collect their findings."""
+    before = set(os.listdir(tempfile.gettempdir()))
+    r = suite(tmp_path, TESTS, "-n", "2")
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "3 passed" in r.stdout and "files left behind" in r.stdout
+    assert "(appeared during test_small.py::test_untidy)" in r.stdout
+    assert "(appeared during test_small.py::test_a_child_process_leaves_a_file)" in r.stdout
+    assert set(os.listdir(tempfile.gettempdir())) <= before
+    tidy = suite(tmp_path, TESTS.split("def test_untidy")[0], "-n", "2")
+    assert tidy.returncode == 0 and "1 passed" in tidy.stdout and "left behind" not in tidy.stdout, tidy.stdout

@@ -49,12 +49,14 @@ def test_run_cli_is_marked_by_its_fixture(run_cli, request):
 '''
 
 
-def test_an_unmarked_test_that_starts_a_process_or_a_socket_fails(tmp_path):
+# in this process, and on two xdist workers as pyproject's addopts run the suite
+@pytest.mark.parametrize("workers", [(), ("-n", "2")], ids=["one-process", "xdist"])
+def test_an_unmarked_test_that_starts_a_process_or_a_socket_fails(tmp_path, workers):
     (tmp_path / "conftest.py").write_text(CONFTEST)
     (tmp_path / "test_small.py").write_text(TESTS)
     env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rf", "-p", "no:cacheprovider", "--basetemp",
-                        str(tmp_path / "basetemp"), "test_small.py"], cwd=tmp_path, env=env,
+                        str(tmp_path / "basetemp"), *workers, "test_small.py"], cwd=tmp_path, env=env,
                        capture_output=True, text=True, timeout=120)
     failed = sorted(line.split("::")[1].split()[0] for line in r.stdout.splitlines() if line.startswith("FAILED"))
     assert failed == ["test_unmarked_process", "test_unmarked_socket_in_a_thread"], r.stdout + r.stderr
