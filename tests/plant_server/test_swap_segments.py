@@ -23,7 +23,9 @@ SHADOW = ['standby=[{controller = "pd", params = {kp = 2000.0, kd = 100.0}}, '
 
 @pytest.fixture(scope="module")
 def swap_run(tmp_path_factory):
-    sc = load_scenario(SWAP, ["run.duration=6.0", *SHADOW])
+    # four peers' threads in this process beside another test's processes (two xdist workers on a
+    # loaded machine): a step may wait longer than the default 5 s deadline without anything being wrong
+    sc = load_scenario(SWAP, ["run.duration=6.0", "run.step_deadline=60.0", *SHADOW])
     res = run_scenario(sc, out_dir=tmp_path_factory.mktemp("swap") / "run", transport="memory", pin=False)
     assert res.ok, res.error
     return res

@@ -27,8 +27,8 @@ CORPUS = json.loads((Path(__file__).parent / "corpus" / "bad_frames.json").read_
 def uninterrupted(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "ref"
     r = subprocess.run(py("plant_server", "run", str(CI / "passive.toml"), "--out", str(out), "--no-plots",
-                          "--quiet", "--set", "run.duration=20"), capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
+                          "--quiet", "--set", "run.duration=20"), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr  # 600 s: a hang guard; 20,000 steps took over 120 s at load 30
     return summary(out)
 
 
