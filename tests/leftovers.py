@@ -26,6 +26,7 @@ KEPT_EMPTY = {"dask-scratch-space"}
 
 _state: dict = {}
 WORKER_KEY = "pantocosim_files_left_behind"
+PREFIX = "pantocosim-tests-"
 
 
 def _entries(folder: Path) -> set[str]:
@@ -41,6 +42,9 @@ def _left(folder: Path) -> list[str]:
         p = folder / name
         if name in KEPT_EMPTY and p.is_dir() and all(f.is_dir() or f.suffix == ".lock" for f in p.rglob("*")):
             continue
+        if name.startswith(PREFIX) and p.is_dir():  # the folder of an xdist worker that did not finish
+            out += [f"{name}/{inner}" for inner in _left(p)]
+            continue
         out.append(name)
     return out
 
@@ -48,7 +52,7 @@ def _left(folder: Path) -> list[str]:
 def pytest_configure(config):
     machine_tmp = tempfile.gettempdir()
     os.environ.setdefault("PYTEST_DEBUG_TEMPROOT", machine_tmp)
-    folder = Path(tempfile.mkdtemp(prefix="pantocosim-tests-", dir=machine_tmp))
+    folder = Path(tempfile.mkdtemp(prefix=PREFIX, dir=machine_tmp))
     _state.update(folder=folder, previous=(os.environ.get("TMPDIR"), tempfile.tempdir), seen={})
     os.environ["TMPDIR"] = tempfile.tempdir = str(folder)
 

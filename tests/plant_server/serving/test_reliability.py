@@ -27,8 +27,11 @@ CORPUS = json.loads((Path(__file__).parent / "corpus" / "bad_frames.json").read_
 def uninterrupted(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "ref"
     r = subprocess.run(py("plant_server", "run", str(CI / "passive.toml"), "--out", str(out), "--no-plots",
-                          "--quiet", "--set", "run.duration=20"), capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr  # 600 s: a hang guard; 20,000 steps took over 120 s at load 30
+                          "--quiet", "--set", "run.duration=20", "--set", "run.connect_timeout=120"),
+                       capture_output=True, text=True, timeout=600)
+    # hang guards, not speeds: at load 30-50 (two xdist workers among other suites) the spawned
+    # controller took over 30 s to connect, and the 20,000 steps over 120 s
+    assert r.returncode == 0, r.stderr
     return summary(out)
 
 
