@@ -84,8 +84,9 @@ def test_the_pre_sag_shipped_before_is_not_the_reference_case(cases):
 
 def test_plant_server_run_reports_every_quantity_with_its_range(cases, run_cli, tmp_path):
     out = tmp_path / "run"
+    # connect_timeout: a hang guard; at load 40-50 the spawned controller took over the default 30 s
     proc = run_cli("plant_server", "run", str(ROOT / "scenarios" / "en50318_300.toml"), "--out", str(out),
-                   "--no-plots", timeout=600.0)
+                   "--no-plots", "--set", "run.connect_timeout=120", timeout=600.0)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     ours = cases[300]
