@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping
 
-from plant_server.config.scenario import load_scenario, scenario_from_dict, toml_value
+from plant_server.config.scenario import load_scenario, scenario_from_dict
 
 from pantocosim.results import Result, load_results
 
@@ -22,7 +22,8 @@ def run(scenario: str | Path | Mapping, set: Mapping | None = None, *, transport
         check: bool = True, overwrite: bool = False) -> Result:
     """Run `scenario` (a TOML file, or a dict of the same tables) and return its Result.
 
-    `set`: overrides by dotted key, {"plant.speed": 300, "controller.params.kp": 1500}.
+    `set`: overrides by dotted key, {"plant.speed": 300, "controller.params.kp": 1500}; each
+    value is applied as given (None, a string with a newline, a dict: as they are).
     `transport`: "inline" (the controller called in the plant's thread, in this process:
     the fastest), "memory" (a controller thread) or "tcp" / "zenoh" (the controller as its own
     process); all give the same trace bit for bit. `out`: the results
@@ -36,7 +37,7 @@ def run(scenario: str | Path | Mapping, set: Mapping | None = None, *, transport
     """
     from plant_server.launch import run_scenario
 
-    sets = [f"{k}={toml_value(v)}" for k, v in (set or {}).items()]
+    sets = dict(set or {})
     if isinstance(scenario, Mapping):
         sc = scenario_from_dict(dict(scenario), name=name or "scenario", source="<dict>", sets=sets)
     else:

@@ -18,7 +18,7 @@ from protocol.transports import listen
 
 from .config import expect
 from .config.errors import ScenarioError
-from .config.scenario import toml_value
+from .config.sets import toml_value
 from .results.wire_recording import Recording, read_recording
 
 EXIT_OK, EXIT_DIVERGED, EXIT_USAGE = 0, 1, 2

@@ -10,7 +10,7 @@ from plant_server.calibration.fit import WEIGHTS, FitResult, FitSettings
 from plant_server.calibration.report_checks import bounds_section, holdout_section, plausibility_section, rel_rms
 from plant_server.calibration.settings import run_catenary_params, split_values, transferable
 from plant_server.models.pantograph.params import load_params
-from plant_server.config.scenario import toml_value
+from plant_server.config.sets import toml_value
 
 __all__ = ["command_line", "write_param_file", "write_report"]
 

@@ -21,7 +21,7 @@ from plant_server.config.errors import ScenarioError
 from plant_server.config.toml_file import read_toml
 
 from plant_server.config.expect import key_problem
-from plant_server.config.sets import apply_sets, parse_value, toml_value  # noqa: F401 (their home: sets.py)
+from plant_server.config.sets import Sets, apply_sets
 from plant_server.config.schema import Checker
 
 MAX_STEPS = 10**10  # 116 days of 1 ms steps: beyond it a number is a typo, not a run
@@ -172,18 +172,20 @@ def _check_trace_every(c: Checker, output: OutputCfg, analysis: AnalysisCfg, dt)
 # --- loading ----------------------------------------------------------------------------
 
 
-def load_scenario(path: str | Path, sets: list[str] = ()) -> Scenario:
+def load_scenario(path: str | Path, sets: Sets = ()) -> Scenario:
+    """The scenario file at `path` with `sets` applied: "KEY=VALUE" text (--set) or a mapping
+    of dotted keys to Python values (config/sets.py)."""
     path = Path(path)
     raw = read_toml(path)
-    return scenario_from_dict(raw, name=path.stem, source=str(path), sets=list(sets))
+    return scenario_from_dict(raw, name=path.stem, source=str(path), sets=sets)
 
 
 def scenario_from_dict(raw: dict, *, name: str = "scenario", source: str = "<scenario>",
-                       sets: list[str] = ()) -> Scenario:
+                       sets: Sets = ()) -> Scenario:
     raw = copy.deepcopy(raw)
     before = _catenary_of(raw)
-    problems = apply_sets(raw, list(sets))
-    notes = _catenary_replaced(raw, before, list(sets), source)
+    keys, problems = apply_sets(raw, sets)
+    notes = _catenary_replaced(raw, before, keys, source)
     c = Checker(raw, problems)
     sc = _build(c, name, source, raw)
     if problems:
@@ -197,7 +199,7 @@ def _catenary_of(raw: dict) -> tuple[str, dict]:
     return plant.get("catenary", "analytic"), dict(params) if isinstance(params, dict) else {}
 
 
-def _catenary_replaced(raw: dict, before: tuple[str, dict], sets: list[str], source: str) -> list[str]:
+def _catenary_replaced(raw: dict, before: tuple[str, dict], keys: list[str], source: str) -> list[str]:
     """--set plant.catenary=X choosing another catenary than the file's: the file's
     plant.catenary_params describe the file's catenary (k0, alpha, span of 'analytic' mean
     nothing to 'SYT 7.0/9.8'), so they go with it; keys given with --set
@@ -209,10 +211,8 @@ def _catenary_replaced(raw: dict, before: tuple[str, dict], sets: list[str], sou
     table = raw["plant"].get("catenary_params")
     if not isinstance(table, dict):
         return []
-    set_keys = {item.partition("=")[0].strip().removeprefix("plant.catenary_params.") for item in sets
-                if item.partition("=")[0].strip().startswith("plant.catenary_params.")}
-    whole = any(item.partition("=")[0].strip() == "plant.catenary_params" for item in sets)
-    if whole:  # the table itself was given with --set: it is the new catenary's
+    set_keys = {k.removeprefix("plant.catenary_params.") for k in keys if k.startswith("plant.catenary_params.")}
+    if "plant.catenary_params" in keys:  # the table itself was given with --set: it is the new catenary's
         return []
     dropped = [k for k in old_params if k not in set_keys and table.get(k) == old_params[k]]
     for k in dropped:

@@ -13,9 +13,9 @@ import re
 from dataclasses import dataclass, field
 from itertools import product
 from pathlib import Path
-from typing import Any
 
 from plant_server.config.errors import ScenarioError
+from plant_server.config.sets import set_dotted
 from plant_server.config.toml_file import read_toml
 from plant_server.studies.paths import resolve, resolve_sections
 
@@ -66,18 +66,6 @@ def _merge(base: dict, over: dict) -> dict:
         else:
             out[k] = copy.deepcopy(v)
     return out
-
-
-def _set_dotted(raw: dict, key: str, value: Any) -> str | None:
-    *parents, leaf = key.split(".")
-    node = raw
-    for i, p in enumerate(parents):
-        nxt = node.setdefault(p, {})
-        if not isinstance(nxt, dict):
-            return f"{key}: {'.'.join(parents[:i + 1])} is not a table"
-        node = nxt
-    node[leaf] = copy.deepcopy(value)
-    return None
 
 
 def slug(text: str) -> str:
@@ -191,7 +179,7 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
             for tbl in (common_sets, c.get("set", {})):
                 if isinstance(tbl, dict):
                     for key, value in tbl.items():
-                        if (err := _set_dotted(sc, key, value)):
+                        if (err := set_dotted(sc, str(key), value)):
                             problems.append(f"{where}: set {err}")
             prefix = c.get("name")
             if point:
