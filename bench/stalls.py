@@ -22,7 +22,7 @@ sys.path.insert(0, str(ROOT))
 
 from plant_server.config.scenario import load_scenario  # noqa: E402
 from plant_server.launch import build_plant, pin_to_one_cpu  # noqa: E402
-from plant_server.run import PlantRun  # noqa: E402
+from plant_server.plant_run import PlantRun  # noqa: E402
 from plant_server.serving.options import ServeOptions  # noqa: E402
 from protocol.endpoints import parse_endpoint  # noqa: E402
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 from protocol.exports import lazy_exports
 
 __all__ = ["serve_plant", "run_scenario", "load_scenario", "Plant", "make_plant", "make_fe_plant",
-           "read_trace", "build_report", "RunFailed", "ScenarioError"]
+           "read_trace", "build_report", "RunFailed", "ScenarioError", "plant_problems"]
 
 _WHERE = {
     "serve_plant": "plant_server.api",
@@ -26,6 +26,7 @@ _WHERE = {
     "build_report": "plant_server.results.report",
     "RunFailed": "plant_server.serving.options",
     "ScenarioError": "plant_server.config.errors",
+    "plant_problems": "plant_server.plants.base",
 }
 
 

@@ -5,7 +5,7 @@
 
 A plant needs dt, measurements ((name, unit), ...), controls ((name, unit, lo, hi), ...),
 reset() -> y0, step(u) -> y and describe() -> dict (the Plant protocol, plants/base.py). The
-run is built like a scenario run (run.py) and writes the same results folder as
+run is built like a scenario run (plant_run.py) and writes the same results folder as
 `plant-server run` (trace.csv, events.jsonl, run.json, summary.json), without the EN 50317
 analysis, which needs a pantograph's measurements.
 """
@@ -17,7 +17,7 @@ from typing import Callable
 from protocol.endpoints import parse_endpoint
 
 from .plants.base import Plant
-from .run import PlantRun
+from .plant_run import PlantRun
 from .serving.options import ServeOptions
 
 
@@ -27,7 +27,7 @@ def serve_plant(plant: Plant, *, n_steps: int, endpoint: str = "tcp://127.0.0.1:
                 controller_params: dict | None = None, realtime: float | None = None, overrun: str = "warn",
                 on_listening: Callable[[str], None] | None = None, progress=None) -> dict:
     """Listen on `endpoint`, run `n_steps` in lockstep with the first controller that
-    connects, and return the summary (run.SUMMARY_KEYS). `on_listening(address)` is called
+    connects, and return the summary (plant_run.SUMMARY_KEYS). `on_listening(address)` is called
     once the port is open (start your controller there). Raises RunFailed if the controller
     is lost; summary.json then says how far the run got. `realtime` paces the steps to the wall
     clock (a factor, docs/scenarios.md#real-time-pacing); `overrun` "warn" or "abort"."""

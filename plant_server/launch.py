@@ -1,4 +1,4 @@
-"""Running a scenario: build the plant, check it and the controllers, build the run (run.py:
+"""Running a scenario: build the plant, check it and the controllers, build the run (plant_run.py:
 results folder, listener, serving loop), start the scenario's controllers at its address
 (other OS processes over TCP or Zenoh, threads for --transport memory, called in the plant's
 own thread for --transport inline), serve it, and add the
@@ -21,12 +21,12 @@ from pathlib import Path
 from protocol.endpoints import parse_endpoint
 from protocol.transports.token import load_token
 
-from .config.checks import plant_problems
+from .config.checks import scenario_plant_problems
 from .config.errors import ScenarioError
 from .config.scenario import Scenario
 from .results.folder_lock import FolderLock
 from .results.previous import check_replaceable
-from .run import PlantRun
+from .plant_run import PlantRun
 from .serving.options import RunStopped, ScheduledSwap, ServeOptions
 from .serving.security import check_bind, check_raw_bind
 from .spawned import ControllerProcess, Spawned
@@ -74,7 +74,7 @@ def pin_to_one_cpu(choice: str | int = "auto") -> int | None:
 
 
 def scenario_meta(sc: Scenario, plant) -> dict:
-    """run.json's scenario part, over what every run's has (run.plant_meta)."""
+    """run.json's scenario part, over what every run's has (plant_run.plant_meta)."""
     model = plant.describe()
     cat = model.get("catenary", {})
     return {
@@ -135,7 +135,7 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
         pin_to_one_cpu(choice)
     plant = build_plant(sc)
     model = plant.describe()
-    problems = plant_problems(sc, plant) + (_controller_problems(sc, model) if spawn_controller else [])
+    problems = scenario_plant_problems(sc, plant) + (_controller_problems(sc, model) if spawn_controller else [])
     if problems:
         raise ScenarioError(sc.source, problems)
     notes = _controller_notes(sc, model) if spawn_controller else []

@@ -46,13 +46,13 @@ def test_protocol_core_does_no_io():
 MODELS_MUST_NOT = ("plant_server.serving", "plant_server.results", "plant_server.cli", "plant_server.launch",
                    "plant_server.studies", "plant_server.calibration", "plant_server.validation",
                    "plant_server.plants", "plant_server.config", "plant_server.api", "plant_server.replay",
-                   "plant_server.swap_cmd", "plant_server.analysis", "plant_server.run")
+                   "plant_server.swap_cmd", "plant_server.analysis", "plant_server.plant_run")
 # The one module that starts controllers in-process (the memory transport): nothing else in
 # plant_server knows the controller side.
 RUNS_CONTROLLERS_IN_PROCESS = ("plant_server.launch",)
 CLUSTER_MUST_NOT = ("plant_server.studies", "plant_server.calibration", "plant_server.validation",
                     "plant_server.serving", "plant_server.plants", "plant_server.models", "plant_server.launch",
-                    "plant_server.config", "plant_server.run")
+                    "plant_server.config", "plant_server.plant_run")
 
 RULES = {
     "protocol imports nothing of ours but protocol":

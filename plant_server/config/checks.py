@@ -24,7 +24,9 @@ def fastest_mode(plant) -> float:
     return omega
 
 
-def plant_problems(sc, plant) -> list[str]:
+def scenario_plant_problems(sc, plant) -> list[str]:
+    """What the scenario asks that its built plant cannot do (a step too long for its stiffest
+    mode, a speed at the wave speed); the Plant protocol itself is plants.base.plant_problems."""
     problems = []
     h = sc.run.dt / sc.run.substeps
     omega = fastest_mode(plant)

@@ -1,17 +1,25 @@
 """What the serving loop asks of a plant (the Plant protocol) and what the plants share: the
 control limit of the ideal actuators, the names of the measurements (a contract: controllers,
 analysis and the trace read them), the preload choice, the control-force check and the factory
-arguments every plant takes (lumped.py, fe.py)."""
+arguments every plant takes (lumped.py, fe.py); `plant_problems`, what a run checks of any plant
+(a user's own) before it touches its results folder."""
 from __future__ import annotations
 
+import json
 import math
 from typing import Protocol, Sequence, runtime_checkable
+
+from protocol.codec import encode
+from protocol.errors import ConfigError
+from protocol.framing import DEFAULT_MAX_FRAME
+from protocol.messages import ControlSignal, Signal, Welcome
 
 from plant_server.models.aero import DIRECTIONS
 from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.params import PantographParams
 
-__all__ = ["Plant", "CONTROL_LIMIT", "measurement_names", "choose_preload", "control_force", "check_run_args"]
+__all__ = ["Plant", "CONTROL_LIMIT", "measurement_names", "choose_preload", "control_force", "check_run_args",
+           "plant_problems", "check_plant", "PlantProblems"]
 
 CONTROL_LIMIT = 2000.0  # N, the control force range of actuators 'frame' and 'head'
 
@@ -111,3 +119,161 @@ def check_run_args(*, direction, dt, substeps, t0, x0, overrides, preload) -> di
     if preload is not None and ({"preload", "static_uplift"} & set(overrides)):
         raise ValueError("preload given both as an argument and in overrides; give it once")
     return overrides
+
+
+# --- what a run checks of any plant -------------------------------------------------------
+# The trace's header is `k, t [s], name [unit], ..., u_name [unit], ..., controller`: a name or
+# unit with one of these characters, or a measurement named like a fixed column, would not
+# read back (results/format.py, results/trace.py).
+_NOT_IN_NAMES = (",", "[", "]", "\n", "\r", '"')
+_FIXED_COLUMNS = ("k", "t", "controller")
+
+
+class PlantProblems(ConfigError):
+    """A plant that cannot be served: every problem `plant_problems` found, in one message."""
+
+    def __init__(self, plant, problems: list[str]):
+        self.problems = list(problems)
+        what = type(plant).__name__
+        super().__init__(f"plant {what} cannot be served ({len(problems)} problem{'s' * (len(problems) > 1)}; "
+                         "see the Plant protocol, plant_server/plants/base.py):\n"
+                         + "\n".join(f"  - {p}" for p in problems))
+
+
+def plant_problems(plant, *, max_frame: int = DEFAULT_MAX_FRAME) -> list[str]:
+    """What keeps `plant` from being served, each problem with where it is; [] for a good one.
+
+    In the spirit of Gymnasium's check_env: `dt` a positive finite number; `measurements`
+    (name, unit) and `controls` (name, unit, lo, hi) pairs and quadruples of text that the
+    trace can hold, names unique, limits numbers with lo <= hi; `describe()` a dict that JSON
+    (run.json) and msgpack (WELCOME) both encode, the WELCOME under `max_frame` bytes; and
+    `reset()` a vector of one finite number per measurement. It calls describe() and reset()
+    (reset puts a plant at its initial state, so the run's own reset starts from the same),
+    never step().
+    """
+    problems: list[str] = []
+    dt = getattr(plant, "dt", None)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (math.isfinite(dt) and dt > 0):
+        problems.append(f"dt must be a positive finite number of seconds, got {dt!r}")
+    measurements = _signals(plant, "measurements", ("name", "unit"), problems, reserved=_FIXED_COLUMNS)
+    controls = _signals(plant, "controls", ("name", "unit", "lo", "hi"), problems)
+    model = _described(plant, problems)
+    if model is not None and measurements is not None and controls is not None and not problems:
+        _fits_a_frame(plant, model, measurements, controls, max_frame, problems)
+    if measurements is not None:
+        _reset_fits(plant, [str(m[0]) for m in measurements], problems)
+    return problems
+
+
+def check_plant(plant, *, max_frame: int = DEFAULT_MAX_FRAME) -> None:
+    """Raise PlantProblems listing everything `plant_problems` finds."""
+    if problems := plant_problems(plant, max_frame=max_frame):
+        raise PlantProblems(plant, problems)
+
+
+def _signals(plant, attr: str, fields: tuple[str, ...], problems: list[str], *,
+             reserved: tuple[str, ...] = ()) -> list[tuple] | None:
+    """`plant.<attr>` as a list of tuples when each entry has `fields`; None (with problems) if not."""
+    rows = getattr(plant, attr, None)
+    shape = "(" + ", ".join(fields) + ")"
+    if isinstance(rows, (str, bytes)) or not isinstance(rows, Sequence):
+        problems.append(f"{attr} must be a sequence of {shape}, got {type(rows).__name__}")
+        return None
+    out, seen, ok = [], set(), True
+    for i, row in enumerate(rows):
+        where = f"{attr}[{i}]"
+        if isinstance(row, (str, bytes)) or not isinstance(row, Sequence) or len(row) != len(fields):
+            problems.append(f"{where} must be {shape}, got {row!r}")
+            ok = False
+            continue
+        for field_name, text in zip(fields[:2], row[:2]):
+            if not isinstance(text, str):
+                problems.append(f"{where}: the {field_name} must be text, got {text!r}")
+                ok = False
+            elif bad := [c for c in _NOT_IN_NAMES if c in text]:
+                problems.append(f"{where}: the {field_name} {text!r} has {' '.join(map(repr, bad))}, which the "
+                                "trace's header cannot hold")
+                ok = False
+            elif field_name == "name" and (not text.strip() or text != text.strip()):
+                problems.append(f"{where}: the name {text!r} must be non-empty, without spaces around it")
+                ok = False
+        if isinstance(row[0], str):
+            if row[0] in reserved:
+                problems.append(f"{where}: {row[0]!r} names a trace column of its own "
+                                f"({', '.join(reserved)}); rename it")
+                ok = False
+            elif row[0] in seen:
+                problems.append(f"{where}: the name {row[0]!r} is given twice; names must be unique")
+                ok = False
+            seen.add(row[0])
+        if len(fields) == 4:
+            lo, hi = row[2], row[3]
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v)
+                       for v in (lo, hi)):
+                problems.append(f"{where}: lo and hi must be numbers, got {lo!r}, {hi!r}")
+                ok = False
+            elif lo > hi:
+                problems.append(f"{where}: lo {lo!r} is above hi {hi!r}")
+                ok = False
+        out.append(tuple(row))
+    return out if ok else None
+
+
+def _described(plant, problems: list[str]) -> dict | None:
+    describe = getattr(plant, "describe", None)
+    if not callable(describe):
+        problems.append("describe() is missing: give a method returning a dict (it may be empty)")
+        return None
+    try:
+        model = describe()
+    except Exception as e:  # a user's code: whatever it raises is the problem to report
+        problems.append(f"describe() raised {type(e).__name__}: {e}")
+        return None
+    if not isinstance(model, dict):
+        problems.append(f"describe() must return a dict, got {type(model).__name__}")
+        return None
+    try:
+        json.dumps(model, allow_nan=True)
+    except (TypeError, ValueError) as e:
+        problems.append(f"describe() must return plain data that JSON encodes (for run.json): {e} "
+                        "(convert numpy arrays with .tolist(), numpy numbers with float())")
+        return None
+    return model
+
+
+def _fits_a_frame(plant, model: dict, measurements, controls, max_frame: int, problems: list[str]) -> None:
+    """The WELCOME that carries `model` encodes and fits one frame (the largest one sent)."""
+    welcome = Welcome(session="x" * 12, dt=float(plant.dt), t0=0.0, n_steps=1,
+                      measurements=tuple(Signal(n, u) for n, u in measurements),
+                      controls=tuple(ControlSignal(n, u, float(lo), float(hi)) for n, u, lo, hi in controls),
+                      model=model, scenario_hash="", active=True)
+    try:
+        size = len(encode(welcome))
+    except Exception as e:  # LocalProtocolError: describe() holds what msgpack cannot encode
+        problems.append(f"describe(): the WELCOME that carries it does not encode ({e})")
+        return
+    if size > max_frame:
+        problems.append(f"describe(): the WELCOME that carries it is {size} bytes, over the frame limit of "
+                        f"{max_frame} bytes (transport.max_frame): send less, or raise the limit")
+
+
+def _reset_fits(plant, names: list[str], problems: list[str]) -> None:
+    reset = getattr(plant, "reset", None)
+    if not callable(reset) or not callable(getattr(plant, "step", None)):
+        problems.append("reset() and step(u) must both be methods")
+        return
+    try:
+        y0 = reset()
+    except Exception as e:  # a user's code: whatever it raises is the problem to report
+        problems.append(f"reset() raised {type(e).__name__}: {e}")
+        return
+    try:
+        values = [float(v) for v in y0]
+    except (TypeError, ValueError) as e:
+        problems.append(f"reset() must return a sequence of numbers, one per measurement: {e}")
+        return
+    if len(values) != len(names):
+        problems.append(f"reset() returned {len(values)} value{'s' * (len(values) != 1)}, but measurements "
+                        f"names {len(names)}")
+    elif bad := [f"{names[i]}={v!r}" for i, v in enumerate(values) if not math.isfinite(v)]:
+        problems.append(f"reset() returned non-finite values: {', '.join(bad)}")

@@ -1,5 +1,5 @@
 """What a run is given (ServeOptions, scheduled swaps, a RunRecorder) and what it gives back
-(RunOutcome, RunFailed): the serving loop's contract with the run builder (run.py)."""
+(RunOutcome, RunFailed): the serving loop's contract with the run builder (plant_run.py)."""
 from __future__ import annotations
 
 from array import array

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from tests.kit import ROOT, wait_for_rows
-from plant_server.run import SUMMARY_KEYS
+from plant_server.plant_run import SUMMARY_KEYS
 
 pytestmark = pytest.mark.processes
 

@@ -16,7 +16,7 @@ from tests.kit import EXAMPLE, spawn_controller, wait_for_rows
 from controller_client.client import run_controller
 from mass_spring import MassSpring, PDController
 from plant_server.api import serve_plant
-from plant_server.run import SUMMARY_KEYS
+from plant_server.plant_run import SUMMARY_KEYS
 from plant_server.serving.options import RunFailed
 from protocol.framing import FrameBuffer, frame
 

@@ -21,7 +21,7 @@ from protocol.framing import DEFAULT_MAX_FRAME
 from protocol.raw_format import RawSettings
 from protocol.transports import listen
 
-from plant_server.plants.base import Plant
+from plant_server.plants.base import Plant, check_plant
 from plant_server.results.folder_lock import FolderLock
 from plant_server.results.previous import PreviousRun
 from plant_server.results.recorder import Recorder
@@ -44,13 +44,18 @@ def plant_meta(plant: Plant, n_steps: int, t0: float) -> dict:
 
 class PlantRun:
     """One run: everything is open from construction (the listener listens) until `close`
-    (or the end of the `with` block), which never loses what was recorded."""
+    (or the end of the `with` block), which never loses what was recorded.
+
+    The plant is checked first (plants.base.plant_problems: PlantProblems lists every problem)
+    and the bind address next, before the results folder is touched; from then on, anything
+    that fails before step 0 puts the folder's previous run back as it was."""
 
     def __init__(self, plant: Plant, endpoint: Endpoint, options: ServeOptions, out_dir: str | Path, *,
                  run_meta: dict | None = None, flush_every: int | None = None,
                  max_frame: int = DEFAULT_MAX_FRAME, fallback=None,
                  progress: Callable[[int], None] | None = None, recording: bool = True, trace_every: int = 1,
                  raw: RawSettings | None = None, lock: FolderLock | None = None):
+        check_plant(plant, max_frame=max_frame)  # before anything is bound, locked or moved
         raw_peer = endpoint.kind == "raw+tcp"  # Simulink's blocks: an adapter speaks for them (transports/raw.py)
         if raw_peer:
             check_raw_bind(endpoint, raw.allow if raw else ())
@@ -66,30 +71,36 @@ class PlantRun:
             self._release()
             raise
         self.kept_previous = False
+        self.recorder = self.listener = None
+        try:  # whatever fails from here to step 0 leaves the folder as it was
+            self._open(plant, endpoint, options, run_meta=run_meta, flush_every=flush_every, max_frame=max_frame,
+                       recording=recording, trace_every=trace_every, raw=raw, raw_peer=raw_peer)
+
+            def started(k: int) -> None:  # called at step 0 (then now and then): the previous run goes
+                self.previous.drop()
+                if progress is not None:
+                    progress(k)
+            self.server = PlantServer(plant, self.listener, options, self.recorder, progress=started,
+                                      fallback=fallback)
+        except BaseException:
+            self.close()
+            self._release()
+            raise
+
+    def _open(self, plant: Plant, endpoint: Endpoint, options: ServeOptions, *, run_meta, flush_every, max_frame,
+              recording, trace_every, raw, raw_peer) -> None:
+        """The recorder (run.json, the trace) and the listener."""
         meta = {**plant_meta(plant, options.n_steps, options.t0), **(run_meta or {})}
         self.recorder = Recorder(self.out_dir, measurements=plant.measurements, controls=plant.controls,
                                  dt=plant.dt, t0=options.t0, run_meta=meta,
                                  flush_every=flush_every or max(1, round(1.0 / plant.dt)),  # default: 1 s
                                  recording=recording, trace_every=trace_every)
-        try:
-            if raw_peer:
-                self.listener = listen(endpoint, raw=raw, token=options.token)
-            else:
-                self.listener = listen(endpoint, max_frame=max_frame, token=options.token,
-                                       also=(options.controller_token,) if options.controller_token else ())
-                check_listening(self.listener, options.token)
-        except BaseException:
-            self.recorder.close()
-            self.previous.restore()
-            self._release()
-            raise
-
-        def started(k: int) -> None:  # called at step 0 (then now and then): the previous run goes
-            self.previous.drop()
-            if progress is not None:
-                progress(k)
-        self.server = PlantServer(plant, self.listener, options, self.recorder, progress=started,
-                                  fallback=fallback)
+        if raw_peer:
+            self.listener = listen(endpoint, raw=raw, token=options.token)
+        else:
+            self.listener = listen(endpoint, max_frame=max_frame, token=options.token,
+                                   also=(options.controller_token,) if options.controller_token else ())
+            check_listening(self.listener, options.token)
 
     @property
     def address(self) -> str:
@@ -122,8 +133,10 @@ class PlantRun:
         return summary
 
     def close(self) -> None:
-        self.listener.close()
-        self.recorder.close()
+        if self.listener is not None:
+            self.listener.close()
+        if self.recorder is not None:
+            self.recorder.close()
         if not self.previous.settled:  # never reached step 0: as if it had not been tried
             self.kept_previous = self.previous.restore()
 
