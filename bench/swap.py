@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from plant_server.launch import pin_to_one_cpu  # noqa: E402
-from plant_server.swap_cmd import request_swap  # noqa: E402
+from plant_server.commands.swap import request_swap  # noqa: E402
 
 
 def main() -> None:

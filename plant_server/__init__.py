@@ -3,8 +3,9 @@
 Folders by concern: serving/ (the lockstep loop and who is connected), config/ (scenario
 files), plants/ (what the loop steps), models/ (the physics), results/ (a run's folder),
 analysis/ (EN 50317 statistics), calibration/, studies/, validation/ (the commands that
-run many plants), cluster/ (where those runs go: a local pool or a Dask cluster); at the top: cli, launch (one run, both sides), api (serve your own plant),
-replay, swap_cmd, progress.
+run many plants), cluster/ (where those runs go: a local pool or a Dask cluster); commands/ (one module per plant-server command; cli.py is their table and the parser); at
+the top: launch (one scenario run, both sides), plant_run (one run assembled), api (serve your
+own plant), replay, progress.
 
 The names below are loaded on first use, so `import plant_server` stays cheap.
 """

@@ -238,7 +238,7 @@ def _report(out: Path, plots: bool, signum: int | None) -> dict:
     """The statistics, and the plots when wanted. After Ctrl-C (SIGINT) the plots are made too,
     announced, and a second Ctrl-C skips them (their partial files go; the statistics stay);
     after SIGTERM or SIGHUP (a supervisor, a closed terminal) only the statistics: the process
-    is wanted gone. The console then names `plant-server report DIR` (cli.py)."""
+    is wanted gone. The console then names `plant-server report DIR` (commands/console.py)."""
     from .results.report import build_report, read_summary
     if signum is None or not plots:
         return build_report(out, plots=plots)

@@ -46,12 +46,12 @@ def test_protocol_core_does_no_io():
 MODELS_MUST_NOT = ("plant_server.serving", "plant_server.results", "plant_server.cli", "plant_server.launch",
                    "plant_server.studies", "plant_server.calibration", "plant_server.validation",
                    "plant_server.plants", "plant_server.config", "plant_server.api", "plant_server.replay",
-                   "plant_server.swap_cmd", "plant_server.analysis", "plant_server.plant_run")
+                   "plant_server.commands", "plant_server.analysis", "plant_server.plant_run")
 # The one module that starts controllers in-process (the memory transport): nothing else in
 # plant_server knows the controller side.
 RUNS_CONTROLLERS_IN_PROCESS = ("plant_server.launch",)
 CLUSTER_MUST_NOT = ("plant_server.studies", "plant_server.calibration", "plant_server.validation",
-                    "plant_server.serving", "plant_server.plants", "plant_server.models", "plant_server.launch",
+                    "plant_server.commands", "plant_server.serving", "plant_server.plants", "plant_server.models", "plant_server.launch",
                     "plant_server.config", "plant_server.plant_run")
 
 RULES = {
@@ -68,6 +68,9 @@ RULES = {
          lambda a, b: inside(b, "controller_client")),
     "plant_server/cluster runs tasks, whatever they are: it imports no command, physics or serving code":
         (lambda a: inside(a, "plant_server.cluster"), lambda a, b: inside(b, *CLUSTER_MUST_NOT)),
+    "the commands are the edge: in plant_server, only cli imports plant_server/commands":
+        (lambda a: inside(a, "plant_server") and not inside(a, "plant_server.commands", "plant_server.cli"),
+         lambda a, b: inside(b, "plant_server.commands")),
 }
 
 
@@ -95,6 +98,8 @@ VIOLATIONS = {  # one edge that breaks each rule, to show the rule can fail
     "only launch imports controller_client": ("plant_server.serving.fallback", "controller_client.controllers"),
     "plant_server/cluster runs tasks, whatever they are: it imports no command, physics or serving code":
         ("plant_server.cluster.drive", "plant_server.studies.runner"),
+    "the commands are the edge: in plant_server, only cli imports plant_server/commands":
+        ("plant_server.launch", "plant_server.commands.run"),
 }
 
 

@@ -1,6 +1,6 @@
 """Fit pantograph parameters and catenary rules (settings.py says which, and their bounds)
 to a table of steady-state contact-force statistics (pure: no command line, no files
-written; `plant_server.calibration.command` is the command).
+written; `plant_server.commands.calibrate` is the command).
 
 What is fitted, and why: the mean contact force of a steady run with no loss of contact
 is preload + aerodynamic uplift (static equilibrium), and the aerodynamic table is itself

@@ -1,3 +1,4 @@
-"""plant-server study: command (the CLI), cases (the study file and its cases), runner (running them),
-table (the comparison table, its files and the doc block), plots.
+"""What plant-server study (plant_server/commands/study.py, with the study file's format) runs:
+cases (the study file and its cases), runner (running them), table (the comparison table, its
+files and the doc block), plots.
 """

@@ -1,4 +1,4 @@
-"""The study-file format of `plant-server study` (see plant_server/studies/command.py) and its
+"""The study-file format of `plant-server study` (see plant_server/commands/study.py) and its
 expansion into cases: a [study] file is merged over its base scenario and expanded into the
 cartesian product of every [[study.case]]; plain scenario files are one case each. Every
 case is validated (with the command line's --set), named, and a reference run of the

@@ -1,25 +1,19 @@
-"""plant-server validate: regenerate docs/validation.md, our steady-state statistics against
-the thesis's Table 3.2 speed by speed, for the representative and a calibrated parameter set
-(what was fitted, the leave-speeds-out check recorded in the set's file, plausibility: roll,
-head stroke, eigenmodes), predictions on the cases the fit never saw (Tables 3.1, 3.3, 3.4),
-the variance per band with and without each damping element and on the FE catenary,
-what made the old std flat (head units at the stagger, no catenary damper), the EN 50367
-mean-force check and one figure.
+"""The thesis validation's numbers (`build`): our steady-state statistics against the
+thesis's Table 3.2 speed by speed, for the representative and a calibrated parameter set, the
+predictions on Tables 3.1, 3.3 and 3.4, the variance per band with and without each damping
+element and on the FE catenary, the eigenmodes and the EN 50367 mean-force check. `plant-server validate` (plant_server/commands/validate.py) writes them as
+docs/validation.md (its text: plant_server/validation/doc.py).
 
 Every run is a thesis scenario (scenarios/thesis/*.toml) with --set overrides, stepped
 in-process with the passive controller's zero control: the rows, and so the statistics,
-that `plant-server run` of the same scenario records. The document is written only here
-(its text: plant_server/validation/doc.py).
+that `plant-server run` of the same scenario records.
 """
 from __future__ import annotations
 
-import argparse
-import sys
 import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from plant_server.config.errors import ScenarioError
 from plant_server.data import CALIBRATED_2MASS_FILE, THESIS_TABLES_FILE
 
 from plant_server.models.aero import thesis_table
@@ -29,11 +23,11 @@ from plant_server.models.pantograph.params import load_params
 from plant_server.config.scenario import load_scenario
 from plant_server.calibration.checks import eigenmodes, mode_check
 from plant_server.calibration.settings import CATENARY_PREFIX, is_catenary
-from plant_server.calibration.stat_table import TableError, load_table
+from plant_server.calibration.stat_table import load_table
 from plant_server.calibration.steady import simulate_many
-from plant_server.validation.doc import IMG, document, figure
 
-__all__ = ["register", "main", "en50367_target", "scenario_case", "build", "ROOT"]
+__all__ = ["en50367_target", "scenario_case", "build", "rel", "ROOT", "DEFAULT_PARAMS", "DEFAULT_OUT", "CASES",
+           "SCEN"]
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_PARAMS = CALIBRATED_2MASS_FILE
@@ -42,7 +36,6 @@ TABLE = f"{THESIS_TABLES_FILE}#table_3_2"
 SCEN = ROOT / "scenarios" / "thesis"
 CASES = {  # thesis table -> scenario (catenary, knee, preload)
     "3.1": "syt7-closed-50N", "3.2": "syt7-open-50N", "3.3": "syt15-closed-60N", "3.4": "syt15-open-60N"}
-EXIT_OK, EXIT_USAGE = 0, 2
 BAND_SPEEDS = (175.0, 250.0, 300.0)  # the spectrum without one damping element at a time
 DAMPING_VARIANTS = {  # name -> --set that removes one damping element from the calibrated set
     "nocat": ["plant.catenary_params.damping=0.0"], "noc2": ["plant.overrides.c2=0.0"],
@@ -53,23 +46,6 @@ def en50367_target(v_kmh: float) -> float:
     """EN 50367 target mean contact force (AC) [N], as in data/en50318.toml [en50367] (whose
     numbers are recorded there as a comment): 0.00047 v^2 + 90 up to 200 km/h, 0.00097 v^2 + 70 above."""
     return 0.00047 * v_kmh ** 2 + 90.0 if v_kmh <= 200.0 else 0.00097 * v_kmh ** 2 + 70.0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("validate", help="regenerate docs/validation.md (ours vs the thesis's Table 3.2)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="The calibrated set's fitted parameters (pantograph and catenary.* rules), its\n"
-                              "leave-speeds-out check and bounds come from its file's [calibration] table (written\n"
-                              "by plant-server calibrate); validate runs the rest itself (162 steady runs, 24 of them on the\n"
-                              "FE catenaries; ~10 minutes on 2 cores).\n"
-                              "examples:\n  plant-server validate\n  plant-server validate --params my-fit.toml "
-                              "--out /tmp/validation.md\nexit status: 0 written; 2 bad --params or missing files.")
-    p.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE",
-                   help="calibrated parameter set (default plant_server/data/thesis-2mass-calibrated.toml)")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="MD", help="document (default docs/validation.md)")
-    p.add_argument("--workers", type=int, default=2, help="processes (2)")
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=main)
 
 
 def rel(path: Path) -> str:
@@ -195,31 +171,3 @@ def build(params_path: Path, workers: int = 2) -> dict:
             "cal_rules": dict(load_params(str(params_path)).catenary_rules), "catenaries": cats,
             "mode_hz": modal_target(scenario_case(series["rep3"][0], [])["catenary"])[0],  # its catenary's lowest mode
             "en50367": [en50367_target(v) for v in speeds]}
-
-
-def main(args) -> int:
-    say = (lambda m: None) if args.quiet else (lambda m: print(f"validate: {m}", file=sys.stderr, flush=True))
-    if not args.params.is_file():
-        print(f"plant-server validate: --params {args.params}: no such file (make one with plant-server "
-              "calibrate)", file=sys.stderr)
-        return EXIT_USAGE
-    missing = [n for n in CASES.values() if not (SCEN / f"{n}.toml").is_file()]
-    if missing:
-        print(f"plant-server validate: missing scenarios in {SCEN}: {', '.join(missing)}", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        say(f"running the thesis cases with {rel(args.params)} and the representative set")
-        data = build(args.params, workers=max(1, args.workers))
-    except (ValueError, ScenarioError, TableError) as exc:
-        print(f"plant-server validate: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    cmd = "plant-server validate"
-    if args.params.resolve() != DEFAULT_PARAMS:
-        cmd += f" --params {rel(args.params)}"
-    if args.out.resolve() != DEFAULT_OUT:
-        cmd += f" --out {rel(args.out)}"
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    figure(data, args.out.parent / IMG)
-    args.out.write_text(document(data, cmd), encoding="utf-8")
-    say(f"wrote {args.out} and {args.out.parent / IMG}")
-    return EXIT_OK

@@ -1,6 +1,6 @@
 """The observer's session behind `plant-server watch`: connect, say HELLO as an observer
 (watch), and fold every copy the plant sends (STATE, CONTROL, NOTICE, BYE) into a LiveView
-until the run ends. The text view (command.py) and the window (plot.py) are fed from here.
+until the run ends. The text view (plant_server/commands/watch.py) and the window (plot.py) are fed from here.
 """
 from __future__ import annotations
 

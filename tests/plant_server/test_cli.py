@@ -152,7 +152,7 @@ def test_version_says_which_step_codec_runs(run_cli):
 
 def test_a_command_imports_only_its_own_module_and_help_lists_them_all(run_cli):
     probe = ("import sys; from plant_server.cli import build_parser; build_parser(['run', 'x.toml']); "
-             "print(sorted(m for m in ('plant_server.calibration.command', 'plant_server.validation.thesis', 'scipy.optimize') "
+             "print(sorted(m for m in ('plant_server.commands.calibrate', 'plant_server.commands.validate', 'plant_server.validation.thesis', 'scipy.optimize') "
              "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from plant_server import cli
-from plant_server.calibration.command import write_param_file, write_report
+from plant_server.calibration.report import write_param_file, write_report
 from plant_server.calibration.fit import FitParam, FitSettings, fit
 from plant_server.launch import build_plant
 from plant_server.models.pantograph.params import load_params
@@ -111,7 +111,7 @@ def test_thesis_table_extremes_are_mean_plus_minus_three_std():
 
 
 def test_config_section_in_table_file(truth_table, tmp_path):
-    from plant_server.calibration.command import settings_from
+    from plant_server.commands.calibrate import settings_from
     path = tmp_path / "with_config.toml"
     path.write_text(truth_table.read_text() + '\n[calibrate]\nfit = { c1 = [0, 50] }\nmax_evals = 9\n')
     args = cli.build_parser().parse_args(["calibrate", str(path), "--out", str(tmp_path / "x.toml"),

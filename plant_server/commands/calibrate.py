@@ -29,7 +29,7 @@ from plant_server.cluster.manifest import Manifest
 from plant_server.cluster.progress import RunsProgress
 from plant_server.cluster.spec import ClusterError, add_executor_arguments, parse_executor, stopped
 
-__all__ = ["register", "main", "settings_from", "write_param_file", "write_report"]
+__all__ = ["register", "main", "settings_from"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_BOUNDS = 0, 1, 2, 3
 CONFIG_KEYS = ("model", "fit", "overrides", "weights", "extremes", "spans", "skip_spans", "dt", "substeps",
