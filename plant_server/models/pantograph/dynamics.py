@@ -53,68 +53,22 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
     else:
         aero = chain.aero(v_train)
         f[chain.aero_body] += aero - chain.aero_ref
-
-    stiffness, damping = chain.stiffness, chain.damping
-    z_below = v_below = 0.0
-    for i in range(n):
-        z, vz = s[i], s[nq + i]
-        link = stiffness[i] * (z - z_below) + damping[i] * (vz - v_below)
-        f[i] -= link
-        if i:
-            f[i - 1] += link
-        z_below, v_below = z, vz
+    _add_links(f, s, chain)
 
     i_roll = chain.i_roll
     theta = s[i_roll] if i_roll >= 0 else 0.0
     f_stop = m_stop = 0.0
-    ks = chain.ks
-    if ks:
-        rel = s[h] - s[h - 1] if h else s[h]
-        ds = chain.ds
-        if i_roll >= 0:  # one stop of ks/2 in each suspension unit
-            half, bt = 0.5 * ks, chain.b * theta
-            r = rel + bt
-            f_p = -half * (r - ds) if r > ds else (-half * (r + ds) if r < -ds else 0.0)
-            r = rel - bt
-            f_m = -half * (r - ds) if r > ds else (-half * (r + ds) if r < -ds else 0.0)
-            f_stop = f_p + f_m
-            m_stop = chain.b * (f_p - f_m)
-        elif rel > ds:
-            f_stop = -ks * (rel - ds)
-        elif rel < -ds:
-            f_stop = -ks * (rel + ds)
+    if chain.ks:
+        f_stop, m_stop = _stops(s, chain, theta)
         f[h] += f_stop
         if h:
             f[h - 1] -= f_stop
 
-    kc = chain.k_contact
     k_cat, w, y, dw_dx, dy_dx = catenary.at_with_slopes(x)
     if chain.modal:
-        ic = chain.i_cat
-        z_cat, v_cat = s[ic], s[nq + ic]
-        gap = s[h] + y * theta - w - z_cat + chain.pen_ref
-        f_c = 0.0
-        if gap > 0.0:
-            v_contact = s[nq + h] - dw_dx * v_train
-            if i_roll >= 0:
-                v_contact += y * s[nq + i_roll] + dy_dx * v_train * theta
-            f_c = chain.k_link * gap + chain.c_link * (v_contact - v_cat)
-            if f_c < 0.0:
-                f_c = 0.0
-        k_w = chain.k_wire
-        k_g = k_cat if k_w == _INF else k_cat * k_w / (k_w - k_cat)  # chain.modal_spring, inlined
-        a_cat = (f_c - k_g * (z_cat + chain.cat_ref) - chain.c_c * v_cat) / chain.m_c
+        f_c, a_cat = _modal_contact(s, chain, v_train, theta, k_cat, w, y, dw_dx, dy_dx)
     else:
-        pen = s[h] + y * theta - w + chain.pen_ref
-        f_c = 0.0
-        if pen > 0.0:
-            rate = s[nq + h] - dw_dx * v_train
-            if i_roll >= 0:
-                rate += y * s[nq + i_roll] + dy_dx * v_train * theta
-            d = k_cat + kc
-            f_c = k_cat * kc / d * pen + (kc * kc * chain.c_cat + k_cat * k_cat * chain.c_contact) / (d * d) * rate
-            if f_c < 0.0:
-                f_c = 0.0
+        f_c = _contact(s, chain, v_train, theta, k_cat, w, y, dw_dx, dy_dx)
     f[h] -= f_c
 
     air = chain.air
@@ -135,6 +89,71 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
         v_valve, g = s[ia], s[ia + 2]
         deriv += (air.valve_rate(v_valve, u), g, air.wn2 * (v_valve - s[ia + 1]) - air.two_zeta_wn * g)
     return deriv, f_c, f_stop, aero, k_cat, w, y, x
+
+
+def _add_links(f: list[float], s, chain: Chain) -> None:
+    """The spring-damper links between the bodies, each on its body and, opposite, the one below."""
+    stiffness, damping, nq = chain.stiffness, chain.damping, chain.n_q
+    z_below = v_below = 0.0
+    for i in range(chain.n_bodies):
+        z, vz = s[i], s[nq + i]
+        link = stiffness[i] * (z - z_below) + damping[i] * (vz - v_below)
+        f[i] -= link
+        if i:
+            f[i - 1] += link
+        z_below, v_below = z, vz
+
+
+def _stops(s, chain: Chain, theta: float) -> tuple[float, float]:
+    """(force, roll moment) of the stops on the head's stroke (chain.ks > 0)."""
+    h, ks, ds = chain.n_bodies - 1, chain.ks, chain.ds
+    rel = s[h] - s[h - 1] if h else s[h]
+    if chain.i_roll >= 0:  # one stop of ks/2 in each suspension unit
+        half, bt = 0.5 * ks, chain.b * theta
+        r = rel + bt
+        f_p = -half * (r - ds) if r > ds else (-half * (r + ds) if r < -ds else 0.0)
+        r = rel - bt
+        f_m = -half * (r - ds) if r > ds else (-half * (r + ds) if r < -ds else 0.0)
+        return f_p + f_m, chain.b * (f_p - f_m)
+    if rel > ds:
+        return -ks * (rel - ds), 0.0
+    if rel < -ds:
+        return -ks * (rel + ds), 0.0
+    return 0.0, 0.0
+
+
+def _contact(s, chain: Chain, v_train: float, theta: float, k_cat: float, w: float, y: float,
+             dw_dx: float, dy_dx: float) -> float:
+    """The contact force of the 2-mass contact: catenary element in series with the contact element."""
+    h, nq, kc = chain.n_bodies - 1, chain.n_q, chain.k_contact
+    pen = s[h] + y * theta - w + chain.pen_ref
+    if not pen > 0.0:  # (not <=: a NaN penetration gives no force, as it always did)
+        return 0.0
+    rate = s[nq + h] - dw_dx * v_train
+    if chain.i_roll >= 0:
+        rate += y * s[nq + chain.i_roll] + dy_dx * v_train * theta
+    d = k_cat + kc
+    f_c = k_cat * kc / d * pen + (kc * kc * chain.c_cat + k_cat * k_cat * chain.c_contact) / (d * d) * rate
+    return 0.0 if f_c < 0.0 else f_c
+
+
+def _modal_contact(s, chain: Chain, v_train: float, theta: float, k_cat: float, w: float, y: float,
+                   dw_dx: float, dy_dx: float) -> tuple[float, float]:
+    """(contact force, the modal catenary mass's acceleration) of the modal contact (thesis ch. 8)."""
+    h, nq, ic = chain.n_bodies - 1, chain.n_q, chain.i_cat
+    z_cat, v_cat = s[ic], s[nq + ic]
+    gap = s[h] + y * theta - w - z_cat + chain.pen_ref
+    f_c = 0.0
+    if gap > 0.0:
+        v_contact = s[nq + h] - dw_dx * v_train
+        if chain.i_roll >= 0:
+            v_contact += y * s[nq + chain.i_roll] + dy_dx * v_train * theta
+        f_c = chain.k_link * gap + chain.c_link * (v_contact - v_cat)
+        if f_c < 0.0:
+            f_c = 0.0
+    k_w = chain.k_wire
+    k_g = k_cat if k_w == _INF else k_cat * k_w / (k_w - k_cat)  # chain.modal_spring, inlined
+    return f_c, (f_c - k_g * (z_cat + chain.cat_ref) - chain.c_c * v_cat) / chain.m_c
 
 
 def rhs(t: float, s, u: float, chain: Chain, catenary, speed) -> list[float]:
