@@ -55,7 +55,7 @@ class PlantRun:
                  max_frame: int = DEFAULT_MAX_FRAME, fallback=None,
                  progress: Callable[[int], None] | None = None, recording: bool = True, trace_every: int = 1,
                  raw: RawSettings | None = None, lock: FolderLock | None = None):
-        check_plant(plant, max_frame=max_frame)  # before anything is bound, locked or moved
+        check_plant(plant, max_frame=max_frame, params=options.controller_params)  # before anything is touched
         raw_peer = endpoint.kind == "raw+tcp"  # Simulink's blocks: an adapter speaks for them (transports/raw.py)
         if raw_peer:
             check_raw_bind(endpoint, raw.allow if raw else ())

@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from plant_server.data import EN50318_FILE
+from plant_server.plants.base import welcome_size
 
 MAX_OMEGA_H = 1.0  # RK4 is stable to ~2.8; below 1 its per-step error stays small
 
@@ -46,18 +47,6 @@ def scenario_plant_problems(sc, plant) -> list[str]:
                         f"({size} bytes: its model description and the controller's parameters), so no "
                         f"controller could join: give at least {size} (the default is 1 MiB)")
     return problems
-
-
-def welcome_size(plant, params: dict) -> int:
-    """Bytes of the WELCOME a controller of this plant receives (a full-length session id): the
-    largest frame of a run's start, so max_frame must take it."""
-    from protocol.codec import encode
-    from protocol.messages import ControlSignal, Signal, Welcome
-    w = Welcome(session="0" * 32, dt=float(plant.dt), t0=0.0, n_steps=2**62, scenario_hash="0" * 64,
-                measurements=tuple(Signal(n, u) for n, u in plant.measurements),
-                controls=tuple(ControlSignal(n, u, lo, hi) for n, u, lo, hi in plant.controls),
-                model=plant.describe(), active=True, start_step=2**62, step_deadline=1.0, params=dict(params))
-    return len(encode(w))
 
 
 def wave_speed(catenary: str) -> float | None:

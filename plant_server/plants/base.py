@@ -19,7 +19,7 @@ from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.params import PantographParams
 
 __all__ = ["Plant", "CONTROL_LIMIT", "measurement_names", "choose_preload", "control_force", "check_run_args",
-           "plant_problems", "check_plant", "PlantProblems"]
+           "plant_problems", "check_plant", "PlantProblems", "welcome_size"]
 
 CONTROL_LIMIT = 2000.0  # N, the control force range of actuators 'frame' and 'head'
 
@@ -140,13 +140,14 @@ class PlantProblems(ConfigError):
                          + "\n".join(f"  - {p}" for p in problems))
 
 
-def plant_problems(plant, *, max_frame: int = DEFAULT_MAX_FRAME) -> list[str]:
+def plant_problems(plant, *, max_frame: int = DEFAULT_MAX_FRAME, params: dict | None = None) -> list[str]:
     """What keeps `plant` from being served, each problem with where it is; [] for a good one.
 
     In the spirit of Gymnasium's check_env: `dt` a positive finite number; `measurements`
     (name, unit) and `controls` (name, unit, lo, hi) pairs and quadruples of text that the
     trace can hold, names unique, limits numbers with lo <= hi; `describe()` a dict that JSON
-    (run.json) and msgpack (WELCOME) both encode, the WELCOME under `max_frame` bytes; and
+    (run.json) and msgpack (WELCOME) both encode, the WELCOME (with the controllers' `params`)
+    under `max_frame` bytes; and
     `reset()` a vector of one finite number per measurement. It calls describe() and reset()
     (reset puts a plant at its initial state, so the run's own reset starts from the same),
     never step().
@@ -159,15 +160,15 @@ def plant_problems(plant, *, max_frame: int = DEFAULT_MAX_FRAME) -> list[str]:
     controls = _signals(plant, "controls", ("name", "unit", "lo", "hi"), problems)
     model = _described(plant, problems)
     if model is not None and measurements is not None and controls is not None and not problems:
-        _fits_a_frame(plant, model, measurements, controls, max_frame, problems)
+        _fits_a_frame(plant, model, params, max_frame, problems)
     if measurements is not None:
         _reset_fits(plant, [str(m[0]) for m in measurements], problems)
     return problems
 
 
-def check_plant(plant, *, max_frame: int = DEFAULT_MAX_FRAME) -> None:
+def check_plant(plant, *, max_frame: int = DEFAULT_MAX_FRAME, params: dict | None = None) -> None:
     """Raise PlantProblems listing everything `plant_problems` finds."""
-    if problems := plant_problems(plant, max_frame=max_frame):
+    if problems := plant_problems(plant, max_frame=max_frame, params=params):
         raise PlantProblems(plant, problems)
 
 
@@ -241,14 +242,22 @@ def _described(plant, problems: list[str]) -> dict | None:
     return model
 
 
-def _fits_a_frame(plant, model: dict, measurements, controls, max_frame: int, problems: list[str]) -> None:
-    """The WELCOME that carries `model` encodes and fits one frame (the largest one sent)."""
-    welcome = Welcome(session="x" * 12, dt=float(plant.dt), t0=0.0, n_steps=1,
-                      measurements=tuple(Signal(n, u) for n, u in measurements),
-                      controls=tuple(ControlSignal(n, u, float(lo), float(hi)) for n, u, lo, hi in controls),
-                      model=model, scenario_hash="", active=True)
+def welcome_size(plant, params: dict | None = None, *, model: dict | None = None) -> int:
+    """Bytes of the WELCOME a controller of this plant receives (a full-length session id): the
+    largest frame of a run's start, so max_frame must take it. `model`: describe()'s result when
+    the caller has it. Raises LocalProtocolError when it (or `params`) holds what msgpack cannot
+    encode."""
+    w = Welcome(session="0" * 32, dt=float(plant.dt), t0=0.0, n_steps=2**62, scenario_hash="0" * 64,
+                measurements=tuple(Signal(n, u) for n, u in plant.measurements),
+                controls=tuple(ControlSignal(n, u, lo, hi) for n, u, lo, hi in plant.controls),
+                model=plant.describe() if model is None else model, active=True, start_step=2**62, step_deadline=1.0, params=dict(params or {}))
+    return len(encode(w))
+
+
+def _fits_a_frame(plant, model: dict, params: dict | None, max_frame: int, problems: list[str]) -> None:
+    """The WELCOME that carries describe() encodes and fits one frame (the largest one sent)."""
     try:
-        size = len(encode(welcome))
+        size = welcome_size(plant, params, model=model)
     except Exception as e:  # LocalProtocolError: describe() holds what msgpack cannot encode
         problems.append(f"describe(): the WELCOME that carries it does not encode ({e})")
         return

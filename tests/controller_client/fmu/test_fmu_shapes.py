@@ -18,7 +18,7 @@ from tests.controller_client.fmu.fmu_kit import SLAVES, build_fmi3, build_fmu  #
 from tests.controller_client.fmu.fmu_kit import (GAINS, PYTHON_PD, THESIS, THESIS_SETS,  # noqa: E402
                                                        rows_without_controller, run)
 from plant_server.config.errors import ScenarioError  # noqa: E402
-from plant_server.config.scenario import toml_value  # noqa: E402
+from plant_server.config.sets import toml_value  # noqa: E402
 
 pytestmark = pytest.mark.processes
 

@@ -7,7 +7,8 @@ import pytest
 
 from tests.kit import ROOT
 from tests.plant_server.run_kit import py
-from plant_server.config.checks import plant_problems, welcome_size
+from plant_server.config.checks import scenario_plant_problems
+from plant_server.plants.base import welcome_size
 from plant_server.config.errors import ScenarioError
 from plant_server.config.scenario import load_scenario
 from plant_server.launch import build_plant
@@ -56,9 +57,9 @@ def test_a_frame_limit_under_the_welcome_is_refused_with_the_size_needed():
     plant = build_plant(sc)
     need = welcome_size(plant, sc.controller.params)
     assert need > 1024
-    [problem] = [p for p in plant_problems(sc, plant) if p.startswith("transport.max_frame")]
+    [problem] = [p for p in scenario_plant_problems(sc, plant) if p.startswith("transport.max_frame")]
     assert f"give at least {need}" in problem
-    assert not [p for p in plant_problems(load_scenario(QUICK, [f"transport.max_frame={need}"]), plant)
+    assert not [p for p in scenario_plant_problems(load_scenario(QUICK, [f"transport.max_frame={need}"]), plant)
                 if p.startswith("transport.max_frame")]
 
 
