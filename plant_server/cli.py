@@ -28,7 +28,7 @@ class CommandMissing(RuntimeError):
     """A command's module cannot be imported: the installation is broken, not the command line."""
 
 
-def _load(module: str):
+def load_command(module: str):
     import importlib
     try:
         return importlib.import_module(module)
@@ -74,7 +74,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=version_line("plant-server"))
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in _modules_for(argv):  # each module adds its own subcommand (register) and runs it (main)
-        _load(module).register(sub)
+        load_command(module).register(sub)
     return p
 
 

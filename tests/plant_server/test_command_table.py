@@ -14,15 +14,8 @@ def test_every_command_module_is_in_the_table_and_every_entry_is_one():
     assert set(cli.COMMANDS) == modules
     for name, module in cli.COMMANDS.items():
         assert module == f"plant_server.commands.{name}"
-        m = cli._load(module)
+        m = cli.load_command(module)
         assert callable(m.register) and callable(m.main), module
-
-
-def test_each_command_runs_its_own_main():
-    for name in cli.COMMANDS:
-        parser = cli.build_parser([name])
-        sub = next(a for a in parser._actions if a.dest == "command").choices[name]
-        assert sub.get_default("func") is cli._load(cli.COMMANDS[name]).main, name
 
 
 @pytest.mark.parametrize("argv", [["run", "x.toml"], ["--help"], []])

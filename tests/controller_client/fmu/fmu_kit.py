@@ -55,7 +55,8 @@ def build_fmi3(dest: Path, fixed_internal_step: float | None = None, name: str =
 
 def run(tmp_path, name, spec, params, transport="memory", sets=()):
     """The short thesis case with controller `spec` and its params, run in this process."""
-    from plant_server.config.scenario import load_scenario, toml_value
+    from plant_server.config.scenario import load_scenario
+    from plant_server.config.sets import toml_value
     from plant_server.launch import run_scenario
     sc = load_scenario(THESIS, [*THESIS_SETS, f'controller.name="{spec}"', *sets,
                                 *(f"controller.params.{k}={toml_value(v)}" for k, v in params.items())])
