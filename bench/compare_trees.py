@@ -38,9 +38,11 @@ print(json.dumps({"steps_per_s": s["steps_per_s"], **s["step_time_us"]}))
 """
 
 
-def run(tree: Path, steps: int, kind: str) -> dict:
+def run(tree: Path, steps: int, kind: str, job: str = _JOB) -> dict:
+    """`job` (a script taking tree, steps, kind) in a fresh process with only `tree` on the path;
+    the JSON of its last line. bench/cpu_per_step.py runs its own job through this too."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, "-c", _JOB, str(tree), str(steps), kind], env=env, cwd="/",
+    out = subprocess.run([sys.executable, "-c", job, str(tree), str(steps), kind], env=env, cwd="/",
                          capture_output=True, text=True, check=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 

@@ -15,14 +15,14 @@ steps/s a quiet machine would give relative to it. Numbers, not assertions.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from compare_trees import run as run_in_tree  # noqa: E402  (one way to run a job in a tree)
 
 # Runs inside the tree under test (what every tree since issue 12 has), like compare_trees.py.
 _JOB = """
@@ -43,10 +43,7 @@ print(json.dumps({"cpu_s": cpu, "steps": s.get("steps"), "steps_per_s": s["steps
 
 
 def run(tree: Path, steps: int, kind: str) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, "-c", _JOB, str(tree), str(steps), kind], env=env, cwd="/",
-                         capture_output=True, text=True, check=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    return run_in_tree(tree, steps, kind, job=_JOB)
 
 
 def main() -> None:
