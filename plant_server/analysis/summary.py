@@ -128,12 +128,55 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
     cfg = dict(analysis_cfg)
     skip = 2 if cfg.get("skip_spans") is None else int(cfg["skip_spans"])
     filter_hz = cfg.get("filter_hz", 20.0)
-    n_harm = int(cfg.get("harmonics", 5))
     plant = meta.get("plant") or {}
-    span = plant.get("span")
-    span = float(span) if span else None
+    span = float(plant["span"]) if plant.get("span") else None
     notes: list[str] = []
 
+    t, k, x, v = _time_and_position(trace, meta, plant, notes)
+    n = t.size
+    mask, window = _window(t, x, span, skip, notes)
+    wi = np.flatnonzero(mask)
+
+    result: dict[str, Any] = {}
+    force = _col(trace, "contact_force")
+    _force_blocks(result, trace, t, k, x, force, mask, span, filter_hz, notes)
+    if shadows and k is not None:
+        controls = [c for c in getattr(trace, "names", trace) if str(c).startswith("u_")]
+        units = getattr(trace, "units", {})
+        result["shadows"] = shadow_blocks(k, mask, {c[2:]: _col(trace, c) for c in controls},
+                                          {c[2:]: units.get(c, "") for c in controls}, shadows)
+    control = _body_blocks(result, trace, t, x, mask, span, window, plant, filter_hz, notes)
+
+    passing = _passing(v, mask, plant, span, int(cfg.get("harmonics", 5)))
+    result["passing"] = passing
+    result["bands"] = _bands(t, force, mask, passing, filter_hz, notes) \
+        if force is not None and passing is not None and wi.size >= 8 else {}
+    result["window"] = window
+    check = en50318_check(result, plant.get("model") or {}, filter_hz,
+                          controlled=control is not None and bool((control != 0.0).any()))
+    if check is not None:
+        result["en50318"] = check
+
+    has_profile = bool(((meta.get("scenario") or {}).get("plant") or {}).get("speed_profile"))
+    if v is not None and n >= 3 and (has_profile or (passing or {}).get("speed_varies")):
+        try:
+            result["periods"] = steady_periods(
+                t, v, force, x=x, accel_tol=float(cfg.get("accel_tol", 0.05)),
+                min_duration=float(cfg.get("min_duration", 5.0)),
+                settle_s=float(cfg.get("settle_s", 0.0)),
+                filter_hz=filter_hz)
+        except ValueError as exc:
+            notes.append(f"no steady periods: {exc}")
+    v_max = float(np.nanmax(v)) * 3.6 if v is not None and v.size else plant.get("speed_kmh")
+    if validity := lumped_validity(plant.get("model"), v_max):
+        result["validity"] = validity
+    result["notes"] = notes
+    return jsonable(result)
+
+
+def _time_and_position(trace, meta: dict, plant: dict, notes: list[str]):
+    """(t, k, x, v) of the trace's rows: t from k and dt when the trace has no 't', x from 'v'
+    or the plant's speed when it has no 'x' (None when neither: no per-span results)."""
     t = _col(trace, "t")
     k = _col(trace, "k")
     if t is None and k is not None and meta.get("dt"):
@@ -155,7 +198,12 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
             notes.append("no 'x' column: position from plant.speed_kmh")
         else:
             notes.append("no 'x' column and no speed: whole run used, no per-span results")
+    return t, k, x, v
 
+
+def _window(t, x, span, skip: int, notes: list[str]) -> tuple[np.ndarray, dict]:
+    """(mask, window block): EN 50317's whole spans after `skip`, or the whole run (said why)."""
+    n = t.size
     if span and x is not None and n:
         mask, window = evaluation_window(x, span, skip)
     else:
@@ -168,36 +216,37 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
     wi = np.flatnonzero(mask)
     window["t_start"] = float(t[wi[0]]) if wi.size else None
     window["t_end"] = float(t[wi[-1]]) if wi.size else None
+    return mask, window
 
-    result: dict[str, Any] = {}
-    force = _col(trace, "contact_force")
+
+def _force_blocks(result: dict, trace, t, k, x, force, mask, span, filter_hz, notes: list[str]) -> None:
+    """contact_force (filtered), contact_force_unfiltered and, with a controller column, segments."""
     empty = {**{kk: None for kk in STAT_KEYS}, "n": 0}
     if force is None:
         notes.append("no 'contact_force' column")
         result["contact_force"] = {**empty, "filter_hz": filter_hz or None}
         result["contact_force_unfiltered"] = {**empty, "filter_hz": None}
-    else:
-        unf = force_statistics(force, force, mask)
-        stat_force = None
-        try:
-            stat_force = lowpass(t, force, filter_hz)
-            filt = force_statistics(stat_force, force, mask)
-        except ValueError as exc:
-            notes.append(f"contact force not filtered: {exc}")
-            filt = {**empty, "loss_pct": unf["loss_pct"], "n": unf["n"], "error": str(exc)}
-        filt["filter_hz"] = float(filter_hz) if filter_hz else None
-        unf["filter_hz"] = None
-        result["contact_force"] = filt
-        result["contact_force_unfiltered"] = unf
-        if "controller" in trace and stat_force is not None:
-            result["segments"] = segment_blocks(k if k is not None else np.arange(n), t, x, trace["controller"],
-                                                stat_force, force, mask, span)
-    if shadows and k is not None:
-        controls = [c for c in getattr(trace, "names", trace) if str(c).startswith("u_")]
-        units = getattr(trace, "units", {})
-        result["shadows"] = shadow_blocks(k, mask, {c[2:]: _col(trace, c) for c in controls},
-                                          {c[2:]: units.get(c, "") for c in controls}, shadows)
+        return
+    unf = force_statistics(force, force, mask)
+    stat_force = None
+    try:
+        stat_force = lowpass(t, force, filter_hz)
+        filt = force_statistics(stat_force, force, mask)
+    except ValueError as exc:
+        notes.append(f"contact force not filtered: {exc}")
+        filt = {**empty, "loss_pct": unf["loss_pct"], "n": unf["n"], "error": str(exc)}
+    filt["filter_hz"] = float(filter_hz) if filter_hz else None
+    unf["filter_hz"] = None
+    result["contact_force"] = filt
+    result["contact_force_unfiltered"] = unf
+    if "controller" in trace and stat_force is not None:
+        result["segments"] = segment_blocks(k if k is not None else np.arange(t.size), t, x, trace["controller"],
+                                            stat_force, force, mask, span)
 
+
+def _body_blocks(result: dict, trace, t, x, mask, span, window, plant: dict, filter_hz, notes: list[str]):
+    """head, frame, roll, control and catenary blocks, as the trace has their columns; returns
+    the control-force column (None without one): EN 50318's check asks whether it acted."""
     z_head = _col(trace, "z_head")
     if z_head is not None:
         result["head"] = _series_block(x, z_head, mask, span, window)
@@ -212,7 +261,7 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
         lo, hi = (float(limits[2]), float(limits[3])) if len(limits) >= 4 and limits[2] is not None else (None, None)
         result["control"] = control_effort(t, control, mask, float(filter_hz) if filter_hz else 0.0,
                                            request=_col(trace, "u_force"), lo=lo, hi=hi)
-        if (sat := _col(trace, "actuator_saturated")) is not None and wi.size:  # the plant's own flag wins
+        if (sat := _col(trace, "actuator_saturated")) is not None and mask.any():  # the plant's own flag wins
             result["control"]["saturated_pct"] = 100.0 * float(np.mean(sat[mask] > 0))
     roll = _col(trace, "roll")
     if roll is not None:
@@ -220,61 +269,45 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
     uplift = _col(trace, "uplift_support")
     if uplift is not None and x is not None:
         result["catenary"] = support_uplift(x, uplift, mask, span)
+    return control
 
-    # passing frequencies from the speed actually run over the window
+
+def _passing(v, mask, plant: dict, span, n_harm: int) -> dict | None:
+    """The passing frequencies from the speed actually run over the window (None without a
+    speed or a span)."""
     speed = None
-    if v is not None and wi.size:
+    if v is not None and mask.any():
         speed = float(np.mean(v[mask]))
     elif plant.get("speed_kmh"):
         speed = float(plant["speed_kmh"]) / 3.6
-    passing = None
-    if speed and span:
-        passing = passing_frequencies(speed, span, plant.get("droppers"), n_harm)
-        if v is not None and wi.size:
-            vr = float(np.ptp(v[mask]))
-            passing["speed_varies"] = bool(vr > 0.01 * abs(speed))
-    result["passing"] = passing
+    if not (speed and span):
+        return None
+    passing = passing_frequencies(speed, span, plant.get("droppers"), n_harm)
+    if v is not None and mask.any():
+        passing["speed_varies"] = bool(float(np.ptp(v[mask])) > 0.01 * abs(speed))
+    return passing
 
+
+def _bands(t, force, mask, passing: dict, filter_hz, notes: list[str]) -> dict:
+    """The contact force's RMS per passing band over the window (bands.py's edges)."""
     bands: dict[str, Any] = {}
-    if force is not None and passing is not None and wi.size >= 8:
-        try:
-            f, amp = spectrum(t, force, mask)
-            nw = int(wi.size)
-            df = float(f[1] - f[0])
-            edges = passing_bands(passing, df=df, filter_hz=filter_hz)
-            rms = band_rms(f, amp, edges, enbw=window_enbw("hann", nw), nyquist_bin=nw % 2 == 0)
-            centres = {f"span_{i}": fn for i, fn in enumerate(passing["harmonics_hz"], 1)}
-            centres["dropper"] = passing.get("dropper_hz")
-            centres["total"] = None
-            for name, (lo, hi) in edges.items():
-                bands[name] = {"f_hz": centres.get(name), "lo_hz": lo, "hi_hz": hi, "rms": rms[name]}
-            if 2 * df > 0.5 * passing["span_hz"]:
-                notes.append("window too short to separate the span-passing harmonics "
-                             f"(bin {df:.3g} Hz): the harmonic bands overlap")
-            if passing.get("speed_varies"):
-                notes.append("speed varies over the window: bands are smeared; see 'periods'")
-        except ValueError as exc:
-            notes.append(f"no band RMS: {exc}")
-    result["bands"] = bands
-    result["window"] = window
-    check = en50318_check(result, plant.get("model") or {}, filter_hz,
-                          controlled=control is not None and bool((control != 0.0).any()))
-    if check is not None:
-        result["en50318"] = check
-
-    has_profile = bool(((meta.get("scenario") or {}).get("plant") or {}).get("speed_profile"))
-    if v is not None and n >= 3 and (has_profile or (passing or {}).get("speed_varies")):
-        try:
-            result["periods"] = steady_periods(
-                t, v, force, x=x, accel_tol=float(cfg.get("accel_tol", 0.05)),
-                min_duration=float(cfg.get("min_duration", 5.0)),
-                settle_s=float(cfg.get("settle_s", 0.0)),
-                filter_hz=filter_hz)
-        except ValueError as exc:
-            notes.append(f"no steady periods: {exc}")
-    v_col = _col(trace, "v")
-    v_max = float(np.nanmax(v_col)) * 3.6 if v_col is not None and v_col.size else plant.get("speed_kmh")
-    if validity := lumped_validity(plant.get("model"), v_max):
-        result["validity"] = validity
-    result["notes"] = notes
-    return jsonable(result)
+    wi = np.flatnonzero(mask)
+    try:
+        f, amp = spectrum(t, force, mask)
+        nw = int(wi.size)
+        df = float(f[1] - f[0])
+        edges = passing_bands(passing, df=df, filter_hz=filter_hz)
+        rms = band_rms(f, amp, edges, enbw=window_enbw("hann", nw), nyquist_bin=nw % 2 == 0)
+        centres = {f"span_{i}": fn for i, fn in enumerate(passing["harmonics_hz"], 1)}
+        centres["dropper"] = passing.get("dropper_hz")
+        centres["total"] = None
+        for name, (lo, hi) in edges.items():
+            bands[name] = {"f_hz": centres.get(name), "lo_hz": lo, "hi_hz": hi, "rms": rms[name]}
+        if 2 * df > 0.5 * passing["span_hz"]:
+            notes.append("window too short to separate the span-passing harmonics "
+                         f"(bin {df:.3g} Hz): the harmonic bands overlap")
+        if passing.get("speed_varies"):
+            notes.append("speed varies over the window: bands are smeared; see 'periods'")
+    except ValueError as exc:
+        notes.append(f"no band RMS: {exc}")
+    return bands
