@@ -28,7 +28,7 @@ from .results.folder_lock import FolderLock
 from .results.previous import check_replaceable
 from .plant_run import PlantRun
 from .serving.options import RunStopped, ScheduledSwap, ServeOptions
-from .serving.security import check_bind, check_raw_bind
+from .serving.security import check_where
 from .spawned import ControllerProcess, Spawned
 from .stopping import stop_on_signals
 
@@ -115,20 +115,11 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     `by` says in run.json who ran it; `replace=False` refuses (ResultsExist) a folder holding a
     run somebody else (another `by`) made. The folder is locked from here to the report
     (results/folder_lock.py): a second run into it is refused (FolderInUse)."""
-    kind = parse_endpoint(endpoint).kind if endpoint else (transport or sc.transport.kind)
-    kind = "raw" if kind == "raw+tcp" else kind
-    ep_text = endpoint or (sc.transport.endpoint if kind == sc.transport.kind else
-                           {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0",
-                            "raw": "raw+tcp://127.0.0.1:0"}.get(kind, ""))
-    if kind in ("memory", "inline"):
-        ep_text = f"{kind}://run-{uuid.uuid4().hex[:8]}"
-    ep = parse_endpoint(ep_text)
+    kind, ep = _endpoint_of(sc, endpoint, transport)
     token = load_token()
     if kind == "raw":  # the raw peer (Simulink) is started by its user: run waits for it, as serve does
-        check_raw_bind(ep, sc.transport.raw.allow)
         spawn_controller = False
-    else:
-        check_bind(ep, token)
+    check_where(ep, token, sc.transport.raw.allow)  # before the plant is built (PlantRun asks again)
     from .cpu_pin import parse_pin
     choice = parse_pin(pin if pin is not None else sc.transport.pin)
     if choice != "none" and kind != "inline":  # inline: one thread, nothing to keep together
@@ -141,13 +132,37 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     notes = _controller_notes(sc, model) if spawn_controller else []
     for note in notes:  # the console has the scenario's own notes from the CLI; these need the plant
         print(f"plant-server: note: {note}", file=sys.stderr, flush=True)
-    n = sc.n_steps
     # The controllers run starts are the only ones it admits: each proves a secret made for this run.
     secret = secrets.token_urlsafe(32).encode() if spawn_controller and kind not in ("memory", "inline") else None
     out = Path(out_dir) if out_dir else sc.results_dir()
+    opts = _serve_options(sc, kind, token, secret, spawn_controller)
+    fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
+    with FolderLock(out) as lock:
+        if not replace:
+            check_replaceable(out, by)
+        return _serve_and_report(sc, plant, ep, opts, out, lock=lock, kind=kind, token=token, secret=secret,
+                                 fallback=fallback, progress=progress, plots=plots, notes=sc.notes + tuple(notes),
+                                 spawn_controller=spawn_controller, by=by)
+
+
+def _endpoint_of(sc: Scenario, endpoint: str | None, transport: str | None):
+    """(kind, endpoint) a run listens on: the one given, else the scenario's for its own kind,
+    else a free loopback port of the kind asked for; memory and inline get a fresh name."""
+    kind = parse_endpoint(endpoint).kind if endpoint else (transport or sc.transport.kind)
+    kind = "raw" if kind == "raw+tcp" else kind
+    ep_text = endpoint or (sc.transport.endpoint if kind == sc.transport.kind else
+                           {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0",
+                            "raw": "raw+tcp://127.0.0.1:0"}.get(kind, ""))
+    if kind in ("memory", "inline"):
+        ep_text = f"{kind}://run-{uuid.uuid4().hex[:8]}"
+    return kind, parse_endpoint(ep_text)
+
+
+def _serve_options(sc: Scenario, kind: str, token, secret, spawn_controller: bool) -> ServeOptions:
+    """The serving loop's options from the scenario's [run] table and what the run decided."""
     swaps = tuple(ScheduledSwap(sw.step if sw.step is not None else int(round(sw.at / sc.run.dt)), sw.to)
                   for sw in sc.swaps)
-    opts = ServeOptions(n_steps=n, dt=sc.run.dt, t0=sc.run.t0, step_deadline=sc.run.step_deadline,
+    return ServeOptions(n_steps=sc.n_steps, dt=sc.run.dt, t0=sc.run.t0, step_deadline=sc.run.step_deadline,
                         handshake_timeout=sc.run.handshake_timeout, connect_timeout=sc.run.connect_timeout,
                         token=token, server_name=f"pantocosim {sc.name}", scenario_hash=sc.hash,
                         controller_params=sc.controller.params, transport=kind, swaps=swaps,
@@ -157,13 +172,6 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
                         shadow_lag=sc.run.shadow_lag,
                         wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else (),
                         controller_token=secret)
-    fallback = _fallback_controller(sc) if sc.run.on_controller_loss == "fallback" else None
-    with FolderLock(out) as lock:
-        if not replace:
-            check_replaceable(out, by)
-        return _serve_and_report(sc, plant, ep, opts, out, lock=lock, kind=kind, token=token, secret=secret,
-                                 fallback=fallback, progress=progress, plots=plots, notes=sc.notes + tuple(notes),
-                                 spawn_controller=spawn_controller, by=by)
 
 
 def _serve_and_report(sc, plant, ep, opts, out, *, lock, kind, token, secret, fallback, progress, plots,

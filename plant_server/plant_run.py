@@ -26,7 +26,7 @@ from plant_server.results.folder_lock import FolderLock
 from plant_server.results.previous import PreviousRun
 from plant_server.results.recorder import Recorder
 from plant_server.serving.options import RunFailed, RunOutcome, ServeOptions
-from plant_server.serving.security import check_bind, check_listening, check_raw_bind
+from plant_server.serving.security import check_listening, check_where
 from plant_server.serving.server import PlantServer
 
 # What every run's summary.json holds, whoever built the run (`plant-server report` adds the
@@ -57,10 +57,7 @@ class PlantRun:
                  raw: RawSettings | None = None, lock: FolderLock | None = None):
         check_plant(plant, max_frame=max_frame, params=options.controller_params)  # before anything is touched
         raw_peer = endpoint.kind == "raw+tcp"  # Simulink's blocks: an adapter speaks for them (transports/raw.py)
-        if raw_peer:
-            check_raw_bind(endpoint, raw.allow if raw else ())
-        else:
-            check_bind(endpoint, options.token)
+        check_where(endpoint, options.token, raw.allow if raw else ())
         self.options = options
         self.out_dir = Path(out_dir)
         # One run per folder: `lock` is the caller's (held until its report is written), else ours.

@@ -37,6 +37,16 @@ def check_raw_bind(endpoint: Endpoint, allow) -> None:
         "127.0.0.1")
 
 
+def check_where(endpoint: Endpoint, token: bytes | None, raw_allow=()) -> None:
+    """May a plant listen on `endpoint`? A raw peer by transport.raw.allow, any other by the
+    token (check_raw_bind, check_bind). PlantRun asks before it listens; a scenario run asks
+    first, before it builds the plant (an FE model takes seconds to refuse for nothing)."""
+    if endpoint.kind == "raw+tcp":
+        check_raw_bind(endpoint, raw_allow)
+    else:
+        check_bind(endpoint, token)
+
+
 def check_listening(listener: Listener, token: bytes | None) -> None:
     """What the listener really listens on (its locators: a Zenoh config file may add
     endpoints the endpoint string does not show), and what it connects to (a Zenoh session's
