@@ -264,8 +264,30 @@ def _check_dates(c: Checker, raw: dict) -> None:
 
 
 def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
+    """The Scenario of a raw table, section by section; every problem goes to `c` (in this order)."""
     c.allow_sections("run", "plant", "controller", "swap", "standby", "transport", "output", "analysis",
                      "expect")
+    run = _run_cfg(c)
+    plant = _plant_cfg(c, run)
+    controller, swaps, standby = _controllers(c, run)
+    transport = _transport_cfg(c)
+    o = c.section("output", ("dir", "flush_every", "plots", "recording", "trace_every"))
+    output = OutputCfg(dir=o.folder_below("dir", "results/{scenario}"),
+                       flush_every=o.number("flush_every", 1.0, lo=0.0, lo_open=True, unit="s"),
+                       plots=o.boolean("plots", True), recording=o.boolean("recording", True),
+                       trace_every=o.integer("trace_every", 1, lo=1))
+    a = c.section("analysis", ("skip_spans", "filter_hz"))
+    analysis = AnalysisCfg(skip_spans=a.integer("skip_spans", 2, lo=0),
+                           filter_hz=a.number("filter_hz", 20.0, lo=0.0, unit="Hz"))
+    _check_trace_every(c, output, analysis, run.dt)
+    expect = tuple(_expectation(c, k, v) for k, v in c.table_at("expect").items())
+    _check_dates(c, raw)
+    return Scenario(name=name, source=source, run=run, plant=plant, controller=controller, swaps=swaps,
+                    standby=standby,
+                    transport=transport, output=output, analysis=analysis, expect=expect, raw=raw)
+
+
+def _run_cfg(c: Checker) -> RunCfg:
     r = c.section("run", ("duration", "distance", "dt", "substeps", "seed", "step_deadline",
                           "handshake_timeout", "connect_timeout", "on_controller_loss", "t0", "x0",
                           "hold_timeout", "fallback", "swap_history", "start_deadline", "shadow_lag",
@@ -276,9 +298,8 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         c.problem("run: give exactly one of run.duration (s) and run.distance (m), not both")
     if duration is None and distance is None:
         c.problem("run: give run.duration (s) or run.distance (m)")
-    dt = r.number("dt", 0.001, lo=1e-6, hi=0.01, unit="s")
-    run = RunCfg(
-        duration=duration, distance=distance, dt=dt,
+    return RunCfg(
+        duration=duration, distance=distance, dt=r.number("dt", 0.001, lo=1e-6, hi=0.01, unit="s"),
         substeps=r.integer("substeps", 1, lo=1, hi=1000),
         seed=r.integer("seed", 0, lo=0),
         step_deadline=r.number("step_deadline", 5.0, lo=0.0, lo_open=True, unit="s"),
@@ -294,6 +315,8 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         realtime=r.number("realtime", None, lo=0.0, lo_open=True, hi=1000.0),
         overrun=r.choice("overrun", "warn", OVERRUN_POLICIES))
 
+
+def _plant_cfg(c: Checker, run: RunCfg) -> PlantCfg:
     p = c.section("plant", ("model", "catenary", "catenary_params", "direction", "preload", "speed",
                             "speed_profile", "actuator", "actuator_params", "overrides"))
     speed = p.number("speed", None, lo=0.0, hi=600.0, unit="km/h")
@@ -302,10 +325,10 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         c.problem("plant: give plant.speed or plant.speed_profile, not both")
     if speed is None and profile is None:
         c.problem("plant: give plant.speed (km/h) or plant.speed_profile = [[t_s, v_kmh], ...]")
-    if distance is not None and profile is not None:
+    if run.distance is not None and profile is not None:
         c.problem("run.distance needs a constant plant.speed; with a speed profile give run.duration")
-    _check_length(c, duration, distance, dt, speed)
-    plant = PlantCfg(
+    _check_length(c, run.duration, run.distance, run.dt, speed)
+    return PlantCfg(
         model=p.string("model", "en50318-2mass"), catenary=p.string("catenary", "analytic"),
         catenary_params=p.number_table("catenary_params"),
         direction=p.choice("direction", "closed", DIRECTIONS),
@@ -314,18 +337,24 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
         actuator=p.choice("actuator", "frame", ACTUATORS), actuator_params=p.table("actuator_params"),
         overrides=p.number_table("overrides"))
 
+
+def _controllers(c: Checker, run: RunCfg) -> tuple[ControllerCfg, tuple, tuple]:
+    """(controller, swaps, standby): the active one, the scheduled swaps, the standbys."""
     ctl = c.section("controller", ("name", "params"))
     controller = ControllerCfg(name=ctl.string("name", "passive"), params=ctl.table("params"))
-
     swaps = tuple(_swap(c, i, s) for i, s in enumerate(c.array_of_tables("swap")))
     standby = tuple(_standby(c, i, s) for i, s in enumerate(c.array_of_tables("standby")))
     names = [controller.name] + [s.name for s in standby if s]
     if len(set(names)) != len(names):
         c.problem(f"standby: controller names must be unique, got {', '.join(names)}")
     for i, sw in enumerate(swaps):
-        if sw and sw.step is not None and duration is not None and sw.step >= round(duration / (dt or 0.001)):
+        if sw and sw.step is not None and run.duration is not None \
+                and sw.step >= round(run.duration / (run.dt or 0.001)):
             c.problem(f"swap[{i}].step: {sw.step} is beyond the run's last step")
+    return controller, swaps, standby
 
+
+def _transport_cfg(c: Checker) -> TransportCfg:
     t = c.section("transport", ("kind", "endpoint", "max_frame", "pin", "raw"))
     kind = t.choice("kind", "tcp", TRANSPORTS)
     default_ep = {"tcp": "tcp://127.0.0.1:0", "zenoh": "zenoh://127.0.0.1:0", "memory": "memory://run",
@@ -335,26 +364,9 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
     except (ConfigError, TypeError) as e:
         c.problem(str(e))
         raw_settings = RawSettings()
-    transport = TransportCfg(kind=kind, endpoint=t.string("endpoint", default_ep),
-                             max_frame=t.integer("max_frame", 1 << 20, lo=1024, hi=1 << 30),
-                             pin=_pin(t), raw=raw_settings)
-
-    o = c.section("output", ("dir", "flush_every", "plots", "recording", "trace_every"))
-    output = OutputCfg(dir=o.folder_below("dir", "results/{scenario}"),
-                       flush_every=o.number("flush_every", 1.0, lo=0.0, lo_open=True, unit="s"),
-                       plots=o.boolean("plots", True), recording=o.boolean("recording", True),
-                       trace_every=o.integer("trace_every", 1, lo=1))
-
-    a = c.section("analysis", ("skip_spans", "filter_hz"))
-    analysis = AnalysisCfg(skip_spans=a.integer("skip_spans", 2, lo=0),
-                           filter_hz=a.number("filter_hz", 20.0, lo=0.0, unit="Hz"))
-    _check_trace_every(c, output, analysis, dt)
-
-    expect = tuple(_expectation(c, k, v) for k, v in c.table_at("expect").items())
-    _check_dates(c, raw)
-    return Scenario(name=name, source=source, run=run, plant=plant, controller=controller, swaps=swaps,
-                    standby=standby,
-                    transport=transport, output=output, analysis=analysis, expect=expect, raw=raw)
+    return TransportCfg(kind=kind, endpoint=t.string("endpoint", default_ep),
+                        max_frame=t.integer("max_frame", 1 << 20, lo=1024, hi=1 << 30),
+                        pin=_pin(t), raw=raw_settings)
 
 
 def _swap(c: Checker, i: int, entry: Any) -> SwapCfg | None:
