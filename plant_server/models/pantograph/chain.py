@@ -67,7 +67,7 @@ def series_damping(k_cat: float, k_contact: float, c_cat: float, c_contact: floa
     head to the wire: k_c -> infinity) this is exact at every frequency; the 50 kN/m
     penalty spring adds its compliance, and the first-order element then differs from the
     exact series by about |k_cat + i w c_cat| / k_c (2 % at 1 Hz, 12 % at 5 Hz for the
-    SYT 7.0/9.8 default damper; tests/models/test_model_contact_damping.py)."""
+    SYT 7.0/9.8 default damper: |k_cat + i w c_cat| / k_c evaluated there)."""
     if math.isinf(k_cat):
         return c_contact
     d = k_cat + k_contact
