@@ -88,9 +88,18 @@ def test_observer_churn_neither_aborts_nor_grows_the_run(tmp_path):
     done = []
     most_threads = [0]
 
+    failed = []
+
     def churn():
         while not stop.is_set() and len(done) < 1500:  # bounded in count ...
-            got = observe(ep, "churn")
+            try:
+                got = observe(ep, "churn")
+            except Exception as e:  # noqa: BLE001 -- the run ending under a handshake is expected
+                try:
+                    plant.wait(10)
+                except subprocess.TimeoutExpired:
+                    failed.append(repr(e))  # the plant still runs: a real failure, said below
+                return
             if not isinstance(got, E.Rejected):
                 got.close()
             done.append(1)
@@ -112,6 +121,7 @@ def test_observer_churn_neither_aborts_nor_grows_the_run(tmp_path):
             t.join(30)
     err = plant.stderr.read()
     assert rc == 0, err
+    assert failed == [], failed
     s = summary(out)
     assert s["complete"] and s["steps"] == 30000
     evs = events(out)
