@@ -27,6 +27,7 @@ from .config.scenario import Scenario
 from .results.folder_lock import FolderLock
 from .results.previous import check_replaceable
 from .plant_run import PlantRun
+from .plants.base import plant_problems
 from .serving.options import RunStopped, ScheduledSwap, ServeOptions
 from .serving.security import check_where
 from .spawned import ControllerProcess, Spawned
@@ -126,7 +127,10 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
         pin_to_one_cpu(choice)
     plant = build_plant(sc)
     model = plant.describe()
-    problems = scenario_plant_problems(sc, plant) + (_controller_problems(sc, model) if spawn_controller else [])
+    # everything at once and before the folder is locked (PlantRun asks plant_problems again: the API's path)
+    problems = (scenario_plant_problems(sc, plant)
+                + plant_problems(plant, max_frame=sc.transport.max_frame, params=sc.controller.params)
+                + (_controller_problems(sc, model) if spawn_controller else []))
     if problems:
         raise ScenarioError(sc.source, problems)
     notes = _controller_notes(sc, model) if spawn_controller else []

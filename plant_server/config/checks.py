@@ -6,7 +6,6 @@ import math
 import numpy as np
 
 from plant_server.data import EN50318_FILE
-from plant_server.plants.base import welcome_size
 
 MAX_OMEGA_H = 1.0  # RK4 is stable to ~2.8; below 1 its per-step error stays small
 
@@ -27,7 +26,8 @@ def fastest_mode(plant) -> float:
 
 def scenario_plant_problems(sc, plant) -> list[str]:
     """What the scenario asks that its built plant cannot do (a step too long for its stiffest
-    mode, a speed at the wave speed); the Plant protocol itself is plants.base.plant_problems."""
+    mode, a speed at the wave speed); the Plant protocol itself, the WELCOME against
+    transport.max_frame included, is plants.base.plant_problems (PlantRun asks it)."""
     problems = []
     h = sc.run.dt / sc.run.substeps
     omega = fastest_mode(plant)
@@ -41,11 +41,6 @@ def scenario_plant_problems(sc, plant) -> list[str]:
         problems.append(f"plant.speed: {top:g} km/h is at or above the wave speed of {sc.plant.catenary!r} "
                         f"({wave * 3.6:.0f} km/h = sqrt(T/rho) of its contact wire): no lumped or FE "
                         "model of this catenary means anything there")
-    size = welcome_size(plant, sc.controller.params)
-    if size > sc.transport.max_frame:
-        problems.append(f"transport.max_frame: {sc.transport.max_frame} bytes is smaller than this plant's WELCOME "
-                        f"({size} bytes: its model description and the controller's parameters), so no "
-                        f"controller could join: give at least {size} (the default is 1 MiB)")
     return problems
 
 

@@ -263,7 +263,7 @@ def _fits_a_frame(plant, model: dict, params: dict | None, max_frame: int, probl
         return
     if size > max_frame:
         problems.append(f"describe(): the WELCOME that carries it is {size} bytes, over the frame limit of "
-                        f"{max_frame} bytes (transport.max_frame): send less, or raise the limit")
+                        f"{max_frame} bytes (transport.max_frame): send less, or give a limit of at least {size}")
 
 
 def _reset_fits(plant, names: list[str], problems: list[str]) -> None:

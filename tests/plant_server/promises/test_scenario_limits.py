@@ -1,14 +1,13 @@
 """A scenario file at the edges of what can be read or served: arrays nested past the TOML reader's
 recursion, an output.dir that leaves the working folder, a frame limit no WELCOME fits under.
-Each is a ScenarioError naming the key (exit 2 on the command line), before anything starts."""
+Each is refused naming the key (exit 2 on the command line), before anything starts."""
 import subprocess
 
 import pytest
 
 from tests.kit import ROOT
 from tests.plant_server.run_kit import py
-from plant_server.config.checks import scenario_plant_problems
-from plant_server.plants.base import welcome_size
+from plant_server.plants.base import plant_problems, welcome_size
 from plant_server.config.errors import ScenarioError
 from plant_server.config.scenario import load_scenario
 from plant_server.launch import build_plant
@@ -57,10 +56,11 @@ def test_a_frame_limit_under_the_welcome_is_refused_with_the_size_needed():
     plant = build_plant(sc)
     need = welcome_size(plant, sc.controller.params)
     assert need > 1024
-    [problem] = [p for p in scenario_plant_problems(sc, plant) if p.startswith("transport.max_frame")]
-    assert f"give at least {need}" in problem
-    assert not [p for p in scenario_plant_problems(load_scenario(QUICK, [f"transport.max_frame={need}"]), plant)
-                if p.startswith("transport.max_frame")]
+    [problem] = [p for p in plant_problems(plant, max_frame=sc.transport.max_frame, params=sc.controller.params)
+                 if "transport.max_frame" in p]
+    assert f"at least {need}" in problem
+    assert not [p for p in plant_problems(plant, max_frame=need, params=sc.controller.params)
+                if "transport.max_frame" in p]
 
 
 def test_the_welcome_size_bounds_the_welcome_a_server_sends():
