@@ -81,15 +81,20 @@ static PyObject *pack_step(PyObject *self, PyObject *const *args, Py_ssize_t nar
     *p++ = (char)code;
     p = put_uint(p, (uint64_t)kv);
     for (Py_ssize_t i = 0; i < len; i++) {
-        /* A list's items are borrowed, and a value's __float__ may change the list: hold the
-           item while converting it, then check the list still has the length packed. */
-        if (PySequence_Fast_GET_SIZE(seq) != len) { Py_DECREF(seq); Py_DECREF(out); Py_RETURN_NONE; }
         PyObject *item = PySequence_Fast_GET_ITEM(seq, i);
-        Py_INCREF(item);
         double d;
-        int bad = as_double(item, &d) < 0 || !isfinite(d);
-        Py_DECREF(item);
-        if (bad || PySequence_Fast_GET_SIZE(seq) != len) {
+        int bad;
+        if (PyFloat_CheckExact(item)) {  /* the hot path's case: no Python code runs */
+            d = PyFloat_AS_DOUBLE(item);
+            bad = !isfinite(d);
+        } else {  /* a list's items are borrowed and __float__ may change the list: hold the
+                     item while converting it, then check the list still has the length packed */
+            Py_INCREF(item);
+            bad = as_double(item, &d) < 0 || !isfinite(d);
+            Py_DECREF(item);
+            bad = bad || PySequence_Fast_GET_SIZE(seq) != len;
+        }
+        if (bad) {
             Py_DECREF(seq);
             Py_DECREF(out);
             Py_RETURN_NONE;
