@@ -11,7 +11,10 @@ each number is documented with the code that computes it:
 * the control force's RMS, peak, share above the analysis filter, saturation -
   :mod:`plant_server.analysis.effort`;
 * uplift of the contact wire at the supports (FE plant) - :mod:`plant_server.analysis.uplift`;
-* the EN 50318 quantities against their ranges - :mod:`plant_server.analysis.en50318`.
+* the EN 50318 quantities against their ranges - :mod:`plant_server.analysis.en50318`;
+* a grouped run (several pantographs, `G.contact_force` columns) - every block above per
+  pantograph under ``pantographs.G`` (:func:`analyse_pantographs`,
+  :mod:`plant_server.analysis.pantographs`).
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ import numpy as np
 from plant_server.analysis.contact import STAT_KEYS, force_statistics, lowpass
 from plant_server.analysis.effort import control_effort
 from plant_server.analysis.en50318 import en50318_check
+from plant_server.analysis.pantographs import PantographView, has_statistics, pantograph_model, pantograph_names
 from plant_server.analysis.periods import steady_periods
 from plant_server.analysis.segments import segment_blocks, shadow_blocks
 from plant_server.analysis.spectra import band_rms, passing_bands, passing_frequencies, spectrum, window_enbw
@@ -30,7 +34,7 @@ from plant_server.analysis.uplift import support_uplift
 from plant_server.analysis.validity import lumped_validity
 from plant_server.analysis.window import evaluation_window
 
-__all__ = ["per_span", "analyse", "jsonable"]
+__all__ = ["per_span", "analyse", "analyse_pantographs", "has_statistics", "jsonable"]
 
 
 def jsonable(obj: Any) -> Any:
@@ -126,6 +130,8 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
         analysis_cfg = {**((meta.get("scenario") or {}).get("analysis") or {}),
                         **(meta.get("analysis") or {})}
     cfg = dict(analysis_cfg)
+    if groups := pantograph_names(trace):
+        return analyse_pantographs(trace, groups, meta, cfg, shadows)
     skip = 2 if cfg.get("skip_spans") is None else int(cfg["skip_spans"])
     filter_hz = cfg.get("filter_hz", 20.0)
     plant = meta.get("plant") or {}
@@ -172,6 +178,54 @@ def analyse(trace, run_meta: Mapping | None = None, analysis_cfg: Mapping | None
         result["validity"] = validity
     result["notes"] = notes
     return jsonable(result)
+
+
+def analyse_pantographs(trace, groups, meta: Mapping, cfg: Mapping, shadows: Mapping | None = None) -> dict:
+    """The summary block of a grouped run: ``pantographs.G`` is what :func:`analyse` gives for
+    pantograph G alone (its own columns, its own evaluation window along its own x, its own
+    controller's segments, its EN 50318 quantities against its own description); ``segments``
+    lists every pantograph's, each with its ``group``; the notes name the pantograph."""
+    plant = dict(meta.get("plant") or {})
+    blocks: dict[str, Any] = {}
+    segments: list[dict] = []
+    notes: list[str] = []
+    for g in groups:
+        view = PantographView(trace, g, groups)
+        own = {**meta, "plant": {**plant, "model": pantograph_model(plant.get("model"), g)}}
+        block = analyse(view, own, cfg)
+        for seg in block.get("segments") or []:
+            seg["group"] = g
+        segments += block.get("segments") or []
+        if (check := block.get("en50318")) is not None:  # the standard's reference case has one pantograph
+            check["differs"].append(f"{len(groups)} pantographs on the wire (the reference case has one)")
+            check["reference_case"] = False
+        notes += [f"{g}: {n}" for n in block.get("notes") or []]
+        blocks[g] = block
+    result: dict[str, Any] = {"pantographs": blocks, "segments": segments}
+    k = _col(trace, "k")
+    if shadows and k is not None:
+        controls = [c for c in getattr(trace, "names", trace) if str(c).startswith("u_")]
+        units = getattr(trace, "units", {})
+        try:
+            first = blocks[groups[0]]["window"]
+            mask = _window_mask_of(trace, first, groups[0])
+            result["shadows"] = shadow_blocks(k, mask, {c[2:]: _col(trace, c) for c in controls},
+                                              {c[2:]: units.get(c, "") for c in controls}, shadows)
+        except (ValueError, IndexError) as exc:
+            notes.append(f"no shadow statistics: {exc}")
+    result["notes"] = notes
+    return jsonable(result)
+
+
+def _window_mask_of(trace, window: Mapping, group: str) -> np.ndarray:
+    """The rows of `group`'s evaluation window (its own x), for the blocks kept for the run."""
+    x = _col(trace, f"{group}.x")
+    if x is None:
+        x = _col(trace, "x")
+    if x is None or window.get("x_start") is None or window.get("reduced"):
+        return np.ones(len(np.asarray(trace["k"])), bool)
+    eps = 1e-9 * (window.get("span_m") or 1.0)
+    return (x >= window["x_start"] - eps) & (x <= window["x_end"] + eps)
 
 
 def _time_and_position(trace, meta: dict, plant: dict, notes: list[str]):

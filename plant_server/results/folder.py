@@ -50,7 +50,8 @@ def read_folder(path) -> RunResults:
     trace = read_trace(rdir / TRACE_FILE)
     meta = _json(rdir / RUN_FILE) or {}
     summary = _json(rdir / SUMMARY_FILE) or {}
-    if "contact_force" not in summary:  # the run died before its report: compute it, write nothing
+    from plant_server.analysis.pantographs import has_statistics  # numpy only: no scipy for a read
+    if not has_statistics(summary):  # the run died before its report: compute it, write nothing
         from plant_server.analysis.summary import analyse, jsonable
         shadows = read_shadows(rdir / SHADOW_FILE)
         summary = jsonable({"complete": False, **summary, **analyse(trace, meta, None, shadows=shadows)})

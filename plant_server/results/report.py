@@ -25,9 +25,18 @@ __all__ = ["build_report", "read_summary", "trace_sha256", "ANALYSIS_KEYS", "PLO
 PLOTS_DIR = "plots"
 
 ANALYSIS_KEYS = ("contact_force", "contact_force_unfiltered", "head", "roll", "catenary", "bands",
-                 "passing", "window", "en50318", "periods", "notes", "segments", "shadows", "validity")
+                 "passing", "window", "en50318", "periods", "notes", "segments", "shadows", "validity",
+                 "pantographs")
 TRACE_COLUMNS = ("k", "t", "x", "v", "contact_force", "in_contact", "z_head", "roll",
                  "z_frame", "control_force", "uplift_support", "controller")
+
+
+def analysed_columns(names) -> tuple[str, ...]:
+    """The trace columns the analysis and the plots read: TRACE_COLUMNS, the controls, and in a
+    grouped run (several pantographs) every pantograph's `G.<one of TRACE_COLUMNS>`."""
+    wanted = set(TRACE_COLUMNS)
+    return TRACE_COLUMNS + tuple(n for n in names if n.startswith("u_") or
+                                 (n.partition(".")[1] and n.partition(".")[2] in wanted))
 
 
 def trace_sha256(path, nbytes: int | None = None) -> str:
@@ -70,8 +79,7 @@ def build_report(results_dir, *, plots: bool = True) -> dict:
         notes_extra.append("no run.json: span, droppers and analysis settings unknown")
     old = _read_json(rdir / SUMMARY_FILE)
 
-    controls = [n for n in trace_names(trace_path) if n.startswith("u_")]
-    trace = read_trace(trace_path, columns=TRACE_COLUMNS + tuple(controls))
+    trace = read_trace(trace_path, columns=analysed_columns(trace_names(trace_path)))
     result = analyse(trace, meta, None, shadows=read_shadows(rdir / SHADOW_FILE))
     # the run's own notes first (run.json: the scenario's, an FMU's inputs left at their start values)
     run_notes = [n for n in meta.get("notes") or [] if isinstance(n, str)]

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from plant_server.analysis.pantographs import has_statistics
 from plant_server.config.errors import ScenarioError
 
 from plant_server.cluster.backends import Outcome, one_line as _one_line
@@ -82,7 +83,7 @@ def _reusable(out: Path, scenario_hash: str) -> dict | None:
     except (OSError, ValueError):
         return None
     if summary.get("complete") is True and summary.get("scenario_hash") == scenario_hash \
-            and not summary.get("error") and "contact_force" in summary and (out / "trace.csv").exists():
+            and not summary.get("error") and has_statistics(summary) and (out / "trace.csv").exists():
         return summary
     return None
 
