@@ -27,23 +27,43 @@ SUMMARY_SHAPE: dict = {
     "window": ("skip_spans", "span_m", "spans", "reduced", "x_start", "x_end", "first_span", "n", "t_start", "t_end",
                "reason"),
 }
+# A grouped run (several pantographs, plants/groups.py) has `pantographs.G.<key>` for each
+# pantograph G, <key> one of these: the single-pantograph analysis, per pantograph.
+PANTOGRAPH_SHAPE: dict = {
+    **{k: SUMMARY_SHAPE[k] for k in ("contact_force", "contact_force_unfiltered", "head", "frame", "control",
+                                      "passing", "window", "segments", "periods", "notes", "bands", "roll",
+                                      "validity")},
+    "catenary": ("uplift_at_support_mm", "support_x_m", "per_support", "n"),
+    "en50318": OPEN,
+}
+PANTOGRAPHS = "pantographs"
+SUMMARY_SHAPE[PANTOGRAPHS] = OPEN  # a table by pantograph name: key_problem looks inside
 
 
 def key_problem(dotted: str) -> str | None:
     """Why `dotted` can never be a key of summary.json (with the nearest one), or None."""
+    if dotted.startswith(PANTOGRAPHS + "."):
+        group, _, rest = dotted[len(PANTOGRAPHS) + 1:].partition(".")
+        if not group:
+            return f"summary.json's {PANTOGRAPHS!r} wants a pantograph's name next ({PANTOGRAPHS}.trail.contact_force.std)"
+        return _key_problem(rest, PANTOGRAPH_SHAPE, f"{PANTOGRAPHS}.{group}.") if rest else None
+    return _key_problem(dotted, SUMMARY_SHAPE, "")
+
+
+def _key_problem(dotted: str, shape_of: dict, where: str) -> str | None:
     top, _, rest = dotted.partition(".")
-    if top not in SUMMARY_SHAPE:
-        return f"summary.json has no key {top!r}{_nearest(top, SUMMARY_SHAPE, '')}"
-    shape = SUMMARY_SHAPE[top]
+    if top not in shape_of:
+        return f"summary.json has no key {where + top!r}{_nearest(top, shape_of, where)}"
+    shape = shape_of[top]
     if not rest or shape is OPEN:
         return None
     second = rest.split(".")[0]
     if shape == LEAF:
-        return f"summary.json's {top!r} is a value, it has no {second!r}"
+        return f"summary.json's {where + top!r} is a value, it has no {second!r}"
     if second not in shape:
-        return f"summary.json's {top!r} has no key {second!r}{_nearest(second, shape, top + '.')}"
+        return f"summary.json's {where + top!r} has no key {second!r}{_nearest(second, shape, where + top + '.')}"
     if "." in rest:
-        return f"summary.json's {top}.{second} is a value, it has no {rest.split('.', 1)[1]!r}"
+        return f"summary.json's {where}{top}.{second} is a value, it has no {rest.split('.', 1)[1]!r}"
     return None
 
 

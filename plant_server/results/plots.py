@@ -25,7 +25,8 @@ from plant_server.results.plot_marks import (content_fmax, fit_y, legend_beside,
                                              run_context)
 
 __all__ = ["make_plots", "compare_runs", "plot_contact_force", "plot_spectrum",
-           "plot_band_rms", "plot_head", "plot_periods", "figure", "save_png", "envelope"]
+           "plot_band_rms", "plot_head", "plot_periods", "figure", "save_png", "envelope", "force_panel",
+           "control_panel", "displacement_panel", "spectrum_panel", "band_panel", "control_series"]
 
 DPI = 110
 MAX_POINTS = 20000
@@ -96,7 +97,7 @@ def _mark_passing(ax, passing: Mapping | None, label: bool = True):
                    label=("dropper passing" if label else None))
 
 
-def _control_series(trace) -> list[tuple[str, np.ndarray, dict]]:
+def control_series(trace) -> list[tuple[str, np.ndarray, dict]]:
     """The control force as applied (control_force) and as requested (u_ columns), when any is not 0."""
     out = []
     if "control_force" in trace:
@@ -110,23 +111,40 @@ def plot_contact_force(trace, analysis: Mapping, path: Path, context: str = "") 
     x, t, f = _col(trace, "x"), _col(trace, "t"), _col(trace, "contact_force")
     if f is None or t is None:
         return None
-    pos, xlabel = (x, "position along the track x [m]") if x is not None else (t, "time t [s]")
-    cf = analysis.get("contact_force") or {}
-    controls = _control_series(trace)
-    inside = _window_mask(trace, analysis)
+    controls = control_series(trace)
     fig, axes = figure(2 if controls else 1, 1, height=8 if controls else 5, sharex=True)
+    force_panel(axes[0, 0], trace, analysis, xlabel=not controls)
     if controls:
-        axc = axes[1, 0]
-        for label, v, style in controls:
-            axc.plot(*envelope(pos, v), label=label, **style)
-        mark_swaps(axc, pos, trace, label=False)
-        clipped = fit_y(axc, [robust_range(v[inside] if inside is not None and inside.shape == v.shape else v)
-                              for _, v, _ in controls])  # a controller's few spikes do not flatten the rest
-        axc.set_title("Control force" + (_FITTED if clipped else ""))
-        axc.set_ylabel("force [N]")
-        axc.set_xlabel(xlabel)
-        legend_beside(axc)
-    ax = axes[0, 0]
+        control_panel(axes[1, 0], trace, analysis, controls)
+    return save_png(fig, path, context)
+
+
+def _position(trace):
+    x, t = _col(trace, "x"), _col(trace, "t")
+    return (x, "position along the track x [m]") if x is not None else (t, "time t [s]")
+
+
+def control_panel(axc, trace, analysis: Mapping, controls, prefix: str = "") -> None:
+    """The control force applied and requested (`controls`: _control_series) on `axc`."""
+    pos, xlabel = _position(trace)
+    inside = _window_mask(trace, analysis)
+    for label, v, style in controls:
+        axc.plot(*envelope(pos, v), label=label, **style)
+    mark_swaps(axc, pos, trace, label=False)
+    clipped = fit_y(axc, [robust_range(v[inside] if inside is not None and inside.shape == v.shape else v)
+                          for _, v, _ in controls])  # a controller's few spikes do not flatten the rest
+    axc.set_title(prefix + "Control force" + (_FITTED if clipped else ""))
+    axc.set_ylabel("force [N]")
+    axc.set_xlabel(xlabel)
+    legend_beside(axc)
+
+
+def force_panel(ax, trace, analysis: Mapping, *, xlabel: bool = True, prefix: str = "") -> None:
+    """The contact force, filtered and not, with the window, mean and mean ± 3σ, on `ax`."""
+    x, t, f = _col(trace, "x"), _col(trace, "t"), _col(trace, "contact_force")
+    pos, pos_label = _position(trace)
+    cf = analysis.get("contact_force") or {}
+    inside = _window_mask(trace, analysis)
     ax.plot(*envelope(pos, f), color="0.65", lw=0.6, label="unfiltered")
     shown = [_extent(f, inside)]
     fhz = cf.get("filter_hz")
@@ -153,13 +171,12 @@ def plot_contact_force(trace, analysis: Mapping, path: Path, context: str = "") 
     loss = cf.get("loss_pct")
     means = [cf[k] for k in ("stat_max", "stat_min") if cf.get(k) is not None]
     clipped = fit_y(ax, shown, extra=means)
-    ax.set_title("Contact force" + (f" - contact loss {loss:.2f} %" if loss is not None else "")
+    ax.set_title(prefix + "Contact force" + (f" - contact loss {loss:.2f} %" if loss is not None else "")
                  + (_FITTED if clipped else ""))
-    if not controls:
-        ax.set_xlabel(xlabel)
+    if xlabel:
+        ax.set_xlabel(pos_label)
     ax.set_ylabel("contact force [N]")
     legend_beside(ax)
-    return save_png(fig, path, context)
 
 
 _FITTED = "\n(y axis fitted to the evaluation window: the run reaches beyond it)"
@@ -182,20 +199,25 @@ def plot_spectrum(trace, analysis: Mapping, path: Path, context: str = "") -> st
             if n in trace]
     if t is None or mask is None or not sigs or mask.sum() < 8:
         return None
-    passing = analysis.get("passing")
     fig, axes = figure(len(sigs), 1, height=3.2 * len(sigs) + 0.8)
     for ax, (name, label, unit) in zip(axes[:, 0], sigs):
-        f, amp = spectrum(t, _col(trace, name), mask)
-        fmax = content_fmax(f, amp, passing)  # each signal's axis ends where its content does
-        sel = f <= fmax
-        ax.plot(f[sel], amp[sel], color="tab:blue", lw=1.0, label=label)
-        _mark_passing(ax, passing)
-        ax.set_xlim(0, fmax)
-        ax.set_ylabel(f"amplitude [{unit}]")
-        ax.set_title(f"Amplitude spectrum of the {label} (evaluation window, Hann; axis fitted to the content)")
-        legend_beside(ax)
+        spectrum_panel(ax, trace, analysis, name, label, unit)
     axes[-1, 0].set_xlabel("frequency [Hz]")
     return save_png(fig, path, context)
+
+
+def spectrum_panel(ax, trace, analysis: Mapping, name: str, label: str, unit: str, prefix: str = "") -> None:
+    """The amplitude spectrum of one column over the evaluation window, the passing frequencies."""
+    f, amp = spectrum(_col(trace, "t"), _col(trace, name), _window_mask(trace, analysis))
+    passing = analysis.get("passing")
+    fmax = content_fmax(f, amp, passing)  # each signal's axis ends where its content does
+    sel = f <= fmax
+    ax.plot(f[sel], amp[sel], color="tab:blue", lw=1.0, label=label)
+    _mark_passing(ax, passing)
+    ax.set_xlim(0, fmax)
+    ax.set_ylabel(f"amplitude [{unit}]")
+    ax.set_title(f"{prefix}Amplitude spectrum of the {label} (evaluation window, Hann; axis fitted to the content)")
+    legend_beside(ax)
 
 
 def _band_label(name: str, b: Mapping) -> str:
@@ -219,12 +241,19 @@ def plot_band_rms(analysis: Mapping, path: Path, context: str = "") -> str | Non
     """The RMS in each band around a passing frequency as bars; the total (the whole filtered
     band) as a line: the bands are windows onto the spectrum, not a split of the total."""
     bands = analysis.get("bands") or {}
+    if not any(b.get("rms") is not None and k != "total" for k, b in bands.items()):
+        return None
+    fig, axes = figure(height=4.5)
+    band_panel(axes[0, 0], bands)
+    return save_png(fig, path, context)
+
+
+def band_panel(ax, bands: Mapping, prefix: str = "") -> bool:
+    """The band RMS bars and the total on `ax`; False when there is no band to draw."""
     items = [(k, b) for k, b in bands.items() if b.get("rms") is not None and k != "total"]
     total = (bands.get("total") or {}).get("rms")
     if not items:
-        return None
-    fig, axes = figure(height=4.5)
-    ax = axes[0, 0]
+        return False
     vals = [b["rms"] for _, b in items]
     colors = ["tab:red" if k.startswith("span") else "tab:purple" for k, _ in items]
     ax.bar(range(len(vals)), vals, color=colors)
@@ -241,11 +270,11 @@ def plot_band_rms(analysis: Mapping, path: Path, context: str = "") -> str | Non
     ax.set_ylabel("RMS of the contact force [N]")
     kinds = ["the span-passing harmonics" if any(k.startswith("span_") for k, _ in items) else "",
              "the dropper passing" if any(k == "dropper" for k, _ in items) else ""]
-    title = "Contact force RMS in bands around " + " and ".join(k for k in kinds if k)
+    title = prefix + "Contact force RMS in bands around " + " and ".join(k for k in kinds if k)
     if _overlapping(items):  # a second line: one line of both would not fit the figure
         title += "\nthe bands overlap (short window): a bar counts content its neighbour counts too"
     ax.set_title(title, fontsize=10)
-    return save_png(fig, path, context)
+    return True
 
 
 def plot_head(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
@@ -284,33 +313,41 @@ def plot_head(trace, analysis: Mapping, path: Path, context: str = "") -> str | 
         if handles[0]:
             ax.legend(*handles, loc="upper left", bbox_to_anchor=(1.01 if twin is None else 1.08, 1.0),
                       borderaxespad=0.0, fontsize=8)
-    inside = _window_mask(trace, analysis)
     for ax, (name, label, unit) in zip(axes[:, 0], rows):
-        ax.plot(*envelope(pos, _col(trace, name)), color="tab:blue", lw=0.9, label=label)
-        shown = [_extent(_col(trace, name), inside)]
-        if name == "z_head" and "z_frame" in trace:
-            ax.plot(*envelope(pos, _col(trace, "z_frame")), color="tab:orange", lw=0.9,
-                    label="frame displacement z_frame")
-            shown.append(_extent(_col(trace, "z_frame"), inside))
-        block = analysis.get("head" if name == "z_head" else "roll") or {}
-        title = label.capitalize()
-        if block.get("pp_max") is not None:
-            title += f" - max peak-to-peak per span {block['pp_max']:.4g} {unit}"
-        if fit_y(ax, shown):
-            title += _FITTED
-        win = analysis.get("window") or {}
-        if x is not None and win.get("x_start") is not None and not win.get("reduced"):
-            ax.axvspan(win["x_start"], win["x_end"], color="tab:green", alpha=0.08, label="evaluation window")
-        supports = block.get("span_index") or []
-        if span and x is not None and 0 < len(supports) <= 80:   # supports, when readable
-            ax.vlines(np.asarray(supports) * span, 0, 1, transform=ax.get_xaxis_transform(),
-                      color="0.75", lw=0.5)
-        mark_swaps(ax, pos, trace)
-        ax.set_title(title)
-        ax.set_ylabel(("vertical displacement" if unit == "m" else "roll angle") + f" [{unit}]")
-        legend_beside(ax)
+        displacement_panel(ax, trace, analysis, name, label, unit)
     axes[-1, 0].set_xlabel(xlabel)
     return save_png(fig, path, context)
+
+
+def displacement_panel(ax, trace, analysis: Mapping, name: str, label: str, unit: str, prefix: str = "") -> None:
+    """One displacement (z_head with z_frame, or roll) along the track, its window and supports."""
+    x = _col(trace, "x")
+    pos, _ = _position(trace)
+    span = (analysis.get("window") or {}).get("span_m")
+    inside = _window_mask(trace, analysis)
+    ax.plot(*envelope(pos, _col(trace, name)), color="tab:blue", lw=0.9, label=label)
+    shown = [_extent(_col(trace, name), inside)]
+    if name == "z_head" and "z_frame" in trace:
+        ax.plot(*envelope(pos, _col(trace, "z_frame")), color="tab:orange", lw=0.9,
+                label="frame displacement z_frame")
+        shown.append(_extent(_col(trace, "z_frame"), inside))
+    block = analysis.get("head" if name == "z_head" else "roll") or {}
+    title = prefix + label.capitalize()
+    if block.get("pp_max") is not None:
+        title += f" - max peak-to-peak per span {block['pp_max']:.4g} {unit}"
+    if fit_y(ax, shown):
+        title += _FITTED
+    win = analysis.get("window") or {}
+    if x is not None and win.get("x_start") is not None and not win.get("reduced"):
+        ax.axvspan(win["x_start"], win["x_end"], color="tab:green", alpha=0.08, label="evaluation window")
+    supports = block.get("span_index") or []
+    if span and x is not None and 0 < len(supports) <= 80:   # supports, when readable
+        ax.vlines(np.asarray(supports) * span, 0, 1, transform=ax.get_xaxis_transform(),
+                  color="0.75", lw=0.5)
+    mark_swaps(ax, pos, trace)
+    ax.set_title(title)
+    ax.set_ylabel(("vertical displacement" if unit == "m" else "roll angle") + f" [{unit}]")
+    legend_beside(ax)
 
 
 def plot_periods(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
@@ -346,6 +383,9 @@ def make_plots(trace, analysis: Mapping, run_meta: Mapping | None, out_dir) -> l
     if out.name != "plots":
         out = out / "plots"
     context = run_context(run_meta, trace)
+    if analysis.get("pantographs"):  # a grouped run: one row per pantograph (pantograph_plots.py)
+        from plant_server.results.pantograph_plots import grouped_plots
+        return grouped_plots(trace, analysis, out, context)
     written = [
         plot_contact_force(trace, analysis, out / "contact_force.png", context),
         plot_spectrum(trace, analysis, out / "spectrum.png", context),
