@@ -9,7 +9,14 @@ from pathlib import Path
 
 def statistics_lines(s: dict) -> list[str]:
     """The contact force's statistics, the uplift at the support (FE plant) and, for the EN 50318
-    reference case, each quantity against its range."""
+    reference case, each quantity against its range; for a grouped run, those of each pantograph
+    under its name."""
+    if pantographs := s.get("pantographs"):
+        lines = []
+        for group, block in pantographs.items():
+            own = statistics_lines(block)
+            lines += [f"pantograph {group}:"] + [f"  {line}" for line in own] if own else []
+        return lines
     cf = s.get("contact_force") or {}
     lines = []
     if cf:
@@ -67,7 +74,8 @@ def print_segments(s: dict) -> None:
         for g in segments:
             w, cf = g.get("window") or {}, g.get("contact_force") or {}
             spans = f", {w['spans']:.2f} spans" if isinstance(w.get("spans"), float) else ""
-            print(f"  {g['name']:<14} steps {g['from_step']}–{g['to_step']} (window: {w.get('n', 0)} steps{spans}): "
+            who = f"{g['group']}: {g['name']}" if g.get("group") else g["name"]  # a grouped run: whose pantograph
+            print(f"  {who:<14} steps {g['from_step']}–{g['to_step']} (window: {w.get('n', 0)} steps{spans}): "
                   f"mean {num(cf.get('mean'))} N  std {num(cf.get('std'))} N  max {num(cf.get('max'))} N  "
                   f"min {num(cf.get('min'))} N" + ("  [< 1 span]" if g.get("notes") and w.get("n") else ""))
     for sh in s.get("shadows") or []:

@@ -1,7 +1,8 @@
 """A results folder as one file for MATLAB (`.mat`, scipy.io.savemat) or numpy (`.npz`).
 
 Every trace column becomes a variable named after the column without its unit (`k`, `t`,
-`contact_force`, `z_head`, `u_force`, ...; `controller` is the active controller's name per
+`contact_force`, `z_head`, `u_force`, ...; a grouped run's `lead.contact_force` is
+`lead_contact_force`, a MATLAB name has no dot; `controller` is the active controller's name per
 step, a cell array in MATLAB); `units` gives each column's unit (a struct in MATLAB, a JSON
 object in the npz); `summary` and `scenario` are summary.json and the scenario as run, as JSON
 text (MATLAB: jsondecode(summary); numpy: json.loads(str(f["summary"]))).
@@ -26,7 +27,10 @@ _MATLAB_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,62}$")
 
 def variable_name(column: str) -> str:
     """The variable of a column: its name, which must be a MATLAB identifier (63 characters,
-    a letter first, then letters, digits, _); our columns all are."""
+    a letter first, then letters, digits, _); our columns all are, once a grouped run's
+    `GROUP.NAME` is written `GROUP_NAME` (`lead.contact_force` -> `lead_contact_force`,
+    `u_trail.force` -> `u_trail_force`)."""
+    column = column.replace(".", "_")
     if not _MATLAB_NAME.match(column) or column in METADATA:
         raise ValueError(f"trace column {column!r} cannot be a MATLAB variable (a letter, then letters, "
                          f"digits or _, at most 63; not {', '.join(METADATA)})")
@@ -39,8 +43,12 @@ def export_results(results_dir, fmt: str, out: str | Path | None = None) -> Path
         raise ValueError(f"unknown format {fmt!r}; allowed: {', '.join(FORMATS)}")
     res = read_folder(results_dir)
     target = Path(out) if out else res.path / f"trace.{fmt}"
-    columns = {variable_name(n): res.trace[n] for n in res.trace.names}
-    units = {n: res.trace.units[n] for n in res.trace.names}
+    names = {n: variable_name(n) for n in res.trace.names}
+    if len(set(names.values())) < len(names):
+        twice = sorted(n for n in names if sum(v == names[n] for v in names.values()) > 1)
+        raise ValueError(f"trace columns {', '.join(twice)} would be the same variable; rename one")
+    columns = {names[n]: res.trace[n] for n in res.trace.names}
+    units = {names[n]: res.trace.units[n] for n in res.trace.names}
     summary = json.dumps(res.summary, allow_nan=False)
     scenario = json.dumps(res.meta.get("scenario", {}), allow_nan=False)
     with replacing(target) as tmp, open(tmp, "wb") as fh:  # savez would add .npz to a bare name

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Mapping
 
 from plant_server.analysis.pantographs import PantographView
+from plant_server.results.plot_marks import run_context
 from plant_server.results.plots import (band_panel, control_panel, control_series, displacement_panel, figure,
                                         force_panel, save_png, spectrum_panel)
 
@@ -77,8 +78,13 @@ def _bands(rows, path: Path, context: str) -> str | None:
     return save_png(fig, path, context)
 
 
-def grouped_plots(trace, analysis: Mapping, out: Path, context: str) -> list[str]:
-    """Write the grouped run's PNGs into `out` (the plots folder); returns the paths written."""
+def grouped_plots(trace, analysis: Mapping, run_meta: Mapping | None, out_dir) -> list[str]:
+    """Write the grouped run's PNGs into ``out_dir/plots`` (or ``out_dir`` itself when it is
+    named ``plots``), as plots.make_plots does for one pantograph; returns the paths written."""
+    out = Path(out_dir)
+    if out.name != "plots":
+        out = out / "plots"
+    context = run_context(run_meta, trace)
     rows = _pantographs(trace, analysis)
     written = [_contact_force(rows, out / "contact_force.png", context),
                _spectrum(rows, out / "spectrum.png", context),

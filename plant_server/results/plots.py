@@ -378,14 +378,12 @@ def plot_periods(trace, analysis: Mapping, path: Path, context: str = "") -> str
 
 def make_plots(trace, analysis: Mapping, run_meta: Mapping | None, out_dir) -> list[str]:
     """Write the run's PNGs into ``out_dir/plots`` (or into ``out_dir`` itself when
-    it is already named ``plots``); returns the paths written."""
+    it is already named ``plots``); returns the paths written. A grouped run's (several
+    pantographs): pantograph_plots.grouped_plots."""
     out = Path(out_dir)
     if out.name != "plots":
         out = out / "plots"
     context = run_context(run_meta, trace)
-    if analysis.get("pantographs"):  # a grouped run: one row per pantograph (pantograph_plots.py)
-        from plant_server.results.pantograph_plots import grouped_plots
-        return grouped_plots(trace, analysis, out, context)
     written = [
         plot_contact_force(trace, analysis, out / "contact_force.png", context),
         plot_spectrum(trace, analysis, out / "spectrum.png", context),

@@ -111,6 +111,8 @@ def build_report(results_dir, *, plots: bool = True) -> dict:
     write_json_atomic(summary_path, summary, allow_nan=False)
     if plots:
         from plant_server.results.plots import make_plots  # matplotlib: ~0.8 s a --no-plots run need not pay
+        if result.get("pantographs"):  # a grouped run: a row per pantograph
+            from plant_server.results.pantograph_plots import grouped_plots as make_plots
         try:
             paths = make_plots(trace, result, meta, rdir)
             summary["plots"] = [os.path.relpath(p, rdir) for p in paths]

@@ -1,5 +1,5 @@
 """`plant-server watch --plot`: a live matplotlib window of the watched signal's last seconds
-of simulated time, titled with the view's line. The receiving loop runs on a thread, the
+of simulated time (a line per pantograph of a grouped plant), titled with the view's line. The receiving loop runs on a thread, the
 window on the main thread (matplotlib wants it there); closing the window ends the watch,
 never the run."""
 from __future__ import annotations
@@ -22,15 +22,17 @@ class SignalTrace:
     PLOT_SECONDS of simulated time. `on_message` runs on the receiving thread, `draw` on the
     window's; a deque's appends and pops are atomic, `draw` takes a copy."""
 
-    def __init__(self, seconds: float = PLOT_SECONDS):
+    def __init__(self, seconds: float = PLOT_SECONDS, group: str | None = None):
         self.seconds = seconds
+        self.group = group  # a grouped plant: the pantograph whose signal this is
         self.points: deque[tuple[int, float]] = deque()
         self.view: LiveView | None = None
 
     def on_message(self, view: LiveView, now: float) -> None:
         self.view = view
-        if view.recent and (not self.points or self.points[-1][0] != view.recent[-1][1]):
-            k, value = view.recent[-1][1], view.recent[-1][2]
+        series = view.pantographs[self.group] if self.group is not None else view
+        if series.recent and (not self.points or self.points[-1][0] != series.recent[-1][1]):
+            k, value = series.recent[-1][1], series.recent[-1][2]
             self.points.append((k, value))
             while self.points and (k - self.points[0][0]) * view.dt > self.seconds:
                 self.points.popleft()
@@ -47,6 +49,34 @@ class SignalTrace:
         ax.relim()
         ax.autoscale_view()
         return True
+
+
+class SignalTraces:
+    """What the window draws: one SignalTrace (and line) per pantograph of a grouped plant,
+    one for a single pantograph; made at the first message, when the plant's channels are known."""
+
+    def __init__(self, seconds: float = PLOT_SECONDS):
+        self.seconds = seconds
+        self.traces: dict[str | None, SignalTrace] = {}
+        self.lines: dict = {}
+        self.view: LiveView | None = None
+
+    def on_message(self, view: LiveView, now: float) -> None:
+        if not self.traces:
+            self.traces = {g: SignalTrace(self.seconds, g) for g in (list(view.pantographs) or [None])}
+        self.view = view
+        for feed in self.traces.values():
+            feed.on_message(view, now)
+
+    def draw(self, ax, now: float) -> bool:
+        drawn = False
+        for group, feed in list(self.traces.items()):
+            if group not in self.lines:
+                (self.lines[group],) = ax.plot([], [], label=group)
+            drawn = feed.draw(ax, self.lines[group], now) or drawn
+        if drawn and len(self.traces) > 1 and ax.get_legend() is None:
+            ax.legend(loc="upper left", fontsize=8)
+        return drawn
 
 
 NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template"}
@@ -69,7 +99,7 @@ def watch_with_plot(endpoint: str, on_message, kw: dict) -> LiveView:
     from matplotlib.animation import FuncAnimation
 
 
-    trace, box = SignalTrace(), {}
+    trace, box = SignalTraces(), {}
 
     def both(view: LiveView, now: float) -> None:
         on_message(view, now)
@@ -84,11 +114,10 @@ def watch_with_plot(endpoint: str, on_message, kw: dict) -> LiveView:
     t = threading.Thread(target=receive, name="pantocosim-watch", daemon=True)
     t.start()
     fig, ax = plt.subplots()
-    (line,) = ax.plot([], [])
 
     def redraw(_frame):
-        trace.draw(ax, line, time.monotonic())
-        return (line,)
+        trace.draw(ax, time.monotonic())
+        return tuple(trace.lines.values())
 
     animation = FuncAnimation(fig, redraw, interval=REDRAW_MS, cache_frame_data=False)  # held: else it stops
     plt.show()  # until the window is closed
