@@ -44,6 +44,7 @@ class Case:
     hash: str | None = None  # the validated scenario's hash (--reuse compares it)
     variant: str = ""  # the study case's `name` (a prefix telling apart runs of one controller)
     sweep: dict | None = None  # {param: value} of a sweep point ([[study.case]] sweep = {...})
+    layout: str = ""  # several pantographs ([[plant.pantographs]]): "lead@0 trail@200"; "" for one
 
 
 @dataclass
@@ -89,12 +90,43 @@ def _finish_case(case: Case, sets: list[str]) -> Case:
         case.model, case.actuator = str(p.get("model", case.model)), str(p.get("actuator", case.actuator))
         case.catenary = str(p.get("catenary", "analytic"))
         case.speed = p.get("speed", case.speed)
+        case.layout = pantograph_layout(case.raw)
         return case
     case.raw = sc.raw
     case.hash = sc.hash
     case.controller, case.model, case.actuator = sc.controller.name, sc.plant.model, sc.plant.actuator
     case.catenary, case.speed = sc.plant.catenary, sc.plant.speed
+    case.layout = pantograph_layout(case.raw)
+    if (grouped := controllers_label(case.raw)) is not None:
+        case.controller = grouped
     return case
+
+
+def pantograph_layout(raw: dict) -> str:
+    """"lead@0 trail@200": the pantographs of a scenario with [[plant.pantographs]] (their names
+    and positions, m behind the first), "" for a single pantograph. Runs compare only with a
+    reference run of the same layout."""
+    entries = (raw.get("plant") or {}).get("pantographs")
+    if not isinstance(entries, list) or len(entries) < 2:
+        return ""
+    return " ".join(f"{e.get('name', i)}@{float(e.get('position', 0.0)):g}" if isinstance(e, dict) else str(e)
+                    for i, e in enumerate(entries))
+
+
+def controllers_label(raw: dict) -> str | None:
+    """A scenario with one controller per pantograph ([controllers.GROUP]): its controllers as the
+    trace's controller column names them, `lead=lqr-actuator;trail=passive` (the pantographs'
+    order), or the one name when every pantograph has the same; None without [controllers]."""
+    tables = raw.get("controllers")
+    if not isinstance(tables, dict) or not tables:
+        return None
+    entries = (raw.get("plant") or {}).get("pantographs")
+    order = [e.get("name") for e in entries if isinstance(e, dict)] if isinstance(entries, list) else []
+    groups = [g for g in order if g in tables] + [g for g in tables if g not in order]
+    names = {g: str((tables[g] or {}).get("name", "?")) if isinstance(tables[g], dict) else "?" for g in groups}
+    if len(set(names.values())) == 1:
+        return next(iter(names.values()))
+    return ";".join(f"{g}={n}" for g, n in names.items())
 
 
 def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tuple[str, dict, dict]]]:
@@ -274,11 +306,11 @@ def load_study(paths, sets=(), only: str | None = None) -> Study:
 
 
 def _reference_key(c) -> tuple:
-    return (c.model, c.speed, c.catenary)
+    return (c.model, c.speed, c.catenary, c.layout)
 
 
 def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> list[Case]:
-    """A reference run for every (model, speed, catenary) that has none: a copy of the first
+    """A reference run for every (model, speed, catenary, layout) that has none: a copy of the first
     case of the group with the baseline controller and no controller parameters."""
     have = {_reference_key(c) for c in cases if c.controller == baseline and not c.invalid}
     added, done = [], set()
@@ -288,7 +320,8 @@ def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> li
             continue
         done.add(key)
         raw = copy.deepcopy(c.raw)
-        raw["controller"] = {"name": baseline, "params": {}}
+        raw["controller"] = {"name": baseline, "params": {}}  # several pantographs: it answers them all
+        raw.pop("controllers", None)
         raw.pop("swap", None)
         raw.pop("standby", None)
         if c.expanded:

@@ -13,10 +13,12 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from plant_server.analysis.contact import lowpass
+from plant_server.analysis.pantographs import PantographView
 from plant_server.analysis.spectra import spectrum
 from plant_server.results.plot_marks import fit_y, legend_beside, robust_range
 from plant_server.results.plots import envelope, figure, save_png
 from plant_server.studies.cases import slug
+from plant_server.studies.pantographs import groups_of, pantograph_row
 
 __all__ = ["study_figures", "plot_group", "plot_reductions", "controller_colors"]
 
@@ -29,10 +31,12 @@ def _actuator_class(actuator: str) -> str:
 
 
 def _load(row: Mapping):
-    from plant_server.results.trace import read_trace
+    from plant_server.results.trace import read_trace, trace_names
     d = Path(row["results"])
     summary = json.loads((d / "summary.json").read_text())
-    trace = read_trace(d / "trace.csv", columns=("x", "contact_force", "control_force"))
+    wanted = ("x", "contact_force", "control_force")  # a grouped run's G.x, G.contact_force too
+    names = [n for n in trace_names(d / "trace.csv") if n in wanted or n.partition(".")[2] in wanted]
+    trace = read_trace(d / "trace.csv", columns=tuple(names))
     return trace, summary
 
 
@@ -63,9 +67,24 @@ def controller_colors(rows: Sequence[Mapping], baseline: str = "passive") -> dic
 
 def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, title: str,
                colors: Mapping[str, str] | None = None, baseline: str = "passive") -> str:
-    """runs = [(row, trace, summary)], the reference (the baseline controller) first."""
-    fig, axes = figure(3, 1, height=10.5)
-    ax_s, ax_f, ax_u = axes[:, 0]
+    """runs = [(row, trace, summary)], the reference (the baseline controller) first. Runs of
+    several pantographs: the three panels for each pantograph, one under the other."""
+    groups = list((runs[0][2].get("pantographs") or {}) if runs else ())
+    if not groups:
+        fig, axes = figure(3, 1, height=10.5)
+        _group_panels(axes[:, 0], runs, title, colors, baseline)
+        return save_png(fig, Path(path))
+    fig, axes = figure(3 * len(groups), 1, height=10.0 * len(groups))
+    for i, g in enumerate(groups):
+        mine = [(row, PantographView(trace, g, groups), summary["pantographs"][g])
+                for row, trace, summary in runs if g in (summary.get("pantographs") or {})]
+        _group_panels(axes[3 * i:3 * i + 3, 0], mine, f"{title}, pantograph {g}", colors, baseline)
+    return save_png(fig, Path(path))
+
+
+def _group_panels(axes, runs, title: str, colors, baseline: str) -> None:
+    """The spectra, the contact force and the control force of `runs` on three axes."""
+    ax_s, ax_f, ax_u = axes
     span = None
     x_lo = x_hi = None
     bulk_f, bulk_u = [], []  # what sets each panel's y-limits: every controller's bulk, not one's spikes
@@ -127,7 +146,6 @@ def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, titl
                     if clipped else ""))
     for ax in (ax_s, ax_f, ax_u):
         legend_beside(ax, fontsize=7)
-    return save_png(fig, Path(path))
 
 
 def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: str = "passive") -> str | None:
@@ -193,16 +211,23 @@ def study_figures(rows: Sequence[Mapping], out: Path, baseline: str = "passive")
     colors = controller_colors(rows, baseline)
     groups: dict[tuple, list[Mapping]] = {}
     for r in ok:
-        key = (r["model"], r["catenary"], r["speed"], _actuator_class(r["actuator"]))
+        key = (r["model"], r["catenary"], r["speed"], _actuator_class(r["actuator"]), r.get("layout") or "")
         groups.setdefault(key, []).append(r)
     by_model: dict[tuple, list[Mapping]] = {}
     for r in rows:
         by_model.setdefault((r["model"], r["catenary"]), []).append(r)
     for (model, cat), rs in sorted(by_model.items()):
-        p = plot_reductions(rs, out / f"reduction_{slug(model)}_{slug(cat)}.png", f"{model}, {cat}", baseline)
+        single = [r for r in rs if not r.get("groups")]
+        p = plot_reductions(single, out / f"reduction_{slug(model)}_{slug(cat)}.png", f"{model}, {cat}", baseline)
         if p:
             figures.append((f"Contact-force std reduction against passive, {model} on {cat}", p))
-    for (model, cat, speed, cls), rs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        for g in groups_of(rs):  # several pantographs: each one's reductions (against its passive self)
+            own = [pantograph_row(r, g) for r in rs if g in (r.get("groups") or ())]
+            p = plot_reductions(own, out / f"reduction_{slug(model)}_{slug(cat)}_{slug(g)}.png",
+                                f"{model}, {cat}, pantograph {g}", baseline)
+            if p:
+                figures.append((f"Contact-force std reduction against passive, {model} on {cat}, pantograph {g}", p))
+    for (model, cat, speed, cls, layout), rs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
         active = [r for r in rs if r["controller"] != baseline]
         if not active:
             continue
@@ -221,8 +246,9 @@ def study_figures(rows: Sequence[Mapping], out: Path, baseline: str = "passive")
         if len(runs) < 1:
             continue
         speed_txt = f"{speed:g}" if isinstance(speed, (int, float)) else str(speed)
-        name = f"group_{slug(model)}_{slug(cat)}_{cls}_{speed_txt}.png"
-        title = f"{model}, {cat}, {speed_txt} km/h, {'ideal actuators' if cls == 'ideal' else cls}"
+        name = f"group_{slug(model)}_{slug(cat)}_{cls}_{speed_txt}" + (f"_{slug(layout)}" if layout else "") + ".png"
+        title = f"{model}, {cat}, {speed_txt} km/h, {'ideal actuators' if cls == 'ideal' else cls}" + \
+            (f", pantographs {layout}" if layout else "")
         figures.append((f"{title}: spectra, contact force and control force against passive",
                         plot_group(runs, out / name, title, colors, baseline)))
     return figures

@@ -15,7 +15,7 @@ import shutil
 import tarfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from plant_server.analysis.pantographs import has_statistics
 from plant_server.config.errors import ScenarioError
@@ -28,6 +28,7 @@ from plant_server.cluster.on_worker import scratch_dir
 from plant_server.cluster.progress import RunsProgress
 from plant_server.cluster.spec import RETRIES, ExecutorSpec
 from plant_server.studies.cases import Study, slug
+from plant_server.studies.pantographs import pantograph_metrics
 
 LOCAL = ExecutorSpec("local")
 
@@ -92,7 +93,7 @@ def _base_row(task: dict) -> dict:
     return {"scenario": task["name"], "controller": task["controller"], "speed": task["speed"],
             "model": task["model"], "actuator": task["actuator"], "catenary": task["catenary"],
             "status": None, "added": task.get("added", False), "results": task.get("out_dir"),
-            "variant": task.get("variant", ""), "sweep": task.get("sweep")}
+            "variant": task.get("variant", ""), "sweep": task.get("sweep"), "layout": task.get("layout", "")}
 
 
 def window_mask(trace, summary: dict):
@@ -108,7 +109,25 @@ def window_mask(trace, summary: dict):
 
 def _metrics(out: Path, summary: dict) -> dict:
     """The row's numbers from the run's summary.json (analysis/summary.py): the contact force
-    (filtered and not), the head's and frame's displacement, the control effort."""
+    (filtered and not), the head's and frame's displacement, the control effort; a grouped
+    run's, each pantograph's under `G.<key>` (studies/pantographs.py)."""
+    if summary.get("pantographs"):
+        return pantograph_metrics(summary, _block_metrics)
+    m = _block_metrics(summary)
+    segments = summary.get("segments") or []
+    if len(segments) > 1:  # a scheduled swap: an A/B case, one std per controller segment
+        m["segments"] = " → ".join(
+            f"{g['name']} {g['contact_force']['std']:.2f}" if g["contact_force"].get("std") is not None
+            else f"{g['name']} -" for g in segments)
+    if summary.get("control") is None:  # a summary written before the control block: from the trace
+        control = _control_from_trace(out, summary)
+        m["control_rms"], m["control_peak"] = control.get("rms"), control.get("peak")
+        m["control_hf_pct"], m["saturated_pct"] = control.get("hf_share_pct"), control.get("saturated_pct")
+    return m
+
+
+def _block_metrics(summary: Mapping) -> dict:
+    """The numbers of one pantograph's analysis (a single run's summary, a grouped run's block)."""
     cf = summary.get("contact_force") or {}
     unf = summary.get("contact_force_unfiltered") or {}
     m: dict[str, Any] = {k: cf.get(k) for k in ("mean", "std", "max", "min", "loss_pct")}
@@ -117,14 +136,7 @@ def _metrics(out: Path, summary: dict) -> dict:
     for body in ("head", "frame"):
         block = summary.get(body) or {}
         m[f"{body}_pp_mm"], m[f"{body}_std_mm"] = mm(block.get("pp_max")), mm(block.get("std"))
-    segments = summary.get("segments") or []
-    if len(segments) > 1:  # a scheduled swap: an A/B case, one std per controller segment
-        m["segments"] = " → ".join(
-            f"{g['name']} {g['contact_force']['std']:.2f}" if g["contact_force"].get("std") is not None
-            else f"{g['name']} -" for g in segments)
-    control = summary.get("control")
-    if control is None:  # a summary written before the control block: from the trace
-        control = _control_from_trace(out, summary)
+    control = summary.get("control") or {}
     m["control_rms"], m["control_peak"] = control.get("rms"), control.get("peak")
     m["control_hf_pct"], m["saturated_pct"] = control.get("hf_share_pct"), control.get("saturated_pct")
     return m
@@ -148,7 +160,7 @@ def _tasks(study: Study, runs_dir: Path, transport: str | None) -> list[dict]:
     return [{"name": c.name, "hash": c.hash, "raw": c.raw, "source": c.source, "controller": c.controller,
              "model": c.model, "speed": c.speed, "actuator": c.actuator, "catenary": c.catenary, "added": c.added,
              "invalid": c.invalid, "out_dir": str(runs_dir / c.name), "transport": transport, "variant": c.variant,
-             "sweep": c.sweep}
+             "sweep": c.sweep, "layout": c.layout}
             for c in study.cases]
 
 
@@ -282,6 +294,8 @@ def _progress_line(i: int, n: int, row: dict) -> str:
     head = f"[{i}/{n}] {row['scenario']}: {row['status']}" + (" (reused)" if row.get("reused") else "")
     if row["status"] == "ok":
         std = row.get("std")
-        return head + (f"  std {std:.2f} N" if std is not None else "") + \
+        each = "".join(f"  {g} std {row[f'{g}.std']:.2f} N" for g in row.get("groups") or ()
+                       if row.get(f"{g}.std") is not None)  # a grouped run: each pantograph's
+        return head + (f"  std {std:.2f} N" if std is not None else "") + each + \
             (f"  ({row['wall_s']:.1f} s)" if row.get("wall_s") else "")
     return head + f"  {row.get('error', '')}"

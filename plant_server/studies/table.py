@@ -15,6 +15,7 @@ from pathlib import Path
 
 from plant_server.analysis.effort import FILTER_GAP_FLAG_PCT, HF_SHARE_FLAG_PCT, above_filter_flags
 from plant_server.studies.cases import Study
+from plant_server.studies.pantographs import PANTOGRAPH_MD, add_pantograph_reductions, pantograph_columns
 
 __all__ = ["COLUMNS", "add_reductions", "flag_warnings", "REDUCED", "FLAG_HF", "sort_rows", "markdown_table", "csv_text", "write_outputs", "update_doc",
            "BEGIN", "END", "LOST_CONTACT_PCT"]
@@ -79,15 +80,20 @@ def add_reductions(rows: list[dict], baseline: str = "passive") -> list[dict]:
     the wire for LOST_CONTACT_PCT % of the window or more gets the status 'lost-contact' and
     no reduction (its std is the std of a force that is mostly zero)."""
     for r in rows:
-        if r.get("status") == "ok" and (r.get("loss_pct") or 0.0) >= LOST_CONTACT_PCT:
-            r["status"] = "lost-contact"
-            r["error"] = (f"no contact in {r['loss_pct']:.0f} % of the evaluation window: the pantograph "
-                          "left the wire (unstable or saturated control)")
-    refs = [r for r in rows if r["controller"] == baseline and r.get("status") == "ok" and r.get("std")]
+        for who, loss in [("the pantograph", r.get("loss_pct"))] + [
+                (f"pantograph {g}", r.get(f"{g}.loss_pct")) for g in r.get("groups") or ()]:
+            if r.get("status") == "ok" and (loss or 0.0) >= LOST_CONTACT_PCT:
+                r["status"] = "lost-contact"
+                r["error"] = (f"no contact in {loss:.0f} % of the evaluation window: {who} "
+                              "left the wire (unstable or saturated control)")
+    refs = [r for r in rows if r["controller"] == baseline and r.get("status") == "ok"
+            and (r.get("std") or r.get("groups"))]
     for r in rows:
-        same = [q for q in refs if (q["model"], q["speed"], q["catenary"]) == (r["model"], r["speed"], r["catenary"])]
+        key = (r["model"], r["speed"], r["catenary"], r.get("layout") or "")
+        same = [q for q in refs if (q["model"], q["speed"], q["catenary"], q.get("layout") or "") == key]
         ref = next((q for q in same if q["actuator"] == r["actuator"]), same[0] if same else None)
         r["reference"] = ref["scenario"] if ref else None
+        add_pantograph_reductions(r, ref)
         for key, red in REDUCED:
             if ref and r.get("status") == "ok" and r.get(key) is not None and ref.get(key):
                 r[red] = 100.0 * (ref[key] - r[key]) / ref[key]
@@ -95,6 +101,10 @@ def add_reductions(rows: list[dict], baseline: str = "passive") -> list[dict]:
                 r[red] = None
         why = above_filter_flags(r.get("std_reduction_pct"), r.get("std_unfiltered_reduction_pct"),
                                  r.get("control_hf_pct")) if r["controller"] != baseline else []
+        for g in (r.get("groups") or ()) if r["controller"] != baseline else ():
+            why += [f"{g}: {w}" for w in above_filter_flags(r.get(f"{g}.std_reduction_pct"),
+                                                            r.get(f"{g}.std_unfiltered_reduction_pct"),
+                                                            r.get(f"{g}.control_hf_pct"))]
         r["flags"] = FLAG_HF if why else None
         if r.get("sweep"):
             r["sweep_text"] = " ".join(f"{k}={v:g}" for k, v in r["sweep"].items())
@@ -127,8 +137,16 @@ def markdown_table(rows: list[dict]) -> str:
     if not any(r.get("segments") for r in rows):  # only a study with a swap case (an A/B run) has them
         keys.remove("segments")
     spec = {k: (md, fmt) for k, _, md, fmt in COLUMNS}
+    if grouped := pantograph_columns(rows, PANTOGRAPH_MD):  # several pantographs: their columns
+        if all(r.get("layout") for r in rows):  # no single-pantograph run: none of its columns
+            keys = [k for k in keys if k in ("scenario", "controller", "speed", "model", "actuator", "catenary",
+                                             "status", "flags", "segments")]
+        at = keys.index("status") + 1
+        keys[at:at] = (["layout"] if len({r.get("layout") for r in rows}) > 1 else []) + [k for k, *_ in grouped]
+        spec.update({k: (md, fmt) for k, _, md, fmt in grouped})
+        spec["layout"] = ("pantographs", "{}")
     lines = ["| " + " | ".join(spec[k][0] for k in keys) + " |",
-             "|" + "|".join("---" if k in ("scenario", "controller", "model", "actuator", "catenary", "status")
+             "|" + "|".join("---" if k in ("scenario", "controller", "model", "actuator", "catenary", "status", "layout")
                             else "---:" for k in keys) + "|"]
     for r in rows:
         cells = [_status_text(r) if k == "status" else _fmt(k, r.get(k), spec[k][1]) for k in keys]
@@ -141,19 +159,22 @@ def markdown_table(rows: list[dict]) -> str:
 
 
 def csv_text(rows: list[dict]) -> str:
+    """Every column; a study of grouped runs adds `pantographs` (the layout) and each pantograph's."""
+    grouped = pantograph_columns(rows)
+    columns = COLUMNS + ((("layout", "pantographs", "pantographs", "{}"), *grouped) if grouped else ())
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow([c for _, c, _, _ in COLUMNS])
+    w.writerow([c for _, c, _, _ in columns])
     for r in rows:
         w.writerow(["" if r.get(k) is None else (repr(r[k]) if isinstance(r[k], float) else r[k])
-                    for k, _, _, _ in COLUMNS])
+                    for k, _, _, _ in columns])
     return buf.getvalue()
 
 
 def sort_rows(rows: list[dict], order: list[str]) -> list[dict]:
     ctl_order = {c: i for i, c in enumerate(dict.fromkeys(order))}
     act_class = lambda a: 0 if a in IDEAL else 1  # noqa: E731
-    return sorted(rows, key=lambda r: (r["model"], r["catenary"], act_class(r["actuator"]),
+    return sorted(rows, key=lambda r: (r.get("layout") or "", r["model"], r["catenary"], act_class(r["actuator"]),
                                        r["speed"] if isinstance(r["speed"], (int, float)) else 0.0,
                                        ctl_order.get(r["controller"], 99), r["actuator"], r["scenario"]))
 
@@ -200,8 +221,14 @@ def _markdown(study: Study, rows, figures, rel_to: Path, command: str, heading: 
               "window with the request at or beyond the actuator's range; flags HF: the reduction may come from "
               f"content above the filter (filtered reduction > unfiltered + {FILTER_GAP_FLAG_PCT:g} points, or "
               f"u >20 Hz > {HF_SHARE_FLAG_PCT:g} %). table.csv has every column (std unf., head/frame std, "
-              "their reductions, max, min).", "",
-              markdown_table(rows), ""]
+              "their reductions, max, min).", ""]
+    if any(r.get("groups") for r in rows):
+        parts += ["Several pantographs on one catenary: each pantograph's columns (`lead std [N]`, `trail loss "
+                  "[%]`, ...) are its own, over its own evaluation window along its own position; its reductions "
+                  "are against the same pantograph of the passive run with the same pantographs (model, speed, "
+                  "catenary, spacing); min: the smallest filtered contact force in the window. table.csv has "
+                  "every column per pantograph.", ""]
+    parts += [markdown_table(rows), ""]
     from plant_server.studies.compare import lumped_vs_fe_table
     from plant_server.studies.fronts import FRONT_RULE, fronts_table
     if (versus := lumped_vs_fe_table(rows, study.baseline or "passive")):
