@@ -78,8 +78,8 @@ def plot_group(runs: Sequence[tuple[Mapping, object, Mapping]], path: Path, titl
     for i, g in enumerate(groups):
         mine = [(row, PantographView(trace, g, groups), summary["pantographs"][g])
                 for row, trace, summary in runs if g in (summary.get("pantographs") or {})]
-        _group_panels(axes[3 * i:3 * i + 3, 0], mine, f"{title}, pantograph {g}", colors, baseline)
-    return save_png(fig, Path(path))
+        _group_panels(axes[3 * i:3 * i + 3, 0], mine, f"pantograph {g}", colors, baseline)
+    return save_png(fig, Path(path), context=title)  # the case on top, each pantograph's panels named
 
 
 def _group_panels(axes, runs, title: str, colors, baseline: str) -> None:

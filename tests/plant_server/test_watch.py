@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from tests.kit import ROOT, spawn_controller
@@ -35,6 +36,54 @@ def test_the_view_summarizes_the_last_second_of_the_signal():
 def test_the_view_says_what_the_plant_offers_for_an_unknown_signal():
     with pytest.raises(KeyError, match="no measurement 'z'; it offers: x, contact_force"):
         LiveView(WELCOME, signal="z")
+
+
+GROUPED = Welcome("s", 0.001, 0.5, 100, (Signal("lead.x", "m"), Signal("lead.contact_force", "N"),
+                                        Signal("trail.x", "m"), Signal("trail.contact_force", "N")),
+                  (ControlSignal("lead.force", "N", -1.0, 1.0), ControlSignal("trail.force", "N", -1.0, 1.0)),
+                  {}, "", False)
+
+
+def test_a_grouped_plant_has_a_view_per_pantograph():
+    """Two pantographs: each its own numbers over the last second, under its name, with its own
+    controller cut from the run's `lead=...;trail=...`."""
+    v = LiveView(GROUPED)
+    assert list(v.pantographs) == ["lead", "trail"]
+    samples = [(0.0, 500.0, 1.0), (1.5, 100.0, 0.0), (1.8, 120.0, 30.0), (2.2, 80.0, 60.0)]
+    for k, (now, lead, trail) in enumerate(samples):
+        v.state(k, [0.0, lead, 0.0, trail], now)
+    v.notice(2, "lead=pd;trail=passive")
+    s = v.stats(2.2)  # the window is (1.2, 2.2]
+    lead, trail = s["pantographs"]["lead"], s["pantographs"]["trail"]
+    assert lead["mean"] == pytest.approx(100.0) and lead["min"] == 80.0 and lead["active"] == "pd"
+    assert trail["mean"] == pytest.approx(30.0) and trail["min"] == 0.0 and trail["active"] == "passive"
+    assert trail["std"] == pytest.approx(np.std([0.0, 30.0, 60.0]))
+    assert s["mean"] is None and s["k"] == 3 and s["dropped"] == 2  # no number of "the" pantograph
+    line = v.line(2.2)
+    assert line.startswith("step 3/100  t 0.503 s  contact_force [N] last 1 s: lead mean 100.0 std 16.3 min 80.0 "
+                           "(pd)  trail mean 30.0 std 24.5 min 0.0 (passive)")
+    assert "2 steps not shown" in line
+    one = LiveView(GROUPED, signal="trail.contact_force")  # one pantograph's signal by its full name
+    assert one.pantographs == {} and one.index == 3
+
+
+def test_the_window_draws_a_line_per_pantograph():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from plant_server.watch.plot import SignalTraces
+    v, feed = LiveView(GROUPED), SignalTraces(seconds=1.0)
+    for k in range(20):
+        v.state(k, [0.0, 100.0 + k, 0.0, 50.0 - k], k * 0.01)
+        feed.on_message(v, k * 0.01)
+    fig, ax = plt.subplots()
+    assert feed.draw(ax, now=0.2)
+    assert [ln.get_label() for ln in ax.get_lines()] == ["lead", "trail"]
+    assert list(feed.lines["lead"].get_ydata()) == [100.0 + k for k in range(20)]
+    assert list(feed.lines["trail"].get_ydata()) == [50.0 - k for k in range(20)]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["lead", "trail"]
+    plt.close(fig)
 
 
 def test_watch_shows_a_live_run_one_line_per_second_when_piped(tmp_path):

@@ -64,6 +64,33 @@ def test_the_fe_contact_force_axis_ignores_the_transient_outside_the_window(tmp_
     assert y_lo <= f[inside].min() and f[inside].max() <= y_hi < f[~inside].max()
 
 
+def test_the_grouped_run_figures_pass_the_kit_with_a_row_per_pantograph(tmp_path):
+    """A run of two pantographs (written by the recorder: tests/plant_server/grouped_kit.py):
+    each figure has a row (panel) per pantograph, titled with its name, each drawn from its own
+    columns over its own window; the kit checks every one over the track both windows share."""
+    from tests.plant_server.grouped_kit import window, write_grouped_run
+    out = write_grouped_run(tmp_path / "grouped")
+    shared = (max(window(g)[0] for g in ("lead", "trail")), min(window(g)[1] for g in ("lead", "trail")))
+    with checked_figures(window=shared) as checked:
+        summary = build_report(out)
+    assert sorted(checked.saved) == ["band_rms.png", "contact_force.png", "head.png", "spectrum.png"]
+    assert sorted(checked.saved) == sorted(p.removeprefix("plots/") for p in summary["plots"])
+    assert checked.problems == [], "\n".join(checked.problems)
+    for name, per_pantograph in (("contact_force.png", ["Contact force", "Control force"]),
+                                 ("head.png", ["Head displacement"]), ("spectrum.png", ["Amplitude spectrum"]),
+                                 ("band_rms.png", ["Contact force RMS"])):
+        titles = checked.titles[name][1:]  # the first is the figure's context line
+        assert titles == [t for g in ("lead", "trail") for t in titles if t.startswith(f"{g}: ")], name
+        for g in ("lead", "trail"):
+            assert [w for w in per_pantograph if any(t.startswith(f"{g}: {w}") for t in titles)] == per_pantograph
+    loss = {g: summary["pantographs"][g]["contact_force"]["loss_pct"] for g in ("lead", "trail")}
+    force_titles = checked.titles["contact_force.png"]
+    assert any(t.startswith(f"trail: Contact force - contact loss {loss['trail']:.2f} %") for t in force_titles)
+    # the trailing pantograph's controller swap is marked on its panels only
+    legends = dict(zip(checked.titles["head.png"][1:], checked.legends["head.png"]))
+    assert [any("controller swap" in labels for labels in [legends[t]]) for t in legends] == [False, True]
+
+
 STUDY = """
 [study]
 name = "plot-kinds"

@@ -1,0 +1,151 @@
+"""Issue #27 item 3: the statistics of a grouped run (two pantographs, `lead.*` and `trail.*`
+columns) per pantograph, from a results folder written by the real recorder and read back
+with results/trace.py. Each number is checked against one the test computes from the columns
+(numpy; scipy's filter for the 20 Hz low-pass), and each pantograph's block against the
+analysis of a single-pantograph run of the same columns (two code paths, one run)."""
+import json
+
+import numpy as np
+import pytest
+from scipy import signal as sps
+
+from plant_server.analysis.pantographs import (PantographView, group_controller, group_controllers,
+                                               pantograph_model, pantograph_names)
+from plant_server.config.expect import check, key_problem
+from plant_server.config.scenario import Expectation
+from plant_server.results.recorder import Recorder
+from plant_server.results.report import build_report
+from plant_server.results.trace import read_trace
+from tests.plant_server.grouped_kit import DT, GROUPS, N, NAMES, SPAN, SWAP_K, signals, window, write_grouped_run
+
+pytestmark = pytest.mark.processes  # the trace writer is a process of its own
+
+
+@pytest.fixture(scope="module")
+def grouped(tmp_path_factory):
+    out = write_grouped_run(tmp_path_factory.mktemp("grouped") / "run")
+    return out, build_report(out, plots=False), read_trace(out / "trace.csv")
+
+
+def _filtered(force):
+    sos = sps.butter(4, 20.0, btype="low", fs=1.0 / DT, output="sos")
+    return sps.sosfiltfilt(sos, force)
+
+
+@pytest.mark.parametrize("g", GROUPS)
+def test_each_pantograph_has_the_en50317_statistics_of_its_own_columns(grouped, g):
+    _, summary, trace = grouped
+    block = summary["pantographs"][g]
+    x, force = trace[f"{g}.x"], trace[f"{g}.contact_force"]
+    lo, hi = window(g)
+    inside = (x >= lo - 1e-6) & (x <= hi + 1e-6)
+    assert (block["window"]["x_start"], block["window"]["x_end"]) == (lo, hi)
+    assert block["window"]["n"] == inside.sum() == 3501
+    f = _filtered(force)[inside]
+    cf = block["contact_force"]
+    assert cf["mean"] == pytest.approx(f.mean(), rel=1e-9)
+    assert cf["std"] == pytest.approx(f.std(), rel=1e-9)
+    assert (cf["min"], cf["max"]) == (pytest.approx(f.min(), rel=1e-9), pytest.approx(f.max(), rel=1e-9))
+    assert cf["loss_pct"] == pytest.approx(100.0 * np.mean(force[inside] <= 0.0), abs=1e-12)
+    unf = block["contact_force_unfiltered"]
+    assert unf["std"] == pytest.approx(force[inside].std(), rel=1e-12)
+    # the head's largest peak-to-peak over the window's spans, span by span from the column
+    z = trace[f"{g}.z_head"]
+    pp = [np.ptp(z[(x >= a - 1e-6) & (x <= a + SPAN + 1e-6)]) for a in np.arange(lo, hi, SPAN)]
+    assert block["head"]["pp_max"] == pytest.approx(max(pp), rel=1e-12)
+    assert block["catenary"]["uplift_at_support_mm"] == pytest.approx(1e3 * trace[f"{g}.uplift_support"][inside].max())
+    assert block["control"]["rms"] == pytest.approx(np.sqrt(np.mean(trace[f"{g}.control_force"][inside] ** 2)),
+                                                    rel=1e-9)
+
+
+def test_the_pantographs_differ_as_their_columns_do(grouped):
+    """The trailing pantograph leaves the wire, the leading one does not: the statistics are
+    not one pantograph's copied to the other."""
+    _, summary, _ = grouped
+    lead, trail = summary["pantographs"]["lead"], summary["pantographs"]["trail"]
+    assert lead["contact_force"]["loss_pct"] == 0.0 and trail["contact_force"]["loss_pct"] > 1.0
+    assert trail["contact_force"]["std"] > 3 * lead["contact_force"]["std"]
+    assert list(summary["pantographs"]) == ["lead", "trail"]  # the plant's order
+    assert "contact_force" not in summary  # no number of "the" pantograph in a run of two
+
+
+def test_segments_carry_their_group_and_a_pantograph_has_its_own(grouped):
+    _, summary, trace = grouped
+    got = [(s["group"], s["name"], s["from_step"], s["to_step"]) for s in summary["segments"]]
+    assert got == [("lead", "pd", 0, N - 1), ("trail", "passive", 0, SWAP_K - 1), ("trail", "lqr", SWAP_K, N - 1)]
+    trail = summary["pantographs"]["trail"]["segments"]
+    assert [s["name"] for s in trail] == ["passive", "lqr"] and all(s["group"] == "trail" for s in trail)
+    x, k = trace["trail.x"], trace.k
+    lo, hi = window("trail")
+    f = _filtered(trace["trail.contact_force"])
+    after = (x >= lo - 1e-6) & (x <= hi + 1e-6) & (k >= SWAP_K)
+    assert trail[1]["window"]["n"] == after.sum()
+    assert trail[1]["contact_force"]["std"] == pytest.approx(f[after].std(), rel=1e-9)
+
+
+def test_a_pantograph_of_a_grouped_run_is_analysed_as_the_same_pantograph_alone(grouped, tmp_path):
+    """The leading pantograph's columns written as a single-pantograph run (unprefixed names,
+    the recorder again): its summary is the grouped run's lead block, number for number."""
+    out, summary, _ = grouped
+    cols = signals("lead")
+    meta = json.loads((out / "run.json").read_text())
+    meta["plant"].pop("groups")
+    rec = Recorder(tmp_path / "single", measurements=list(NAMES), controls=[("force", "N", -500.0, 500.0)], dt=DT,
+                   run_meta=meta, recording=False)
+    rec.active_controller("pd")
+    for k in range(N):
+        rec.step(k, [cols[n][k] for n, _ in NAMES], [cols["u_force"][k]])
+    rec.close()
+    single = build_report(tmp_path / "single", plots=False)
+    lead = summary["pantographs"]["lead"]
+    for key in ("contact_force", "contact_force_unfiltered", "head", "frame", "control", "catenary", "passing",
+                "bands", "window"):
+        assert lead[key] == single[key], key
+    assert [{k: v for k, v in s.items() if k != "group"} for s in lead["segments"]] == single["segments"]
+
+
+def test_expect_keys_address_a_pantograph(grouped):
+    _, summary, _ = grouped
+    std = summary["pantographs"]["trail"]["contact_force"]["std"]
+    assert key_problem("pantographs.trail.contact_force.std") is None
+    assert key_problem("pantographs.lead.catenary.uplift_at_support_mm") is None
+    assert "did you mean 'pantographs.trail.contact_force.std'" in key_problem("pantographs.trail.contact_force.sdt")
+    assert "has no key 'pantographs.trail.std'" in key_problem("pantographs.trail.std")
+    ok, bad, missing = check(summary, [Expectation("pantographs.trail.contact_force.std", std, 1e-9, None),
+                                       Expectation("pantographs.lead.contact_force.std", std, 0.01, None),
+                                       Expectation("pantographs.rear.contact_force.std", std, 0.01, None)])
+    assert ok.ok and not bad.ok and not missing.ok and missing.note == "not in summary.json"
+
+
+def test_the_en50318_quantities_of_each_pantograph_say_it_is_not_the_reference_case(tmp_path):
+    """A pantograph described as the EN 50318 reference (its group's model): its block has the
+    standard's quantities, from its own statistics, and says why the run is no reference case."""
+    reference = {"model": "en50318-2mass", "catenary": {"name": "fe:en50318"},
+                 "speed": {"kind": "constant", "v_kmh": 250.0}}
+    model = {"model": "two pantographs", "groups": [{"name": g, "model": reference} for g in GROUPS]}
+    out = write_grouped_run(tmp_path / "run", model=model, speed_kmh=250.0)
+    summary = build_report(out, plots=False)
+    for g in GROUPS:
+        block = summary["pantographs"][g]
+        q = block["en50318"]["quantities"]
+        assert q["std"]["value"] == block["contact_force"]["std"]
+        assert q["uplift_at_support_mm"]["value"] == block["catenary"]["uplift_at_support_mm"]
+        assert block["en50318"]["reference_case"] is False
+        assert "2 pantographs on the wire (the reference case has one)" in block["en50318"]["differs"]
+
+
+def test_the_view_shows_one_pantograph_under_single_names():
+    cols = {"k": np.arange(3.0), "t": np.arange(3.0), "lead.x": np.ones(3), "trail.x": np.zeros(3),
+            "lead.contact_force": np.ones(3), "trail.contact_force": np.zeros(3), "v": np.ones(3),
+            "u_lead.force": np.ones(3), "u_trail.force": np.zeros(3),
+            "controller": np.array(["lead=a;trail=b", "lead=a;trail=c", "p"])}
+    assert pantograph_names(cols) == ["lead", "trail"] and pantograph_names({"contact_force": 1}) == []
+    view = PantographView(cols, "trail", ["lead", "trail"])
+    assert list(view) == ["k", "t", "x", "contact_force", "v", "u_force", "controller"]
+    assert view["x"] is cols["trail.x"] and view.source("u_force") == "u_trail.force"
+    assert list(view["controller"]) == ["b", "c", "p"]  # a name without '=' answers every group
+    with pytest.raises(KeyError, match="pantograph 'trail' has no column 'z_head'"):
+        view["z_head"]
+    assert group_controller("lead=a;trail=b", "rear") == "" and list(group_controllers([], "lead")) == []
+    assert pantograph_model({"groups": {"lead": {"model": "x"}}}, "lead") == {"model": "x"}
+    assert pantograph_model({"model": "whole"}, "lead") == {"model": "whole"}
