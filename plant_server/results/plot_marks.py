@@ -11,6 +11,7 @@ from typing import Mapping
 
 import numpy as np
 
+from plant_server.analysis.pantographs import group_controllers, pantograph_names
 from plant_server.analysis.segments import controller_segments
 
 __all__ = ["run_context", "mark_swaps", "content_fmax", "SWAP_COLOR", "legend_beside", "fit_y", "robust_range"]
@@ -28,10 +29,16 @@ def _speed_text(meta: Mapping) -> str:
 
 
 def run_context(meta: Mapping | None, trace) -> str:
-    """"scenario · 250 km/h · passive → pd": the run a figure belongs to."""
+    """"scenario · 250 km/h · passive → pd": the run a figure belongs to ("… · lead pd · trail
+    passive → lqr" for several pantographs)."""
     meta = meta or {}
     parts = [meta.get("scenario_name") or "", _speed_text(meta)]
-    if "controller" in trace:
+    groups = pantograph_names(trace)
+    if "controller" in trace and groups:  # several pantographs: "lead pd · trail passive → lqr"
+        for g in groups:
+            names = [name for name, _, _ in controller_segments(group_controllers(trace["controller"], g))]
+            parts.append(f"{g} " + " → ".join(n or "-" for n in names))
+    elif "controller" in trace:
         names = [name for name, _, _ in controller_segments(trace["controller"])]
         parts.append(" → ".join(names))
     else:

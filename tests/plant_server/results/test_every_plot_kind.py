@@ -83,6 +83,7 @@ def test_the_grouped_run_figures_pass_the_kit_with_a_row_per_pantograph(tmp_path
         assert titles == [t for g in ("lead", "trail") for t in titles if t.startswith(f"{g}: ")], name
         for g in ("lead", "trail"):
             assert [w for w in per_pantograph if any(t.startswith(f"{g}: {w}") for t in titles)] == per_pantograph
+    assert checked.titles["head.png"][0] == "180 km/h · lead pd · trail passive → lqr"  # whose controllers
     loss = {g: summary["pantographs"][g]["contact_force"]["loss_pct"] for g in ("lead", "trail")}
     force_titles = checked.titles["contact_force.png"]
     assert any(t.startswith(f"trail: Contact force - contact loss {loss['trail']:.2f} %") for t in force_titles)
