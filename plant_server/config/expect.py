@@ -26,16 +26,14 @@ SUMMARY_SHAPE: dict = {
                 "dropper_hz", "speed_varies"),
     "window": ("skip_spans", "span_m", "spans", "reduced", "x_start", "x_end", "first_span", "n", "t_start", "t_end",
                "reason"),
+    "catenary": ("uplift_at_support_mm", "support_x_m", "per_support", "n"),  # the FE plant's
+    "en50318": OPEN,  # the EN 50318 reference case's quantities
 }
 # A grouped run (several pantographs, plants/groups.py) has `pantographs.G.<key>` for each
 # pantograph G, <key> one of these: the single-pantograph analysis, per pantograph.
-PANTOGRAPH_SHAPE: dict = {
-    **{k: SUMMARY_SHAPE[k] for k in ("contact_force", "contact_force_unfiltered", "head", "frame", "control",
-                                      "passing", "window", "segments", "periods", "notes", "bands", "roll",
-                                      "validity")},
-    "catenary": ("uplift_at_support_mm", "support_x_m", "per_support", "n"),
-    "en50318": OPEN,
-}
+PANTOGRAPH_SHAPE: dict = {k: SUMMARY_SHAPE[k] for k in (
+    "contact_force", "contact_force_unfiltered", "head", "frame", "control", "passing", "window", "segments",
+    "periods", "notes", "bands", "roll", "validity", "catenary", "en50318")}
 PANTOGRAPHS = "pantographs"
 SUMMARY_SHAPE[PANTOGRAPHS] = OPEN  # a table by pantograph name: key_problem looks inside
 

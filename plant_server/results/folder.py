@@ -38,6 +38,10 @@ class RunResults:
     def __repr__(self) -> str:
         cf = self.summary.get("contact_force") or {}
         stats = f", contact force std {cf['std']:.2f} N" if isinstance(cf.get("std"), float) else ""
+        each = {g: (b.get("contact_force") or {}).get("std") for g, b in (self.summary.get("pantographs") or {}).items()}
+        if each:  # several pantographs: each one's
+            stats = ", contact force std " + ", ".join(f"{g} {v:.2f} N" if isinstance(v, float) else f"{g} -"
+                                                       for g, v in each.items())
         state = "complete" if self.ok else f"failed: {self.error}" if self.error else "incomplete"
         return f"<results {self.path} ({self.trace.n_rows} steps, {state}{stats})>"
 

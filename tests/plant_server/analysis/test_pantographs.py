@@ -104,6 +104,18 @@ def test_a_pantograph_of_a_grouped_run_is_analysed_as_the_same_pantograph_alone(
     assert [{k: v for k, v in s.items() if k != "group"} for s in lead["segments"]] == single["segments"]
 
 
+def test_every_key_of_a_pantographs_block_is_one_expect_knows(grouped):
+    """config/expect.py's shape of a pantograph's block must know every key a grouped summary
+    has (so that an [expect] key is never refused for a key that exists)."""
+    from plant_server.config.expect import OPEN, PANTOGRAPH_SHAPE
+    _, summary, _ = grouped
+    for g, block in summary["pantographs"].items():
+        for top, value in block.items():
+            assert key_problem(f"pantographs.{g}.{top}") is None, top
+            if isinstance(value, dict) and PANTOGRAPH_SHAPE[top] is not OPEN:
+                assert [k for k in value if key_problem(f"pantographs.{g}.{top}.{k}")] == [], top
+
+
 def test_expect_keys_address_a_pantograph(grouped):
     _, summary, _ = grouped
     std = summary["pantographs"]["trail"]["contact_force"]["std"]

@@ -70,3 +70,5 @@ def test_a_grouped_folder_without_a_summary_is_analysed_when_read(grouped):
     res = read_folder(grouped)
     assert set(res.summary["pantographs"]) == set(GROUPS) and res.summary["complete"] is False
     assert res.summary["notes"][0].startswith("statistics computed from the complete rows")
+    std = {g: res.summary["pantographs"][g]["contact_force"]["std"] for g in GROUPS}
+    assert f"contact force std lead {std['lead']:.2f} N, trail {std['trail']:.2f} N" in repr(res)
