@@ -37,6 +37,9 @@ FILE is a plain scenario file (one case) or a study file that expands into many:
     sweep = { r = [0.01, 0.1, 1.0] }   # optional: one case per value of a controller parameter
                                        # (several keys are zipped: equal lengths); a trade-off
                                        # front per (model, actuator, controller): OUT/front_*.png
+    # several pantographs ([[plant.pantographs]]): instead of controller, a controller per
+    # pantograph, each table a case (parameters from [study.params.NAME]):
+    # controllers = [{ lead = "passive", trail = "lqr-actuator" }, { lead = "lqr-actuator", trail = "passive" }]
 
 Case names are controller_model_actuator_<speed> (plus the catenary when the study has
 several). --set KEY=VALUE applies to every case last. --only GLOB keeps the cases whose

@@ -24,7 +24,7 @@ __all__ = ["Case", "Study", "load_study", "slug", "STUDY_KEYS", "CASE_KEYS", "FA
 STUDY_KEYS = ("name", "title", "description", "base", "baseline", "jobs", "set", "params", "case")
 MAX_CASES = 10_000  # cases per study: at ~1 s of CPU per short case, hours on a workstation
 
-CASE_KEYS = ("controller", "model", "speed", "actuator", "catenary", "params", "set", "name", "sweep")
+CASE_KEYS = ("controller", "controllers", "model", "speed", "actuator", "catenary", "params", "set", "name", "sweep")
 FACTORS = ("controller", "model", "speed", "actuator", "catenary")
 
 
@@ -87,6 +87,7 @@ def _finish_case(case: Case, sets: list[str]) -> Case:
         case.invalid = "; ".join(e.problems) if hasattr(e, "problems") else str(e)
         p = case.raw.get("plant") or {}
         case.controller = str((case.raw.get("controller") or {}).get("name", case.controller))
+        case.controller = controllers_label(case.raw) or case.controller
         case.model, case.actuator = str(p.get("model", case.model)), str(p.get("actuator", case.actuator))
         case.catenary = str(p.get("catenary", "analytic"))
         case.speed = p.get("speed", case.speed)
@@ -168,6 +169,12 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
             continue
         for k in sorted(set(c) - set(CASE_KEYS)):
             problems.append(f"{where}.{k}: unknown key; allowed: {', '.join(CASE_KEYS)}")
+        per_pantograph: dict[str, dict] = {}
+        if "controllers" in c:  # several pantographs: a controller per pantograph, each combination a case
+            per_pantograph = _controller_combinations(c, where, problems)
+            if not per_pantograph:
+                continue
+            c = {**c, "controller": list(per_pantograph)}
         if "controller" not in c:
             problems.append(f"{where}.controller: missing (a controller name or a list of them)")
             continue
@@ -196,11 +203,18 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
             ctl = labels["controller"]
             ctl_params = {**(params_by_ctl.get(ctl, {}) if isinstance(params_by_ctl, dict) else {}),
                           **(c.get("params", {}) if isinstance(c.get("params"), dict) else {}), **(point or {})}
-            sc.setdefault("controller", {})
-            if not isinstance(sc["controller"], dict):
-                sc["controller"] = {}
-            sc["controller"]["name"] = resolve(ctl, path.parent)
-            sc["controller"]["params"] = ctl_params
+            if ctl in per_pantograph:  # [controllers.G] tables, no [controller]
+                sc.pop("controller", None)
+                sc["controllers"] = {g: {"name": resolve(name, path.parent),
+                                         "params": dict(params_by_ctl.get(name, {}) if isinstance(params_by_ctl, dict)
+                                                        else {})}
+                                     for g, name in per_pantograph[ctl].items()}
+            else:
+                sc.setdefault("controller", {})
+                if not isinstance(sc["controller"], dict):
+                    sc["controller"] = {}
+                sc["controller"]["name"] = resolve(ctl, path.parent)
+                sc["controller"]["params"] = ctl_params
             plant = sc.setdefault("plant", {})
             for k in ("model", "actuator", "catenary"):
                 if k in labels:
@@ -219,6 +233,27 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
                 prefix = "-".join([str(prefix or "sweep")] + [f"{k}{v:g}" for k, v in point.items()])
             out.append((prefix, sc, labels))
     return st, out
+
+
+def _controller_combinations(c: dict, where: str, problems: list[str]) -> dict[str, dict[str, str]]:
+    """A case's `controllers = [{lead = "lqr-actuator", trail = "passive"}, ...]` (one table or a
+    list of them: each a case) as {label: {pantograph: controller}}, the label as the trace's
+    controller column names it (`lead=lqr-actuator;trail=passive`; one name when all are the same)."""
+    for k in ("controller", "params", "sweep"):
+        if k in c:
+            problems.append(f"{where}.{k}: not with `controllers` (a controller per pantograph); give a "
+                            "controller's parameters in [study.params.NAME]")
+            return {}
+    tables = c["controllers"] if isinstance(c["controllers"], list) else [c["controllers"]]
+    out: dict[str, dict[str, str]] = {}
+    for j, t in enumerate(tables):
+        if not (isinstance(t, dict) and t and all(isinstance(g, str) and isinstance(n, str) for g, n in t.items())):
+            problems.append(f"{where}.controllers[{j}]: expected a table pantograph = controller name, e.g. "
+                            f"{{ lead = \"lqr-actuator\", trail = \"passive\" }}, got {t!r}")
+            return {}
+        label = controllers_label({"controllers": {g: {"name": n} for g, n in t.items()}})
+        out[label] = dict(t)
+    return out
 
 
 def _sweep_points(sweep, where: str, problems: list[str]) -> list[dict | None]:

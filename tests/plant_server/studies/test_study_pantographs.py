@@ -124,3 +124,49 @@ def test_a_case_knows_its_pantographs_and_their_controllers():
     assert controllers_label(raw) == "passive"  # one name for all: as the trace's controller column says
     assert pantograph_layout({"plant": {}}) == "" and controllers_label({"controller": {"name": "pd"}}) is None
     assert pantograph_layout({"plant": {"pantographs": [{"name": "only"}]}}) == ""
+
+
+DOUBLE = """
+[study]
+name = "double"
+[[study.case]]
+controllers = [{ lead = "passive", trail = "passive" }, { lead = "lqr-actuator", trail = "passive" }]
+model = "thesis-3mass"
+speed = [250.0, 300.0]
+actuator = "air-spring"
+[study.params.lqr-actuator]
+r = 0.001
+[run]
+duration = 1.0
+[plant]
+catenary = "fe:SYT 15/15"
+[[plant.pantographs]]
+name = "lead"
+[[plant.pantographs]]
+name = "trail"
+position = 200.0
+"""
+
+
+def test_a_study_case_gives_a_controller_per_pantograph(tmp_path):
+    from plant_server.config.errors import ScenarioError
+    from plant_server.studies.cases import load_study
+    (tmp_path / "double.toml").write_text(DOUBLE)
+    cases = [c for c in load_study([tmp_path / "double.toml"]).cases if not c.added]
+    assert [(c.name, c.controller) for c in cases] == [
+        ("passive_thesis-3mass_air-spring_250", "passive"), ("passive_thesis-3mass_air-spring_300", "passive"),
+        ("lead-lqr-actuator-trail-passive_thesis-3mass_air-spring_250", "lead=lqr-actuator;trail=passive"),
+        ("lead-lqr-actuator-trail-passive_thesis-3mass_air-spring_300", "lead=lqr-actuator;trail=passive")]
+    active = cases[2].raw
+    assert "controller" not in active and active["controllers"] == {
+        "lead": {"name": "lqr-actuator", "params": {"r": 0.001}}, "trail": {"name": "passive", "params": {}}}
+    assert {c.layout for c in cases} == {"lead@0 trail@200"}
+    (tmp_path / "bad.toml").write_text(DOUBLE.replace('actuator = "air-spring"', 'actuator = "air-spring"\n'
+                                                                                 'params = { r = 1.0 }'))
+    with pytest.raises(ScenarioError) as e:
+        load_study([tmp_path / "bad.toml"])
+    assert "study.case[0].params: not with `controllers`" in str(e.value.problems)
+    (tmp_path / "bad.toml").write_text(DOUBLE.replace('{ lead = "passive", trail = "passive" }', '"passive"'))
+    with pytest.raises(ScenarioError) as e:
+        load_study([tmp_path / "bad.toml"])
+    assert "study.case[0].controllers[0]: expected a table pantograph = controller name" in str(e.value.problems)
