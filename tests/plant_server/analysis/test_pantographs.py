@@ -161,3 +161,93 @@ def test_the_view_shows_one_pantograph_under_single_names():
     assert group_controller("lead=a;trail=b", "rear") == "" and list(group_controllers([], "lead")) == []
     assert pantograph_model({"groups": {"lead": {"model": "x"}}}, "lead") == {"model": "x"}
     assert pantograph_model({"model": "whole"}, "lead") == {"model": "whole"}
+
+
+USER_NAMES = (("x", "m"), ("z_head", "m"), ("contact_force", "N"), ("control_force", "N"))
+
+
+class TwoPantographs:
+    """A grouped user plant (plants/groups.py): two mass-spring heads on a wire whose stiffness
+    varies along the span, the second 100 m behind the first, each with its own control force."""
+
+    dt = DT
+    measurements = tuple((f"{g}.{n}", u) for g in GROUPS for n, u in USER_NAMES)
+    controls = tuple((f"{g}.force", "N", -50.0, 50.0) for g in GROUPS)
+
+    def __init__(self):
+        from plant_server.plants.groups import ChannelGroup
+        self.groups = tuple(ChannelGroup(g, measurements=tuple(range(4 * i, 4 * i + 4)), controls=(i,),
+                                         model={"model": f"mass-spring {g}"}) for i, g in enumerate(GROUPS))
+
+    def _y(self):
+        out = []
+        for i, offset in enumerate((0.0, 100.0)):
+            x = 50.0 * self.t - offset
+            out += [x, self.z[i], self._k(x) * self.z[i], self.u[i]]
+        return out
+
+    @staticmethod
+    def _k(x):
+        return 2000.0 * (1.0 + 0.3 * np.cos(2 * np.pi * x / SPAN))
+
+    def reset(self):
+        self.t, self.z, self.v, self.u = 0.0, [0.06, 0.06], [0.0, 0.0], [0.0, 0.0]
+        return self._y()
+
+    def step(self, u):
+        self.u = [min(50.0, max(-50.0, float(f))) for f in u]
+        for i, offset in enumerate((0.0, 100.0)):
+            k = self._k(50.0 * self.t - offset)
+            a = (120.0 + self.u[i] - k * self.z[i] - 20.0 * self.v[i]) / 10.0
+            self.v[i] += a * self.dt
+            self.z[i] += self.v[i] * self.dt
+        self.t += self.dt
+        return self._y()
+
+    def describe(self):
+        return {"model": "two mass-spring pantographs"}
+
+
+class BothForces:
+    """One controller answering both pantographs' channels (full names)."""
+
+    def reset(self, welcome):
+        self.f = [welcome.measurement_index(f"{g}.contact_force") for g in GROUPS]
+
+    def __call__(self, k, y):
+        return [-0.2 * (y[i] - 120.0) for i in self.f]
+
+
+def test_a_served_grouped_user_plant_is_reported_per_pantograph(tmp_path):
+    """A grouped plant served over TCP to one controller answering all its channels (today's
+    serving), its folder reported: each pantograph's block from its own columns, the one
+    controller the controller of each."""
+    import threading
+
+    from controller_client.client import run_controller
+    from plant_server.api import serve_plant
+    box = {}
+
+    def start(address):
+        box["t"] = threading.Thread(target=lambda: box.setdefault(
+            "client", run_controller(BothForces(), address, name="both", connect_timeout=20.0)))
+        box["t"].start()
+    n = 3000
+    serve_plant(TwoPantographs(), n_steps=n, endpoint="tcp://127.0.0.1:0", out_dir=tmp_path / "run",
+                on_listening=start, step_deadline=30.0, connect_timeout=30.0)
+    box["t"].join(30.0)
+    assert box["client"].steps_answered == n
+    summary = build_report(tmp_path / "run", plots=False)
+    trace = read_trace(tmp_path / "run" / "trace.csv")
+    assert list(summary["pantographs"]) == list(GROUPS)
+    for g in GROUPS:
+        block = summary["pantographs"][g]
+        assert block["window"]["reduced"] is True  # a library run has no span: the whole run
+        f = _filtered(trace[f"{g}.contact_force"])
+        assert block["contact_force"]["std"] == pytest.approx(f.std(), rel=1e-9)
+        assert block["contact_force"]["mean"] == pytest.approx(f.mean(), rel=1e-9)
+        assert [(s["name"], s["group"]) for s in block["segments"]] == [("both", g)]
+        # each pantograph felt its own channel: u_k is held over the step, applied in y_k+1
+        assert np.array_equal(trace[f"u_{g}.force"][:-1], trace[f"{g}.control_force"][1:])
+    # the pantographs ride different parts of the span: not one number copied to the other
+    assert summary["pantographs"]["lead"]["contact_force"]["std"] != summary["pantographs"]["trail"]["contact_force"]["std"]
