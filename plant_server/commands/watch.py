@@ -29,7 +29,9 @@ def register(sub) -> None:
                "exit status: 0 the run finished; 1 the connection was lost or refused; 2 bad usage.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("endpoint", metavar="ENDPOINT", help="the plant's endpoint, e.g. tcp://127.0.0.1:7447")
-    p.add_argument("--signal", default="contact_force", help="the measurement to summarize (default contact_force)")
+    p.add_argument("--signal", default="contact_force",
+                   help="the measurement to summarize (default contact_force; on a plant with several pantographs "
+                        "each one's G.contact_force, or one pantograph's with --signal trail.contact_force)")
     p.add_argument("--plot", action="store_true", help="also a live matplotlib window of the signal")
     p.add_argument("--name", default="watch", help="this observer's name in the plant's events")
     p.add_argument("--timeout", type=float, default=3600.0, metavar="S",
