@@ -32,7 +32,7 @@ from plant_server.studies.pantographs import pantograph_metrics
 
 LOCAL = ExecutorSpec("local")
 
-__all__ = ["run_study", "run_case", "run_case_shipped", "window_mask"]
+__all__ = ["run_study", "run_case", "run_case_shipped", "window_mask", "row_metrics"]
 
 
 # --------------------------------------------------------------------------- running
@@ -60,7 +60,7 @@ def run_case(task: dict) -> dict:
         if not res.ok:
             row.update(status="failed", error=_one_line(_dedupe(res.error or "the run did not complete")))
             return row
-        row.update(_metrics(out, res.summary))
+        row.update(row_metrics(out, res.summary))
         row["status"] = "ok"
     except ScenarioError as e:
         row.update(status="failed", error=_one_line("; ".join(getattr(e, "problems", [])) or str(e)))
@@ -107,7 +107,7 @@ def window_mask(trace, summary: dict):
     return np.isfinite(np.asarray(trace["t"], float))
 
 
-def _metrics(out: Path, summary: dict) -> dict:
+def row_metrics(out: Path, summary: dict) -> dict:
     """The row's numbers from the run's summary.json (analysis/summary.py): the contact force
     (filtered and not), the head's and frame's displacement, the control effort; a grouped
     run's, each pantograph's under `G.<key>` (studies/pantographs.py)."""
@@ -282,7 +282,7 @@ def _reused_row(t: dict, entry: dict | None) -> dict | None:
     if t["hash"] and (old := _reusable(out, t["hash"])) is not None:
         row = _base_row(t)
         try:
-            row.update(_metrics(out, old), status="ok", steps=old.get("steps"), wall_s=old.get("wall_s"),
+            row.update(row_metrics(out, old), status="ok", steps=old.get("steps"), wall_s=old.get("wall_s"),
                        reused=True)
         except (OSError, ValueError, KeyError):
             return None

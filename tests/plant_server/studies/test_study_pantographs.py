@@ -11,7 +11,7 @@ import pytest
 
 from plant_server.results.report import build_report
 from plant_server.studies.cases import controllers_label, pantograph_layout
-from plant_server.studies.runner import _metrics
+from plant_server.studies.runner import row_metrics
 from plant_server.studies.table import COLUMNS, add_reductions, csv_text, markdown_table
 from tests.plant_server.figure_kit import checked_figures
 from tests.plant_server.grouped_kit import GROUPS, window, write_grouped_run
@@ -35,7 +35,7 @@ def _row(name, controller, metrics, results=None, layout=LAYOUT):
 
 def test_a_grouped_row_holds_each_pantographs_numbers_from_its_block(run):
     out, summary = run
-    m = _metrics(out, summary)
+    m = row_metrics(out, summary)
     assert m["groups"] == list(GROUPS) and m.get("std") is None
     for g in GROUPS:
         block = summary["pantographs"][g]
@@ -50,7 +50,7 @@ def test_a_grouped_row_holds_each_pantographs_numbers_from_its_block(run):
 
 def test_each_pantograph_is_compared_with_itself_in_the_passive_run_of_the_same_layout(run):
     out, summary = run
-    m = _metrics(out, summary)
+    m = row_metrics(out, summary)
     worse = {k: (2.0 * v if isinstance(v, float) else v) for k, v in m.items()}  # the passive run: twice the std
     single_ref = _row("passive-alone", "passive", {"std": 1.0, "loss_pct": 0.0}, layout="")
     rows = add_reductions([single_ref, _row("passive-two", "passive", worse), _row("active", "lead=pd;trail=lqr", m)])
@@ -66,7 +66,7 @@ def test_each_pantograph_is_compared_with_itself_in_the_passive_run_of_the_same_
 
 def test_a_pantograph_off_the_wire_half_the_window_makes_the_row_lost_contact(run):
     out, summary = run
-    m = _metrics(out, summary)
+    m = row_metrics(out, summary)
     m["trail.loss_pct"] = 62.0
     row, = add_reductions([_row("active", "lead=pd;trail=lqr", m)])
     assert row["status"] == "lost-contact" and "pantograph trail left the wire" in row["error"]
@@ -74,7 +74,7 @@ def test_a_pantograph_off_the_wire_half_the_window_makes_the_row_lost_contact(ru
 
 def test_the_tables_show_per_pantograph_columns(run):
     out, summary = run
-    m = _metrics(out, summary)
+    m = row_metrics(out, summary)
     rows = add_reductions([_row("passive-two", "passive", m), _row("active", "lead=pd;trail=lqr", m)])
     md = markdown_table(rows)
     head = [h.strip() for h in md.splitlines()[0].strip("|").split("|")]
@@ -96,7 +96,7 @@ def test_the_group_figure_has_its_panels_per_pantograph(run, tmp_path):
     out, summary = run
     ref = write_grouped_run(tmp_path / "passive")
     build_report(ref, plots=False)
-    m = _metrics(out, summary)
+    m = row_metrics(out, summary)
     rows = add_reductions([_row("passive-two", "passive", m, str(ref)), _row("active", "lead=pd;trail=lqr", m, str(out))])
     from plant_server.studies.plots import study_figures
     shared = (max(window(g)[0] for g in GROUPS), min(window(g)[1] for g in GROUPS))
