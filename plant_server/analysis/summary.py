@@ -203,29 +203,17 @@ def analyse_pantographs(trace, groups, meta: Mapping, cfg: Mapping, shadows: Map
         blocks[g] = block
     result: dict[str, Any] = {"pantographs": blocks, "segments": segments}
     k = _col(trace, "k")
-    if shadows and k is not None:
+    if shadows and k is not None:  # each pantograph has its own window: a shadow's rows are the whole run's
         controls = [c for c in getattr(trace, "names", trace) if str(c).startswith("u_")]
         units = getattr(trace, "units", {})
         try:
-            first = blocks[groups[0]]["window"]
-            mask = _window_mask_of(trace, first, groups[0])
-            result["shadows"] = shadow_blocks(k, mask, {c[2:]: _col(trace, c) for c in controls},
+            result["shadows"] = shadow_blocks(k, np.ones(k.size, bool), {c[2:]: _col(trace, c) for c in controls},
                                               {c[2:]: units.get(c, "") for c in controls}, shadows)
+            notes.append("shadows: over every row of the run (each pantograph has its own evaluation window)")
         except (ValueError, IndexError) as exc:
             notes.append(f"no shadow statistics: {exc}")
     result["notes"] = notes
     return jsonable(result)
-
-
-def _window_mask_of(trace, window: Mapping, group: str) -> np.ndarray:
-    """The rows of `group`'s evaluation window (its own x), for the blocks kept for the run."""
-    x = _col(trace, f"{group}.x")
-    if x is None:
-        x = _col(trace, "x")
-    if x is None or window.get("x_start") is None or window.get("reduced"):
-        return np.ones(len(np.asarray(trace["k"])), bool)
-    eps = 1e-9 * (window.get("span_m") or 1.0)
-    return (x >= window["x_start"] - eps) & (x <= window["x_end"] + eps)
 
 
 def _time_and_position(trace, meta: dict, plant: dict, notes: list[str]):

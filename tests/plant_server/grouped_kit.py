@@ -43,12 +43,18 @@ def signals(group: str) -> dict[str, np.ndarray]:
             "control_force": u, "uplift_support": uplift, "u_force": u}
 
 
+def shadow_request(k: int) -> list[float]:
+    """What the shadow asks at step k, both pantographs' controls."""
+    return [1.0 + 0.001 * k, -2.0 + 0.002 * k]
+
+
 def controller_at(k: int) -> str:
     return "lead=pd;trail=passive" if k < SWAP_K else "lead=pd;trail=lqr"
 
 
-def write_grouped_run(out: Path, *, model: dict | None = None, speed_kmh: float = 180.0) -> Path:
-    """The results folder of a two-pantograph run in `out` (trace.csv, run.json, events.jsonl)."""
+def write_grouped_run(out: Path, *, model: dict | None = None, speed_kmh: float = 180.0, shadow: bool = False) -> Path:
+    """The results folder of a two-pantograph run in `out` (trace.csv, run.json, events.jsonl;
+    with `shadow`, shadow.csv of a shadow asking both pantographs for shadow_request(k))."""
     measurements = [(f"{g}.{n}", u) for g in GROUPS for n, u in NAMES]
     controls = [(f"{g}.force", "N", -500.0, 500.0) for g in GROUPS]
     cols = {g: signals(g) for g in GROUPS}
@@ -63,6 +69,8 @@ def write_grouped_run(out: Path, *, model: dict | None = None, speed_kmh: float 
             rec.active_controller(current)
         y = [cols[g][n][k] for g in GROUPS for n, _ in NAMES]
         rec.step(k, y, [cols[g]["u_force"][k] for g in GROUPS])
+        if shadow:
+            rec.shadow(k, "shadow-lqr", shadow_request(k))
     rec.close()
     assert rec.write_error is None, rec.write_error
     (Path(out) / "summary.json").write_text(json.dumps({"complete": True, "steps": N}))

@@ -16,7 +16,8 @@ from plant_server.config.scenario import Expectation
 from plant_server.results.recorder import Recorder
 from plant_server.results.report import build_report
 from plant_server.results.trace import read_trace
-from tests.plant_server.grouped_kit import DT, GROUPS, N, NAMES, SPAN, SWAP_K, signals, window, write_grouped_run
+from tests.plant_server.grouped_kit import (DT, GROUPS, N, NAMES, SPAN, SWAP_K, shadow_request, signals, window,
+                                            write_grouped_run)
 
 pytestmark = pytest.mark.processes  # the trace writer is a process of its own
 
@@ -144,6 +145,20 @@ def test_the_en50318_quantities_of_each_pantograph_say_it_is_not_the_reference_c
         assert q["uplift_at_support_mm"]["value"] == block["catenary"]["uplift_at_support_mm"]
         assert block["en50318"]["reference_case"] is False
         assert "2 pantographs on the wire (the reference case has one)" in block["en50318"]["differs"]
+
+
+def test_a_shadow_of_a_grouped_run_is_its_request_for_both_pantographs_over_the_run(tmp_path):
+    """Each pantograph has its own window: a shadow's statistics are over every row, said so."""
+    out = write_grouped_run(tmp_path / "run", shadow=True)
+    summary = build_report(out, plots=False)
+    block, = summary["shadows"]
+    asked = np.array([shadow_request(k) for k in range(N)])
+    assert block["name"] == "shadow-lqr" and block["answered"] == block["window_steps"] == N
+    for j, g in enumerate(GROUPS):
+        req = block["requested_control"][f"{g}.force"]
+        assert req["shadow"]["mean"] == pytest.approx(asked[:, j].mean(), rel=1e-12)
+        assert req["active"]["mean"] == pytest.approx(signals(g)["u_force"].mean(), abs=1e-12)
+    assert "shadows: over every row of the run (each pantograph has its own evaluation window)" in summary["notes"]
 
 
 def test_the_view_shows_one_pantograph_under_single_names():
