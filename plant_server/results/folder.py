@@ -38,6 +38,10 @@ class RunResults:
     def __repr__(self) -> str:
         cf = self.summary.get("contact_force") or {}
         stats = f", contact force std {cf['std']:.2f} N" if isinstance(cf.get("std"), float) else ""
+        each = {g: (b.get("contact_force") or {}).get("std") for g, b in (self.summary.get("pantographs") or {}).items()}
+        if each:  # several pantographs: each one's
+            stats = ", contact force std " + ", ".join(f"{g} {v:.2f} N" if isinstance(v, float) else f"{g} -"
+                                                       for g, v in each.items())
         state = "complete" if self.ok else f"failed: {self.error}" if self.error else "incomplete"
         return f"<results {self.path} ({self.trace.n_rows} steps, {state}{stats})>"
 
@@ -50,7 +54,8 @@ def read_folder(path) -> RunResults:
     trace = read_trace(rdir / TRACE_FILE)
     meta = _json(rdir / RUN_FILE) or {}
     summary = _json(rdir / SUMMARY_FILE) or {}
-    if "contact_force" not in summary:  # the run died before its report: compute it, write nothing
+    from plant_server.analysis.pantographs import has_statistics  # numpy only: no scipy for a read
+    if not has_statistics(summary):  # the run died before its report: compute it, write nothing
         from plant_server.analysis.summary import analyse, jsonable
         shadows = read_shadows(rdir / SHADOW_FILE)
         summary = jsonable({"complete": False, **summary, **analyse(trace, meta, None, shadows=shadows)})

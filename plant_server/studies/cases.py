@@ -24,7 +24,7 @@ __all__ = ["Case", "Study", "load_study", "slug", "STUDY_KEYS", "CASE_KEYS", "FA
 STUDY_KEYS = ("name", "title", "description", "base", "baseline", "jobs", "set", "params", "case")
 MAX_CASES = 10_000  # cases per study: at ~1 s of CPU per short case, hours on a workstation
 
-CASE_KEYS = ("controller", "model", "speed", "actuator", "catenary", "params", "set", "name", "sweep")
+CASE_KEYS = ("controller", "controllers", "model", "speed", "actuator", "catenary", "params", "set", "name", "sweep")
 FACTORS = ("controller", "model", "speed", "actuator", "catenary")
 
 
@@ -44,6 +44,7 @@ class Case:
     hash: str | None = None  # the validated scenario's hash (--reuse compares it)
     variant: str = ""  # the study case's `name` (a prefix telling apart runs of one controller)
     sweep: dict | None = None  # {param: value} of a sweep point ([[study.case]] sweep = {...})
+    layout: str = ""  # several pantographs ([[plant.pantographs]]): "lead@0 trail@200"; "" for one
 
 
 @dataclass
@@ -86,15 +87,47 @@ def _finish_case(case: Case, sets: list[str]) -> Case:
         case.invalid = "; ".join(e.problems) if hasattr(e, "problems") else str(e)
         p = case.raw.get("plant") or {}
         case.controller = str((case.raw.get("controller") or {}).get("name", case.controller))
+        case.controller = controllers_label(case.raw) or case.controller
         case.model, case.actuator = str(p.get("model", case.model)), str(p.get("actuator", case.actuator))
         case.catenary = str(p.get("catenary", "analytic"))
         case.speed = p.get("speed", case.speed)
+        case.layout = pantograph_layout(case.raw)
         return case
     case.raw = sc.raw
     case.hash = sc.hash
     case.controller, case.model, case.actuator = sc.controller.name, sc.plant.model, sc.plant.actuator
     case.catenary, case.speed = sc.plant.catenary, sc.plant.speed
+    case.layout = pantograph_layout(case.raw)
+    if (grouped := controllers_label(case.raw)) is not None:
+        case.controller = grouped
     return case
+
+
+def pantograph_layout(raw: dict) -> str:
+    """"lead@0 trail@200": the pantographs of a scenario with [[plant.pantographs]] (their names
+    and positions, m behind the first), "" for a single pantograph. Runs compare only with a
+    reference run of the same layout."""
+    entries = (raw.get("plant") or {}).get("pantographs")
+    if not isinstance(entries, list) or len(entries) < 2:
+        return ""
+    return " ".join(f"{e.get('name', i)}@{float(e.get('position', 0.0)):g}" if isinstance(e, dict) else str(e)
+                    for i, e in enumerate(entries))
+
+
+def controllers_label(raw: dict) -> str | None:
+    """A scenario with one controller per pantograph ([controllers.GROUP]): its controllers as the
+    trace's controller column names them, `lead=lqr-actuator;trail=passive` (the pantographs'
+    order), or the one name when every pantograph has the same; None without [controllers]."""
+    tables = raw.get("controllers")
+    if not isinstance(tables, dict) or not tables:
+        return None
+    entries = (raw.get("plant") or {}).get("pantographs")
+    order = [e.get("name") for e in entries if isinstance(e, dict)] if isinstance(entries, list) else []
+    groups = [g for g in order if g in tables] + [g for g in tables if g not in order]
+    names = {g: str((tables[g] or {}).get("name", "?")) if isinstance(tables[g], dict) else "?" for g in groups}
+    if len(set(names.values())) == 1:
+        return next(iter(names.values()))
+    return ";".join(f"{g}={n}" for g, n in names.items())
 
 
 def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tuple[str, dict, dict]]]:
@@ -136,6 +169,12 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
             continue
         for k in sorted(set(c) - set(CASE_KEYS)):
             problems.append(f"{where}.{k}: unknown key; allowed: {', '.join(CASE_KEYS)}")
+        per_pantograph: dict[str, dict] = {}
+        if "controllers" in c:  # several pantographs: a controller per pantograph, each combination a case
+            per_pantograph = _controller_combinations(c, where, problems)
+            if not per_pantograph:
+                continue
+            c = {**c, "controller": list(per_pantograph)}
         if "controller" not in c:
             problems.append(f"{where}.controller: missing (a controller name or a list of them)")
             continue
@@ -164,11 +203,18 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
             ctl = labels["controller"]
             ctl_params = {**(params_by_ctl.get(ctl, {}) if isinstance(params_by_ctl, dict) else {}),
                           **(c.get("params", {}) if isinstance(c.get("params"), dict) else {}), **(point or {})}
-            sc.setdefault("controller", {})
-            if not isinstance(sc["controller"], dict):
-                sc["controller"] = {}
-            sc["controller"]["name"] = resolve(ctl, path.parent)
-            sc["controller"]["params"] = ctl_params
+            if ctl in per_pantograph:  # [controllers.G] tables, no [controller]
+                sc.pop("controller", None)
+                sc["controllers"] = {g: {"name": resolve(name, path.parent),
+                                         "params": dict(params_by_ctl.get(name, {}) if isinstance(params_by_ctl, dict)
+                                                        else {})}
+                                     for g, name in per_pantograph[ctl].items()}
+            else:
+                sc.setdefault("controller", {})
+                if not isinstance(sc["controller"], dict):
+                    sc["controller"] = {}
+                sc["controller"]["name"] = resolve(ctl, path.parent)
+                sc["controller"]["params"] = ctl_params
             plant = sc.setdefault("plant", {})
             for k in ("model", "actuator", "catenary"):
                 if k in labels:
@@ -187,6 +233,27 @@ def _expand(path: Path, raw: dict, problems: list[str]) -> tuple[dict, list[tupl
                 prefix = "-".join([str(prefix or "sweep")] + [f"{k}{v:g}" for k, v in point.items()])
             out.append((prefix, sc, labels))
     return st, out
+
+
+def _controller_combinations(c: dict, where: str, problems: list[str]) -> dict[str, dict[str, str]]:
+    """A case's `controllers = [{lead = "lqr-actuator", trail = "passive"}, ...]` (one table or a
+    list of them: each a case) as {label: {pantograph: controller}}, the label as the trace's
+    controller column names it (`lead=lqr-actuator;trail=passive`; one name when all are the same)."""
+    for k in ("controller", "params", "sweep"):
+        if k in c:
+            problems.append(f"{where}.{k}: not with `controllers` (a controller per pantograph); give a "
+                            "controller's parameters in [study.params.NAME]")
+            return {}
+    tables = c["controllers"] if isinstance(c["controllers"], list) else [c["controllers"]]
+    out: dict[str, dict[str, str]] = {}
+    for j, t in enumerate(tables):
+        if not (isinstance(t, dict) and t and all(isinstance(g, str) and isinstance(n, str) for g, n in t.items())):
+            problems.append(f"{where}.controllers[{j}]: expected a table pantograph = controller name, e.g. "
+                            f"{{ lead = \"lqr-actuator\", trail = \"passive\" }}, got {t!r}")
+            return {}
+        label = controllers_label({"controllers": {g: {"name": n} for g, n in t.items()}})
+        out[label] = dict(t)
+    return out
 
 
 def _sweep_points(sweep, where: str, problems: list[str]) -> list[dict | None]:
@@ -274,11 +341,11 @@ def load_study(paths, sets=(), only: str | None = None) -> Study:
 
 
 def _reference_key(c) -> tuple:
-    return (c.model, c.speed, c.catenary)
+    return (c.model, c.speed, c.catenary, c.layout)
 
 
 def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> list[Case]:
-    """A reference run for every (model, speed, catenary) that has none: a copy of the first
+    """A reference run for every (model, speed, catenary, layout) that has none: a copy of the first
     case of the group with the baseline controller and no controller parameters."""
     have = {_reference_key(c) for c in cases if c.controller == baseline and not c.invalid}
     added, done = [], set()
@@ -288,7 +355,8 @@ def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> li
             continue
         done.add(key)
         raw = copy.deepcopy(c.raw)
-        raw["controller"] = {"name": baseline, "params": {}}
+        raw["controller"] = {"name": baseline, "params": {}}  # several pantographs: it answers them all
+        raw.pop("controllers", None)
         raw.pop("swap", None)
         raw.pop("standby", None)
         if c.expanded:
