@@ -108,7 +108,7 @@ def control_series(trace) -> list[tuple[str, np.ndarray, dict]]:
 
 
 def plot_contact_force(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
-    x, t, f = _col(trace, "x"), _col(trace, "t"), _col(trace, "contact_force")
+    t, f = _col(trace, "t"), _col(trace, "contact_force")
     if f is None or t is None:
         return None
     controls = control_series(trace)
