@@ -30,25 +30,22 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-import numpy as np
-
 from plant_server.plants.base import (CONTROL_LIMIT, choose_preload, check_run_args, control_force,
                                       measurement_names)
 from plant_server.models.catenary import stagger
 from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.build import build_chain
-from plant_server.models.fe.model import NEWMARK_BETA, NEWMARK_GAMMA, FEModel, fe_model
+from plant_server.models.fe.model import FEModel, fe_model
 from plant_server.models.fe.params import EN50318, fe_catenary_params
 from plant_server.models.fe.step import CoupledStepper
-from plant_server.models.pantograph.linearize import linear_model
 from plant_server.models.pantograph.params import PantographParams, load_params
 from plant_server.models.speed import make_speed
 from plant_server.models.bandwidth import BANDWIDTH_PARAMS, make_bandwidth
-from plant_server.plants.lumped import actuator_description, with_bandwidth
+from plant_server.plants.groups import check_group_name
+from plant_server.plants.fe_pantograph import (INTEGRATOR, describe_catenary, describe_pantograph, observe_pantograph,
+                                               on_catenary, pantograph_forces)
 
-INTEGRATOR = "newmark-average-acceleration"
 FE_ACTUATORS = ("none", "frame", "head")  # the air-spring's own dynamics are not integrated here
-END_TOLERANCE = 1.0  # m the contact point may run past the model's last anchor (a last step)
 
 __all__ = ["FEPlant", "make_fe_plant", "sized_spans", "INTEGRATOR"]
 
@@ -71,7 +68,6 @@ class FEPlant:
         self._lo, self._hi = -lim, lim
         self.stepper = CoupledStepper(model, chain, self.h, model.p["slack_droppers"])
         self._zigzag, self._span = float(model.p["zigzag"]), model.mesh.span
-        self._bu = self.stepper.bu
         self.k = 0
         self.reset()
 
@@ -80,19 +76,10 @@ class FEPlant:
         return self.t0 + self.k * self.dt
 
     def forces(self, t: float, force: float) -> np.ndarray:
-        st = self.stepper
-        f = st.e_head * self.chain.f_static + self._bu * force
-        if not self.speed.constant:
-            f = f + st.e_aero * (self.chain.aero(self.speed.velocity(t)) - self.chain.aero_ref)
-        return f
+        return pantograph_forces(self.stepper, self.chain, self.speed, t, force)
 
     def _position(self, t: float) -> float:
-        x = self.speed.position(t)
-        if not (-1e-9 <= x <= self.model.length + END_TOLERANCE):
-            raise ValueError(f"the contact point left the FE catenary at x = {x:.2f} m (the model covers "
-                             f"0..{self.model.length:g} m): give more spans (catenary_params.spans) "
-                             "or a shorter run")
-        return x
+        return on_catenary(self.model, self.speed.position(t))
 
     def reset(self) -> list[float]:
         self.k = 0
@@ -116,21 +103,7 @@ class FEPlant:
         return self._observe(self.t0 + self.k * self.dt, x, force)
 
     def _observe(self, t: float, x: float, force: float) -> list[float]:
-        st, chain, model = self.stepper, self.chain, self.model
-        gi, gv, h0 = model.contact_vector(x)
-        f_c = float(st.F)
-        out = [x, self.speed.velocity(t), f_c, 1.0 if f_c > 0.0 else 0.0, model.k_at(x),
-               h0 + float(gv @ st.u[gi]), stagger(x, self._span, self._zigzag)[0]]
-        q, qd, qdd = st.q, st.qd, st.qdd
-        for i in range(chain.n_bodies):
-            out += (float(q[i]), float(qd[i]), float(qdd[i]))
-        if chain.i_roll >= 0:
-            out += (float(q[chain.i_roll]), float(qd[chain.i_roll]))
-        aero = chain.aero_ref if self.speed.constant else chain.aero(self.speed.velocity(t))
-        j = model.nearest_support(x)
-        out += (float(st.f_stop), float(aero), force if chain.act_body >= 0 else 0.0,
-                float(st.u[j]) if j >= 0 else 0.0)
-        return out
+        return observe_pantograph(self.stepper, self.stepper.u, self.chain, self.model, self.speed, t, x, force)
 
     def support_uplifts(self) -> np.ndarray:
         """Uplift of the contact wire at every support now (0 at the anchored ends), m."""
@@ -138,46 +111,10 @@ class FEPlant:
         return np.where(j >= 0, self.stepper.u[np.maximum(j, 0)], 0.0)
 
     def describe(self) -> dict:
-        chain, model, p = self.chain, self.model, self.model.p
-        mesh = model.mesh
-        nd = len(p["dropper_positions"])
-        central = slice((mesh.spans // 2) * nd, (mesh.spans // 2 + 1) * nd)
-        catenary = {
-            "name": self.catenary_name, "kind": "fe", "span": float(mesh.span), "spans": int(mesh.spans),
-            "k_mean": model.k_mean, "k_min": float(model.k_tab.min()), "k_max": float(model.k_tab.max()),
-            "zigzag": float(p["zigzag"]), "droppers": [float(d) for d in p["dropper_positions"]],
-            "dropper_lengths": [float(v) for v in model.design.dropper_length[central]],  # central span
-            "dropper_tensions": [float(v) for v in model.N0[central]],
-            "presag_m": float(p["presag_m"]), **model.table(),
-            "parameter_set_rules": self.catenary_rules,
-            "parameters": {k: _plain(v) for k, v in p.items() if k != "dropper_positions"},
-            "fe": {"elements": "Hermite tensioned Euler-Bernoulli beams (CW, MW), string (stitch), bars "
-                               "(droppers" + (", slack in compression)" if p["slack_droppers"] else ")"),
-                   "nodes": int(mesh.n_nodes), "dofs": int(model.n), "element_size": float(p["element_size"]),
-                   "damping": {"kind": "rayleigh", "alpha": model.alpha, "beta": model.beta,
-                               "source": p["damping_source"]},
-                   "integrator": INTEGRATOR, "newmark_beta": NEWMARK_BETA, "newmark_gamma": NEWMARK_GAMMA,
-                   "step": self.h, "contact": "penalty, unilateral, implicit (monolithic small system)"},
-        }
-        return {
-            "model": self.params.name, "parameters": self.params.as_dict(), "catenary": catenary,
-            "speed": self.speed.describe(), "direction": self.direction, "preload": float(chain.preload),
-            "static_contact_force": float(chain.f_static), "actuator": actuator_description(chain, self._bw),
-            "dt": float(self.dt), "t0": float(self.t0), "x0": float(self.x0), "substeps": int(self.substeps),
-            "integrator": INTEGRATOR,
-            "measurements": [list(m) for m in self.measurements],
-            "controls": [list(c) for c in self.controls],
-            "linear_model": linear_model(chain),
-            "linear": linear_model(chain),
-            "linear_with_actuator": with_bandwidth(linear_model(chain), self._bw),
-        }
-
-
-def _plain(v):
-    """A parameter value for describe(): plain float (inf as the string 'inf': JSON has none)."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        return v
-    return float(v) if math.isfinite(v) else str(v)
+        return {"model": self.params.name, "parameters": self.params.as_dict(),
+                "catenary": describe_catenary(self.model, self.catenary_name, self.catenary_rules, self.h),
+                **describe_pantograph(self, self.params, self.chain, self._bw, self.direction, self.x0,
+                                      self.measurements, self.controls)}
 
 
 def sized_spans(speed, t0: float, duration: float, span: float, default: int) -> int:
@@ -199,23 +136,29 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
                   direction: str = "closed", preload: float | None = None, speed_kmh: float | None = None,
                   speed_profile=None, actuator: str = "frame", overrides: dict | None = None,
                   dt: float = 1e-3, substeps: int = 1, t0: float = 0.0, x0: float = 0.0,
-                  actuator_params: dict | None = None, duration: float | None = None) -> FEPlant:
+                  actuator_params: dict | None = None, duration: float | None = None,
+                  pantographs: Sequence[dict] | None = None):
     """make_plant's keywords for an 'fe:<name>' catenary; ValueError says what is not allowed.
 
     duration (s, the run's): without `spans` in catenary_params, the model gets as many spans
-    as the run's distance needs (sized_spans), never fewer than the catenary's default."""
+    as the run's distance needs (sized_spans), never fewer than the catenary's default.
+
+    pantographs: several pantographs on this catenary (a GroupedFEPlant, plants/fe_group.py),
+    one dict each, leading first: `name` (its group), `position` (m behind the leading one,
+    first 0, increasing) and any of model, preload, actuator, direction, overrides,
+    actuator_params (default: the keywords'). None: one pantograph, an FEPlant."""
     if not isinstance(catenary, str) or not catenary.startswith("fe:"):
         raise ValueError(f"the FE plant needs catenary 'fe:<name>', got {catenary!r}")
-    if actuator not in FE_ACTUATORS:
-        raise ValueError(f"actuator {actuator!r} is not supported by the FE plant; allowed: "
-                         f"{', '.join(FE_ACTUATORS)}")
-    if actuator_params and actuator == "none":
-        raise ValueError("actuator_params: actuator 'none' has none (frame | head take "
-                         f"{', '.join(BANDWIDTH_PARAMS)})")
-    bandwidth = make_bandwidth(actuator_params, dt) if actuator != "none" else None
-    overrides = check_run_args(direction=direction, dt=dt, substeps=substeps, t0=t0, x0=x0,
-                               overrides=overrides, preload=preload)
-    params = choose_preload(load_params(model, overrides), preload, catenary)
+    own = dict(model=model, preload=preload, actuator=actuator, direction=direction, overrides=overrides,
+               actuator_params=actuator_params)
+    specs = [{"name": None, "position": 0.0, **own}] if pantographs is None else check_pantographs(pantographs, own)
+    built = [_build_pantograph(s, catenary=catenary, dt=dt, substeps=substeps, t0=t0, x0=x0) for s in specs]
+    params = built[0][0]
+    for spec, (other, *_) in zip(specs[1:], built[1:]):
+        if dict(other.catenary_rules) != dict(params.catenary_rules):
+            raise ValueError(f"pantograph {spec['name']!r}: its set {other.name!r} has other catenary rules than the "
+                             f"leading pantograph's {params.name!r}; the pantographs share one catenary: use sets "
+                             "with the same [catenary] table (or none)")
     catenary_params, rules = apply_catenary_rules(catenary, dict(params.catenary_rules), catenary_params)
     p = fe_catenary_params(catenary, catenary_params)
     speed = make_speed(speed_kmh, speed_profile, float(t0), float(x0))
@@ -223,17 +166,82 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
         spans = sized_spans(speed, float(t0), float(duration), p["span"], p["spans"])
         if spans != p["spans"]:
             p = fe_catenary_params(catenary, {**(catenary_params or {}), "spans": spans})
-    if params.modal:
-        raise ValueError(f"pantograph {params.name!r} carries a modal catenary mass (a lumped catenary "
-                         "model); on an FE catenary use the pantograph without it, e.g. thesis-2mass")
     fem = fe_model(p)
     if not 0.0 <= x0 < fem.length:
         raise ValueError(f"x0 = {x0} m must lie on the FE catenary, 0..{fem.length:g} m")
-    chain = build_chain(params, actuator=actuator, k_mean=fem.k_mean, direction=direction,
-                        v_ref=speed.velocity(float(t0)))
-    return FEPlant(params=params, chain=chain, model=fem, speed=speed, catenary_name=catenary,
-                   direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0),
-                   bandwidth=bandwidth, catenary_rules=rules)
+    last = specs[-1]
+    if x0 - last["position"] < 0.0:
+        raise ValueError(f"pantograph {last['name']!r}, {last['position']:g} m behind the leading one, would start at "
+                         f"x = {x0 - last['position']:g} m, before the FE catenary's start: give x0 (run.x0) >= "
+                         f"{last['position']:g} m, the leading pantograph's start")
+    chains = [build_chain(par, actuator=s["actuator"], k_mean=fem.k_mean, direction=s["direction"],
+                          v_ref=speed.velocity(float(t0))) for s, (par, _) in zip(specs, built)]
+    if pantographs is None:
+        return FEPlant(params=params, chain=chains[0], model=fem, speed=speed, catenary_name=catenary,
+                       direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0),
+                       bandwidth=built[0][1], catenary_rules=rules)
+    from plant_server.plants.fe_group import FEPantograph, GroupedFEPlant
+    heads = [FEPantograph(s["name"], float(s["position"]), par, ch, bw, s["direction"])
+             for s, (par, bw), ch in zip(specs, built, chains)]
+    return GroupedFEPlant(pantographs=heads, model=fem, speed=speed, catenary_name=catenary, dt=float(dt),
+                          substeps=substeps, t0=float(t0), x0=float(x0), catenary_rules=rules)
+
+
+def _build_pantograph(spec: dict, *, catenary: str, dt, substeps, t0, x0) -> tuple:
+    """(parameter set with its preload, bandwidth or None) of one pantograph; ValueError names it."""
+    who = f"pantograph {spec['name']!r}: " if spec["name"] is not None else ""
+    actuator, actuator_params = spec["actuator"], spec["actuator_params"]
+    try:
+        if actuator not in FE_ACTUATORS:
+            raise ValueError(f"actuator {actuator!r} is not supported by the FE plant; allowed: "
+                             f"{', '.join(FE_ACTUATORS)}")
+        if actuator_params and actuator == "none":
+            raise ValueError("actuator_params: actuator 'none' has none (frame | head take "
+                             f"{', '.join(BANDWIDTH_PARAMS)})")
+        bandwidth = make_bandwidth(actuator_params, dt) if actuator != "none" else None
+        overrides = check_run_args(direction=spec["direction"], dt=dt, substeps=substeps, t0=t0, x0=x0,
+                                   overrides=spec["overrides"], preload=spec["preload"])
+        params = choose_preload(load_params(spec["model"], overrides), spec["preload"], catenary)
+        if params.modal:
+            raise ValueError(f"pantograph {params.name!r} carries a modal catenary mass (a lumped catenary "
+                             "model); on an FE catenary use the pantograph without it, e.g. thesis-2mass")
+    except ValueError as e:
+        raise ValueError(f"{who}{e}") from None
+    return params, bandwidth
+
+
+PANTOGRAPH_KEYS = ("name", "position", "model", "preload", "actuator", "direction", "overrides", "actuator_params")
+
+
+def check_pantographs(pantographs: Sequence[dict], defaults: dict) -> list[dict]:
+    """The pantographs of a grouped plant, each completed from `defaults`; ValueError: unknown
+    keys, bad or repeated names, positions not 0 first and increasing."""
+    if not pantographs:
+        raise ValueError("pantographs: give at least one (name, position)")
+    out, names = [], set()
+    for i, pg in enumerate(pantographs):
+        if not isinstance(pg, dict):
+            raise ValueError(f"pantographs[{i}]: expected a table of {', '.join(PANTOGRAPH_KEYS)}, got {pg!r}")
+        if unknown := sorted(set(pg) - set(PANTOGRAPH_KEYS)):
+            raise ValueError(f"pantographs[{i}]: unknown key(s) {', '.join(unknown)}; allowed: "
+                             f"{', '.join(PANTOGRAPH_KEYS)}")
+        name = pg.get("name")
+        if (why := check_group_name(name)) is not None:
+            raise ValueError(f"pantographs[{i}].name: {why}")
+        if name in names:
+            raise ValueError(f"pantographs[{i}].name: {name!r} names two pantographs; each needs its own")
+        names.add(name)
+        pos = pg.get("position", 0.0)
+        if isinstance(pos, bool) or not isinstance(pos, (int, float)) or not math.isfinite(pos):
+            raise ValueError(f"pantographs[{i}].position: expected a finite number of metres, got {pos!r}")
+        if i == 0 and pos != 0.0:
+            raise ValueError(f"pantographs[0].position: the first (leading) pantograph is at 0 m, got {pos:g}; "
+                             "positions are metres behind it")
+        if i and pos <= out[-1]["position"]:
+            raise ValueError(f"pantographs[{i}].position: {pos:g} m must be more than {out[-1]['name']!r}'s "
+                             f"{out[-1]['position']:g} m (leading first, each further behind)")
+        out.append({**defaults, **{k: v for k, v in pg.items() if v is not None}, "position": float(pos)})
+    return out
 
 
 # The lumped catenary's dashpot (damping [N s/m], or damping_factor times the wire's impedance

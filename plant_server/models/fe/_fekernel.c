@@ -24,6 +24,52 @@
  * factor 1e-30 below its peak within a few metres: the truncated tail is far below rounding. */
 #define G_TAIL 1e-30
 
+/* G = S^-1 g on the rows where it is not negligible: g is 0 above its first dof, so is the
+ * forward pass; both passes stop where |G| has fallen G_TAIL below its peak for bw rows. win:
+ * the rows where y was not 0 last call (zeroed first), then this call's. predict's second
+ * right-hand side, and response's for every other contact point (several pantographs). */
+static void contact_response(const double *wb, const double *rd, Py_ssize_t n, int bw, const long long *gi,
+                             const double *gv, Py_ssize_t ng, double *y, long long *win) {
+    const Py_ssize_t width = bw + 1;
+    for (long long j = win[0]; j < win[1]; j++) y[j] = 0.0;
+    Py_ssize_t g0 = n, g1 = 0;
+    for (Py_ssize_t i = 0; i < ng; i++) {
+        y[gi[i]] += gv[i];
+        if (gi[i] < g0) g0 = gi[i];
+        if (gi[i] > g1) g1 = gi[i];
+    }
+    double peak = 0.0;
+    Py_ssize_t end = n, quiet = 0;
+    for (Py_ssize_t i = g0; i < n; i++) {
+        const double *wr = wb + i * width;
+        int lo = (i - g0) < bw ? (int)(i - g0) : bw;
+        double sy = y[i];
+        for (int k = lo; k >= 1; k--) sy -= wr[bw - k] * y[i - k];
+        y[i] = sy;
+        double m = sy < 0 ? -sy : sy;
+        if (m > peak) peak = m;
+        quiet = (i > g1 && m <= G_TAIL * peak) ? quiet + 1 : 0;
+        if (quiet > bw) { end = i + 1; break; }
+    }
+    Py_ssize_t start = 0;
+    int cut = 0;
+    peak = 0.0;
+    quiet = 0;
+    for (Py_ssize_t i = end - 1; i >= 0; i--) {
+        int hi = (end - 1 - i) < bw ? (int)(end - 1 - i) : bw;
+        double sy = i >= g0 ? y[i] * rd[i] : 0.0;
+        for (int k = hi; k >= 1; k--) sy -= wb[(i + k) * width + (bw - k)] * y[i + k];
+        y[i] = sy;
+        double m = sy < 0 ? -sy : sy;
+        if (m > peak) peak = m;
+        quiet = (i < g0 && m <= G_TAIL * peak) ? quiet + 1 : 0;
+        if (quiet > bw) { start = i; cut = 1; break; }
+    }
+    for (Py_ssize_t j = start; cut && j < start + bw + 1 && j < g0; j++) y[j] = 0.0; /* the quiet rows */
+    win[0] = start;
+    win[1] = end;
+}
+
 /* predict(m_band, w_band, rdiag, wk_scale, cm0, cm1, cm2, ck0, ck1, ck2, u, v, a, gi, gv, u0, G, wm, wk, win)
  * With K = (S - sM M) / sK (S = sK K + sM M), b = M wm + K wk gives S^-1 b = S^-1 M (wm - sM/sK wk)
  * + wk / sK: one band product with M, no product with K. wk_scale = (1 / sK, sM / sK).
@@ -94,45 +140,45 @@ static PyObject *predict(PyObject *self, PyObject *args) {
         x[i] = sx;
     }
     for (Py_ssize_t j = 0; j < n; j++) x[j] += inv_sk * wk[j];
-    /* G = S^-1 g on the rows where it is not negligible: g is 0 above its first dof, so is the
-     * forward pass; both passes stop where |G| has fallen G_TAIL below its peak for bw rows. */
-    for (long long j = win[0]; j < win[1]; j++) y[j] = 0.0;
-    Py_ssize_t g0 = n, g1 = 0;
-    for (Py_ssize_t i = 0; i < ng; i++) {
-        y[gi[i]] += gv[i];
-        if (gi[i] < g0) g0 = gi[i];
-        if (gi[i] > g1) g1 = gi[i];
+    contact_response(wb, rd, n, bw, gi, gv, ng, y, win);
+    Py_END_ALLOW_THREADS
+    release(b, NB);
+    Py_RETURN_NONE;
+}
+
+/* response(w_band, rdiag, gi, gv, G, win): G = S^-1 g for one more contact point (gi, gv), with
+ * the factor predict uses; win (int64, 2) is this G's own window (kept by the caller). */
+static PyObject *response(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
+    enum { WB, RD, GI, GV, G, WIN, NB };
+    static const char *names[NB] = {"w_band", "rdiag", "gi", "gv", "G", "win"};
+    static const char fmts[NB] = {'d', 'd', 'q', 'd', 'd', 'q'};
+    Buf b[NB];
+    for (int i = 0; i < NB; i++) b[i].held = 0;
+    for (int i = 0; i < NB; i++) {
+        if (get_buf(o[i], &b[i], (char[]){fmts[i], 0}, i >= G, names[i]) != 0) {
+            release(b, NB);
+            return NULL;
+        }
     }
-    double peak = 0.0;
-    Py_ssize_t end = n, quiet = 0;
-    for (Py_ssize_t i = g0; i < n; i++) {
-        const double *wr = wb + i * width;
-        int lo = (i - g0) < bw ? (int)(i - g0) : bw;
-        double sy = y[i];
-        for (int k = lo; k >= 1; k--) sy -= wr[bw - k] * y[i - k];
-        y[i] = sy;
-        double m = sy < 0 ? -sy : sy;
-        if (m > peak) peak = m;
-        quiet = (i > g1 && m <= G_TAIL * peak) ? quiet + 1 : 0;
-        if (quiet > bw) { end = i + 1; break; }
+    Py_ssize_t n = LEN(b[RD]), ng = LEN(b[GI]);
+    Py_ssize_t width = n ? LEN(b[WB]) / n : 0;
+    int ok = n > 0 && width >= 1 && width * n == LEN(b[WB]) && LEN(b[G]) == n && LEN(b[GV]) == ng && ng >= 1 &&
+             ng <= 8 && LEN(b[WIN]) == 2;
+    const long long *gi = I(b[GI]);
+    long long *win = I(b[WIN]);
+    for (Py_ssize_t i = 0; ok && i < ng; i++) ok = gi[i] >= 0 && gi[i] < n;
+    ok = ok && win[0] >= 0 && win[0] <= win[1] && win[1] <= n;
+    if (!ok) {
+        release(b, NB);
+        PyErr_SetString(PyExc_ValueError, "response: array sizes or contact dofs do not agree");
+        return NULL;
     }
-    Py_ssize_t start = 0;
-    int cut = 0;
-    peak = 0.0;
-    quiet = 0;
-    for (Py_ssize_t i = end - 1; i >= 0; i--) {
-        int hi = (end - 1 - i) < bw ? (int)(end - 1 - i) : bw;
-        double sy = i >= g0 ? y[i] * rd[i] : 0.0;
-        for (int k = hi; k >= 1; k--) sy -= wb[(i + k) * width + (bw - k)] * y[i + k];
-        y[i] = sy;
-        double m = sy < 0 ? -sy : sy;
-        if (m > peak) peak = m;
-        quiet = (i < g0 && m <= G_TAIL * peak) ? quiet + 1 : 0;
-        if (quiet > bw) { start = i; cut = 1; break; }
-    }
-    for (Py_ssize_t j = start; cut && j < start + bw + 1 && j < g0; j++) y[j] = 0.0; /* the quiet rows */
-    win[0] = start;
-    win[1] = end;
+    const double *wb = D(b[WB]), *rd = D(b[RD]), *gv = D(b[GV]);
+    double *y = D(b[G]);
+    Py_BEGIN_ALLOW_THREADS
+    contact_response(wb, rd, n, (int)width - 1, gi, gv, ng, y, win);
     Py_END_ALLOW_THREADS
     release(b, NB);
     Py_RETURN_NONE;
@@ -198,6 +244,7 @@ PyObject *fe_small(PyObject *self, PyObject *args); /* _fesmall.c */
 
 static PyMethodDef methods[] = {
     {"predict", predict, METH_VARARGS, "b = M wm + K wk; [u0 G] = S^-1 [b g] (models/fe/kernel.py)"},
+    {"response", response, METH_VARARGS, "G = S^-1 g for one more contact point (several pantographs)"},
     {"update", update, METH_VARARGS, "u, v, a advanced in place from u0 + F G + Z[:, s] c"},
     {"small", fe_small, METH_VARARGS, "the contact/dropper/stop system, active sets iterated (_fesmall.c)"},
     {NULL, NULL, 0, NULL},

@@ -2,6 +2,7 @@
 
     kern = StepKernel(model, side, cm, ck)      # once per stepper
     kern.predict(u, v, a, gi, gv)               # kern.u0 = S^-1 b, kern.G = S^-1 g(x)
+    kern.response(gi2, gv2, G2, window2)        # G2 = S^-1 g(x2): another pantograph's contact
     kern.update(u, v, a, F, s, c, consts)       # u, v, a advanced in place
 
 b = M wm + K wk is the Newmark right-hand side (wm = cm . (u, v, a), wk = ck . (u, v, a);
@@ -90,6 +91,18 @@ class StepKernel:
         rhs[gi, 1] = gv
         X = self.side.solve(rhs)
         self.u0[:], self.G[:] = X[:, 0], X[:, 1]
+
+    def response(self, gi, gv, G, window) -> None:
+        """G = S^-1 g of one more contact point (gi, gv): predict's second right-hand side for
+        another pantograph on the same catenary. window (int64, 2; zeros at first) is G's own:
+        the compiled substitution zeroes last call's rows and keeps to where G is not 0."""
+        if self.compiled:
+            _C.response(self._w_band, self._rdiag, np.asarray(gi, dtype=np.int64), np.asarray(gv, dtype=float), G,
+                        window)
+            return
+        rhs = np.zeros(self.model.n)
+        rhs[gi] = gv
+        G[:] = self.side.solve(rhs)
 
     def update(self, u, v, a, F: float, s, c, a0: float, a2: float, a3: float, w0: float, w1: float) -> None:
         """u, v, a (the caller's arrays) advanced in place to the step's end."""

@@ -45,7 +45,8 @@ __all__ = ["CoupledStepper", "MAX_PASSES"]
 class CoupledStepper:
     """State and step of the FE catenary + pantograph chain (coordinates of pantograph/chain.py)."""
 
-    def __init__(self, model: FEModel, chain: Chain, h: float, slack: bool, compiled: bool | None = None):
+    def __init__(self, model: FEModel, chain: Chain, h: float, slack: bool, compiled: bool | None = None,
+                 kernel: StepKernel | None = None):
         if chain.modal:
             raise ValueError("a pantograph set with a modal catenary mass (thesis-3mass) models the catenary "
                              "itself; on the FE catenary use its pantograph without it (e.g. thesis-2mass)")
@@ -56,7 +57,8 @@ class CoupledStepper:
         al, be = model.alpha, model.beta
         self._cm = (a0 + al * a1, a2 + al * a4, a3 + al * a5)  # M (..) terms of b, C = al M + be K
         self._ck = (be * a1, be * a4, be * a5)
-        self.kernel = StepKernel(model, self.side, self.h, self._cm, self._ck, compiled)
+        # several pantographs on one catenary share one kernel (models/fe/multi_step.py)
+        self.kernel = kernel or StepKernel(model, self.side, self.h, self._cm, self._ck, compiled)
         self._w = (self.h * (1.0 - NEWMARK_GAMMA), self.h * NEWMARK_GAMMA)
         Mp, Cp, Kp, bu = mck_matrices(chain, 0.0)  # k_cat = 0: no contact spring inside
         self.Mp, self.Cp, self.Kp, self.bu = Mp, Cp, Kp, bu

@@ -1,0 +1,114 @@
+"""One pantograph of an FE plant, the parts a single-pantograph plant (plants/fe.py) and a
+plant of several pantographs on one catenary (plants/fe_group.py) share: its forces, its
+measurements from the shared catenary's state, and describe()'s catenary and pantograph parts
+(so that a group's model is what a single-pantograph plant of that pantograph describes)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from plant_server.models.catenary import stagger
+from plant_server.models.fe.model import NEWMARK_BETA, NEWMARK_GAMMA, FEModel
+from plant_server.models.pantograph.chain import Chain
+from plant_server.models.pantograph.linearize import linear_model
+from plant_server.models.pantograph.params import PantographParams
+from plant_server.plants.lumped import actuator_description, with_bandwidth
+
+INTEGRATOR = "newmark-average-acceleration"
+END_TOLERANCE = 1.0  # m the contact point may run past the model's last anchor (a last step)
+
+__all__ = ["pantograph_forces", "on_catenary", "observe_pantograph", "describe_catenary", "describe_pantograph",
+           "INTEGRATOR", "END_TOLERANCE"]
+
+
+def pantograph_forces(st, chain: Chain, speed, t: float, force: float) -> np.ndarray:
+    """The constant and control forces on pantograph `chain` (stepper `st`: its vectors) at t."""
+    f = st.e_head * chain.f_static + st.bu * force
+    if not speed.constant:
+        f = f + st.e_aero * (chain.aero(speed.velocity(t)) - chain.aero_ref)
+    return f
+
+
+def on_catenary(model: FEModel, x: float) -> float:
+    """x, when a contact point there is on the FE catenary; ValueError says what to change."""
+    if not (-1e-9 <= x <= model.length + END_TOLERANCE):
+        raise ValueError(f"the contact point left the FE catenary at x = {x:.2f} m (the model covers "
+                         f"0..{model.length:g} m): give more spans (catenary_params.spans) "
+                         "or a shorter run")
+    return x
+
+
+def observe_pantograph(st, u: np.ndarray, chain: Chain, model: FEModel, speed, t: float, x: float,
+                       force: float) -> list[float]:
+    """One pantograph's measurements (measurement_names + uplift_support) at time t, its contact
+    point at x: `st` holds its state (q, qd, qdd, F, f_stop), u the catenary's displacements."""
+    zigzag, span = float(model.p["zigzag"]), model.mesh.span
+    gi, gv, h0 = model.contact_vector(x)
+    f_c = float(st.F)
+    out = [x, speed.velocity(t), f_c, 1.0 if f_c > 0.0 else 0.0, model.k_at(x),
+           h0 + float(gv @ u[gi]), stagger(x, span, zigzag)[0]]
+    q, qd, qdd = st.q, st.qd, st.qdd
+    for i in range(chain.n_bodies):
+        out += (float(q[i]), float(qd[i]), float(qdd[i]))
+    if chain.i_roll >= 0:
+        out += (float(q[chain.i_roll]), float(qd[chain.i_roll]))
+    aero = chain.aero_ref if speed.constant else chain.aero(speed.velocity(t))
+    j = model.nearest_support(x)
+    out += (float(st.f_stop), float(aero), force if chain.act_body >= 0 else 0.0,
+            float(u[j]) if j >= 0 else 0.0)
+    return out
+
+
+def describe_catenary(model: FEModel, catenary_name: str, rules: dict, h: float) -> dict:
+    """describe()'s `catenary`: the FE model, its parameters and its integration."""
+    p, mesh = model.p, model.mesh
+    nd = len(p["dropper_positions"])
+    central = slice((mesh.spans // 2) * nd, (mesh.spans // 2 + 1) * nd)
+    return {
+        "name": catenary_name, "kind": "fe", "span": float(mesh.span), "spans": int(mesh.spans),
+        "k_mean": model.k_mean, "k_min": float(model.k_tab.min()), "k_max": float(model.k_tab.max()),
+        "zigzag": float(p["zigzag"]), "droppers": [float(d) for d in p["dropper_positions"]],
+        "dropper_lengths": [float(v) for v in model.design.dropper_length[central]],  # central span
+        "dropper_tensions": [float(v) for v in model.N0[central]],
+        "presag_m": float(p["presag_m"]), **model.table(),
+        "parameter_set_rules": rules,
+        "parameters": {k: _plain(v) for k, v in p.items() if k != "dropper_positions"},
+        "fe": {"elements": "Hermite tensioned Euler-Bernoulli beams (CW, MW), string (stitch), bars "
+                           "(droppers" + (", slack in compression)" if p["slack_droppers"] else ")"),
+               "nodes": int(mesh.n_nodes), "dofs": int(model.n), "element_size": float(p["element_size"]),
+               "damping": {"kind": "rayleigh", "alpha": model.alpha, "beta": model.beta,
+                           "source": p["damping_source"]},
+               "integrator": INTEGRATOR, "newmark_beta": NEWMARK_BETA, "newmark_gamma": NEWMARK_GAMMA,
+               "step": h, "contact": "penalty, unilateral, implicit (monolithic small system)"},
+    }
+
+
+def describe_pantograph(plant, params: PantographParams, chain: Chain, bandwidth, direction: str, x0: float,
+                        measurements, controls) -> dict:
+    """describe()'s part for one pantograph (all but `catenary`), as a single-pantograph FE plant
+    of it gives it: its set, actuator, linear models, its channels; the run's speed, dt, t0, x0."""
+    speed = plant.speed.describe()
+    speed["x0"] = float(x0)
+    return {
+        "model": params.name, "parameters": params.as_dict(),
+        "speed": speed, "direction": direction, "preload": float(chain.preload),
+        "static_contact_force": float(chain.f_static), "actuator": actuator_description(chain, bandwidth),
+        "dt": float(plant.dt), "t0": float(plant.t0), "x0": float(x0), "substeps": int(plant.substeps),
+        "integrator": INTEGRATOR,
+        "measurements": [list(m) for m in measurements],
+        "controls": [list(c) for c in controls],
+        "linear_model": linear_model(chain),
+        "linear": linear_model(chain),
+        "linear_with_actuator": with_bandwidth(linear_model(chain), bandwidth),
+    }
+
+
+def _plain(v):
+    """A parameter value for describe(): plain float (inf as the string 'inf': JSON has none)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return v
+    return float(v) if math.isfinite(v) else str(v)
+
+
