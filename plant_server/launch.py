@@ -54,13 +54,23 @@ def build_plant(sc: Scenario):
                   substeps=sc.run.substeps, t0=sc.run.t0, x0=sc.run.x0)
     if p.actuator_params:
         kwargs["actuator_params"] = p.actuator_params
-    from .plants.parameters import plant_parameter_problems
-    if problems := plant_parameter_problems(p):  # a key the chosen models do not use: before building
+    from .plants.parameters import pantograph_parameter_problems, plant_parameter_problems
+    # a key the chosen models do not use: before building
+    if problems := plant_parameter_problems(p) + pantograph_parameter_problems(p):
         raise ScenarioError(sc.source, problems)
+    if len(p.pantographs) > 1 and not p.catenary.startswith("fe:"):
+        raise ScenarioError(sc.source, [
+            f"plant.pantographs: {len(p.pantographs)} pantographs on catenary {p.catenary!r}: a lumped catenary "
+            "carries one pantograph (it has no waves to carry from one to the next); use an fe: catenary "
+            "(plant.catenary = \"fe:SYT 15/15\" or \"fe:en50318\") or one [[plant.pantographs]] entry"])
+    if len(p.pantographs) == 1 and not p.catenary.startswith("fe:"):  # one pantograph: its keys, ungrouped
+        kwargs.update({k: v for k, v in p.pantographs[0].as_dict().items() if k not in ("name", "position")})
+        kwargs["actuator_params"] = kwargs["actuator_params"] or None
     try:
         if p.catenary.startswith("fe:"):
             from .plants.fe import make_fe_plant
-            return make_fe_plant(**kwargs, duration=sc.n_steps * sc.run.dt)  # sized to the run
+            groups = [pg.as_dict() for pg in p.pantographs] or None
+            return make_fe_plant(**kwargs, duration=sc.n_steps * sc.run.dt, pantographs=groups)  # sized to the run
         from .plants.lumped import make_plant
         return make_plant(**kwargs)
     except (ValueError, KeyError, FileNotFoundError) as e:

@@ -11,8 +11,15 @@ MAX_OMEGA_H = 1.0  # RK4 is stable to ~2.8; below 1 its per-step error stays sma
 
 
 def fastest_mode(plant) -> float:
-    """rad/s of the stiffest mode: the linear model's, or the head stop's when engaged."""
-    d = plant.describe()
+    """rad/s of the stiffest mode: the linear model's, or the head stop's when engaged (of
+    every pantograph of a grouped plant: each group's model)."""
+    from plant_server.plants.groups import HasGroups
+    if isinstance(plant, HasGroups):
+        return max((_fastest(g.model) for g in plant.groups), default=0.0)
+    return _fastest(plant.describe())
+
+
+def _fastest(d: dict) -> float:
     omega = 0.0
     lin = d.get("linear") or {}
     if lin.get("A"):

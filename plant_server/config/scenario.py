@@ -21,6 +21,7 @@ from plant_server.config.errors import ScenarioError
 from plant_server.config.toml_file import read_toml
 
 from plant_server.config.expect import key_problem
+from plant_server.config.pantographs import PantographCfg, pantographs_cfg
 from plant_server.config.sets import Sets, apply_sets
 from plant_server.config.schema import Checker
 
@@ -67,6 +68,7 @@ class PlantCfg:
     actuator: str
     actuator_params: dict[str, Any]
     overrides: dict[str, float]
+    pantographs: tuple[PantographCfg, ...] = ()  # [[plant.pantographs]] (config/pantographs.py); () = one
 
 
 @dataclass(frozen=True)
@@ -318,7 +320,7 @@ def _run_cfg(c: Checker) -> RunCfg:
 
 def _plant_cfg(c: Checker, run: RunCfg) -> PlantCfg:
     p = c.section("plant", ("model", "catenary", "catenary_params", "direction", "preload", "speed",
-                            "speed_profile", "actuator", "actuator_params", "overrides"))
+                            "speed_profile", "actuator", "actuator_params", "overrides", "pantographs"))
     speed = p.number("speed", None, lo=0.0, hi=600.0, unit="km/h")
     profile = p.profile("speed_profile")
     if speed is not None and profile is not None:
@@ -328,7 +330,7 @@ def _plant_cfg(c: Checker, run: RunCfg) -> PlantCfg:
     if run.distance is not None and profile is not None:
         c.problem("run.distance needs a constant plant.speed; with a speed profile give run.duration")
     _check_length(c, run.duration, run.distance, run.dt, speed)
-    return PlantCfg(
+    cfg = PlantCfg(
         model=p.string("model", "en50318-2mass"), catenary=p.string("catenary", "analytic"),
         catenary_params=p.number_table("catenary_params"),
         direction=p.choice("direction", "closed", DIRECTIONS),
@@ -336,6 +338,8 @@ def _plant_cfg(c: Checker, run: RunCfg) -> PlantCfg:
         speed=speed, speed_profile=profile,
         actuator=p.choice("actuator", "frame", ACTUATORS), actuator_params=p.table("actuator_params"),
         overrides=p.number_table("overrides"))
+    return dataclasses.replace(cfg, pantographs=pantographs_cfg(c, p.t, cfg, actuators=ACTUATORS,
+                                                                directions=DIRECTIONS))
 
 
 def _controllers(c: Checker, run: RunCfg) -> tuple[ControllerCfg, tuple, tuple]:

@@ -30,6 +30,8 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
 from plant_server.plants.base import (CONTROL_LIMIT, choose_preload, check_run_args, control_force,
                                       measurement_names)
 from plant_server.models.catenary import stagger
@@ -41,6 +43,7 @@ from plant_server.models.fe.step import CoupledStepper
 from plant_server.models.pantograph.params import PantographParams, load_params
 from plant_server.models.speed import make_speed
 from plant_server.models.bandwidth import BANDWIDTH_PARAMS, make_bandwidth
+from plant_server.config.pantographs import PANTOGRAPH_KEYS
 from plant_server.plants.groups import check_group_name
 from plant_server.plants.fe_pantograph import (INTEGRATOR, describe_catenary, describe_pantograph, observe_pantograph,
                                                on_catenary, pantograph_forces)
@@ -208,9 +211,6 @@ def _build_pantograph(spec: dict, *, catenary: str, dt, substeps, t0, x0) -> tup
     except ValueError as e:
         raise ValueError(f"{who}{e}") from None
     return params, bandwidth
-
-
-PANTOGRAPH_KEYS = ("name", "position", "model", "preload", "actuator", "direction", "overrides", "actuator_params")
 
 
 def check_pantographs(pantographs: Sequence[dict], defaults: dict) -> list[dict]:

@@ -19,7 +19,7 @@ from plant_server.models.actuator import ACTUATOR_PARAMS
 from plant_server.models.bandwidth import BANDWIDTH_PARAMS
 from plant_server.models.catenary import ANALYTIC_KEYS, FE_NAMES
 
-__all__ = ["plant_parameter_problems", "catenary_parameters"]
+__all__ = ["plant_parameter_problems", "pantograph_parameter_problems", "catenary_parameters"]
 
 LUMPED_DAMPER = ("damping", "damping_factor")  # the lumped plant's catenary damper (models/catenary.py)
 # the ideal actuators deliver their force through a declared bandwidth (models/bandwidth.py)
@@ -106,4 +106,21 @@ def plant_parameter_problems(plant) -> list[str]:
                      f"it has none; the air spring's (actuator = \"air-spring\") are: {', '.join(ACTUATOR_PARAMS)}, "
                      f"the ideal actuators' (frame, head): {', '.join(BANDWIDTH_PARAMS)}")
             problems.append(f"plant.actuator_params.{key}: not a parameter of actuator {plant.actuator!r}; {where}")
+    return problems
+
+
+def pantograph_parameter_problems(plant) -> list[str]:
+    """plant_parameter_problems for each `[[plant.pantographs]]` entry whose model keys differ from
+    [plant]'s (those are checked once, as [plant]'s), each named by its path
+    (`plant.pantographs[1].overrides.KEY`); the shared catenary's keys are [plant]'s."""
+    import dataclasses
+    problems = []
+    own = ("model", "overrides", "actuator", "actuator_params")
+    for i, pg in enumerate(plant.pantographs):
+        if all(getattr(pg, k) == getattr(plant, k) for k in own):
+            continue
+        one = dataclasses.replace(plant, catenary_params={}, **{k: getattr(pg, k) for k in own})
+        for text in plant_parameter_problems(one):
+            if text.startswith(tuple(f"plant.{k}" for k in own)):
+                problems.append(f"plant.pantographs[{i}].{text.removeprefix('plant.')}")
     return problems
