@@ -3,6 +3,7 @@
 
     python bench/fe_plant.py [--speed 300] [--substeps 1] [--repeat 1]
                              [--kernel all|both|compiled|python|direct]
+    python bench/fe_plant.py --pantographs 2 [--speed 300] [--repeat 1]
 
 Prints, per step implementation, the model build, microseconds per step (wall and CPU), the
 real-time factor (dt over the wall time of a step: 4x means a step takes a quarter of dt),
@@ -13,6 +14,10 @@ the 0.25 m mesh the plant had before #26 (the direct integration docs/fe-validat
 the fast plant with). Each runs as a separate process, in ABBA order (this machine's speed
 drifts between seconds); the quantities' largest relative difference of compiled against the
 others is printed. all = the three, both = compiled and python.
+
+--pantographs 2: scenarios/double/syt15-300-200m.toml's plant (SYT 15/15, two thesis-2mass
+pantographs 200 m apart, 785 m run, 9420 steps), passive, in process, against the plant of the
+leading pantograph alone on the same mesh, in ABBA order: microseconds per step, wall and CPU.
 """
 
 from __future__ import annotations
@@ -45,6 +50,30 @@ def one(speed: float, substeps: int, element: float | None) -> dict:
     return r
 
 
+def double(pantographs: int, speed: float) -> dict:
+    """The double scenario's plant (or its leading pantograph alone on the same mesh), stepped
+    passive over the run: wall and CPU seconds, steps."""
+    sys.path.insert(0, str(ROOT))
+    from plant_server.config.scenario import load_scenario
+    from plant_server.launch import build_plant
+
+    sc = load_scenario(ROOT / "scenarios" / "double" / "syt15-300-200m.toml", [f"plant.speed={speed}"])
+    plant = build_plant(sc)
+    if pantographs == 1:
+        from plant_server.plants.fe import make_fe_plant
+        p = sc.plant
+        plant = make_fe_plant(model=p.model, catenary=p.catenary, catenary_params={"spans": plant.model.mesh.spans},
+                              direction=p.direction, preload=p.preload, speed_kmh=p.speed, actuator=p.actuator,
+                              dt=sc.run.dt, x0=sc.run.x0)
+    zero = [0.0] * len(plant.controls)
+    plant.reset()
+    w, c = time.perf_counter(), time.process_time()
+    for _ in range(sc.n_steps):
+        plant.step(zero)
+    return {"wall_s": time.perf_counter() - w, "cpu_s": time.process_time() - c, "steps": sc.n_steps,
+            "dofs": int(plant.model.n)}
+
+
 def run_child(kernel: str, speed: float, substeps: int) -> dict:
     env = dict(os.environ)
     env.pop("PANTOCOSIM_PURE_PYTHON", None)
@@ -62,12 +91,16 @@ def main(argv=None) -> int:
     ap.add_argument("--substeps", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=1, help="runs per kernel; the medians are reported")
     ap.add_argument("--kernel", choices=("all", "both", "compiled", "python", "direct"), default="all")
+    ap.add_argument("--pantographs", type=int, choices=(1, 2), default=1,
+                    help="2: the double scenario (scenarios/double/syt15-300-200m.toml) against one pantograph")
     ap.add_argument("--one", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--element", type=float, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.one:
         print(json.dumps(one(a.speed, a.substeps, a.element)))
         return 0
+    if a.pantographs == 2:
+        return main_double(a.speed, a.repeat)
     kernels = {"all": ("compiled", "python", "direct"), "both": ("compiled", "python")}.get(a.kernel, (a.kernel,))
     order = []
     for i in range(a.repeat):
@@ -97,6 +130,21 @@ def main(argv=None) -> int:
         worst = max(abs(c[q] - p[q]) / max(abs(p[q]), 1e-12) for q in QUANTITIES)
         print(f"  largest relative difference of the EN 50318 quantities, compiled vs {other}: {worst:.2e}; "
               f"speed-up per step: {p['wall_s'] / c['wall_s']:.2f}x wall, {p['cpu_s'] / c['cpu_s']:.2f}x CPU")
+    return 0
+
+
+def main_double(speed: float, repeat: int) -> int:
+    runs = {1: [], 2: []}
+    for i in range(repeat):
+        for n in ((1, 2) if i % 2 == 0 else (2, 1)):
+            runs[n].append(double(n, speed))
+    print(f"SYT 15/15, {speed:g} km/h, pantographs 200 m apart, dt 1 ms, load {os.getloadavg()[0]:.1f} "
+          "(median of the runs)")
+    for n, rs in runs.items():
+        r = sorted(rs, key=lambda r: r["wall_s"])[len(rs) // 2]
+        print(f"  {n} pantograph{'s' if n > 1 else ' '} ({r['dofs']} dofs, {r['steps']} steps): "
+              f"{r['wall_s'] / r['steps'] * 1e6:6.0f} us/step wall (CPU {r['cpu_s'] / r['steps'] * 1e6:4.0f}), "
+              f"the run {r['wall_s']:.1f} s")
     return 0
 
 

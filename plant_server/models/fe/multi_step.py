@@ -29,6 +29,8 @@ from plant_server.models.pantograph.chain import Chain
 
 __all__ = ["MultiStepper"]
 
+_NO_SLACK, _NO_C = np.zeros(0, dtype=np.int64), np.zeros(0)
+
 
 class MultiStepper:
     """State and step of the FE catenary with the pantographs `chains` on it (leading first)."""
@@ -47,6 +49,8 @@ class MultiStepper:
         self._G = [np.zeros(n) for _ in chains[1:]]                       # G_1.. (G_0 is the kernel's)
         self._win = [np.zeros(2, dtype=np.int64) for _ in chains[1:]]
         self.passes_max, self.unconverged = 0, 0
+        self._Sp_inv = [np.linalg.inv(hd.Sp) for hd in self.heads]  # the common case's blocks, once per run
+        self._Zc = np.ascontiguousarray(self.side.Z)                   # rows gi of Z: contiguous
         self.reset_state()
 
     def reset_state(self):
@@ -57,6 +61,41 @@ class MultiStepper:
             hd.reset_state()
 
     # -- the small system ----------------------------------------------------------
+    def solve_common(self, bqs, rs, u0, Gs, contacts):
+        """The small system in its common active set -- every contact closed, every dropper taut,
+        no stop engaged -- by the Schur complement on each pantograph's block: q_i = Sp_i^-1 (bq_i
+        - r_i F_i), the forces from P contact rows. None when the answer leaves that set (then
+        solve_small iterates from it). The same equations as solve_small's in that set."""
+        heads, P = self.heads, len(self.heads)
+        A, b = np.empty((P, P)), np.empty(P)
+        Pr, Pb, gaps = [], [], []
+        for i, (hd, (gi, gv, h0)) in enumerate(zip(heads, contacts)):
+            Pi = self._Sp_inv[i]
+            Pr.append(Pi @ rs[i])
+            Pb.append(Pi @ bqs[i])
+            kc = hd.kc
+            gaps.append(hd.pen0 - h0 - float(gv @ u0[gi]))
+            for j, G in enumerate(Gs):
+                A[i, j] = kc * float(gv @ G[gi])
+            A[i, i] += 1.0 + kc * float(rs[i] @ Pr[i])
+            b[i] = kc * (gaps[i] + float(rs[i] @ Pb[i]))
+        F = np.linalg.solve(A, b)
+        qs = [Pb[i] - Pr[i] * F[i] for i in range(P)]
+        for i, (hd, (gi, gv, _)) in enumerate(zip(heads, contacts)):
+            if float(rs[i] @ qs[i]) + gaps[i] - sum(float(gv @ G[gi]) * F[j] for j, G in enumerate(Gs)) <= 0.0:
+                return None
+            if hd.chain.ks and hd.stop_sides(qs[i]) != hd.sigma:
+                return None
+        if self.slack_on:
+            model = self.model
+            n_lin = model.N0 + model.kd * (u0[model.d_up] - u0[model.d_cw])
+            for (gi, gv, _), f in zip(contacts, F):
+                n_lin = n_lin + (model.kd * f) * (gv @ self._Zc[gi])
+            if np.any(n_lin < 0.0):
+                return None
+        self.passes_max = max(self.passes_max, 1)
+        return qs, [float(f) for f in F], _NO_SLACK, _NO_C, [0.0] * P
+
     def solve_small(self, side, Sps, bqs, rs, u0, Gs, contacts) -> tuple:
         """Every pantograph's q_i, F_i and the slack droppers' corrections c in one dense system,
         active sets iterated (step.CoupledStepper.solve_small's, for P contacts).
@@ -69,7 +108,8 @@ class MultiStepper:
         mq = int(off[-1])
         gG = np.array([[float(gv @ Gj[gi]) for Gj in Gs] for gi, gv, _ in contacts])   # g_i . G_j
         gu0 = np.array([float(gv @ u0[gi]) for gi, gv, _ in contacts])
-        gZ = np.array([gv @ side.Z[gi] for gi, gv, _ in contacts]).reshape(P, self.nd)  # g_i . Z
+        Z = self._Zc if side is self.side else side.Z
+        gZ = np.array([gv @ Z[gi] for gi, gv, _ in contacts]).reshape(P, self.nd)  # g_i . Z
         BTu0 = u0[model.d_up] - u0[model.d_cw]
         gap = np.array([hd.pen0 - h0 for hd, (_, _, h0) in zip(heads, contacts)]) - gu0
         kcs = np.array([hd.kc for hd in heads])
@@ -158,8 +198,12 @@ class MultiStepper:
         Gs = [kern.G] + self._G
         bqs = [f + hd.Mp @ (a0 * hd.q + a2 * hd.qd + a3 * hd.qdd) + hd.Cp @ (a1 * hd.q + a4 * hd.qd + a5 * hd.qdd)
                for hd, f in zip(heads, f_exts)]
-        qs, Fs, s, c, stops = self.solve_small(self.side, [hd.Sp for hd in heads], bqs,
-                                               [hd.r_vec(y) for hd, y in zip(heads, ys)], kern.u0, Gs, contacts)
+        rs = [hd.r_vec(y) for hd, y in zip(heads, ys)]
+        common = not self.slack.any() and all(hd.on and not any(hd.sigma) for hd in heads)
+        out = self.solve_common(bqs, rs, kern.u0, Gs, contacts) if common else None
+        if out is None:
+            out = self.solve_small(self.side, [hd.Sp for hd in heads], bqs, rs, kern.u0, Gs, contacts)
+        qs, Fs, s, c, stops = out
         for G, F in zip(self._G, Fs[1:]):  # u0 + sum_j>0 G_j F_j, then the kernel's update adds G_0 F_0
             if F:
                 kern.u0 += F * G
