@@ -1,6 +1,6 @@
 """`[[plant.pantographs]]`: several pantographs on one FE catenary (issue #27), one table each,
 leading first. Each names its channel group and says how far behind the leading one it runs;
-its model keys default to `[plant]`'s:
+its model keys default to `[plant]`'s (`[plant.actuator_params]` only with [plant]'s actuator):
 
     [[plant.pantographs]]
     name = "lead"
@@ -79,5 +79,13 @@ def pantographs_cfg(c: Checker, plant: dict, defaults, *, actuators, directions)
             direction=e.choice("direction", defaults.direction, directions),
             overrides=e.number_table("overrides") if "overrides" in table else dict(defaults.overrides),
             actuator_params=(e.table("actuator_params") if "actuator_params" in table
-                             else dict(defaults.actuator_params))))
+                             else _inherited_params(table, defaults))))
     return tuple(out)
+
+
+def _inherited_params(table: dict, defaults) -> dict:
+    """[plant.actuator_params] belong to [plant]'s actuator: a pantograph with another actuator
+    of its own does not take them."""
+    if table.get("actuator", defaults.actuator) != defaults.actuator:
+        return {}
+    return dict(defaults.actuator_params)

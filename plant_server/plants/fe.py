@@ -240,7 +240,10 @@ def check_pantographs(pantographs: Sequence[dict], defaults: dict) -> list[dict]
         if i and pos <= out[-1]["position"]:
             raise ValueError(f"pantographs[{i}].position: {pos:g} m must be more than {out[-1]['name']!r}'s "
                              f"{out[-1]['position']:g} m (leading first, each further behind)")
-        out.append({**defaults, **{k: v for k, v in pg.items() if v is not None}, "position": float(pos)})
+        own = {k: v for k, v in pg.items() if v is not None}
+        if own.get("actuator", defaults["actuator"]) != defaults["actuator"] and "actuator_params" not in own:
+            own["actuator_params"] = None  # the keywords' actuator_params are for their actuator
+        out.append({**defaults, **own, "position": float(pos)})
     return out
 
 

@@ -94,3 +94,10 @@ def test_the_shipped_double_scenarios_build_a_grouped_plant(name):
     x_lead, x_trail = (y[g.measurements[0]] for g in plant.groups)
     assert x_lead - x_trail == 200.0
     assert plant.speed.position(sc.run.t0 + sc.n_steps * sc.run.dt) <= plant.model.length  # sized to the lead
+
+
+def test_a_pantograph_with_another_actuator_does_not_take_plants_actuator_params():
+    sc = scenario_from_dict(raw({"name": "lead"}, {"name": "trail", "position": 200.0, "actuator": "none"},
+                                actuator_params={"bandwidth_hz": 5.0}))
+    lead, trail = sc.plant.pantographs
+    assert lead.actuator_params == {"bandwidth_hz": 5.0} and trail.actuator_params == {}
