@@ -1,4 +1,5 @@
-/* The buffer helpers _fekernel.c and _fesmall.c share: the caller's arrays, checked. */
+/* The helpers _fekernel.c, _fesmall.c and _femulti.c share: the caller's arrays, checked, and the
+ * small systems' elimination. */
 #ifndef FEBUF_H
 #define FEBUF_H
 #define PY_SSIZE_T_CLEAN
@@ -37,5 +38,35 @@ static inline void release(Buf *bufs, int n) {
 #define LEN(b) ((b).view.len / (b).view.itemsize)
 #define D(b) ((double *)(b).view.buf)
 #define I(b) ((long long *)(b).view.buf)
+
+/* Partial-pivoting Gaussian elimination, as LAPACK's gesv (numpy's solve) does it (_fesmall.c,
+ * _femulti.c). */
+/* Solve the augmented N x (N + 1) system in place (row stride N + 1); the answer in column N. */
+static inline int gauss(double *A, Py_ssize_t N) {
+    const Py_ssize_t w = N + 1;
+    for (Py_ssize_t k = 0; k < N; k++) {
+        Py_ssize_t p = k;
+        double best = A[k * w + k] < 0 ? -A[k * w + k] : A[k * w + k];
+        for (Py_ssize_t i = k + 1; i < N; i++) {
+            double v = A[i * w + k] < 0 ? -A[i * w + k] : A[i * w + k];
+            if (v > best) { best = v; p = i; }
+        }
+        if (best == 0.0) return -1;
+        if (p != k)
+            for (Py_ssize_t j = k; j < w; j++) { double t = A[k * w + j]; A[k * w + j] = A[p * w + j]; A[p * w + j] = t; }
+        const double inv = 1.0 / A[k * w + k];
+        for (Py_ssize_t i = k + 1; i < N; i++) {
+            double f = A[i * w + k] * inv;
+            if (f == 0.0) continue;
+            for (Py_ssize_t j = k + 1; j < w; j++) A[i * w + j] -= f * A[k * w + j];
+        }
+    }
+    for (Py_ssize_t i = N - 1; i >= 0; i--) {
+        double s = A[i * w + N];
+        for (Py_ssize_t j = i + 1; j < N; j++) s -= A[i * w + j] * A[j * w + N];
+        A[i * w + N] = s / A[i * w + i];
+    }
+    return 0;
+}
 
 #endif

@@ -241,12 +241,14 @@ static PyObject *update(PyObject *self, PyObject *args) {
 }
 
 PyObject *fe_small(PyObject *self, PyObject *args); /* _fesmall.c */
+PyObject *fe_multi(PyObject *self, PyObject *args); /* _femulti.c */
 
 static PyMethodDef methods[] = {
     {"predict", predict, METH_VARARGS, "b = M wm + K wk; [u0 G] = S^-1 [b g] (models/fe/kernel.py)"},
     {"response", response, METH_VARARGS, "G = S^-1 g for one more contact point (several pantographs)"},
     {"update", update, METH_VARARGS, "u, v, a advanced in place from u0 + F G + Z[:, s] c"},
     {"small", fe_small, METH_VARARGS, "the contact/dropper/stop system, active sets iterated (_fesmall.c)"},
+    {"multi", fe_multi, METH_VARARGS, "the same for several pantographs on one catenary (_femulti.c)"},
     {NULL, NULL, 0, NULL},
 };
 

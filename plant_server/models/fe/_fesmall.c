@@ -13,34 +13,6 @@
 
 #define MAX_UNITS 4 /* stop units: 1 (head) or 2 (a rolling head's suspension units) */
 
-/* Solve the augmented N x (N + 1) system in place (row stride N + 1); the answer in column N. */
-static int gauss(double *A, Py_ssize_t N) {
-    const Py_ssize_t w = N + 1;
-    for (Py_ssize_t k = 0; k < N; k++) {
-        Py_ssize_t p = k;
-        double best = A[k * w + k] < 0 ? -A[k * w + k] : A[k * w + k];
-        for (Py_ssize_t i = k + 1; i < N; i++) {
-            double v = A[i * w + k] < 0 ? -A[i * w + k] : A[i * w + k];
-            if (v > best) { best = v; p = i; }
-        }
-        if (best == 0.0) return -1;
-        if (p != k)
-            for (Py_ssize_t j = k; j < w; j++) { double t = A[k * w + j]; A[k * w + j] = A[p * w + j]; A[p * w + j] = t; }
-        const double inv = 1.0 / A[k * w + k];
-        for (Py_ssize_t i = k + 1; i < N; i++) {
-            double f = A[i * w + k] * inv;
-            if (f == 0.0) continue;
-            for (Py_ssize_t j = k + 1; j < w; j++) A[i * w + j] -= f * A[k * w + j];
-        }
-    }
-    for (Py_ssize_t i = N - 1; i >= 0; i--) {
-        double s = A[i * w + N];
-        for (Py_ssize_t j = i + 1; j < N; j++) s -= A[i * w + j] * A[j * w + N];
-        A[i * w + N] = s / A[i * w + i];
-    }
-    return 0;
-}
-
 /* small(mats, r, f, q, qd, qdd, stop_dv, stop_k, consts, u0, G, gi, gv, Z, BZ, d_up, d_cw, N0,
  *       slack_on, max_passes, on, slack, sigma, pq, s, c, info, work)
  * The pantograph: mats (3*m*m) = its Newmark matrix Sp, Mp and Cp; r (m) the contact row, f (m)

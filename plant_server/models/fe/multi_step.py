@@ -24,12 +24,14 @@ from __future__ import annotations
 import numpy as np
 
 from plant_server.models.fe.model import NEWMARK_GAMMA, FEModel
+from plant_server.models.fe.kernel import compiled_kernel
 from plant_server.models.fe.step import MAX_PASSES, CoupledStepper
 from plant_server.models.pantograph.chain import Chain
 
 __all__ = ["MultiStepper"]
 
 _NO_SLACK, _NO_C = np.zeros(0, dtype=np.int64), np.zeros(0)
+_C = compiled_kernel()
 
 
 class MultiStepper:
@@ -51,7 +53,70 @@ class MultiStepper:
         self.passes_max, self.unconverged = 0, 0
         self._Sp_inv = [np.linalg.inv(hd.Sp) for hd in self.heads]  # the common case's blocks, once per run
         self._Zc = np.ascontiguousarray(self.side.Z)                   # rows gi of Z: contiguous
+        self._compiled_small = self._small_buffers() if self.kernel.compiled else None
         self.reset_state()
+
+    @property
+    def compiled_small(self) -> bool:
+        """Its small system is solved in C (_femulti.c; solve_small is its twin)."""
+        return self._compiled_small is not None
+
+    def _small_buffers(self) -> dict:
+        """The compiled small system's fixed inputs and its output and work arrays."""
+        heads, model = self.heads, self.model
+        P, nd, mq = len(heads), self.nd, sum(hd.m for hd in heads)
+        units = [hd.stops if hd.chain.ks else () for hd in heads]  # without a stop stiffness none engages
+        size = mq + P + nd
+        return {"ms": np.array([hd.m for hd in heads], dtype=np.int64),
+                "mats": np.concatenate([np.stack((hd.Sp, hd.Mp, hd.Cp)).ravel() for hd in heads]),
+                "nus": np.array([len(u) for u in units], dtype=np.int64),
+                "stop_dv": np.array([x for u in units for dv, _, _ in u for x in dv], dtype=float),
+                "stop_k": np.array([k for u in units for _, k, _ in u], dtype=float),
+                "ds": np.array([float(hd.chain.ds or 0.0) for hd in heads]),
+                "kc": np.array([hd.kc for hd in heads]),
+                "consts": np.array(self.c + self._w + (model.kd,)),
+                "BZ": np.ascontiguousarray(self.side.BZ), "N0": np.ascontiguousarray(model.N0, dtype=float),
+                "on": np.zeros(P, dtype=np.int64), "sigma": np.zeros(sum(len(u) for u in units), dtype=np.int64),
+                "pq": np.zeros(3 * mq), "s": np.zeros(nd, dtype=np.int64), "c": np.zeros(nd), "F": np.zeros(P),
+                "f_stop": np.zeros(P), "info": np.zeros(3), "work": np.zeros(size * (size + 1) + nd + mq),
+                "units": [len(u) for u in units]}
+
+    def _step_compiled(self, f_exts, rs, u0, Gs, contacts) -> tuple:
+        """solve_small's iteration and every pantograph's update in C (_femulti.c), from the same
+        state to the same state; (F per pantograph, slack droppers, corrections)."""
+        b, heads, model = self._compiled_small, self.heads, self.model
+        gG = np.array([[float(gv @ G[gi]) for G in Gs] for gi, gv, _ in contacts])
+        gap = np.array([hd.pen0 - h0 - float(gv @ u0[gi]) for hd, (gi, gv, h0) in zip(heads, contacts)])
+        gZ = np.concatenate([gv @ self._Zc[gi] for gi, gv, _ in contacts]) if self.nd else np.zeros(0)
+        BTu0 = u0[model.d_up] - u0[model.d_cw]
+        b["on"][:] = [hd.on for hd in heads]
+        if b["sigma"].size:
+            b["sigma"][:] = [x for hd, nu in zip(heads, b["units"]) if nu for x in hd.sigma]
+        cat = np.concatenate
+        _C.multi(b["ms"], b["mats"], cat(rs), cat(f_exts), cat([hd.q for hd in heads]),
+                 cat([hd.qd for hd in heads]), cat([hd.qdd for hd in heads]), b["nus"], b["stop_dv"], b["stop_k"],
+                 b["ds"], b["kc"], gap, b["consts"], gG.ravel(), gZ, BTu0, b["BZ"], b["N0"], self.slack_on,
+                 MAX_PASSES, b["on"], self.slack, b["sigma"], b["pq"], b["s"], b["c"], b["F"], b["f_stop"],
+                 b["info"], b["work"])
+        passes, converged, ns = b["info"].tolist()
+        if not converged:
+            self.unconverged += 1
+        self.passes_max = max(self.passes_max, int(passes))
+        mq = int(b["ms"].sum())
+        pq, at, first = b["pq"], 0, 0
+        for hd, nu in zip(heads, b["units"]):
+            m = hd.m
+            hd.q, hd.qd, hd.qdd = (pq[k * mq + at:k * mq + at + m].copy() for k in range(3))
+            at += m
+            if nu:
+                hd.sigma = tuple(int(v) for v in b["sigma"][first:first + nu])
+                first += nu
+        on = b["on"].tolist()
+        F = b["F"].tolist()
+        for i, hd in enumerate(heads):
+            hd.on, hd.F, hd.f_stop = bool(on[i]), F[i], float(b["f_stop"][i])
+        ns = int(ns)
+        return F, b["s"][:ns], b["c"][:ns]
 
     def reset_state(self):
         n = self.model.n
@@ -196,21 +261,31 @@ class MultiStepper:
         for (gi, gv, _), G, win in zip(contacts[1:], self._G, self._win):
             kern.response(gi, gv, G, win)
         Gs = [kern.G] + self._G
+        rs = [hd.r_vec(y) for hd, y in zip(heads, ys)]
+        w0, w1 = self._w
+        if self._compiled_small is not None:
+            self._update_catenary(*self._step_compiled(f_exts, rs, kern.u0, Gs, contacts))
+            return
         bqs = [f + hd.Mp @ (a0 * hd.q + a2 * hd.qd + a3 * hd.qdd) + hd.Cp @ (a1 * hd.q + a4 * hd.qd + a5 * hd.qdd)
                for hd, f in zip(heads, f_exts)]
-        rs = [hd.r_vec(y) for hd, y in zip(heads, ys)]
         common = not self.slack.any() and all(hd.on and not any(hd.sigma) for hd in heads)
         out = self.solve_common(bqs, rs, kern.u0, Gs, contacts) if common else None
         if out is None:
             out = self.solve_small(self.side, [hd.Sp for hd in heads], bqs, rs, kern.u0, Gs, contacts)
         qs, Fs, s, c, stops = out
-        for G, F in zip(self._G, Fs[1:]):  # u0 + sum_j>0 G_j F_j, then the kernel's update adds G_0 F_0
-            if F:
-                kern.u0 += F * G
-        w0, w1 = self._w
-        kern.update(self.u, self.v, self.a, Fs[0], s, c, a0, a2, a3, w0, w1)
+        self._update_catenary(Fs, s, c)
         for hd, q1, F, fs in zip(heads, qs, Fs, stops):
             qdd1 = a0 * (q1 - hd.q) - a2 * hd.qd - a3 * hd.qdd
             hd.qd = hd.qd + w0 * hd.qdd + w1 * qdd1
             hd.q, hd.qdd = q1, qdd1
             hd.F, hd.f_stop = F, fs
+
+    def _update_catenary(self, Fs, s, c) -> None:
+        """u = u0 + sum_j G_j F_j + Z_s c, with Newmark's v and a: the G_j F_j of j > 0 into u0,
+        then the kernel's update adds G_0 F_0 and the droppers'."""
+        kern = self.kernel
+        for G, F in zip(self._G, Fs[1:]):
+            if F:
+                kern.u0 += F * G
+        a0, _, a2, a3, _, _ = self.c
+        kern.update(self.u, self.v, self.a, Fs[0], s, c, a0, a2, a3, *self._w)

@@ -180,11 +180,13 @@ def test_static_equilibrium_with_two_pantographs_is_the_monolithic_static_solve(
 
 
 def test_compiled_and_numpy_paths_of_the_multi_step_agree_to_rounding():
+    pytest.importorskip("plant_server.models.fe._fekernel")
     plant = make_fe_plant(**EN, catenary_params=SHORT, speed_kmh=300.0, x0=40.0, pantographs=two(1.5))
     chains = [pg.chain for pg in plant.pantographs]
-    runs = []
+    runs, slack = [], []
     for compiled in (True, False):
         st = MultiStepper(plant.model, chains, plant.h, plant.model.p["slack_droppers"], compiled=compiled)
+        assert st.compiled_small == compiled
         xs = [40.0, 38.5]
         st.static(xs, [0.0, 0.0], [h.e_head * c.f_static for h, c in zip(st.heads, chains)])
         out = []
@@ -192,8 +194,11 @@ def test_compiled_and_numpy_paths_of_the_multi_step_agree_to_rounding():
             xs = [40.0 + 300 / 3.6 * k * plant.h, 38.5 + 300 / 3.6 * k * plant.h]
             st.step(xs, [0.0, 0.0], [h.e_head * c.f_static + h.bu * 25.0 for h, c in zip(st.heads, chains)])
             out.append([h.F for h in st.heads])
+            slack.append(st.slack.copy())
         runs.append(np.array(out))
     np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-8)
+    assert all(np.array_equal(a, b) for a, b in zip(slack[:199], slack[199:]))  # the same active sets
+    assert any(s.any() for s in slack)  # droppers went slack on the way
 
 
 @pytest.mark.parametrize("pantographs, words", [
