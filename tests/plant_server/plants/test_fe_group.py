@@ -61,3 +61,30 @@ def test_the_double_scenario_with_one_passive_controller_over_tcp_and_in_process
     header = (tmp_path / "tcp" / "trace.csv").read_text().splitlines()[0]
     for column in ("lead.contact_force", "trail.contact_force", "trail.uplift_support", "lead.force", "trail.force"):
         assert column in header, header
+
+
+@pytest.mark.parametrize("name", ["lqr", "pid-ideal", "lqr-actuator"])
+def test_model_based_controllers_design_from_a_groups_model_unchanged(name):
+    """Each group's WELCOME as a controller of that pantograph alone would see it: its own names,
+    its own model; the controller designs itself and answers with one finite force."""
+    from controller_client.controllers import make_controller
+    from protocol.messages import ControlSignal, Signal, Welcome
+
+    plant = make_fe_plant(**EN, x0=50.0, pantographs=[{"name": "lead"}, {"name": "trail", "position": 40.0,
+                                                                         "preload": 100.0}])
+    y = plant.reset()
+    for g in plant.groups:
+        w = Welcome("s", plant.dt, plant.t0, 10, tuple(Signal(*m) for m in g.model["measurements"]),
+                    tuple(ControlSignal(*c) for c in g.model["controls"]), g.model, "h", True)
+        ctl = make_controller(name)
+        ctl.reset(w)
+        u = ctl(0, [y[i] for i in g.measurements])
+        assert len(u) == 1 and abs(float(u[0])) < 1e4
+
+
+def test_the_stiffest_mode_check_looks_at_every_pantograph():
+    from plant_server.config.checks import fastest_mode
+    plant = make_fe_plant(**EN, x0=50.0, pantographs=[{"name": "lead"}, {"name": "trail", "position": 40.0,
+                                                                         "overrides": {"k1": 4.0e5}}])
+    alone = [make_fe_plant(**EN, x0=x, overrides=o) for x, o in ((50.0, None), (10.0, {"k1": 4.0e5}))]
+    assert fastest_mode(plant) == max(fastest_mode(p) for p in alone) == fastest_mode(alone[1])
