@@ -1,8 +1,9 @@
 """Several pantographs on one FE catenary (models/fe/multi_step.py, plants/fe_group.py) against
 truths from outside the coupled small system: the single-pantograph plant (one pantograph in a
 group is it, bit for bit), the wave speed sqrt(T / rho) (the leading pantograph cannot feel the
-trailing one before its waves arrive), a monolithic sparse solve of the two-contact Newmark step
-and of the two-contact static equilibrium."""
+trailing one before its waves arrive), scipy's solve_ivp of the coupled equations of motion, a
+monolithic sparse solve of the two-contact Newmark step and of the two-contact static
+equilibrium."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.integrate import solve_ivp
 
 from plant_server.models.fe.multi_step import MultiStepper
 from plant_server.models.fe.params import fe_catenary_params
@@ -82,6 +84,73 @@ def test_the_leading_pantograph_feels_the_trailing_one_only_once_its_waves_can_a
     before, after = np.max(np.array(diffs)[t <= 0.95 * t_c]), np.max(np.array(diffs)[t > t_c])
     assert before < 0.01, before     # N, against a contact force of ~100 N
     assert after > 0.5, after        # the waves arrived: the test can tell
+
+
+@pytest.mark.slow
+def test_two_pantographs_5_m_apart_converge_to_solve_ivp_at_second_order():
+    """The coupled equations of motion -- M u'' + C u' + K u = sum_i g_i F_i on the catenary,
+    Mp q_i'' + Cp q_i' + Kp q_i = f_i - r F_i on each pantograph, F_i = max(0, kc (r q_i + pen0 -
+    h0(x_i) - g_i u)) -- integrated by solve_ivp (DOP853, rtol 1e-10) on a coarse 3-span mesh
+    without slack, 0.15 s at 300 km/h (the trailing pantograph's waves reach the leading one
+    5 m ahead after 0.13 s): the plant's Newmark steps reach them at second order in dt."""
+    def build(dt):
+        return make_fe_plant(**EN, catenary_params={"spans": 3, "element_size": 2.0, "slack_droppers": 0},
+                             speed_kmh=300.0, x0=70.0, dt=dt, pantographs=two(5.0))
+    T = 0.15
+    p = build(1e-4)
+    p.reset()
+    model, heads, pgs = p.model, p.stepper.heads, p.pantographs
+    n = model.n
+    K, M = model.K.tocsc(), model.M.tocsc()
+    C = (model.alpha * M + model.beta * K).tocsc()
+    m_lu = spla.splu(M)
+    mp_inv = [np.linalg.inv(h.Mp) for h in heads]
+    f_ext = [h.e_head * pg.chain.f_static for h, pg in zip(heads, pgs)]
+
+    def contacts(t, u, qs):
+        out = []
+        for h, pg, q in zip(heads, pgs, qs):
+            gi, gv, h0 = model.contact_vector(p.speed.position(t) - pg.position)
+            out.append((gi, gv, max(0.0, h.kc * (float(h.r_vec(0.0) @ q) + h.pen0 - h0 - float(gv @ u[gi])))))
+        return out
+
+    def split(y):
+        o, qs, qds = 2 * n, [], []
+        for h in heads:
+            qs.append(y[o:o + h.m])
+            qds.append(y[o + h.m:o + 2 * h.m])
+            o += 2 * h.m
+        return y[:n], y[n:2 * n], qs, qds
+
+    def rhs(t, y):
+        u, v, qs, qds = split(y)
+        fc = contacts(t, u, qs)
+        load = -(C @ v) - (K @ u)
+        for gi, gv, F in fc:
+            np.add.at(load, gi, gv * F)
+        out = [v, m_lu.solve(load)]
+        for h, q, qd, f, mi, (_, _, F) in zip(heads, qs, qds, f_ext, mp_inv, fc):
+            out += [qd, mi @ (f - h.r_vec(0.0) * F - h.Cp @ qd - h.Kp @ q)]
+        return np.concatenate(out)
+
+    y0 = np.concatenate([p.stepper.u, np.zeros(n)] + [a for h in heads for a in (h.q, np.zeros(h.m))])
+    sol = solve_ivp(rhs, (0.0, T), y0, method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True)
+    assert sol.status == 0
+    i_trail = p.groups[1].measurements[2]
+    errors = []
+    for dt in (2e-4, 1e-4):
+        plant = build(dt)
+        plant.reset()
+        err, every = 0.0, int(round(1e-3 / dt))
+        for k in range(1, int(round(T / dt)) + 1):
+            y = plant.step([0.0, 0.0])
+            if k % every == 0:
+                u, _, qs, _ = split(sol.sol(k * dt))
+                ref = [F for _, _, F in contacts(k * dt, u, qs)]
+                err = max(err, abs(y[2] - ref[0]), abs(y[i_trail] - ref[1]))
+        errors.append(err)
+    assert errors[1] < 0.2, errors                      # N, forces of 10..150 N
+    assert 3.5 < errors[0] / errors[1] < 4.5, errors    # Newmark's second order: the truth is solve_ivp's
 
 
 def _monolithic(model, u, v, a, heads, xs, f_exts, slack_idx, ons, *, static=False):
