@@ -19,10 +19,14 @@ What the shared names mean here:
 - ``z_head`` etc.: models/pantograph/chain.py's coordinates: 0 = head at a wire of height 0 with the contact
   spring compressed by F0 / k_contact.
 
+Several pantographs on the same catenary (`pantographs=[{"name": "lead"}, {"name": "trail",
+"position": 200.0}]`, a scenario's [[plant.pantographs]]): a GroupedFEPlant (plants/fe_group.py)
+with GROUP.NAME channels; what both plants share per pantograph is plants/fe_pantograph.py.
+
 Files (models/fe/): params (data), mesh (elements, assembly), initial
 (designed shape, static stiffness), model (matrices, factorisations),
-step (the coupled implicit step). docs/fe-validation.md: formulation and
-validation.
+step (the coupled implicit step), multi_step (the same with several contact
+points). docs/fe-validation.md: formulation and validation.
 """
 
 from __future__ import annotations
