@@ -43,6 +43,7 @@ from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.build import build_chain
 from plant_server.models.fe.model import FEModel, fe_model
 from plant_server.models.fe.params import EN50318, fe_catenary_params
+from plant_server.models.fe.multi_step import MAX_PANTOGRAPHS
 from plant_server.models.fe.step import CoupledStepper
 from plant_server.models.pantograph.params import PantographParams, load_params
 from plant_server.models.speed import make_speed
@@ -222,6 +223,8 @@ def check_pantographs(pantographs: Sequence[dict], defaults: dict) -> list[dict]
     keys, bad or repeated names, positions not 0 first and increasing."""
     if not pantographs:
         raise ValueError("pantographs: give at least one (name, position)")
+    if len(pantographs) > MAX_PANTOGRAPHS:
+        raise ValueError(f"pantographs: {len(pantographs)} on one catenary; at most {MAX_PANTOGRAPHS}")
     out, names = [], set()
     for i, pg in enumerate(pantographs):
         if not isinstance(pg, dict):

@@ -28,8 +28,9 @@ from plant_server.models.fe.kernel import compiled_kernel
 from plant_server.models.fe.step import MAX_PASSES, CoupledStepper
 from plant_server.models.pantograph.chain import Chain
 
-__all__ = ["MultiStepper"]
+__all__ = ["MultiStepper", "MAX_PANTOGRAPHS"]
 
+MAX_PANTOGRAPHS = 16  # _femulti.c's MAX_PANTOGRAPHS
 _NO_SLACK, _NO_C = np.zeros(0, dtype=np.int64), np.zeros(0)
 _C = compiled_kernel()
 
@@ -40,6 +41,8 @@ class MultiStepper:
     def __init__(self, model: FEModel, chains: list[Chain], h: float, slack: bool, compiled: bool | None = None):
         if len(chains) < 2:
             raise ValueError("MultiStepper is for two or more pantographs; one is step.CoupledStepper's")
+        if len(chains) > MAX_PANTOGRAPHS:
+            raise ValueError(f"{len(chains)} pantographs on one catenary: at most {MAX_PANTOGRAPHS} (a train's)")
         first = CoupledStepper(model, chains[0], h, slack, compiled)
         self.heads = [first] + [CoupledStepper(model, ch, h, slack, compiled, kernel=first.kernel)
                                 for ch in chains[1:]]
