@@ -283,3 +283,24 @@ def test_bad_pantographs_say_what_and_which(pantographs, words):
     with pytest.raises(ValueError, match=None) as e:
         make_fe_plant(**EN, catenary_params=SHORT, speed_kmh=250.0, x0=20.0, pantographs=pantographs)
     assert words in str(e.value)
+
+
+def test_a_pantograph_pulled_down_loses_contact_alone_the_same_in_c_and_numpy():
+    pytest.importorskip("plant_server.models.fe._fekernel")
+    runs = []
+    for compiled in (True, False):
+        plant = make_fe_plant(**EN, catenary_params=SHORT, speed_kmh=250.0, x0=40.0, pantographs=two(3.0))
+        plant.stepper = MultiStepper(plant.model, [pg.chain for pg in plant.pantographs], plant.h,
+                                     plant.model.p["slack_droppers"], compiled=compiled)
+        plant.heads = tuple(plant.stepper.heads)
+        plant.reset()
+        lead, trail = (g.measurements[3] for g in plant.groups)  # in_contact
+        rows = [plant.step([0.0, -600.0 if 50 <= k < 90 else 0.0]) for k in range(450)]
+        runs.append(np.array(rows))
+        assert min(r[lead] for r in rows[:300]) == 1.0            # the leading one stays on the wire
+        assert any(r[trail] == 0.0 for r in rows[100:300])       # the trailing one leaves it
+        assert all(r[trail] == 1.0 for r in rows[400:])          # and lands again
+    forces = [g.measurements[2] for g in plant.groups]
+    contact = [g.measurements[3] for g in plant.groups]
+    np.testing.assert_array_equal(runs[0][:, contact], runs[1][:, contact])  # the same steps in and out of contact
+    np.testing.assert_allclose(runs[0][:, forces], runs[1][:, forces], rtol=0, atol=1e-6)  # N
