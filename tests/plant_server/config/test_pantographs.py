@@ -84,7 +84,7 @@ def test_a_trailing_pantograph_before_the_catenary_start_says_what_to_give():
     assert "give x0 (run.x0) >= 200 m" in str(e.value)
 
 
-@pytest.mark.parametrize("name", ["syt15-300-200m.toml", "en50318-300-200m.toml"])
+@pytest.mark.parametrize("name", ["syt15-300-200m.toml", "en50318-300-240m.toml"])
 def test_the_shipped_double_scenarios_build_a_grouped_plant(name):
     sc = load_scenario(DOUBLE / name)
     plant = build_plant(sc)
@@ -92,7 +92,7 @@ def test_the_shipped_double_scenarios_build_a_grouped_plant(name):
     assert [c[0] for c in plant.controls] == ["lead.force", "trail.force"]
     y = plant.reset()
     x_lead, x_trail = (y[g.measurements[0]] for g in plant.groups)
-    assert x_lead - x_trail == 200.0
+    assert x_lead - x_trail == sc.plant.pantographs[1].position > 0.0
     assert plant.speed.position(sc.run.t0 + sc.n_steps * sc.run.dt) <= plant.model.length  # sized to the lead
 
 
