@@ -15,12 +15,15 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.integrate import solve_ivp
 
+from plant_server.models.fe import kernel
 from plant_server.models.fe.multi_step import MultiStepper
 from plant_server.models.fe.params import fe_catenary_params
 from plant_server.plants.fe import make_fe_plant
 from plant_server.plants.groups import HasGroups
 
 SHORT = {"spans": 5}
+NEEDS_COMPILED = pytest.mark.skipif(kernel.IMPLEMENTATION != "compiled",
+                                    reason="plant_server.models.fe._fekernel was not built (no C compiler)")
 EN = dict(model="en50318-2mass", catenary="fe:en50318", actuator="frame")
 
 
@@ -248,8 +251,8 @@ def test_static_equilibrium_with_two_pantographs_is_the_monolithic_static_solve(
     assert y[plant.groups[1].measurements[2]] > y[2]  # the heavier preload presses harder
 
 
+@NEEDS_COMPILED
 def test_compiled_and_numpy_paths_of_the_multi_step_agree_to_rounding():
-    pytest.importorskip("plant_server.models.fe._fekernel")
     plant = make_fe_plant(**EN, catenary_params=SHORT, speed_kmh=300.0, x0=40.0, pantographs=two(1.5))
     chains = [pg.chain for pg in plant.pantographs]
     runs, slack = [], []
@@ -285,8 +288,8 @@ def test_bad_pantographs_say_what_and_which(pantographs, words):
     assert words in str(e.value)
 
 
+@NEEDS_COMPILED
 def test_a_pantograph_pulled_down_loses_contact_alone_the_same_in_c_and_numpy():
-    pytest.importorskip("plant_server.models.fe._fekernel")
     runs = []
     for compiled in (True, False):
         plant = make_fe_plant(**EN, catenary_params=SHORT, speed_kmh=250.0, x0=40.0, pantographs=two(3.0))
