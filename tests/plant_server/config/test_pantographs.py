@@ -101,3 +101,10 @@ def test_a_pantograph_with_another_actuator_does_not_take_plants_actuator_params
                                 actuator_params={"bandwidth_hz": 5.0}))
     lead, trail = sc.plant.pantographs
     assert lead.actuator_params == {"bandwidth_hz": 5.0} and trail.actuator_params == {}
+
+
+def test_one_pantograph_on_a_lumped_catenary_is_the_single_plant_with_its_keys():
+    r = raw({"name": "lead", "preload": 90.0, "actuator": "none"}, catenary="SYT 15/15")
+    plant = build_plant(scenario_from_dict(r))
+    assert plant.describe()["preload"] == 90.0 and plant.controls[0][2:] == (0.0, 0.0)
+    assert [m[0] for m in plant.measurements][:3] == ["x", "v", "contact_force"]  # one group: names unprefixed
