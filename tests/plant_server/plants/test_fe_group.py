@@ -61,6 +61,7 @@ def test_the_double_scenario_with_one_passive_controller_over_tcp_and_in_process
     header = (tmp_path / "tcp" / "trace.csv").read_text().splitlines()[0]
     for column in ("lead.contact_force", "trail.contact_force", "trail.uplift_support", "lead.force", "trail.force"):
         assert column in header, header
+    assert list(tcp.summary["pantographs"]) == ["lead", "trail"]  # the results read both pantographs
 
 
 @pytest.mark.parametrize("name", ["lqr", "pid-ideal", "lqr-actuator"])
