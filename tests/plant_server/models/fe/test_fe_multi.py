@@ -307,3 +307,24 @@ def test_a_pantograph_pulled_down_loses_contact_alone_the_same_in_c_and_numpy():
     contact = [g.measurements[3] for g in plant.groups]
     np.testing.assert_array_equal(runs[0][:, contact], runs[1][:, contact])  # the same steps in and out of contact
     np.testing.assert_allclose(runs[0][:, forces], runs[1][:, forces], rtol=0, atol=1e-6)  # N
+
+
+@NEEDS_COMPILED
+def test_rolling_heads_on_their_stops_the_same_in_c_and_numpy():
+    """thesis-2mass (a rolling head: two stop units each) driven onto its stops, 2 m apart."""
+    runs = []
+    for compiled in (True, False):
+        plant = make_fe_plant(model="thesis-2mass", catenary="fe:SYT 15/15", catenary_params={"spans": 4},
+                              speed_kmh=250.0, actuator="head", x0=40.0, pantographs=two(2.0))
+        plant.stepper = MultiStepper(plant.model, [pg.chain for pg in plant.pantographs], plant.h,
+                                     plant.model.p["slack_droppers"], compiled=compiled)
+        plant.heads = tuple(plant.stepper.heads)
+        plant.reset()
+        assert all(len(h.stops) == 2 for h in plant.heads)
+        runs.append(np.array([plant.step([600.0 * math.sin(0.05 * k), -600.0 * math.sin(0.05 * k)])
+                              for k in range(400)]))
+    names = [m[0] for m in plant.groups[0].model["measurements"]]
+    stops = [g.measurements[names.index("stop_force")] for g in plant.groups]
+    assert all((runs[0][:, i] != 0.0).sum() > 100 for i in stops)  # both on their stops for a while
+    np.testing.assert_array_equal(runs[0][:, stops] != 0.0, runs[1][:, stops] != 0.0)
+    np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-7)
