@@ -6,9 +6,13 @@ quickstart, every process on one pinned CPU (the controllers inherit the affinit
 Each row runs `plant_server.launch.run_scenario` in a fresh process (Zenoh reads
 ZENOH_RUNTIME once per process), repeated and interleaved; the table shows the medians.
 Rows: memory, tcp, zenoh as shipped (low-latency transport, every runtime task on one
-thread), zenoh with the notes' runtime pools (one rx worker), zenoh low-latency with the
+thread, a pool of four rx buffers, no shared memory), zenoh with the notes' runtime pools
+(one rx worker), the shipped config with Zenoh's one rx buffer or with shared memory on
+(set through $PANTOCOSIM_ZENOH_TUNING, the security kept), zenoh low-latency with the
 default runtime, and zenoh with Zenoh's own transport defaults (still peer mode, loopback
-only, no scouting). `--recv` adds the raw ping-pong that chose how ZenohConnection.recv
+only, no scouting; these two use a config file, so without Zenoh's login). Each row's
+steps/s is also given relative to tcp's in the same repeat (a shared machine's load
+moves both alike), with the spread over the repeats. `--recv` adds the raw ping-pong that chose how ZenohConnection.recv
 waits (blocking recv + watchdog, polling, callback, reader thread). Numbers, not
 assertions: this is not a test.
 """
@@ -34,7 +38,8 @@ from lockstep import pct, plant_cost  # noqa: E402
 
 from plant_server.launch import pin_to_one_cpu  # noqa: E402
 from plant_server.config.scenario import load_scenario  # noqa: E402
-from protocol.transports.zenoh.config import CONFIG_ENV, NOTES_RUNTIME, free_port, zenoh_api, make_config  # noqa: E402
+from protocol.transports.zenoh.config import (CONFIG_ENV, NOTES_RUNTIME, TUNING_ENV, free_port,  # noqa: E402
+                                              make_config, zenoh_api)
 
 ZENOH_DEFAULT_TRANSPORT = """{
   mode: "peer",
@@ -55,6 +60,8 @@ ROWS = {
     "lockstep tcp": ("tcp", {}),
     "lockstep zenoh (shipped defaults)": ("zenoh", {}),
     "lockstep zenoh, runtime of the notes (rx1)": ("zenoh", {"runtime": NOTES_RUNTIME}),
+    "lockstep zenoh, rx pool of one buffer (zenoh's)": ("zenoh", {"tuning": {"transport/link/rx/buffer_size": 65535}}),
+    "lockstep zenoh, shared memory on (zenoh's)": ("zenoh", {"tuning": {"transport/shared_memory/enabled": True}}),
     "lockstep zenoh lowlatency, default runtime": ("zenoh", {"config": LOWLAT_FILE}),
     "lockstep zenoh, zenoh transport defaults": ("zenoh", {"config": ZENOH_DEFAULT_TRANSPORT}),
 }
@@ -79,6 +86,9 @@ def run_row(kind: str, extra: dict, path: str, steps: int, tmp: Path) -> dict:
     env = dict(os.environ)
     env.pop("ZENOH_RUNTIME", None)
     env.pop(CONFIG_ENV, None)
+    env.pop(TUNING_ENV, None)
+    if "tuning" in extra:  # the built-in config (and its security) with these settings changed
+        env[TUNING_ENV] = json.dumps(extra["tuning"])
     if "runtime" in extra:
         env["ZENOH_RUNTIME"] = extra["runtime"]
     if "config" in extra:
@@ -233,6 +243,16 @@ def main() -> None:
         print(f"{label:44s} {med('steps_per_s'):10,.0f} {med('p50'):8.1f} {med('p99'):8.1f}"
               "   (steps/s runs: " + ", ".join(f"{r['steps_per_s']:,.0f}" for r in rs) + ")")
     print(f"traces: {'all identical' if len(shas) == 1 else f'{len(shas)} different hashes!'}")
+    tcp = results.get("lockstep tcp")
+    if tcp:  # each repeat ran every row back to back: the ratio within a repeat shares its load
+        print("\nsteps/s relative to tcp in the same repeat: median (min-max) [each repeat]")
+        for label, rs in results.items():
+            if label == "lockstep tcp" or not all(r["ok"] for r in rs + tcp):
+                continue
+            ratios = [r["steps_per_s"] / t["steps_per_s"] for r, t in zip(rs, tcp)]
+            print(f"{label:44s} {statistics.median(ratios):.3f} ({min(ratios):.3f}-{max(ratios):.3f}) "
+                  f"[{', '.join(f'{x:.3f}' for x in ratios)}]")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.recv:
         print(f"\nraw zenoh ping-pong (30 B / 12 B), shipped config, {args.steps} round trips")
         print(f"{'recv strategy':44s} {'rt/s':>10s} {'p50 µs':>8s} {'p99 µs':>8s}")

@@ -20,6 +20,18 @@ LOW_LATENCY_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (han
                        "acc: (handover: app), net: (handover: app))")
 NOTES_RUNTIME = "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app))"
 
+# Zenoh reads each message into a buffer from a pool of rx/buffer_size // batch_size buffers:
+# by default one 64 KiB buffer, which the sample we are still reading holds, so the next
+# message often gets a fresh, zeroed one (a 64 KiB memset on the receive thread, 3 % of its
+# CPU in `perf`, docs/zenoh.md). Four buffers: none is zeroed after the first ones.
+RX_BUFFERS = 4
+# Performance settings of the built-in config that an experiment may change by
+# $PANTOCOSIM_ZENOH_TUNING (a JSON object, key -> value) without losing the built-in
+# security: only these subtrees, never endpoints, scouting or authentication.
+TUNING_ENV = "PANTOCOSIM_ZENOH_TUNING"
+TUNABLE = ("transport/link/tx/", "transport/link/rx/", "transport/shared_memory/",
+           "transport/unicast/lowlatency", "transport/unicast/qos/")
+
 CONFIG_ENV = "PANTOCOSIM_ZENOH_CONFIG"  # default for zenoh_config=, inherited by spawned controllers
 # "0": a client with a token presents no Zenoh login (for a plant without a token: Zenoh
 # refuses a login that the listener does not ask for). `plant-server run` sets it for the
@@ -94,12 +106,39 @@ def make_config(*, listen: list[str] | None = None, connect: list[str] | None = 
     if low_latency:
         _set(conf, "transport/unicast/lowlatency", True)
         _set(conf, "transport/unicast/qos/enabled", False)  # open() fails with both on
+    _set(conf, "transport/link/rx/buffer_size", RX_BUFFERS * _get(conf, "transport/link/tx/batch_size"))
+    # Nothing here sends shared-memory buffers; off, Zenoh neither sets up nor checks for them.
+    _set(conf, "transport/shared_memory/enabled", False)
+    _tune(conf)
     if login is not None:
         _set(conf, "transport/auth/usrpwd/user", login[0])
         _set(conf, "transport/auth/usrpwd/password", login[1])
     if users is not None:
         _set(conf, "transport/auth/usrpwd/dictionary_file", str(users))
     return conf
+
+
+def _tune(conf) -> None:
+    """Apply $PANTOCOSIM_ZENOH_TUNING to the built-in config (bench/zenoh_lockstep.py's rows)."""
+    import json
+    text = os.environ.get(TUNING_ENV)
+    if not text:
+        return
+    try:
+        tuning = json.loads(text)
+    except ValueError as e:
+        raise ConfigError(f"${TUNING_ENV} is not JSON ({e}); give an object such as "
+                          '{"transport/link/rx/buffer_size": 65535}') from None
+    if not isinstance(tuning, dict):
+        raise ConfigError(f"${TUNING_ENV} must be a JSON object of zenoh config key -> value, got {text!r}")
+    for key, value in tuning.items():
+        if not key.startswith(TUNABLE):
+            raise ConfigError(f"${TUNING_ENV}: {key!r} is not a performance setting; only keys under "
+                              f"{', '.join(TUNABLE)} may be changed (use a zenoh config file for the rest)")
+        try:
+            _set(conf, key, value)
+        except Exception as e:
+            raise ConfigError(f"${TUNING_ENV}: {key} = {value!r}: {tidy_error(e)}") from None
 
 
 def users_file(tokens) -> tuple:
