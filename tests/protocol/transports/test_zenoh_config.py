@@ -4,6 +4,7 @@ and a run through a Zenoh router."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -13,7 +14,7 @@ import pytest
 
 from protocol import errors as E
 from protocol.transports import connect, listen
-from protocol.transports.zenoh.config import CONFIG_ENV, free_port
+from protocol.transports.zenoh.config import CONFIG_ENV, RX_BUFFERS, TUNING_ENV, free_port, make_config
 from tests.protocol.transports.zenoh_kit import BASE, LISTEN, ROUTER, my_sockets, pair
 
 pytestmark = pytest.mark.processes
@@ -65,6 +66,44 @@ def test_a_missing_or_broken_config_file_is_a_config_error(tmp_path):
         connect("zenoh://127.0.0.1:7447", 1.0, zenoh_config=bad)
 
 
+
+
+def _value(conf, key):
+    import json
+    return json.loads(conf.get_json(key))
+
+
+def test_the_built_in_config_reads_into_a_pool_of_buffers_without_shared_memory(monkeypatch):
+    monkeypatch.delenv(TUNING_ENV, raising=False)
+    conf = make_config(listen=["tcp/127.0.0.1:7447"])
+    # Zenoh's pool holds rx/buffer_size // batch_size buffers: its default is one
+    assert _value(conf, "transport/link/rx/buffer_size") == RX_BUFFERS * _value(conf, "transport/link/tx/batch_size")
+    assert RX_BUFFERS > 1
+    assert _value(conf, "transport/shared_memory/enabled") is False
+    assert _value(conf, "transport/unicast/lowlatency") is True
+
+
+def test_tuning_changes_performance_settings_of_the_built_in_config_only(monkeypatch):
+    monkeypatch.setenv(TUNING_ENV, '{"transport/link/rx/buffer_size": 65535, "transport/shared_memory/enabled": true}')
+    conf = make_config(listen=["tcp/127.0.0.1:7447"], login=("u", "p"))
+    assert _value(conf, "transport/link/rx/buffer_size") == 65535
+    assert _value(conf, "transport/shared_memory/enabled") is True
+    assert _value(conf, "transport/auth/usrpwd/user") == "u"  # the security stays
+    lst, s, c = pair()  # a tuned pair still talks
+    try:
+        c.send(b"tuned")
+        assert s.recv(5.0) == b"tuned"
+    finally:
+        for end in (c, s, lst):
+            end.close()
+    for bad, words in (('{"connect/endpoints": ["tcp/10.0.0.1:7447"]}', "'connect/endpoints' is not a performance setting"),
+                       ('{"transport/auth/usrpwd/user": "x"}', "only keys under transport/link/tx/"),
+                       ("[1, 2]", "must be a JSON object"),
+                       ("{transport: 1", "is not JSON"),
+                       ('{"transport/link/rx/buffer_size": "big"}', "transport/link/rx/buffer_size = 'big'")):
+        monkeypatch.setenv(TUNING_ENV, bad)
+        with pytest.raises(E.ConfigError, match=re.escape(words)):
+            listen("zenoh://127.0.0.1:0")
 
 
 def test_user_and_password_from_the_config_files(tmp_path):
