@@ -60,8 +60,8 @@ ROWS = {
     "lockstep tcp": ("tcp", {}),
     "lockstep zenoh (shipped defaults)": ("zenoh", {}),
     "lockstep zenoh, runtime of the notes (rx1)": ("zenoh", {"runtime": NOTES_RUNTIME}),
-    "lockstep zenoh, rx pool of one buffer (zenoh's)": ("zenoh", {"tuning": {"transport/link/rx/buffer_size": 65535}}),
-    "lockstep zenoh, shared memory on (zenoh's)": ("zenoh", {"tuning": {"transport/shared_memory/enabled": True}}),
+    "lockstep zenoh, one rx buffer (zenoh default)": ("zenoh", {"tuning": {"transport/link/rx/buffer_size": 65535}}),
+    "lockstep zenoh, shared memory on (default)": ("zenoh", {"tuning": {"transport/shared_memory/enabled": True}}),
     "lockstep zenoh lowlatency, default runtime": ("zenoh", {"config": LOWLAT_FILE}),
     "lockstep zenoh, zenoh transport defaults": ("zenoh", {"config": ZENOH_DEFAULT_TRANSPORT}),
 }
