@@ -3,7 +3,6 @@ the scheduler in this process: the `dask_cluster` fixture in conftest.py here), 
 run as a real process, the manifest read back."""
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -12,9 +11,10 @@ import sys
 import time
 from pathlib import Path
 
+from tests.plant_server.studies.study_kit import CI_STUDY, table
 
-ROOT = Path(__file__).resolve().parents[3]
-CI_STUDY = ROOT / "scenarios" / "study" / "ci-study.toml"
+__all__ = ["CI_STUDY", "ALLOWED_FAILURES", "start", "finish", "entries", "wait_for", "table", "kill_worker"]
+
 ALLOWED_FAILURES = 2  # the test cluster restarts a case twice after its worker died
 
 
@@ -62,11 +62,6 @@ def wait_for(what, timeout: float, proc: subprocess.Popen | None = None, poll: f
             raise AssertionError(f"the command ended ({proc.returncode}) first:\n{proc.stderr.read()[-3000:]}")
         time.sleep(poll)
     raise AssertionError(f"not within {timeout} s")
-
-
-def table(out: Path) -> list[dict]:
-    """table.csv without the wall times (the one column that depends on the machine's load)."""
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader((out / "table.csv").open())]
 
 
 def kill_worker(client, address: str) -> int:

@@ -11,6 +11,7 @@ from collections import Counter
 
 import pytest
 from tests.plant_server.cluster.cluster_kit import CI_STUDY, entries, finish, kill_worker, start, table, wait_for
+from tests.plant_server.studies.study_kit import ci_table
 
 pytestmark = pytest.mark.processes
 
@@ -19,12 +20,11 @@ def _study(out, *extra):
     return ("study", str(CI_STUDY), "--out", str(out), "--runs", str(out / "runs"), "--no-plots", *extra)
 
 
-@pytest.fixture(scope="module")
-def local_table(tmp_path_factory):
-    out = tmp_path_factory.mktemp("local")
-    rc, _, err = finish(start(*_study(out, "--quiet"), cwd=out))
-    assert rc == 0, err
-    return table(out)
+@pytest.fixture
+def local_table(ci_study_run):
+    """The local executor's table of the CI study (run once for tests/plant_server/: conftest.py)."""
+    assert ci_study_run["rows"], ci_study_run["proc"].stderr
+    return ci_table(ci_study_run)
 
 
 def _began(manifest) -> Counter:

@@ -7,44 +7,21 @@ study file; the sign convention of the std reduction."""
 import csv
 import json
 import math
-import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from plant_server.studies.table import COLUMNS, add_reductions, update_doc
 from plant_server.studies.cases import load_study
+from tests.plant_server.studies.study_kit import run_study
 
 pytestmark = pytest.mark.processes
 
 ROOT = Path(__file__).resolve().parents[3]
-CI_STUDY = ROOT / "scenarios" / "study" / "ci-study.toml"
 CI_SPEEDS = ROOT / "scenarios" / "study" / "ci-study-speeds.toml"
 THESIS_STUDY = ROOT / "scenarios" / "study" / "thesis-study.toml"
-
-BROKEN = """
-[run]
-duration = 1.0
-[plant]
-model = "thesis-2mass"
-catenary = "SYT 15/15"
-speed = 250.0
-[controller]
-name = "no-such-controller"
-"""
-
-INVALID = """
-[run]
-duration = 1.0
-[plant]
-model = "thesis-2mass"
-speed = 250.0
-bogus_key = 1.0
-"""
-
 
 # every shipped controller but passive, default parameters, on the cases it is made for: the
 # 2-mass model with an ideal force (at the frame; pid-ideal at the head) and the 3-mass model
@@ -65,13 +42,6 @@ def passive_rows(speed: int) -> set[str]:
 CONTROLLER_ROWS = controller_rows(250)
 
 
-def run_study(files, tmp, *extra) -> subprocess.CompletedProcess:
-    out, runs = tmp / "out", tmp / "runs"
-    return subprocess.run([sys.executable, "-m", "plant_server", "study", *map(str, files), "--out", str(out),
-                           "--runs", str(runs), "--jobs", "2", *extra],
-                          capture_output=True, text=True, timeout=900, cwd=tmp, env=dict(os.environ))
-
-
 def assert_each_beats_passive(rows: dict, names: set[str]) -> None:
     """Lower std than the passive run of the same model, speed and actuator, and no more loss."""
     for name in names:
@@ -82,32 +52,16 @@ def assert_each_beats_passive(rows: dict, names: set[str]) -> None:
         assert float(r["loss_pct"]) <= float(ref["loss_pct"]), r
 
 
-@pytest.fixture(scope="module")
-def study_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("study")
-    (tmp / "broken.toml").write_text(BROKEN)
-    (tmp / "invalid.toml").write_text(INVALID)
-    doc = tmp / "doc.md"
-    doc.write_text("# My study\n\nprose before\n\n<!-- study:begin -->\nold\n<!-- study:end -->\n\nprose after\n")
-    out, runs = tmp / "out", tmp / "runs"
-    t0 = time.monotonic()
-    proc = run_study([CI_STUDY, tmp / "broken.toml", tmp / "invalid.toml"], tmp, "--doc", str(doc))
-    wall = time.monotonic() - t0
-    rows = list(csv.DictReader((out / "table.csv").open()))
-    return {"proc": proc, "rows": {r["scenario"]: r for r in rows}, "header": (out / "table.csv").open().readline(),
-            "out": out, "runs": runs, "doc": doc, "wall": wall}
-
-
-def test_the_ci_study_writes_one_table_with_the_columns(study_run):
-    proc = study_run["proc"]
+def test_the_ci_study_writes_one_table_with_the_columns(ci_study_run):
+    proc = ci_study_run["proc"]
     assert proc.returncode == 1, proc.stderr  # some case failed: reported, exit 1, not a crash
     assert "Traceback" not in proc.stderr
-    header = study_run["header"].strip().split(",")
+    header = ci_study_run["header"].strip().split(",")
     assert header == [c for _, c, _, _ in COLUMNS]
     for needed in ("scenario", "controller", "speed_kmh", "model", "actuator", "status", "std_N", "max_N", "min_N",
                    "loss_pct", "head_pp_mm", "control_rms_N", "std_reduction_pct"):
         assert needed in header
-    rows = study_run["rows"]
+    rows = ci_study_run["rows"]
     assert set(rows) == {*passive_rows(250), "broken", "invalid", *CONTROLLER_ROWS}
     for name in ("passive_thesis-2mass_frame_250", "pd_thesis-2mass_frame_250"):
         r = rows[name]
@@ -117,7 +71,7 @@ def test_the_ci_study_writes_one_table_with_the_columns(study_run):
                     "frame_pp_mm", "head_std_mm", "control_peak_N"):
             assert math.isfinite(float(r[key])), key
         assert float(r["min_N"]) < float(r["mean_N"]) < float(r["max_N"])
-        assert (study_run["runs"] / name / "trace.csv").exists()
+        assert (ci_study_run["runs"] / name / "trace.csv").exists()
     assert float(rows["passive_thesis-2mass_frame_250"]["control_rms_N"]) == 0.0
     pd = rows["pd_thesis-2mass_frame_250"]
     assert float(pd["control_rms_N"]) > 0.0 and float(pd["control_peak_N"]) >= float(pd["control_rms_N"])
@@ -125,10 +79,10 @@ def test_the_ci_study_writes_one_table_with_the_columns(study_run):
     # the passive reference reduces nothing against itself, filtered or not
     ref = rows["passive_thesis-2mass_frame_250"]
     assert float(ref["std_unfiltered_reduction_pct"]) == 0.0 and float(ref["head_pp_reduction_pct"]) == 0.0
-    md = (study_run["out"] / "table.md").read_text()
+    md = (ci_study_run["out"] / "table.md").read_text()
     assert "| scenario | controller | speed [km/h] |" in md and "std red. [%]" in md
-    assert list(study_run["out"].glob("*.png"))  # spectra / control force / reduction figures
-    print(f"study wall time {study_run['wall']:.1f} s")
+    assert list(ci_study_run["out"].glob("*.png"))  # spectra / control force / reduction figures
+    print(f"study wall time {ci_study_run['wall']:.1f} s")
 
 
 def assert_ideal_pid_lowers_the_head(rows: dict, speed: int) -> None:
@@ -140,10 +94,10 @@ def assert_ideal_pid_lowers_the_head(rows: dict, speed: int) -> None:
     assert float(r["std_unfiltered_reduction_pct"]) > 0.0, r
 
 
-def test_every_default_controller_beats_passive_at_250(study_run):
+def test_every_default_controller_beats_passive_at_250(ci_study_run):
     """Each a separate controller-client process over TCP, with its default parameters."""
-    assert_each_beats_passive(study_run["rows"], CONTROLLER_ROWS)
-    assert_ideal_pid_lowers_the_head(study_run["rows"], 250)
+    assert_each_beats_passive(ci_study_run["rows"], CONTROLLER_ROWS)
+    assert_ideal_pid_lowers_the_head(ci_study_run["rows"], 250)
 
 
 @pytest.mark.slow
@@ -157,8 +111,8 @@ def test_every_default_controller_beats_passive_at_200_and_300(tmp_path):
         assert_ideal_pid_lowers_the_head(rows, speed)
 
 
-def test_reduction_is_against_passive_and_positive_means_less_variation(study_run):
-    rows = study_run["rows"]
+def test_reduction_is_against_passive_and_positive_means_less_variation(ci_study_run):
+    rows = ci_study_run["rows"]
     p, pd = rows["passive_thesis-2mass_frame_250"], rows["pd_thesis-2mass_frame_250"]
     assert float(p["std_reduction_pct"]) == 0.0 and p["reference"] == p["scenario"]
     expected = 100.0 * (float(p["std_N"]) - float(pd["std_N"])) / float(p["std_N"])
@@ -184,15 +138,15 @@ def test_reduction_is_against_passive_and_positive_means_less_variation(study_ru
     assert fake[3]["status"] == "lost-contact" and fake[3]["std_reduction_pct"] is None
 
 
-def test_broken_and_invalid_cases_are_reported_not_fatal(study_run):
-    rows = study_run["rows"]
+def test_broken_and_invalid_cases_are_reported_not_fatal(ci_study_run):
+    rows = ci_study_run["rows"]
     broken, invalid = rows["broken"], rows["invalid"]
     assert broken["status"] == "failed" and "no-such-controller" in broken["error"]
     assert broken["std_N"] == "" and broken["std_reduction_pct"] == ""
     assert invalid["status"] == "invalid" and "bogus_key" in invalid["error"]
-    md = (study_run["out"] / "table.md").read_text()
+    md = (ci_study_run["out"] / "table.md").read_text()
     assert "**failed**" in md and "**invalid**" in md and "no-such-controller" in md
-    doc = study_run["doc"].read_text()
+    doc = ci_study_run["doc"].read_text()
     assert doc.startswith("# My study\n\nprose before\n") and doc.rstrip().endswith("prose after")
     assert "old" not in doc and "| scenario |" in doc and doc.count("<!-- study:begin -->") == 1
 
