@@ -21,7 +21,9 @@ from plant_server.models.pantograph.params import load_params
 from plant_server.config.scenario import load_scenario
 from plant_server.calibration.stat_table import TableError, load_table
 from plant_server.calibration.steady import steady_stats
+from plant_server.validation import thesis
 from plant_server.validation.thesis import en50367_target
+from tests.plant_server.validation.thesis_runs_kit import GROUP, remembering
 
 ROOT = Path(__file__).resolve().parents[3]
 THESIS_TABLES = ROOT / "plant_server" / "data" / "thesis_tables.toml"
@@ -193,8 +195,11 @@ def test_en50367_target_is_continuous_at_200():
 
 @pytest.mark.slow
 @pytest.mark.processes  # validate's process pool
-def test_validation_doc_is_generated_and_current(tmp_path):
-    """docs/validation.md is what `plant-server validate` writes (never hand-edited)."""
+@GROUP
+def test_validation_doc_is_generated_and_current(tmp_path, monkeypatch):
+    """docs/validation.md is what `plant-server validate` writes (never hand-edited). Its runs
+    are remembered for the spectrum tests, which ask for some of them (thesis_runs_kit.py)."""
+    monkeypatch.setattr(thesis, "simulate_many", remembering(thesis.simulate_many))
     out = tmp_path / "validation.md"
     assert cli.main(["validate", "--out", str(out), "--quiet"]) == 0
     committed = (ROOT / "docs" / "validation.md").read_text()

@@ -18,11 +18,11 @@ through the same steady_stats -- what `plant-server validate` tabulates in docs/
 """
 import pytest
 
-from plant_server.calibration.steady import steady_stats
 from plant_server.data import CALIBRATED_2MASS_FILE
 from plant_server.validation.thesis import scenario_case
+from tests.plant_server.validation.thesis_runs_kit import GROUP, steady
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, GROUP]  # validate's runs (thesis_runs_kit.py)
 
 MODEL = f'plant.model="{CALIBRATED_2MASS_FILE.as_posix()}"'
 DROPPER_POINTS = 0.10  # |lumped - FE| share of the dropper band
@@ -31,7 +31,7 @@ SPAN_1_OVER = 0.20  # how far the lumped span_1 share may exceed the FE's
 
 def _bands(scenario: str, speed: float, *sets: str) -> dict:
     case = scenario_case(scenario, [MODEL, *sets, f"plant.speed={speed!r}"])
-    return steady_stats({**case, "bands": True})["bands"]
+    return steady({**case, "bands": True})["bands"]
 
 
 def _largest(bands: dict) -> str:

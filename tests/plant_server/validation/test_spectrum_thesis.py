@@ -3,12 +3,12 @@ dynamics the thesis names (3.1.2): the pantograph-catenary mode not over-damped 
 span harmonic the largest band of Table 3.2's case at 250-300 km/h."""
 import pytest
 
-from plant_server.calibration.steady import steady_stats
 from plant_server.data import CALIBRATED_2MASS_FILE
 from plant_server.models.pantograph.linearize import state_matrix
 from plant_server.models.pantograph.modal import lowest_mode
 from plant_server.plants.lumped import make_plant
 from plant_server.validation.thesis import scenario_case
+from tests.plant_server.validation.thesis_runs_kit import GROUP, steady
 
 
 @pytest.mark.parametrize("catenary, preload", [("SYT 7.0/9.8", 50.0), ("SYT 15/15", 60.0)])
@@ -20,9 +20,10 @@ def test_the_low_mode_is_not_over_damped(catenary, preload):
 
 
 @pytest.mark.slow
+@GROUP  # validate's runs (thesis_runs_kit.py)
 @pytest.mark.parametrize("speed", [250.0, 300.0])
 def test_first_span_harmonic_is_the_largest_band_on_table_3_2(speed):
     case = scenario_case("syt7-open-50N", [f'plant.model="{CALIBRATED_2MASS_FILE.as_posix()}"',
                                            f"plant.speed={speed!r}"])
-    bands = steady_stats({**case, "bands": True})["bands"]
+    bands = steady({**case, "bands": True})["bands"]
     assert max(bands, key=bands.get) == "span_1", bands
