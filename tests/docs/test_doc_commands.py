@@ -2,11 +2,14 @@
 example's usage line, runs here as a user would type it (doc_run.py), or carries a marker that
 says why it cannot run here or what the test changes (doc_blocks.py describes the markers). A
 page or block added without either is run as it stands; a block that hides commands in another
-language, a marker that matches nothing, or a fence without a language fails."""
+language, a marker that matches nothing, or a fence without a language fails. The blocks whose
+plant is paced to the wall clock (`--realtime`) run side by side, PACED_AT_ONCE at a time:
+each mostly waits, so their waits overlap instead of adding up."""
 from __future__ import annotations
 
 import json
 import shutil
+import threading
 from pathlib import Path
 
 import pytest
@@ -104,16 +107,72 @@ def test_a_served_run_that_later_lines_act_on_is_paced(tmp_path):
                                         "--to passive`: add --realtime 1 (and say why)"]
 
 
+def is_paced(block: Block) -> bool:
+    """A block whose plant is paced to the wall clock: its test mostly waits."""
+    return any("--realtime" in cmd for _, cmd in block.commands())
+
+
+PACED = [b for b in SHELL_BLOCKS if is_paced(b) and not parse_marker(b.marker, b.where).skip]
+UNPACED = [b for b in SHELL_BLOCKS if b not in PACED]
+PACED_AT_ONCE = 3  # paced blocks run side by side (each a plant and its controllers, mostly waiting)
+
+
+def worst_case(block: Block) -> float:
+    """The longest a block may take without failing: each command's deadline, twice (its run
+    and its end), and its setup's."""
+    plan = parse_marker(block.marker, block.where)
+    return (2 * len(steps(block, plan)) + len(plan.setup)) * plan.timeout
+
+
+def run_in_a_copy(block: Block, where: Path) -> None:
+    copy = repository_copy(where / "repo")
+    run_block(block, parse_marker(block.marker, block.where), copy)
+    shutil.rmtree(copy)  # a few MB a block; a failing block's copy stays for a look
+
+
 @pytest.mark.slow
 @pytest.mark.processes
-@pytest.mark.parametrize("block", SHELL_BLOCKS, ids=[b.where for b in SHELL_BLOCKS])
+@pytest.mark.parametrize("block", UNPACED, ids=[b.where for b in UNPACED])
 def test_the_documented_commands_work(block, tmp_path):
     plan = parse_marker(block.marker, block.where)
     if plan.skip:
         pytest.skip(f"{block.where}: {plan.skip}")
-    copy = repository_copy(tmp_path / "repo")
-    run_block(block, plan, copy)
-    shutil.rmtree(copy)  # a few MB a block; a failing block's copy stays for a look
+    run_in_a_copy(block, tmp_path)
+
+
+@pytest.fixture(scope="module")
+def paced_blocks(tmp_path_factory):
+    """The paced blocks started together, PACED_AT_ONCE at a time, each in its own copy of the
+    repository on its own free ports: a paced run waits on the wall clock, so their waits
+    overlap instead of adding up. Block -> (its thread, what it raised or None)."""
+    slots, outcome = threading.Semaphore(PACED_AT_ONCE), {}
+
+    def run(block: Block) -> None:
+        with slots:
+            try:
+                run_in_a_copy(block, tmp_path_factory.mktemp("paced"))
+                outcome[block.where] = None
+            except BaseException as exc:  # handed to the block's own test
+                outcome[block.where] = exc
+    threads = {b.where: threading.Thread(target=run, args=(b,), name=b.where, daemon=True) for b in PACED}
+    for t in threads.values():
+        t.start()
+    return threads, outcome
+
+
+@pytest.mark.slow
+@pytest.mark.processes
+@pytest.mark.parametrize("block", PACED, ids=[b.where for b in PACED])
+def test_the_paced_documented_commands_work(block, paced_blocks):
+    """As test_the_documented_commands_work, for the blocks paced to the wall clock (run side by
+    side by the fixture). The wait: every paced block's deadlines one after the other (a hang
+    guard; run_block holds each command to its own deadline)."""
+    threads, outcome = paced_blocks
+    deadline = sum(worst_case(b) for b in PACED)
+    threads[block.where].join(deadline)
+    assert not threads[block.where].is_alive(), f"{block.where}: still running after {deadline:g} s"
+    if outcome[block.where] is not None:
+        raise outcome[block.where]
 
 
 # --- the harness can fail, and says where -----------------------------------------------------
