@@ -141,11 +141,14 @@ def test_the_documented_commands_work(block, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def paced_blocks(tmp_path_factory):
-    """The paced blocks started together, PACED_AT_ONCE at a time, each in its own copy of the
-    repository on its own free ports: a paced run waits on the wall clock, so their waits
-    overlap instead of adding up. Block -> (its thread, what it raised or None)."""
+def paced_blocks(request, tmp_path_factory):
+    """The paced blocks whose tests were selected, started together, PACED_AT_ONCE at a time,
+    each in its own copy of the repository on its own free ports: a paced run waits on the
+    wall clock, so their waits overlap instead of adding up. Block -> (its thread, what it
+    raised or None). At the end every thread is joined (after -x too: no process left)."""
     slots, outcome = threading.Semaphore(PACED_AT_ONCE), {}
+    selected = {item.callspec.params["block"].where for item in request.session.items
+                if item.originalname == "test_the_paced_documented_commands_work"}
 
     def run(block: Block) -> None:
         with slots:
@@ -154,10 +157,13 @@ def paced_blocks(tmp_path_factory):
                 outcome[block.where] = None
             except BaseException as exc:  # handed to the block's own test
                 outcome[block.where] = exc
-    threads = {b.where: threading.Thread(target=run, args=(b,), name=b.where, daemon=True) for b in PACED}
+    threads = {b.where: threading.Thread(target=run, args=(b,), name=b.where, daemon=True)
+               for b in PACED if b.where in selected}
     for t in threads.values():
         t.start()
-    return threads, outcome
+    yield threads, outcome
+    for t in threads.values():
+        t.join(sum(worst_case(b) for b in PACED))
 
 
 @pytest.mark.slow
