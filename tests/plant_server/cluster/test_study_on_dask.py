@@ -70,8 +70,10 @@ def test_a_worker_killed_mid_case_the_case_runs_again_and_the_table_is_the_same(
     assert table(tmp_path) == local_table
     mine = [e for e in entries(man) if e["id"] == victim["id"]]
     began = [e["worker"] for e in mine if e["status"] == "running"]
-    assert len(began) == 2 and began[0] == victim["worker"] != began[1]
-    assert mine[-1]["status"] == "ok" and mine[-1]["attempts"] == 2
+    # Began again elsewhere; on a loaded machine Dask's nanny may lose the restarted worker too,
+    # and the case then begins a third time: the count is a range, the table is the truth.
+    assert len(began) >= 2 and began[0] == victim["worker"] != began[1]
+    assert mine[-1]["status"] == "ok" and mine[-1]["attempts"] == len(began)
 
 
 @pytest.mark.slow

@@ -50,20 +50,23 @@ def reference(tmp_path_factory):
     return out, wire_order(out / "trace.csv")
 
 
-def octave_client(endpoint: str, n_y: int, head: int, frame: int, byte_order: str) -> subprocess.Popen:
-    """The example script as a user runs it: 1-based indices, the scenario's byte order."""
+def octave_client(endpoint: str, n_y: int, head: int, frame: int, byte_order: str, cwd) -> subprocess.Popen:
+    """The example script as a user runs it: 1-based indices, the scenario's byte order; in `cwd`
+    (a killed Octave writes octave-workspace where it runs)."""
     port = int(endpoint.rpartition(":")[2])
     call = (f"pkg load instrument-control; addpath('{SCRIPT_DIR}'); "
             f"pd_raw_tcp('127.0.0.1', {port}, {n_y}, {head + 1}, {frame + 1}, '{byte_order}', 1500, 120);")
     return subprocess.Popen([OCTAVE, "--no-gui", "--quiet", "--no-window-system", "--eval", call],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
+                            cwd=cwd)
 
 
 @pytest.mark.parametrize("byte_order", ["big", "little"])
 def test_the_octave_script_gives_the_msgpack_trace(tmp_path, reference, byte_order):  
     ref, names = reference
     plant, endpoint = start_plant(THESIS, tmp_path / "raw", [*SETS, f'transport.raw.byte_order="{byte_order}"'])
-    octave = octave_client(endpoint, len(names), names.index("z_head"), names.index("vz_frame"), byte_order)
+    octave = octave_client(endpoint, len(names), names.index("z_head"), names.index("vz_frame"),
+                           byte_order, tmp_path)
     err = finish(plant, octave, timeout=300)
     out = octave.stdout.read()
     assert plant.returncode == 0, err + octave.stderr.read()
@@ -76,7 +79,8 @@ def test_the_octave_script_gives_the_msgpack_trace(tmp_path, reference, byte_ord
 def test_a_script_with_the_wrong_byte_order_is_stopped_by_the_plant(tmp_path, reference):  
     _, names = reference
     plant, endpoint = start_plant(THESIS, tmp_path / "raw", [*SETS, 'transport.raw.byte_order="big"'])
-    octave = octave_client(endpoint, len(names), names.index("z_head"), names.index("vz_frame"), "little")
+    octave = octave_client(endpoint, len(names), names.index("z_head"), names.index("vz_frame"),
+                           "little", tmp_path)
     err = finish(plant, octave, timeout=300)
     assert plant.returncode == 1, err
     assert "Byte order?" in err and "byte_order" in err, err
