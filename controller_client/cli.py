@@ -28,6 +28,11 @@ examples:
   controller-client passive --endpoint tcp://127.0.0.1:7447
   controller-client pd --endpoint tcp://10.0.0.5:7447 --set kp=1500 --set kd=80
   controller-client fmu:build/PDController.fmu --endpoint tcp://127.0.0.1:7447 --set kp=1500
+  controller-client lqr --endpoint tcp://127.0.0.1:7447 --group trail   # one pantograph of several
+
+groups: a plant with several pantographs has a channel group each (lead, trail, ...). With
+--group the controller answers that pantograph only, and sees its channels under their plain
+names (contact_force, force) and its own model: a single-pantograph controller works unchanged.
 
 auth: when the plant has a token, set PANTOCOSIM_TOKEN (or PANTOCOSIM_TOKEN_FILE) here too.
 exit status: 0 the run finished (the plant said BYE); 1 the run failed (plant lost, protocol
@@ -62,7 +67,8 @@ def _say_connected(name: str, endpoint: str, args: argparse.Namespace):
     def say(welcome) -> None:
         role = ("active" if welcome.active else "shadow (answers every step, recorded only)" if args.shadow
                 else "taking over at the next step" if args.takeover else "standby")
-        print(f"controller-client [{name}]: connected to {endpoint}, {role} ({len(welcome.measurements)} "
+        of = f" of group {welcome.group}" if welcome.group is not None else ""
+        print(f"controller-client [{name}]: connected to {endpoint}, {role}{of} ({len(welcome.measurements)} "
               f"measurements, {len(welcome.controls)} control(s), {welcome.n_steps} steps of {welcome.dt:g} s)",
               flush=True)
     return say
@@ -96,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--standby", action="store_true", help="connect without becoming active")
     p.add_argument("--shadow", action="store_true", help="while standby, answer every STATE (recorded only)")
     p.add_argument("--takeover", action="store_true", help="become active at the next step boundary")
+    p.add_argument("--group", metavar="GROUP",
+                   help="answer one channel group (pantograph) of a plant with several, e.g. lead or trail; "
+                        "without it the controller answers every channel")
     p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
                    help="seconds to keep trying to reach the plant (default 10)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success (notes still go to stderr)")
@@ -127,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = run_controller(controller, args.endpoint, name=name, token=token,
                                 connect_timeout=args.connect_timeout, standby=args.standby,
-                                shadow=args.shadow, takeover=args.takeover,
+                                shadow=args.shadow, takeover=args.takeover, group=args.group,
                                 transport_options={"zenoh_config": args.zenoh_config}
                                 if args.zenoh_config and args.endpoint.startswith("zenoh://") else None,
                                 on_welcome=_on_welcome(controller, name, None if args.quiet else

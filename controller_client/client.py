@@ -31,7 +31,8 @@ class ClientResult:
 class Session:
     """One welcomed controller: answers STATEs, follows ACTIVATE / DEACTIVATE, ends at BYE.
     `wait` is the deadline for the next message: the step deadline while active (a plant that
-    stops talking mid-run is dead), `idle_timeout` while standby."""
+    stops talking mid-run is dead; in a run with one controller per group, plus WELCOME's
+    `hold_wait`, the time the other groups' controllers may take first), `idle_timeout` while standby."""
 
     def __init__(self, controller: Controller, ch: Channel, welcome: Welcome, name: str, connect_timeout: float,
                  idle_timeout: float):
@@ -44,8 +45,9 @@ class Session:
         if cannot:  # before reset: said at connect, not when a swap makes it active
             raise E.ConfigError(f"controller {name!r} cannot control this plant: {'; '.join(cannot)}")
         controller.reset(welcome)
+        self.step_wait = welcome.step_deadline + welcome.hold_wait  # SPEC §8 "next step"
         # The plant may take a moment between WELCOME and step 0 (other peers, plots).
-        self.wait = max(welcome.step_deadline, connect_timeout) if self.active else idle_timeout
+        self.wait = max(self.step_wait, connect_timeout) if self.active else idle_timeout
 
     def answer(self, k: int, y) -> None:
         u = self.controller(k, y)
@@ -55,7 +57,7 @@ class Session:
             raise bad_answer(self.name, u, k, len(self.welcome.controls)) from None
         self.answered += 1
         self.last = k
-        self.wait = self.welcome.step_deadline if self.active else self.idle_timeout
+        self.wait = self.step_wait if self.active else self.idle_timeout
 
     def plant_quiet(self, e: E.PeerTimeout) -> E.PeerTimeout:
         """The timeout an active controller reports: the plant side went quiet, not this one."""
@@ -72,7 +74,7 @@ class Session:
             # Bumpless transfer: a controller with memory starts from the recent past.
             if isinstance(self.controller, WarmStart):
                 self.controller.warm_start(m.k, m.history)
-            self.active, self.wait = True, self.welcome.step_deadline
+            self.active, self.wait = True, self.step_wait
         elif isinstance(m, Deactivate):
             if m.leave:
                 self.ch.close()
@@ -83,7 +85,7 @@ class Session:
 
 def run_controller(controller: Controller, endpoint: str, *, name: str = "controller", token: bytes | None = None,
                    connect_timeout: float = 10.0, idle_timeout: float = 3600.0, standby: bool = False,
-                   shadow: bool = False, takeover: bool = False,
+                   shadow: bool = False, takeover: bool = False, group: str | None = None,
                    transport_options: dict | None = None,
                    on_welcome: Callable[[Welcome], None] | None = None) -> ClientResult:
     """Serve `controller` (see controller_client/controller.py) to the plant at `endpoint`
@@ -94,7 +96,7 @@ def run_controller(controller: Controller, endpoint: str, *, name: str = "contro
     ch = None
     try:
         ch, welcome = handshake(conn, name=name, role="controller", token=token, timeout=connect_timeout,
-                                standby=standby, shadow=shadow, takeover=takeover)
+                                standby=standby, shadow=shadow, takeover=takeover, group=group)
         session = Session(controller, ch, welcome, name, connect_timeout, idle_timeout)
         if on_welcome is not None:
             on_welcome(welcome)

@@ -18,24 +18,32 @@ from protocol.endpoints import parse_endpoint
 
 from .plants.base import Plant
 from .plant_run import PlantRun
-from .serving.options import ServeOptions
+from .serving.options import ScheduledSwap, ServeOptions
 
 
 def serve_plant(plant: Plant, *, n_steps: int, endpoint: str = "tcp://127.0.0.1:0",
                 out_dir: str | Path = "results/plant", step_deadline: float = 5.0,
                 connect_timeout: float = 30.0, token: bytes | None = None, t0: float = 0.0,
                 controller_params: dict | None = None, realtime: float | None = None, overrun: str = "warn",
+                per_group: bool = False, swaps: tuple[ScheduledSwap, ...] = (), on_controller_loss: str = "abort",
+                hold_timeout: float = 60.0, fallback=None,
                 on_listening: Callable[[str], None] | None = None, progress=None) -> dict:
     """Listen on `endpoint`, run `n_steps` in lockstep with the first controller that
     connects, and return the summary (plant_run.SUMMARY_KEYS). `on_listening(address)` is called
     once the port is open (start your controller there). Raises RunFailed if the controller
     is lost; summary.json then says how far the run got. `realtime` paces the steps to the wall
-    clock (a factor, docs/scenarios.md#real-time-pacing); `overrun` "warn" or "abort"."""
+    clock (a factor, docs/scenarios.md#real-time-pacing); `overrun` "warn" or "abort".
+    `per_group`: a plant with channel groups (plants/groups.py) gets one controller per group,
+    each connecting with its group (controller-client --group); else one controller answers every
+    channel. `swaps` are scheduled (ScheduledSwap(step, to, group)); `on_controller_loss` is
+    abort, hold (`hold_timeout` s) or fallback (to the controller object `fallback`)."""
     ep = parse_endpoint(endpoint)
     opts = ServeOptions(n_steps=n_steps, dt=plant.dt, t0=t0, step_deadline=step_deadline,
                         connect_timeout=connect_timeout, token=token, transport=ep.kind,
-                        controller_params=controller_params or {}, realtime=realtime, overrun=overrun)
-    with PlantRun(plant, ep, opts, out_dir, progress=progress) as run:
+                        controller_params=controller_params or {}, realtime=realtime, overrun=overrun,
+                        per_group=per_group, swaps=tuple(swaps), on_controller_loss=on_controller_loss,
+                        hold_timeout=hold_timeout)
+    with PlantRun(plant, ep, opts, out_dir, progress=progress, fallback=fallback) as run:
         if on_listening is not None:
             on_listening(run.address)
         outcome, failed = run.serve()

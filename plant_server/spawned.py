@@ -110,10 +110,10 @@ class Spawned:
         if self._watch is None:
             self._watch = p
 
-    def on_hold(self, name: str, k: int) -> None:
+    def on_hold(self, name: str, k: int, group: str | None = None) -> None:
         self._holding = True
         self._step = k
-        self._watch = next((p for p in self.procs if p.name == name), None)
+        self._watch = next((p for p in self.procs if p.name == name and getattr(p, "group", None) == group), None)
 
     def why_dead(self) -> str | None:
         p = self._watch

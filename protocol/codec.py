@@ -44,7 +44,16 @@ def _welcome_map(m: Welcome) -> dict[str, Any]:
         "controls": [[c.name, c.unit, float(c.lo), float(c.hi)] for c in m.controls],
         "model": m.model, "scenario_hash": m.scenario_hash, "active": m.active,
         "start_step": m.start_step, "step_deadline": m.step_deadline, "params": m.params,
+        **({"group": m.group, "hold_wait": m.hold_wait} if m.group is not None else {}),  # v1: as it was
     }
+
+
+_LEFT_OUT = {"watch": False, "group": None, "timeout": None}  # a default that is never sent
+
+
+def _optional_left_out(m: Hello | Swap) -> dict[str, Any]:
+    return {name: getattr(m, name) for name in m.__dataclass_fields__
+            if not (name in _LEFT_OUT and getattr(m, name) == _LEFT_OUT[name])}
 
 
 def _as_map(m: Message) -> dict[str, Any]:
@@ -52,10 +61,8 @@ def _as_map(m: Message) -> dict[str, Any]:
         return _welcome_map(m)
     if isinstance(m, Activate):
         return {"k": m.k, "history": [list(map(float, row)) for row in m.history]}
-    if isinstance(m, Hello) and not m.watch:  # a v1 HELLO stays what it was, byte for byte
-        return {name: getattr(m, name) for name in m.__dataclass_fields__ if name != "watch"}
-    if isinstance(m, Swap) and m.timeout is None:  # the optional key, sent only when it says something
-        return {"to": m.to, "at_step": m.at_step}
+    if isinstance(m, (Hello, Swap)):  # the optional keys, sent only when they say something:
+        return _optional_left_out(m)    # a v1 HELLO or SWAP stays what it was, byte for byte
     if isinstance(m, ServerHello) and m.revision is None:  # as a server before revision 18 sent it
         return {"protocol": m.protocol, "server": m.server, "nonce": m.nonce}
     return {name: getattr(m, name) for name in m.__dataclass_fields__}
@@ -121,7 +128,8 @@ def _hello(d):
     return Hello(_field(d, "protocol", str, w), _field(d, "role", str, w), _field(d, "name", str, w),
                  _field(d, "auth", (bytes, type(None)), w, default=None),
                  _field(d, "standby", bool, w, default=False), _field(d, "shadow", bool, w, default=False),
-                 _field(d, "takeover", bool, w, default=False), _field(d, "watch", bool, w, default=False))
+                 _field(d, "takeover", bool, w, default=False), _field(d, "watch", bool, w, default=False),
+                 _field(d, "group", (str, type(None)), w, default=None))
 
 
 def _signals(rows, what, width):
@@ -149,6 +157,8 @@ def _welcome(d):
         active=_field(d, "active", bool, w), start_step=_field(d, "start_step", int, w, default=0),
         step_deadline=_number(d, "step_deadline", w, default=5.0),
         params=_field(d, "params", dict, w, default={}),
+        group=_field(d, "group", (str, type(None)), w, default=None),
+        hold_wait=_number(d, "hold_wait", w, default=0.0),
     )
 
 
@@ -178,7 +188,8 @@ _MAP_DECODERS: dict[int, Callable[[dict], Message]] = {
     MsgType.REJECT: lambda d: Reject(_field(d, "code", str, "REJECT"), _field(d, "reason", str, "REJECT")),
     MsgType.SWAP: lambda d: Swap(_field(d, "to", str, "SWAP"),
                                  _field(d, "at_step", (int, type(None)), "SWAP", default=None),
-                                 _optional_number(d, "timeout", "SWAP")),
+                                 _optional_number(d, "timeout", "SWAP"),
+                                 _field(d, "group", (str, type(None)), "SWAP", default=None)),
     MsgType.SWAP_RESULT: _swap_result,
     MsgType.ACTIVATE: _activate,
     MsgType.DEACTIVATE: lambda d: Deactivate(_field(d, "k", int, "DEACTIVATE"),

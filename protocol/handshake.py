@@ -15,11 +15,12 @@ from .messages import PROTOCOL, Hello, Message, Reject, ServerHello, Welcome
 
 
 def client_handshake(conn, *, name: str, role: str, token: bytes | None, timeout: float,
-                     standby=False, shadow=False, takeover=False, watch=False) -> tuple[Channel, Welcome]:
+                     standby=False, shadow=False, takeover=False, watch=False,
+                     group: str | None = None) -> tuple[Channel, Welcome]:
     ch = Channel(conn, Side.CLIENT)
     try:
         answer_server_hello(ch, ch.recv(timeout), name=name, role=role, token=token,
-                            standby=standby, shadow=shadow, takeover=takeover, watch=watch)
+                            standby=standby, shadow=shadow, takeover=takeover, watch=watch, group=group)
         return ch, take_welcome(ch, ch.recv(timeout))
     except E.Rejected:
         raise
@@ -29,7 +30,8 @@ def client_handshake(conn, *, name: str, role: str, token: bytes | None, timeout
 
 
 def answer_server_hello(ch: Channel, hello: Message, *, name: str, role: str, token: bytes | None,
-                        standby=False, shadow=False, takeover=False, watch=False) -> None:
+                        standby=False, shadow=False, takeover=False, watch=False,
+                        group: str | None = None) -> None:
     """Check the server's first message and send our HELLO."""
     if not isinstance(hello, ServerHello):  # the table allows nothing else first
         raise E.UnexpectedMessage(f"expected SERVER_HELLO, got {hello.type.name}", peer=ch.peer)
@@ -37,7 +39,7 @@ def answer_server_hello(ch: Channel, hello: Message, *, name: str, role: str, to
         raise E.VersionMismatch(f"server speaks {hello.protocol!r}, this client speaks {PROTOCOL!r}: "
                                 "upgrade one side", peer=ch.peer)
     tag = auth_tag(token, hello.nonce) if token is not None else None
-    ch.send(Hello(PROTOCOL, role, name, tag, standby, shadow, takeover, watch))
+    ch.send(Hello(PROTOCOL, role, name, tag, standby, shadow, takeover, watch, group))
     ch.name = hello.server  # remembered for the peer's name once welcomed
 
 

@@ -10,7 +10,7 @@ from enum import IntEnum
 from typing import Any, NamedTuple
 
 PROTOCOL = "pantocosim/1"
-REVISION = 18  # the compatible additions this code knows (SPEC.md §11): one integer, announced in SERVER_HELLO
+REVISION = 19  # the compatible additions this code knows (SPEC.md §11): one integer, announced in SERVER_HELLO
 
 ROLES = ("controller", "admin", "observer")
 
@@ -50,6 +50,7 @@ class Hello:
     shadow: bool = False    # while standby, receive every STATE and answer it (recorded only)
     takeover: bool = False  # become the active controller at the next step boundary
     watch: bool = False     # observer: also CONTROL copies and NOTICE; slow observers lose steps
+    group: str | None = None  # controller: the channel group (pantograph) it answers; None: every channel
     type = MsgType.HELLO
 
 
@@ -81,6 +82,8 @@ class Welcome:
     start_step: int = 0
     step_deadline: float = 5.0
     params: dict[str, Any] = field(default_factory=dict)  # the controller's [controller.params]
+    group: str | None = None     # the group this controller answers (its HELLO's); None: every channel
+    hold_wait: float = 0.0       # s the next STATE may come late while another group's controller is held for
     type = MsgType.WELCOME
 
     def measurement_index(self, name: str) -> int:
@@ -118,6 +121,7 @@ class Swap:
     to: str
     at_step: int | None = None
     timeout: float | None = None  # s the admin waits: the server withdraws the swap after it
+    group: str | None = None      # the channel group whose controller is swapped; None: the only one
     type = MsgType.SWAP
 
 

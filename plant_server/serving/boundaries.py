@@ -29,11 +29,13 @@ class StepBoundaries:
     controller that failed at a swap leaves the run."""
 
     def __init__(self, roster: Roster, shadows: Shadows, timeline: Timeline, options: ServeOptions,
-                 history: deque, drop: Drop, event: Callable[..., None]):
+                 history: deque, drop: Drop, event: Callable[..., None], group: str | None = None):
         self.roster, self.shadows, self.timeline, self.opts = roster, shadows, timeline, options
         self.history, self.drop, self.event = history, drop, event
         self.pending: list[SwapRequest] = [
-            SwapRequest(s.to, s.step, "scenario", scheduled=True) for s in sorted(options.swaps, key=lambda s: s.step)]
+            SwapRequest(s.to, s.step, "scenario", scheduled=True)
+            for s in sorted(options.swaps, key=lambda s: s.step) if s.group == group]  # this lane's only
+        self.group = group
 
     def apply(self, k: int) -> None:
         self._drain(k)
@@ -99,7 +101,8 @@ class StepBoundaries:
         deadline = time.monotonic() + self.opts.connect_timeout
         while req.to not in self.roster.peers:
             if time.monotonic() > deadline:
-                raise RunFailed(f"scheduled swap to {req.to!r} at step {k}: no controller of that name "
+                of = f" of group {self.group!r}" if self.group is not None else ""
+                raise RunFailed(f"scheduled swap to {req.to!r}{of} at step {k}: no controller of that name "
                                 f"connected within {self.opts.connect_timeout:g} s")
             self.roster.arrived.wait(0.02)
             self.roster.arrived.clear()

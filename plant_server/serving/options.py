@@ -29,6 +29,7 @@ def history_rows(asked: int | None, dt: float, n_measurements: int) -> int:
 class ScheduledSwap:
     step: int
     to: str
+    group: str | None = None  # the channel group whose controller it swaps (None: a run of one lane)
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,10 @@ class ServeOptions:
     history: int | None = None        # rows sent with ACTIVATE (bumpless transfer); None: history_rows
     on_controller_loss: str = "abort"  # abort | hold | fallback
     hold_timeout: float = 60.0
-    wait_for: tuple[str, ...] = ()    # controllers started with the run: all there before step 0
+    wait_for: tuple = ()              # controllers started with the run, all there before step 0: names,
+                                      # or (group, name) pairs in a run with one controller per group
+    per_group: bool = False           # a grouped plant: one controller per channel group (HELLO group)
+    group_params: dict[str, dict] = field(default_factory=dict)  # per group: its [controllers.GROUP.params]
     start_deadline: float = 60.0      # s for the first CONTROL of a newly active controller (gain design)
     shadow_lag: int = 1000            # steps a shadow may fall behind before it is dropped
     controller_token: bytes | None = None  # what controllers must prove instead of `token` (run's secret)

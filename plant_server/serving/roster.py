@@ -62,14 +62,17 @@ class SwapRequest:
 
 
 class Roster:
-    def __init__(self):
+    """`arrived`: the event set on every arrival; the lanes of a grouped run share one, so the
+    loop waiting for several groups' controllers wakes for any of them."""
+
+    def __init__(self, arrived: threading.Event | None = None):
         self._lock = threading.Lock()
         self.peers: dict[str, Peer] = {}   # every admitted controller by name (loop-owned)
         self.active: Peer | None = None
         self._claimed: str | None = None   # the name a pending active WELCOME was promised to
         self.vacancy_step: int | None = 0  # step a new active controller starts at (None: taken)
         self.inbox: deque = deque()        # ("peer", Peer) | ("swap", SwapRequest), drained by the loop
-        self.arrived = threading.Event()
+        self.arrived = arrived or threading.Event()
         self.admins: list[Channel] = []    # admin connections, closed when the run ends
 
     # --- handshake threads -----------------------------------------------------------

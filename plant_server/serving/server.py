@@ -1,14 +1,16 @@
-"""The lockstep serving loop: for every step send STATE to the active controller (and to
-shadows), wait with a deadline for its CONTROL, record, advance the plant. Between steps
-it applies what arrived: new controllers, swap requests, scheduled swaps. It only moves
-messages; physics lives in the plant, files in the recorder, membership in the roster.
+"""The lockstep serving loop: for every step send STATE to the active controller of every
+lane (channel group, lane.py) and to shadows, then wait with a deadline for each CONTROL (so
+the groups' controllers compute in parallel), assemble u, record, advance the plant. Between
+steps it applies what arrived: new controllers, swap requests, scheduled swaps. It only moves
+messages; physics lives in the plant, files in the recorder, membership in the rosters.
 """
 from __future__ import annotations
 
+import copy
+import threading
 import time
 import uuid
 from array import array
-from collections import deque
 from typing import TYPE_CHECKING, Callable
 
 from protocol import errors as E
@@ -19,13 +21,12 @@ from protocol.transports.base import AnonymousPeers, Listener
 
 from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
-from plant_server.serving.boundaries import StepBoundaries
+from plant_server.serving.groups import lane_for, lanes_of, plant_groups
+from plant_server.serving.lane import Lane
 from plant_server.serving.observers import Observers
-from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions, history_rows
+from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
 from plant_server.serving.pacing import Pacer
-from plant_server.serving.roster import Peer, Roster
-from plant_server.serving.shadows import Shadows
-from plant_server.serving.timeline import Timeline
+from plant_server.serving.roster import Peer
 
 if TYPE_CHECKING:  # the contract only: plants/ imports the models, which serving does not need
     from plant_server.plants.base import Plant
@@ -49,18 +50,23 @@ class PlantServer:
         self.measurements = tuple(Signal(n, u) for n, u in plant.measurements)
         self.controls = tuple(ControlSignal(n, u, lo, hi) for n, u, lo, hi in plant.controls)
         self.model = plant.describe()
-        self.roster = Roster()
         self.peer_alive: Callable[[], str | None] | None = None  # says why a spawned controller died
-        self.on_hold: Callable[[str, int], None] | None = None  # run: may restart the lost one's process
+        self.on_hold: Callable[..., None] | None = None  # run: may restart the lost one's process (name, k, group)
         self.stop_reason: str | None = None  # set (by a signal handler) to end the run at the next step boundary
         self.anonymous = isinstance(listener, AnonymousPeers) and listener.anonymous  # raw+tcp: no credentials
-        self._shadows = Shadows(recorder, options.step_deadline, options.shadow_lag, lambda: self._k)
         self.observers = Observers(recorder.event)  # feeds: a tuple, replaced whole under its lock
-        self._history: deque = deque(maxlen=history_rows(options.history, options.dt, len(self.measurements)))
-        self._timeline = Timeline(recorder.active_controller)
-        self.boundaries = StepBoundaries(self.roster, self._shadows, self._timeline, options, self._history,
-                                         self._drop, recorder.event)
         self._k = 0
+        self.lanes: list[Lane] = lanes_of(plant, self.measurements, self.controls, self.model, options, recorder,
+                                          lambda: self._k, self._active_changed, threading.Event())
+        self.grouped = self.lanes[0].group is not None
+        self.group_names = tuple(g.name for g in plant_groups(plant))
+        self.active_label = ""  # the trace's controller column: `NAME`, or `lead=NAME;trail=NAME` by group
+        first = self.lanes[0]  # a run of one lane: its parts under the names they always had
+        self.roster, self._shadows, self._timeline, self.boundaries = (first.roster, first.shadows, first.timeline,
+                                                                      first.boundaries)
+        self._history = first.history
+        for lane in self.lanes[1:]:
+            lane.roster.admins = first.roster.admins  # one list: every admin is closed at the end
         self.admission = Admission(
             listener, server_name=options.server_name, token=options.token,
             handshake_timeout=options.handshake_timeout, make_welcome=self._welcome_for,
@@ -69,17 +75,43 @@ class PlantServer:
 
     @property
     def timeline(self) -> list[dict]:
-        """Who was active from which step so far ([{name, from_step, to_step}], the last open)."""
-        return self._timeline.copy()
+        """Who was active from which step so far ([{name, from_step, to_step}], the last open;
+        with `group` in a run of one controller per group, the groups' segments one after the other)."""
+        return [dict(seg) for lane in self.lanes for seg in lane.timeline.segments]
+
+    def _active_changed(self) -> None:
+        """A lane's Timeline opened a segment: from the next row on, the column says so."""
+        if self.grouped:
+            self.active_label = ";".join(f"{lane.group}={lane.active_name}" for lane in self.lanes)
+        else:
+            self.active_label = self.lanes[0].active_name
+        self.rec.active_controller(self.active_label)
 
     # --- admission (handshake threads) -------------------------------------------------
 
-    def welcome(self, *, active: bool, start_step: int = 0) -> Welcome:
+    def welcome(self, *, active: bool, start_step: int = 0, lane: Lane | None = None) -> Welcome:
+        lane = lane or self.lanes[0]
+        if lane.group is None:
+            return Welcome(
+                session=self.session, dt=self.opts.dt, t0=self.opts.t0, n_steps=self.opts.n_steps,
+                measurements=self.measurements, controls=self.controls, model=self.model,
+                scenario_hash=self.opts.scenario_hash, active=active, start_step=start_step,
+                step_deadline=self.opts.step_deadline, params=dict(self.opts.controller_params))
         return Welcome(
             session=self.session, dt=self.opts.dt, t0=self.opts.t0, n_steps=self.opts.n_steps,
-            measurements=self.measurements, controls=self.controls, model=self.model,
+            measurements=lane.measurements, controls=lane.controls, model=lane.model,
             scenario_hash=self.opts.scenario_hash, active=active, start_step=start_step,
-            step_deadline=self.opts.step_deadline, params=dict(self.opts.controller_params))
+            step_deadline=self.opts.step_deadline, params=dict(self.opts.group_params.get(lane.group, {})),
+            group=lane.group, hold_wait=self._others_wait())
+
+    def _others_wait(self) -> float:
+        """SPEC §8: what a group's controller adds to step_deadline while it waits for its next
+        STATE: another group's controller may take its first-answer deadline (a swap), and, with
+        hold, the plant may wait run.hold_timeout for another group's lost controller."""
+        if len(self.lanes) < 2:
+            return 0.0
+        hold = self.opts.hold_timeout if self.opts.on_controller_loss == "hold" else 0.0
+        return self._first_deadline() + hold
 
     def _welcome_for(self, hello: Hello) -> Welcome | Reject:
         if hello.role == "observer":
@@ -89,13 +121,16 @@ class PlantServer:
         if hello.role != "controller":
             return Reject("role", f"role {hello.role!r} is not served by this plant; "
                           "connect as a controller, an admin or an observer")
-        decision = self.roster.decide(hello)
+        lane = lane_for(hello, self.lanes, self.group_names)
+        if isinstance(lane, Reject):
+            return lane
+        decision = lane.roster.decide(hello)
         if isinstance(decision, Reject) and self.anonymous:
             decision = self._displace(hello) or decision
         if isinstance(decision, Reject):
             return decision
         active, start = decision
-        return self.welcome(active=active, start_step=start)
+        return self.welcome(active=active, start_step=start, lane=lane)
 
     def _displace(self, hello: Hello) -> tuple[bool, int] | None:
         """raw+tcp: peers have no credentials, so whoever connects first is not the controller
@@ -112,21 +147,37 @@ class PlantServer:
 
     def _admit(self, a: Admitted) -> None:
         if a.hello.role == "admin":
-            serve_admin(a.channel, a.hello, self.roster, self.rec, self.opts.step_deadline,
-                        lambda: self._k)
+            serve_admin(a.channel, a.hello, self._roster_for_swap, self.roster.admins, self.rec,
+                        self.opts.step_deadline, lambda: self._k)
             return
         if a.hello.role == "observer":
             a.channel.tap = None  # its handshake is in the wire recording; copies of steps are not
             self.observers.add(a.channel, a.hello)
             return
         peer = Peer(a.hello.name, a.channel, a.hello, shadow=a.hello.shadow)
-        self.roster.admit(peer, active=a.active)
+        lane = lane_for(a.hello, self.lanes, self.group_names)  # decided at its WELCOME: the same lane
+        lane.roster.admit(peer, active=a.active)
+
+    def _roster_for_swap(self, group: str | None):
+        """The roster a SWAP for `group` goes to, or why there is none (SWAP_RESULT's reason)."""
+        if not self.grouped:
+            if group is None:
+                return self.roster
+            return (f"this run has one controller for all channels: a swap names no group (got {group!r})"
+                    if self.group_names else f"this plant has no channel groups: there is no group {group!r}")
+        names = ", ".join(lane.group for lane in self.lanes)
+        if group is None:
+            return f"this run has one controller per group ({names}): say which group's controller to swap (--group)"
+        lane = next((lane for lane in self.lanes if lane.group == group), None)
+        return lane.roster if lane is not None else f"this plant has no group {group!r}; its groups are {names}"
 
     def _welcome_lost(self, hello: Hello) -> None:
         if hello.role == "observer":
             self.observers.release()
-        else:
-            self.roster.welcome_lost(hello)
+            return
+        lane = lane_for(hello, self.lanes, self.group_names)
+        if not isinstance(lane, Reject):
+            lane.roster.welcome_lost(hello)
 
     # --- the run -------------------------------------------------------------------------
 
@@ -134,86 +185,93 @@ class PlantServer:
         self.rec.event("listening", address=self.listener.address)  # before any admission can say "connected"
         self.admission.start()
         try:
-            self._await_active(0, self.opts.connect_timeout)
+            self._await_active(0, self.opts.connect_timeout, self.lanes)
             return self._run()
         finally:
-            self.boundaries.refuse_open(self._k)  # admins waiting for a far-off step get their answer now
+            for lane in self.lanes:
+                lane.boundaries.refuse_open(self._k)  # admins waiting for a far-off step get their answer now
             for ch in list(self.roster.admins):
                 ch.close()  # wakes the admin threads so that admission can join them
-            for peer in list(self.roster.peers.values()):
-                peer.channel.close()
+            for lane in self.lanes:
+                for peer in list(lane.roster.peers.values()):
+                    peer.channel.close()
             self.observers.close()
             self.admission.stop()
 
-    def _await_active(self, k: int, timeout: float) -> None:
-        """Block (deadline) until an active controller is there, applying arrivals."""
+    def _await_active(self, k: int, timeout: float, lanes: list[Lane]) -> None:
+        """Block (deadline) until each of `lanes` has its active controller (at step 0 also every
+        controller the run started), applying arrivals."""
         deadline = time.monotonic() + timeout
-        wanted = set(self.opts.wait_for) if k == 0 else set()
-        while self.roster.active is None or not wanted <= set(self.roster.peers):
+        arrived = self.lanes[0].roster.arrived  # shared by every lane's roster
+        while not all(lane.ready() if k == 0 else lane.roster.active is not None for lane in lanes):
             if self.stop_reason is not None:
                 self._stop(k)
-            self.roster.arrived.clear()  # before draining: a later arrival sets it again
-            self.boundaries.apply(k)
-            if self.roster.active is not None and wanted <= set(self.roster.peers):
+            arrived.clear()  # before draining: a later arrival sets it again
+            for lane in lanes:  # only those: another group may be in the middle of step k
+                lane.boundaries.apply(k)
+            if all(lane.ready() if k == 0 else lane.roster.active is not None for lane in lanes):
                 return
             if self.peer_alive is not None and (why := self.peer_alive()):
                 raise RunFailed(f"no controller connected: {why}")
             left = deadline - time.monotonic()
             if left <= 0:
-                raise RunFailed(f"no controller connected to {self.listener.address} within "
-                                f"{timeout:g} s; {how_to_connect(self.listener.address)}")
-            self.roster.arrived.wait(min(0.05, left))
+                missing = [lane.group for lane in lanes if lane.roster.active is None and lane.group is not None]
+                which = f" for group(s) {', '.join(missing)}" if missing else ""
+                raise RunFailed(f"no controller{which} connected to {self.listener.address} within "
+                                f"{timeout:g} s; {how_to_connect(self.listener.address, missing)}")
+            arrived.wait(min(0.05, left))
 
     def _run(self) -> RunOutcome:
-        plant, rec, roster, shadows, boundaries = self.plant, self.rec, self.roster, self._shadows, self.boundaries
+        plant, rec, lanes = self.plant, self.rec, self.lanes
         n, deadline = self.opts.n_steps, self.opts.step_deadline
+        # One lane of every channel (a single pantograph): u is its controller's answer, and the
+        # step is the loop's own few lines (the hot path). Several: every group's STATE first.
+        one = lanes[0] if len(lanes) == 1 else None
         times = array("d")
-        hist = self._history
         every = max(1, min(n // 200, 2000)) if n else 1
         clock = time.perf_counter
         pacer = Pacer(self.opts.dt, self.opts.realtime, clock, time.sleep) if self.opts.realtime else None
         wall0 = clock()
         y = plant.reset()
         k = 0
-        t_got = None  # when the last CONTROL came: the plant's own gap to the next STATE is on us
-        warm = None  # the active peer that has answered at least once
         while k < n:
             self._k = k
             if self.stop_reason is not None:
                 self._stop(k)
-            if roster.inbox or (boundaries.pending and boundaries.swap_due(k)):
-                boundaries.apply(k)
+            for lane in lanes:
+                if lane.roster.inbox or (lane.boundaries.pending and lane.boundaries.swap_due(k)):
+                    lane.boundaries.apply(k)
             if pacer is not None and pacer.overran(pacer.wait(k)):
                 self._overrun(k, pacer)
             t_start = clock()
-            active = roster.active
-            try:
-                active.channel.send_state(k, y)
-                if shadows.feeds:
-                    for peer, why in shadows.feed(k, y):
-                        self._drop(peer, k, why)
-                # A controller's first answer may include its gain design (python-control, a
-                # Riccati sweep): it gets the start deadline, every later step the step deadline.
-                u = active.channel.recv_step(deadline if active is warm else self._first_deadline(),
-                                             CONTROL, step=k).values
-                t_got = clock()
-                if warm is None and pacer is not None:
-                    pacer.anchor(k + 1)  # the schedule starts after the run's first answer
-                warm = active
-                active.proven = True
-            except (E.TransportError, E.RemoteProtocolError) as e:
-                if self._unproven_gone(active, k, e):
-                    continue  # a raw peer that never answered (a probe, a squatter): step k waits for the next
-                quiet = t_start - t_got if active is warm and t_got is not None else 0.0  # its wait, not a newcomer's
-                u = self._lost(active, k, y, e, times, quiet)
-                if u is None:
-                    continue  # a new controller takes step k again (hold)
-                for peer, why in shadows.feed(k, y):  # fallback: shadows still get step k (once)
-                    self._drop(peer, k, why)
+            if one is not None:
+                active, shadows = one.roster.active, one.shadows
+                try:
+                    active.channel.send_state(k, y)
+                    if shadows.feeds:
+                        for peer, why in shadows.feed(k, y):
+                            one.drop(peer, k, why)
+                    # A controller's first answer may include its gain design (python-control, a
+                    # Riccati sweep): it gets the start deadline, every later step the step deadline.
+                    u = active.channel.recv_step(deadline if active is one.warm else self._first_deadline(),
+                                                 CONTROL, step=k).values
+                    one.t_got = clock()
+                    if one.warm is None and pacer is not None:
+                        pacer.anchor(k + 1)  # the schedule starts after the run's first answer
+                    one.warm = active
+                    active.proven = True
+                except (E.TransportError, E.RemoteProtocolError) as e:
+                    if self._unproven_gone(one, active, k, e):
+                        continue  # a raw peer that never answered (a probe, a squatter): step k waits for the next
+                    u = self._recover(one, active, k, y, e, times, t_start)
+                    if u is None:
+                        continue  # a new controller takes step k again (hold)
+                one.history.append((k, y))
+            else:
+                u = self._step_groups(k, y, t_start, times, pacer)
             rec.step(k, y, u)
-            hist.append((k, y))
             for feed in self.observers.feeds:  # copies to watchers (serving/observers.py), usually none
-                feed.put(k, y, u, roster.active.name)
+                feed.put(k, y, u, self.active_label)
             try:
                 y = plant.step(u)
             except Exception as e:  # the plant itself failed (e.g. a non-finite state)
@@ -223,12 +281,76 @@ class PlantServer:
                 self.progress(k)
             k += 1
         wall = clock() - wall0
-        self._timeline.close(n - 1)
+        for lane in lanes:
+            lane.timeline.close(n - 1)
         self._say_bye(n, wall)
         if self.progress is not None:
             self.progress(n)
-        return RunOutcome(steps=n, wall_s=wall, controllers=self._timeline.segments, step_times=times,
+        return RunOutcome(steps=n, wall_s=wall, controllers=self.timeline, step_times=times,
                           realtime=pacer.report() if pacer else None)
+
+    def _answered(self, lane: Lane, active: Peer, k: int, pacer) -> None:
+        lane.t_got = time.perf_counter()
+        if lane.warm is None and pacer is not None and all(x.warm is not None or x is lane for x in self.lanes):
+            pacer.anchor(k + 1)  # the schedule starts after the run's first answer
+        lane.warm = active
+        active.proven = True
+
+    def _step_groups(self, k: int, y, t_start: float, times, pacer) -> list[float]:
+        """Step k of a run with one controller per group: every group's STATE goes out first, so
+        their controllers compute in parallel; then each CONTROL is collected (or what that group's
+        loss policy gives), and u is assembled in plant order."""
+        lanes = self.lanes
+        sent, failed = [], []
+        for lane in lanes:
+            ys, active = lane.slice(y), lane.roster.active
+            try:
+                active.channel.send_state(k, ys)
+                failed.append(None)
+            except (E.TransportError, E.RemoteProtocolError) as e:
+                failed.append(e)  # its loss is handled where its answer would be collected
+            if lane.shadows.feeds:
+                for peer, why in lane.shadows.feed(k, ys):
+                    lane.drop(peer, k, why)
+            sent.append(ys)
+        u = [0.0] * len(self.controls)
+        for lane, ys, error in zip(lanes, sent, failed):
+            got = None
+            while got is None:
+                active = lane.roster.active
+                try:
+                    if error is not None:
+                        raise error
+                    got = active.channel.recv_step(self.opts.step_deadline if active is lane.warm
+                                                   else self._first_deadline(), CONTROL, step=k).values
+                    self._answered(lane, active, k, pacer)
+                except (E.TransportError, E.RemoteProtocolError) as e:
+                    got = self._recover(lane, active, k, ys, e, times, t_start)
+                    error = None
+                    if got is None:  # held: the newcomer gets STATE k, the others have answered it
+                        try:
+                            lane.roster.active.channel.send_state(k, ys)
+                        except (E.TransportError, E.RemoteProtocolError) as e2:
+                            error = e2
+            for j, v in zip(lane.ctrl_index, got):
+                u[j] = v
+            lane.history.append((k, ys))
+        return u
+
+    def _recover(self, lane: Lane, active: Peer, k: int, ys, error, times, t_start: float):
+        """The lane's active controller is lost at step k: its policy's answer for step k (fallback),
+        or None after a hold (a new controller is active and takes step k again)."""
+        quiet = t_start - lane.t_got if active is lane.warm and lane.t_got is not None else 0.0  # its wait
+        u = self._lost(lane, active, k, ys, error, times, quiet)
+        if u is not None:
+            for peer, why in lane.shadows.feed(k, ys):  # fallback: shadows still get step k (once)
+                lane.drop(peer, k, why)
+            return u
+        now = time.perf_counter()  # the hold is nobody's quiet: the others' wait starts again now
+        for other in self.lanes:
+            if other.t_got is not None:
+                other.t_got = now
+        return None
 
     def _overrun(self, k: int, pacer: Pacer) -> None:
         """A paced step started a period or more late: the first is an event; abort stops there."""
@@ -241,7 +363,7 @@ class PlantServer:
                             f"{period_ms:g} ms (realtime factor {pacer.factor:g}); run.overrun = \"warn\" goes on, "
                             "a smaller factor leaves each step more time", step=k)
 
-    def _unproven_gone(self, peer: Peer, k: int, error) -> bool:
+    def _unproven_gone(self, lane: Lane, peer: Peer, k: int, error) -> bool:
         """raw+tcp: a peer that closed or was displaced before it ever answered was not the
         controller (a port probe, a silent squatter): drop it and wait for the next one, with the
         start deadline, instead of ending the run over it."""
@@ -251,90 +373,95 @@ class PlantServer:
             return False  # it held the place for the whole start deadline and nobody came
         self.rec.event("controller_unproven", name=peer.name, peer=peer.channel.peer, step=k,
                        error=str(error), displaced=peer.displaced)
-        self.roster.drop(peer)
+        lane.roster.drop(peer)
         peer.channel.close()
-        self._timeline.forget_unstarted(peer.name, k)  # it never controlled a step
+        lane.timeline.forget_unstarted(peer.name, k)  # it never controlled a step
         if not peer.displaced:
-            self.roster.open_vacancy(k)
-        self._await_active(k, self._first_deadline())
+            lane.roster.open_vacancy(k)
+        self._await_active(k, self._first_deadline(), [lane])
         return True
 
     def _first_deadline(self) -> float:
         return max(self.opts.step_deadline, self.opts.start_deadline)
 
-    # --- shadows (shadows.py: each answers on its own thread) -------------------------------
-
     def _drop(self, peer: Peer, k: int, error: E.PantocosimError) -> None:
-        fields = self._shadows.take(peer) or {}
-        self.rec.event("controller_dropped", name=peer.name, step=k, error=str(error), **fields)
-        self.roster.drop(peer)
-        peer.channel.give_up(error)  # ERROR only for a protocol error, and then its thread is gone
+        self.lanes[0].drop(peer, k, error)
 
     # --- losing the active controller ---------------------------------------------------------
 
-    def _lost(self, peer: Peer, k: int, y, error, times, quiet: float = 0.0):
-        """The active controller is gone or broke the protocol: record it, tell it, then apply
+    def _lost(self, lane: Lane, peer: Peer, k: int, y, error, times, quiet: float = 0.0):
+        """A lane's active controller is gone or broke the protocol: record it, tell it, then apply
         the loss policy. Returns the u for step k (fallback), None to redo step k (hold).
         `quiet`: the plant's own time from the last CONTROL to STATE k; longer than the step
-        deadline (which the controller waits for each STATE), and the plant side is to blame."""
+        deadline (which the controller waits for each STATE), and the plant side is to blame.
+        Only this lane's controller is blamed: another group's is neither named nor dropped."""
         detail = error.message
         if isinstance(error, E.PeerTimeout) and times:
             p99 = sorted(times)[int(0.99 * (len(times) - 1))]
             detail += f" (deadline {self.opts.step_deadline:g} s; p99 step time so far {p99 * 1e6:.0f} µs)"
-        blame = "plant" if quiet > self.opts.step_deadline else "controller"
-        self.rec.event("controller_lost", peer=peer.channel.peer, name=peer.name, step=k, error=detail,
-                       error_code=error.code, error_type=type(error).__name__, policy=self.opts.on_controller_loss,
-                       blame=blame, plant_quiet_s=round(quiet, 6))
+        wait = self.opts.step_deadline + (self._others_wait() if self.grouped else 0.0)  # what it waits per STATE
+        blame = "plant" if quiet > wait else "controller"
+        lane.rec.event("controller_lost", peer=peer.channel.peer, name=peer.name, step=k, error=detail,
+                       error_code=error.code, error_type=type(error).__name__,
+                       policy=self.opts.on_controller_loss, blame=blame, plant_quiet_s=round(quiet, 6))
+        who = f"controller {peer.name!r}" + (f" of group {lane.group!r}" if lane.group is not None else "")
         if blame == "plant":
             detail = (f"the plant side stalled: {quiet:.3g} s passed between CONTROL {k - 1} and STATE {k} (a slow "
-                      f"plant step, the recording, or an overloaded machine), longer than the step deadline of "
-                      f"{self.opts.step_deadline:g} s that controller {peer.name!r} waits for each STATE, so it gave "
-                      f"up [{error.code}: {error.message}]. This is not the controller's fault: find what held the "
-                      "plant, or raise run.step_deadline")
-        self.roster.drop(peer)
+                      f"plant step, the recording, or an overloaded machine), longer than the {wait:g} s that "
+                      f"{who} waits for each STATE, so it gave up [{error.code}: {error.message}]. This is not "
+                      "the controller's fault: find what held the plant, or raise run.step_deadline")
+        lane.roster.drop(peer)
         peer.channel.give_up(error)
-        self._timeline.close(k - 1)
+        lane.timeline.close(k - 1)
         policy = self.opts.on_controller_loss
         if policy == "fallback" and self.fallback is not None:
-            return self._fall_back(peer, k, y)
+            return self._fall_back(lane, peer, k, y)
         if policy == "hold":
-            return self._hold(peer, k, detail)
+            return self._hold(lane, peer, k, detail, who)
         if blame == "plant":
             raise RunFailed(f"run stopped at step {k}: {detail}", step=k) from None
-        lost = RunFailed(f"controller {peer.name!r} lost at step {k} [{error.code}]: {detail} "
-                         f"({peer.channel.peer})", step=k)
+        lost = RunFailed(f"{who} lost at step {k} [{error.code}]: {detail} ({peer.channel.peer})", step=k)
         lost.peer_said = isinstance(error, E.PeerError)
+        lost.group = lane.group
         raise lost from None
 
-    def _fall_back(self, lost: Peer, k: int, y):
+    def _fall_back(self, lane: Lane, lost: Peer, k: int, y):
         from plant_server.serving.fallback import InProcessPeer
-        peer = InProcessPeer(self.fallback, self.welcome(active=True, start_step=k), k)
-        self.roster.take_active(peer)
-        self._timeline.open(peer.name, k)
-        self.rec.event("fallback", lost=lost.name, to=peer.name, step=k)
+        # every group falls back to a controller of its own: the run's one is a template, never shared
+        controller = self.fallback if lane is self.lanes[0] else copy.deepcopy(self.fallback)
+        peer = InProcessPeer(controller, self.welcome(active=True, start_step=k, lane=lane), k)
+        lane.roster.take_active(peer)
+        lane.timeline.open(peer.name, k)
+        lane.rec.event("fallback", lost=lost.name, to=peer.name, step=k)
         return peer.answer(k, y)
 
-    def _hold(self, lost: Peer, k: int, detail: str):
-        self.roster.open_vacancy(k)  # before the event: whoever it wakes finds the vacancy open
-        self.rec.event("hold", lost=lost.name, step=k, timeout_s=self.opts.hold_timeout)
+    def _hold(self, lane: Lane, lost: Peer, k: int, detail: str, who: str):
+        lane.roster.open_vacancy(k)  # before the event: whoever it wakes finds the vacancy open
+        lane.rec.event("hold", lost=lost.name, step=k, timeout_s=self.opts.hold_timeout)
         if self.on_hold is not None:
-            self.on_hold(lost.name, k)
+            self.on_hold(lost.name, k, lane.group)
         t0 = time.monotonic()
         try:
-            self._await_active(k, self.opts.hold_timeout)
+            self._await_active(k, self.opts.hold_timeout, [lane])
         except RunFailed as e:  # what ended the wait: the timeout, or the process it waited for
-            raise RunFailed(f"controller {lost.name!r} lost at step {k} ({detail}); held "
-                            f"{time.monotonic() - t0:.1f} s (run.hold_timeout = {self.opts.hold_timeout:g} s) "
-                            f"and no controller came back: {e.message}", step=k) from None
-        self.rec.event("resume", name=self.roster.active.name, step=k)
+            failed = RunFailed(f"{who} lost at step {k} ({detail}); held "
+                               f"{time.monotonic() - t0:.1f} s (run.hold_timeout = {self.opts.hold_timeout:g} s) "
+                               f"and no controller came back: {e.message}", step=k)
+            failed.group = lane.group
+            raise failed from None
+        lane.rec.event("resume", name=lane.roster.active.name, step=k)
         return None
+
+    def _peers(self) -> list[Peer]:
+        return [peer for lane in self.lanes for peer in lane.roster.peers.values()]
 
     def _stop(self, k: int):
         """Told to stop: every row before step k is recorded; tell the controllers and end."""
         why = f"stopped by {self.stop_reason} before step {k}"
         self.rec.event("interrupted", signal=self.stop_reason, step=k)
-        self._timeline.close(k - 1)
-        for peer in list(self.roster.peers.values()):
+        for lane in self.lanes:
+            lane.timeline.close(k - 1)
+        for peer in self._peers():
             try:
                 peer.channel.send(Bye("stopped", {"steps": k, "reason": why}))
             except E.PantocosimError:
@@ -344,16 +471,17 @@ class PlantServer:
     def _plant_failed(self, k: int, e: Exception):
         why = e.message if isinstance(e, E.PantocosimError) else f"{type(e).__name__}: {e}"
         self.rec.event("plant_failed", step=k, error=why)
-        for peer in list(self.roster.peers.values()):
+        for peer in self._peers():
             peer.channel.fail(E.LocalProtocolError(f"the plant failed at step {k}: {why}"))
         raise RunFailed(f"the plant failed at step {k}: {why}", step=k) from e
 
     def _say_bye(self, n: int, wall: float) -> None:
         self.observers.finish(Bye("finished", {"steps": n, "wall_s": wall}))
-        for peer in self._shadows.finish(max(n - 1, 0)):
-            self.roster.drop(peer)
-            peer.channel.close()
-        for peer in list(self.roster.peers.values()):
+        for lane in self.lanes:
+            for peer in lane.shadows.finish(max(n - 1, 0)):
+                lane.roster.drop(peer)
+                peer.channel.close()
+        for peer in self._peers():
             try:
                 peer.channel.send(Bye("finished", {"steps": n, "wall_s": wall}))
             except E.PantocosimError as e:  # the run is complete; a peer gone at BYE is only noted
@@ -361,11 +489,13 @@ class PlantServer:
             peer.channel.close()
 
 
-def how_to_connect(address: str) -> str:
+def how_to_connect(address: str, groups: list | tuple = ()) -> str:
     """What a user types to give a waiting plant its controller: a raw+tcp:// plant takes
     Simulink's TCP/IP blocks (bare numbers), never a controller-client (the protocol)."""
     if address.startswith("raw+tcp://"):
         return (f"connect the Simulink model's TCP/IP blocks to {address.removeprefix('raw+tcp://')} "
                 f"(`plant-server describe SCENARIO --endpoint {address}` lists their settings; "
                 "examples/simulink_like_client.py plays that side)")
+    if groups:
+        return f"start one per group with 'controller-client NAME --endpoint {address} --group {groups[0]}'"
     return f"start one with 'controller-client NAME --endpoint {address}'"

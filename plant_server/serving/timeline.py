@@ -1,5 +1,6 @@
 """Who was active from which step: the run's segments [{name, from_step, to_step}], the
-last one open (to_step None) while its controller answers. The serving loop and its step
+last one open (to_step None) while its controller answers; in a grouped run each lane has its
+own Timeline, and its segments say their `group`. The serving loop and its step
 boundaries open and close segments; the outcome (run.json's `controllers`) is a copy."""
 from __future__ import annotations
 
@@ -7,13 +8,14 @@ from typing import Callable
 
 
 class Timeline:
-    def __init__(self, on_open: Callable[[str], None]):
+    def __init__(self, on_open: Callable[[str], None], group: str | None = None):
         self.on_open = on_open  # RunRecorder.active_controller: from the next row on, `name` answers
         self.segments: list[dict] = []
+        self._group = {} if group is None else {"group": group}
 
     def open(self, name: str, k: int) -> None:
         """`name` controls from step k on."""
-        self.segments.append({"name": name, "from_step": k, "to_step": None})
+        self.segments.append({"name": name, **self._group, "from_step": k, "to_step": None})
         self.on_open(name)
 
     def close(self, k: int) -> None:

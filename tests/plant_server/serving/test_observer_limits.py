@@ -351,7 +351,8 @@ def test_the_server_announces_its_revision(long_plant):
         while len(buf) < 4 or len(buf) < 4 + int.from_bytes(buf[:4], "big"):
             buf += s.recv(4096)
     kind, fields = msgpack.unpackb(buf[4:4 + int.from_bytes(buf[:4], "big")], raw=False)
-    assert kind == 1 and fields["revision"] == 18 and fields["protocol"] == "pantocosim/1"
+    # 18 added the announcement itself; 19 channel groups (HELLO/WELCOME/SWAP `group`, SPEC §11)
+    assert kind == 1 and fields["revision"] == 19 and fields["protocol"] == "pantocosim/1"
 
 
 def test_silent_connections_holding_every_place_make_room_for_one_that_speaks(long_plant):
