@@ -21,10 +21,11 @@ from controller_client.controller import Closes, Controller
 
 class InlineController:
     def __init__(self, controller: Controller, endpoint: str, *, name: str = "controller",
-                 token: bytes | None = None, standby: bool = False, shadow: bool = False, takeover: bool = False):
+                 token: bytes | None = None, standby: bool = False, shadow: bool = False, takeover: bool = False,
+                 group: str | None = None):
         self.controller, self.name = controller, name
         self._hello = dict(name=name, role="controller", token=token, standby=standby, shadow=shadow,
-                           takeover=takeover)
+                           takeover=takeover, group=group)
         self.session: Session | None = None
         self.result: ClientResult | None = None
         self.error: BaseException | None = None

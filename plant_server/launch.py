@@ -22,12 +22,14 @@ from protocol.endpoints import parse_endpoint
 from protocol.transports.token import load_token
 
 from .config.checks import scenario_plant_problems
+from .config.controllers import group_problems
 from .config.errors import ScenarioError
 from .config.scenario import Scenario
 from .results.folder_lock import FolderLock
 from .results.previous import check_replaceable
 from .plant_run import PlantRun
 from .plants.base import plant_problems
+from .serving.groups import plant_groups
 from .serving.options import RunStopped, ScheduledSwap, ServeOptions
 from .serving.security import check_where
 from .spawned import ControllerProcess, Spawned
@@ -106,15 +108,21 @@ class ControllerSpec:
     params: dict
     standby: bool = False
     shadow: bool = False
+    group: str | None = None  # the pantograph it answers ([controllers.GROUP]); None: every channel
 
 
 def controllers_of(sc: Scenario) -> list[ControllerSpec]:
-    out = [ControllerSpec(sc.controller.name, sc.controller.name, sc.controller.params)]
+    """Every controller the run starts: the active one (one per group with [controllers.GROUP]),
+    the standbys, and the swap targets nobody declared (standby, no parameters)."""
+    if sc.controllers:
+        out = [ControllerSpec(c.name, c.name, c.params, group=g) for g, c in sc.controllers.items()]
+    else:
+        out = [ControllerSpec(sc.controller.name, sc.controller.name, sc.controller.params)]
     for s in sc.standby:
-        out.append(ControllerSpec(s.controller, s.name, s.params, standby=True, shadow=s.shadow))
-    for sw in sc.swaps:  # a swap target nobody declared: start it standby with no parameters
-        if sw.to not in {c.name for c in out}:
-            out.append(ControllerSpec(sw.to, sw.to, {}, standby=True))
+        out.append(ControllerSpec(s.controller, s.name, s.params, standby=True, shadow=s.shadow, group=s.group))
+    for sw in sc.swaps:
+        if (sw.group, sw.to) not in {(c.group, c.name) for c in out}:
+            out.append(ControllerSpec(sw.to, sw.to, {}, standby=True, group=sw.group))
     return out
 
 
@@ -138,9 +146,11 @@ def run_scenario(sc: Scenario, *, out_dir: Path | None = None, transport: str | 
     plant = build_plant(sc)
     model = plant.describe()
     # everything at once and before the folder is locked (PlantRun asks plant_problems again: the API's path)
+    groups = {g.name: dict(g.model) for g in plant_groups(plant)} if sc.controllers else {}
     problems = (scenario_plant_problems(sc, plant)
                 + plant_problems(plant, max_frame=sc.transport.max_frame, params=sc.controller.params)
-                + (_controller_problems(sc, model) if spawn_controller else []))
+                + group_problems(sc.controllers, tuple(g.name for g in plant_groups(plant)))
+                + (_controller_problems(sc, model, groups) if spawn_controller else []))
     if problems:
         raise ScenarioError(sc.source, problems)
     notes = _controller_notes(sc, model) if spawn_controller else []
@@ -174,8 +184,9 @@ def _endpoint_of(sc: Scenario, endpoint: str | None, transport: str | None):
 
 def _serve_options(sc: Scenario, kind: str, token, secret, spawn_controller: bool) -> ServeOptions:
     """The serving loop's options from the scenario's [run] table and what the run decided."""
-    swaps = tuple(ScheduledSwap(sw.step if sw.step is not None else int(round(sw.at / sc.run.dt)), sw.to)
+    swaps = tuple(ScheduledSwap(sw.step if sw.step is not None else int(round(sw.at / sc.run.dt)), sw.to, sw.group)
                   for sw in sc.swaps)
+    started = [c.name if c.group is None else (c.group, c.name) for c in controllers_of(sc)]
     return ServeOptions(n_steps=sc.n_steps, dt=sc.run.dt, t0=sc.run.t0, step_deadline=sc.run.step_deadline,
                         handshake_timeout=sc.run.handshake_timeout, connect_timeout=sc.run.connect_timeout,
                         token=token, server_name=f"pantocosim {sc.name}", scenario_hash=sc.hash,
@@ -184,8 +195,9 @@ def _serve_options(sc: Scenario, kind: str, token, secret, spawn_controller: boo
                         hold_timeout=sc.run.hold_timeout, start_deadline=sc.run.start_deadline,
                         realtime=sc.run.realtime, overrun=sc.run.overrun,
                         shadow_lag=sc.run.shadow_lag,
-                        wait_for=tuple(c.name for c in controllers_of(sc)) if spawn_controller else (),
-                        controller_token=secret)
+                        wait_for=tuple(started) if spawn_controller else (),
+                        controller_token=secret, per_group=bool(sc.controllers),
+                        group_params={g: c.params for g, c in sc.controllers.items()})
 
 
 def _serve_and_report(sc, plant, ep, opts, out, *, lock, kind, token, secret, fallback, progress, plots,
@@ -278,24 +290,30 @@ def _report(out: Path, plots: bool, signum: int | None) -> dict:
 NAME_KEY = {"swap": "to", "standby": "controller", "run": "fallback"}  # where each names its controller
 
 
-def _controller_problems(sc: Scenario, model: dict) -> list[str]:
+def _controller_problems(sc: Scenario, model: dict, groups: dict | None = None) -> list[str]:
     """Every controller the run starts must load, with its parameters, and be able to control
-    this plant (`model`: what WELCOME will carry) before anything is started: the same checks the
-    controller's process makes (check_controller, then plant_problems on WELCOME)."""
+    this plant (`model`: what WELCOME will carry; `groups`: each group's, with [controllers.GROUP])
+    before anything is started: the same checks the controller's process makes (check_controller,
+    then plant_problems on WELCOME)."""
     from controller_client.controllers import ControllerLoadError, check_controller, plant_problems
     problems = []
-    declared = {x.name for x in sc.standby}
-    entries = [("controller", sc.controller.name, sc.controller.params)] + \
-              [(f"standby[{i}]", s.controller, s.params) for i, s in enumerate(sc.standby)] + \
-              [(f"swap[{i}]", s.to, {}) for i, s in enumerate(sc.swaps) if s.to not in declared
-               and s.to != sc.controller.name]
+    groups = groups or {}
+    declared = {(x.group, x.name) for x in sc.standby}
+    first = [(f"controllers.{g}", c.name, c.params, g) for g, c in sc.controllers.items()] if sc.controllers \
+        else [("controller", sc.controller.name, sc.controller.params, None)]
+    actives = {(g, name) for _, name, _, g in first}
+    entries = first + \
+        [(f"standby[{i}]", s.controller, s.params, s.group) for i, s in enumerate(sc.standby)] + \
+        [(f"swap[{i}]", s.to, {}, s.group) for i, s in enumerate(sc.swaps)
+         if (s.group, s.to) not in declared and (s.group, s.to) not in actives]
     if sc.run.on_controller_loss == "fallback":  # built in the plant's process, called on a loss
-        entries.append(("run", sc.run.fallback, {}))
-    for path, spec, params in entries:
+        entries += [("run", sc.run.fallback, {}, g) for g in (sc.controllers or [None])]
+    for path, spec, params, group in entries:
+        model_of = groups.get(group, model) if group is not None else model
         name_key = f"{path}.{NAME_KEY.get(path.partition('[')[0], 'name')}"
         try:
             check_controller(spec, params)
-            problems += [f"{name_key}: {why}" for why in plant_problems(spec, model, params)]
+            problems += [f"{name_key}: {why}" for why in plant_problems(spec, model_of, params)]
         except ControllerLoadError as e:
             if e.params:  # one line per wrong parameter, at its own key
                 problems += [f"{path}.params.{key}: controller {spec!r}: {why}" for key, why in e.params]
@@ -336,7 +354,7 @@ def _inline_controller(c: ControllerSpec, endpoint, token, errors) -> _Inline:
     from controller_client.inline import InlineController
     try:
         client = InlineController(make_controller(c.spec, c.params), endpoint, name=c.name, token=token,
-                                  standby=c.standby, shadow=c.shadow)
+                                  standby=c.standby, shadow=c.shadow, group=c.group)
     except BaseException as e:  # reported through the server's view of the run, as a thread's
         errors.append(e)
         return _Inline(None, errors)
@@ -350,10 +368,11 @@ def _controller_thread(c: ControllerSpec, endpoint, token, connect_timeout, erro
     def target():
         try:
             run_controller(make_controller(c.spec, c.params), endpoint, name=c.name, token=token,
-                           connect_timeout=connect_timeout, standby=c.standby, shadow=c.shadow)
+                           connect_timeout=connect_timeout, standby=c.standby, shadow=c.shadow, group=c.group)
         except BaseException as e:  # reported through the server's view of the run
             errors.append(e)
 
-    t = threading.Thread(target=target, name=f"pantocosim-controller-{c.name}", daemon=True)
+    of = f"{c.group}-" if c.group is not None else ""
+    t = threading.Thread(target=target, name=f"pantocosim-controller-{of}{c.name}", daemon=True)
     t.start()
     return t

@@ -25,6 +25,7 @@ from plant_server.plants.base import Plant, check_plant
 from plant_server.results.folder_lock import FolderLock
 from plant_server.results.previous import PreviousRun
 from plant_server.results.recorder import Recorder
+from plant_server.serving.groups import plant_groups
 from plant_server.serving.options import RunFailed, RunOutcome, ServeOptions
 from plant_server.serving.security import check_listening, check_where
 from plant_server.serving.server import PlantServer
@@ -88,6 +89,9 @@ class PlantRun:
               recording, trace_every, raw, raw_peer) -> None:
         """The recorder (run.json, the trace) and the listener."""
         meta = {**plant_meta(plant, options.n_steps, options.t0), **(run_meta or {})}
+        if groups := plant_groups(plant):  # the pantographs, in plant order (i27: results per pantograph)
+            meta["plant"] = {**meta.get("plant", {}), "groups": [g.name for g in groups],
+                             "controllers": "per group" if options.per_group else "one for all channels"}
         self.recorder = Recorder(self.out_dir, measurements=plant.measurements, controls=plant.controls,
                                  dt=plant.dt, t0=options.t0, run_meta=meta,
                                  flush_every=flush_every or max(1, round(1.0 / plant.dt)),  # default: 1 s

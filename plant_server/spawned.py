@@ -42,13 +42,17 @@ class ControllerProcess:
         self.cmd = [sys.executable, "-m", "controller_client", c.spec, "--endpoint", endpoint, "--name", c.name,
                     "--quiet", "--connect-timeout", str(connect_timeout)]
         self.cmd += ["--standby"] * c.standby + ["--shadow"] * c.shadow
+        self.group = getattr(c, "group", None)  # one pantograph's controller (--group), or every channel's
+        if self.group is not None:
+            self.cmd += ["--group", self.group]
+        stem = safe_name(c.name if self.group is None else f"{self.group}.{c.name}")  # two groups, one name
         if c.params:  # as JSON in a file: every value arrives exactly (TOML text on --set did not)
-            params_path = out_dir / f"controller-{safe_name(c.name)}.params.json"
+            params_path = out_dir / f"controller-{stem}.params.json"
             params_path.write_text(json.dumps(c.params, indent=1, default=str) + "\n", encoding="utf-8")
             self.cmd += ["--params-json", str(params_path)]
         self.name = c.name
         self.secret = secret
-        self.log_path = out_dir / f"controller-{safe_name(c.name)}.log"
+        self.log_path = out_dir / f"controller-{stem}.log"
         self._log = open(self.log_path, "w")
         self.proc: subprocess.Popen | None = None
         self.start()

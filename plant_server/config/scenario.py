@@ -23,6 +23,7 @@ from plant_server.config.toml_file import read_toml
 from plant_server.config.expect import key_problem
 from plant_server.config.pantographs import PantographCfg, pantographs_cfg
 from plant_server.config.sets import Sets, apply_sets
+from plant_server.config.controllers import check_entry_groups, group_controllers
 from plant_server.config.schema import Checker
 
 MAX_STEPS = 10**10  # 116 days of 1 ms steps: beyond it a number is a typo, not a run
@@ -82,6 +83,7 @@ class SwapCfg:
     to: str
     at: float | None
     step: int | None
+    group: str | None = None  # whose controller: a [controllers.GROUP] (config/controllers.py)
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,7 @@ class StandbyCfg:
     controller: str
     params: dict[str, Any]
     shadow: bool
+    group: str | None = None  # whose standby: a [controllers.GROUP] (config/controllers.py)
 
 
 @dataclass(frozen=True)
@@ -140,6 +143,7 @@ class Scenario:
     expect: tuple[Expectation, ...]
     raw: dict[str, Any] = field(repr=False)
     notes: tuple[str, ...] = ()  # what loading changed that the user should hear of (a replaced catenary)
+    controllers: dict[str, ControllerCfg] = field(default_factory=dict)  # [controllers.GROUP]: one per pantograph
 
     @property
     def n_steps(self) -> int:
@@ -267,11 +271,13 @@ def _check_dates(c: Checker, raw: dict) -> None:
 
 def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
     """The Scenario of a raw table, section by section; every problem goes to `c` (in this order)."""
-    c.allow_sections("run", "plant", "controller", "swap", "standby", "transport", "output", "analysis",
-                     "expect")
+    c.allow_sections("run", "plant", "controller", "controllers", "swap", "standby", "transport", "output",
+                     "analysis", "expect")
     run = _run_cfg(c)
     plant = _plant_cfg(c, run)
     controller, swaps, standby = _controllers(c, run)
+    by_group = {g: ControllerCfg(**t) for g, t in group_controllers(c).items()}
+    check_entry_groups(c, by_group, standby, swaps)
     transport = _transport_cfg(c)
     o = c.section("output", ("dir", "flush_every", "plots", "recording", "trace_every"))
     output = OutputCfg(dir=o.folder_below("dir", "results/{scenario}"),
@@ -285,7 +291,7 @@ def _build(c: Checker, name: str, source: str, raw: dict) -> Scenario | None:
     expect = tuple(_expectation(c, k, v) for k, v in c.table_at("expect").items())
     _check_dates(c, raw)
     return Scenario(name=name, source=source, run=run, plant=plant, controller=controller, swaps=swaps,
-                    standby=standby,
+                    standby=standby, controllers=by_group,
                     transport=transport, output=output, analysis=analysis, expect=expect, raw=raw)
 
 
@@ -349,7 +355,7 @@ def _controllers(c: Checker, run: RunCfg) -> tuple[ControllerCfg, tuple, tuple]:
     swaps = tuple(_swap(c, i, s) for i, s in enumerate(c.array_of_tables("swap")))
     standby = tuple(_standby(c, i, s) for i, s in enumerate(c.array_of_tables("standby")))
     names = [controller.name] + [s.name for s in standby if s]
-    if len(set(names)) != len(names):
+    if len(set(names)) != len(names) and not c.table_at("controllers"):  # by group: config/controllers.py
         c.problem(f"standby: controller names must be unique, got {', '.join(names)}")
     for i, sw in enumerate(swaps):
         if sw and sw.step is not None and run.duration is not None \
@@ -374,19 +380,19 @@ def _transport_cfg(c: Checker) -> TransportCfg:
 
 
 def _swap(c: Checker, i: int, entry: Any) -> SwapCfg | None:
-    s = c.entry(f"swap[{i}]", entry, ("at", "step", "to"))
+    s = c.entry(f"swap[{i}]", entry, ("at", "step", "to", "group"))
     at = s.number("at", None, lo=0.0, unit="s")
     step = s.integer("step", None, lo=0)
     if (at is None) == (step is None):
         c.problem(f"swap[{i}]: give exactly one of 'at' (s) or 'step'")
-    return SwapCfg(to=s.string("to", None, required=True), at=at, step=step)
+    return SwapCfg(to=s.string("to", None, required=True), at=at, step=step, group=s.string("group", None))
 
 
 def _standby(c: Checker, i: int, entry: Any) -> StandbyCfg | None:
-    s = c.entry(f"standby[{i}]", entry, ("name", "controller", "params", "shadow"))
+    s = c.entry(f"standby[{i}]", entry, ("name", "controller", "params", "shadow", "group"))
     controller = s.string("controller", None, required=True)
     return StandbyCfg(name=s.string("name", controller), controller=controller, params=s.table("params"),
-                      shadow=s.boolean("shadow", False))
+                      shadow=s.boolean("shadow", False), group=s.string("group", None))
 
 
 def _expectation(c: Checker, key: str, spec: Any) -> Expectation | None:
