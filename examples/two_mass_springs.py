@@ -8,14 +8,9 @@ mass-spring-dampers side by side, `lead` and `trail` (as a train's two pantograp
 Each controller sees its own group's channels under their plain names (`x`, `v`, `force`), so
 the single-plant controller of examples/mass_spring.py answers either one unchanged.
 """
-import sys
-from pathlib import Path
+from mass_spring import MassSpring  # this folder is on sys.path when the script runs (and in the tests)
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from mass_spring import MassSpring  # noqa: E402
-
-from plant_server.plants.groups import ChannelGroup, qualified  # noqa: E402
+from plant_server.plants.groups import ChannelGroup, qualified
 
 
 class TwoMassSprings:
