@@ -267,7 +267,8 @@ class Admission:
             self.on_lost(hello)
             ch.fail(e)
             return None
-        self.on_event("connected", peer=ch.peer, role=hello.role, name=hello.name, active=reply.active)
+        group = {} if reply.group is None else {"group": reply.group}  # one pantograph's controller
+        self.on_event("connected", peer=ch.peer, role=hello.role, name=hello.name, active=reply.active, **group)
         return Admitted(ch, hello, reply.active)
 
     def _refuse(self, ch: Channel, code: str, reason: str) -> None:
