@@ -90,8 +90,7 @@ class PlantServer:
     # --- admission (handshake threads) -------------------------------------------------
 
     def welcome(self, *, active: bool, start_step: int = 0, lane: Lane | None = None) -> Welcome:
-        lane = lane or self.lanes[0]
-        if lane.group is None:
+        if lane is None or lane.group is None:  # admins and observers see the whole plant
             return Welcome(
                 session=self.session, dt=self.opts.dt, t0=self.opts.t0, n_steps=self.opts.n_steps,
                 measurements=self.measurements, controls=self.controls, model=self.model,
