@@ -241,11 +241,11 @@ def test_every_state_is_described():
 # One full message of every map type: every optional field set away from its default.
 FULL = {
     MsgType.SERVER_HELLO: ServerHello(PROTOCOL, "p", b"n" * 16, 18),
-    MsgType.HELLO: Hello(PROTOCOL, "controller", "pd", b"a" * 32, True, True, True, True),
+    MsgType.HELLO: Hello(PROTOCOL, "controller", "pd", b"a" * 32, True, True, True, True, "trail"),
     MsgType.WELCOME: Welcome("s", 0.001, 0.5, 10, (Signal("x", "m"),), (ControlSignal("f", "N", -1.0, 1.0),),
-                             {"m": 1.0}, "h", False, 3, 1.5, {"kp": 2.0}),
+                             {"m": 1.0}, "h", False, 3, 1.5, {"kp": 2.0}, "trail", 2.5),
     MsgType.REJECT: Reject("busy", "r"),
-    MsgType.SWAP: Swap("lqr", 7, 3.0),
+    MsgType.SWAP: Swap("lqr", 7, 3.0, "trail"),
     MsgType.SWAP_RESULT: SwapResult(True, "lqr", 7, 8, "r"),
     MsgType.ACTIVATE: Activate(8, ((7.0, 1.0),)),
     MsgType.DEACTIVATE: Deactivate(8, True),
