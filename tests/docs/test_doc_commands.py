@@ -24,6 +24,7 @@ EXAMPLES = sorted((ROOT / "examples").rglob("*.py"))
 # The examples' markers live here (a docstring is what `help()` shows: it stays as a user reads it).
 EXAMPLE_MARKERS = {
     "examples/mass_spring.py": 'terminals; capture PORT "tcp://127\\.0\\.0\\.1:(\\d+)"',
+    "examples/two_mass_springs.py": 'terminals; capture PORT "tcp://127\\.0\\.0\\.1:(\\d+)"',
     "examples/my_controller.py": 'setup "plant-server serve scenarios/pd.toml --endpoint tcp://127.0.0.1:7447 '
                                  '--no-plots &"; why the page has it connect to a plant it starts elsewhere',
     "examples/simulink_like_client.py": 'terminals; why the describe line is typed while the plant waits',
