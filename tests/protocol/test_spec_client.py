@@ -53,3 +53,14 @@ def test_a_controller_from_the_spec_alone_joins_a_group(tmp_path):
     for p in ref:
         p.communicate(timeout=60)
     assert (tmp_path / "spec" / "trace.csv").read_text() == (tmp_path / "ref" / "trace.csv").read_text()
+
+
+def test_a_v1_controller_from_the_spec_that_knows_no_groups_runs_a_single_plant(tmp_path):
+    """The same client sends the v1 HELLO (no `group`): a plant without groups takes it, and
+    its WELCOME has no revision-19 keys (the client reads `group` as absent)."""
+    from mass_spring import MassSpring
+    procs = []
+    serve_plant(MassSpring(), n_steps=N, endpoint="tcp://127.0.0.1:0", out_dir=tmp_path / "v1",
+                connect_timeout=60.0, on_listening=lambda a: procs.append(spec_client(a, "v1", "-", 100.0)))
+    out, err = procs[0].communicate(timeout=60)
+    assert procs[0].returncode == 0 and f"answered {N} group None" in out, (out, err)
