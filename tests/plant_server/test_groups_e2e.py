@@ -5,7 +5,6 @@ bit for bit, while the other group's process runs on untouched; a killed group c
 handled by the policy, and only its group is blamed."""
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys

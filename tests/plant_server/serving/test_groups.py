@@ -6,12 +6,14 @@ examples/two_mass_springs.py: two independent mass-spring-dampers, so each group
 grouped run must be the run of its mass-spring alone (a truth from another code path)."""
 from __future__ import annotations
 
-import pytest
+import threading
+import time
 
 from mass_spring import MassSpring, PDController
 from two_mass_springs import TwoMassSprings
 
 from protocol import errors as E
+from plant_server.commands.swap import request_swap
 from plant_server.serving.options import RunFailed, RunOutcome, ScheduledSwap
 from tests.plant_server.serving.serving_kit import Run, wait_until
 
@@ -161,8 +163,6 @@ def test_a_live_swap_names_its_group():
     run.controller("pd", PDController(), group="lead")
     run.controller("pd", PDController(), group="trail")
     run.controller("soft", PDController(kp=20.0), group="trail", standby=True)
-    from plant_server.commands.swap import request_swap
-    import threading
     answers = {}
 
     def ask():
@@ -180,12 +180,10 @@ def test_a_live_swap_names_its_group():
     assert answers["trail"].ok and run.rec.first("swap")["group"] == "trail"
 
 
-@pytest.mark.parametrize("policy", ["hold"])
-def test_the_other_groups_controller_waits_through_a_hold(policy):
+def test_the_other_groups_controller_waits_through_a_hold():
     """While trail's controller is held for, lead's has answered and waits for its next STATE:
     longer than its step deadline, within WELCOME's hold_wait (SPEC §8)."""
-    import time
-    run = grouped(on_controller_loss=policy, step_deadline=0.5, hold_timeout=10.0, start_deadline=0.5)
+    run = grouped(on_controller_loss="hold", step_deadline=0.5, hold_timeout=10.0, start_deadline=0.5)
     lead = run.controller("pd-lead", PDController(), group="lead")
     run.controller("pd-trail", CrashingPD(60), group="trail")
     run.rec.hooks["hold"] = lambda f: (time.sleep(1.5), run.controller("pd-trail-2", PDController(), group="trail"))
