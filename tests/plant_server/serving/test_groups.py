@@ -191,3 +191,25 @@ def test_the_other_groups_controller_waits_through_a_hold():
     assert isinstance(outcome, RunOutcome), outcome
     assert lead.error is None and lead.result.steps_answered == N
     assert not [e for e in run.rec.events if e["event"] == "controller_lost" and e["group"] == "lead"]
+
+
+def test_a_shadow_and_a_takeover_belong_to_their_group():
+    run = grouped(n=2000)
+    lead = run.controller("pd", PDController(), group="lead")
+    run.controller("pd", PDController(), group="trail")
+    run.controller("ab", PDController(kp=20.0), group="trail", shadow=True)
+    started = threading.Event()
+
+    def take_over():
+        wait_until(lambda: len(run.rec.rows) > 500, "the run's first steps")
+        run.controller("new", PDController(kp=30.0), group="trail", takeover=True)
+        started.set()
+    threading.Thread(target=take_over, daemon=True).start()
+    outcome = run.serve()
+    assert isinstance(outcome, RunOutcome), outcome
+    assert started.is_set() and lead.result.steps_answered == 2000
+    assert {name for _, name, _ in run.rec.shadows} == {"trail.ab"}  # recorded under its group
+    sw = run.rec.first("swap")
+    assert (sw["group"], sw["to"], sw["previous"]) == ("trail", "new", "pd")
+    k = sw["effective_step"]
+    assert run.rec.rows[k - 1][3] == "lead=pd;trail=pd" and run.rec.rows[k][3] == "lead=pd;trail=new"
