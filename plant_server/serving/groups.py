@@ -34,7 +34,7 @@ def lanes_of(plant, measurements: tuple[Signal, ...], controls: tuple[ControlSig
         ctrl = tuple(ControlSignal(split_qualified(c.name)[1], c.unit, c.lo, c.hi)
                      for c in (controls[j] for j in g.controls))
         lanes.append(Lane(g.name, meas, ctrl, dict(g.model), options, rec, current_step, on_open, arrived,
-                          meas_index=tuple(g.measurements), ctrl_index=tuple(g.controls)))
+                          meas_index=tuple(g.measurements), ctrl_index=tuple(g.controls), n_controls=len(controls)))
     return lanes
 
 

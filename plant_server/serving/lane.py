@@ -9,6 +9,7 @@ A plant without groups, or a run with one controller for all channels, has one l
 it is, the hot path of a single pantograph unchanged)."""
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Callable
 
@@ -24,16 +25,21 @@ from plant_server.serving.timeline import Timeline
 
 class GroupRecorder:
     """The run's recorder as one group's parts see it: every event says its group, and a
-    shadow's answers are recorded under `GROUP.NAME` (two groups may have shadows of one name)."""
+    shadow's answers are recorded under `GROUP.NAME` (two groups may have shadows of one name),
+    as a row of every control of the plant (shadow.csv's columns), NaN where it was not asked."""
 
-    def __init__(self, rec, group: str):
+    def __init__(self, rec, group: str, ctrl_index: tuple[int, ...], n_controls: int):
         self._rec, self.group = rec, group
+        self._index, self._n = ctrl_index, n_controls
 
     def event(self, kind: str, **fields) -> None:
         self._rec.event(kind, group=self.group, **fields)
 
     def shadow(self, k: int, name: str, u) -> None:
-        self._rec.shadow(k, f"{self.group}.{name}", u)
+        row = [math.nan] * self._n
+        for j, v in zip(self._index, u):
+            row[j] = v
+        self._rec.shadow(k, f"{self.group}.{name}", row)
 
 
 class Lane:
@@ -42,11 +48,11 @@ class Lane:
     def __init__(self, group: str | None, measurements: tuple[Signal, ...], controls: tuple[ControlSignal, ...],
                  model: dict, options: ServeOptions, rec, current_step: Callable[[], int],
                  on_open: Callable[[], None], arrived, *, meas_index: tuple[int, ...] | None = None,
-                 ctrl_index: tuple[int, ...] | None = None):
+                 ctrl_index: tuple[int, ...] | None = None, n_controls: int = 0):
         self.group = group
         self.measurements, self.controls, self.model = measurements, controls, model
         self.meas_index, self.ctrl_index = meas_index, ctrl_index  # None: every channel, in plant order
-        self.rec = rec if group is None else GroupRecorder(rec, group)
+        self.rec = rec if group is None else GroupRecorder(rec, group, ctrl_index or (), n_controls)
         self.roster = Roster(arrived)
         self.shadows = Shadows(self.rec, options.step_deadline, options.shadow_lag, current_step)
         self.history: deque = deque(maxlen=history_rows(options.history, options.dt, len(measurements)))

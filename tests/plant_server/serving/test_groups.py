@@ -209,6 +209,8 @@ def test_a_shadow_and_a_takeover_belong_to_their_group():
     assert isinstance(outcome, RunOutcome), outcome
     assert started.is_set() and lead.result.steps_answered == 2000
     assert {name for _, name, _ in run.rec.shadows} == {"trail.ab"}  # recorded under its group
+    k0, _, u0 = run.rec.shadows[0]  # a row of every control, NaN for the lead's (not asked)
+    assert u0[0] != u0[0] and u0[1] == -20.0 * run.rec.rows[k0][1][2] - 20.0 * run.rec.rows[k0][1][3]
     sw = run.rec.first("swap")
     assert (sw["group"], sw["to"], sw["previous"]) == ("trail", "new", "pd")
     k = sw["effective_step"]
