@@ -14,7 +14,7 @@ from two_mass_springs import TwoMassSprings
 import plant_server.launch as launch
 from plant_server.config.errors import ScenarioError
 from plant_server.config.scenario import scenario_from_dict
-from tests.kit import EXAMPLE
+from tests.kit import EXAMPLE, ROOT
 
 pytestmark = pytest.mark.processes
 
@@ -66,3 +66,29 @@ def test_controllers_by_group_need_a_plant_with_groups(tmp_path):
     with pytest.raises(ScenarioError) as e:
         launch.run_scenario(sc, out_dir=tmp_path / "x", transport="memory", plots=False)
     assert "needs a plant with several pantographs" in str(e.value)
+
+
+def test_the_double_fe_scenario_with_a_controller_per_pantograph_is_the_same_everywhere(tmp_path):
+    """scenarios/double/syt15-300-200m.toml (two pantographs, 200 m apart, on one FE SYT 15/15),
+    its [controller] replaced by [controllers.lead] and [controllers.trail], the trailing one's
+    swapped from a standby: two controller processes over TCP and over Zenoh give the in-process
+    (memory) run's trace, and the summary has both pantographs with their groups' segments."""
+    from plant_server.config.toml_file import read_toml
+    raw = read_toml(ROOT / "scenarios" / "double" / "syt15-300-200m.toml")
+    raw.pop("controller")
+    raw["run"]["distance"] = 40.0
+    raw["output"] = {"plots": False}
+    raw["controllers"] = {"lead": {"name": "pd"}, "trail": {"name": "passive"}}
+    raw["standby"] = [{"group": "trail", "controller": "pd"}]
+    raw["swap"] = [{"group": "trail", "to": "pd", "step": 200}]
+    sc = scenario_from_dict(raw, name="double")
+    traces = {}
+    for kind in ("memory", "tcp", "zenoh"):
+        r = launch.run_scenario(sc, out_dir=tmp_path / kind, transport=kind, plots=False)
+        assert r.ok, (kind, r.error)
+        traces[kind] = (tmp_path / kind / "trace.csv").read_text()
+    assert traces["tcp"] == traces["memory"] == traces["zenoh"]
+    assert [(s["group"], s["name"], s["from_step"]) for s in r.summary["controllers"]] == [
+        ("lead", "pd", 0), ("trail", "passive", 0), ("trail", "pd", 200)]
+    assert set(r.summary["pantographs"]) == {"lead", "trail"}
+    assert traces["tcp"].splitlines()[201].endswith("lead=pd;trail=pd")
