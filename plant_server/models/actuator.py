@@ -46,6 +46,8 @@ import cmath
 import math
 from dataclasses import dataclass
 
+from plant_server.models.integrator import rk4_exchange_step
+
 __all__ = ["AirSpring", "make_air_spring", "ACTUATOR_PARAMS", "DEFAULTS", "STATE_NAMES",
            "SPAN_PASSING_HZ_300_SYT1515"]
 
@@ -117,6 +119,18 @@ class AirSpring:
         rate = self.rate
         return rate if dv > rate else (-rate if dv < -rate else dv)
 
+    def rates(self, v: float, f: float, g: float, r: float) -> tuple[float, float, float]:
+        """(v', f', g') of the states (act_valve, act_force, act_force_rate) under the request r
+        (already clipped): what the lumped plant's right-hand side appends and the FE plant
+        integrates on its own (advance)."""
+        return self.valve_rate(v, r), g, self.wn2 * (v - f) - self.two_zeta_wn * g
+
+    def advance(self, state, r: float, h: float) -> list[float]:
+        """The states after one classical RK4 step of h under the request r held: the lumped
+        plant's RK4 substep on these components, operation for operation (their rates do not
+        depend on the mechanics), so the two plants' actuators agree bit for bit at the same h."""
+        return rk4_exchange_step(_air_rates, 0.0, state, h, 1, (self, r))
+
     def rate_limited(self, v: float, r: float) -> bool:
         return abs(self.p * (r - v)) > self.rate
 
@@ -134,6 +148,10 @@ class AirSpring:
                       "delivered = G(s) request, request and delivered force clipped to [lo, hi] "
                       "(= range_total - preload), valve stage rate-limited to 'rate' N/s"),
         }
+
+
+def _air_rates(t: float, s, air: AirSpring, r: float) -> tuple[float, float, float]:
+    return air.rates(s[0], s[1], s[2], r)
 
 
 def make_air_spring(params: dict | None, *, preload: float,

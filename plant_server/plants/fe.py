@@ -5,7 +5,8 @@
     y = plant.step([u])    # u held over [t_k, t_k+1); measurements at t_k+1
 
 Same measurement names as PantographPlant for the same pantograph, same control
-("force", same limits, actuators none | frame | head), same head stops (one per suspension
+("force", same limits, actuators none | frame | head | air-spring: plants/fe_actuator.py, the
+air spring's states integrated beside the catenary), same head stops (one per suspension
 unit for a rolling head), plus ``uplift_support`` [m]: the contact wire's uplift from its
 static position at the support nearest the contact point (summary.json's
 ``catenary.uplift_at_support_mm`` is its largest value over the evaluation window).
@@ -36,8 +37,8 @@ from typing import Sequence
 
 import numpy as np
 
-from plant_server.plants.base import (CONTROL_LIMIT, choose_preload, check_run_args, control_force,
-                                      measurement_names)
+from plant_server.plants.base import choose_preload, check_run_args, measurement_names
+from plant_server.plants.fe_actuator import FEActuator
 from plant_server.models.catenary import stagger
 from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.build import build_chain
@@ -48,12 +49,13 @@ from plant_server.models.fe.step import CoupledStepper
 from plant_server.models.pantograph.params import PantographParams, load_params
 from plant_server.models.speed import make_speed
 from plant_server.models.bandwidth import BANDWIDTH_PARAMS, make_bandwidth
+from plant_server.models.actuator import ACTUATOR_PARAMS
 from plant_server.config.pantographs import PANTOGRAPH_KEYS
 from plant_server.plants.groups import check_group_name
 from plant_server.plants.fe_pantograph import (INTEGRATOR, describe_catenary, describe_pantograph, observe_pantograph,
                                                on_catenary, pantograph_forces)
 
-FE_ACTUATORS = ("none", "frame", "head")  # the air-spring's own dynamics are not integrated here
+FE_ACTUATORS = ("none", "frame", "head", "air-spring")  # the air spring's states: plants/fe_actuator.py
 
 __all__ = ["FEPlant", "make_fe_plant", "sized_spans", "INTEGRATOR"]
 
@@ -65,15 +67,14 @@ class FEPlant:
                  direction: str, dt: float, substeps: int, t0: float, x0: float, bandwidth=None,
                  catenary_rules: dict | None = None):
         self.params, self.chain, self.model, self.speed = params, chain, model, speed
-        self._bw = bandwidth if chain.act_body >= 0 else None  # models/bandwidth.py
+        self._bw = bandwidth if chain.act_body >= 0 and chain.air is None else None  # models/bandwidth.py
         self.catenary_rules = dict(catenary_rules or {})  # the parameter set's, as applied (apply_catenary_rules)
         self.catenary_name, self.direction = catenary_name, direction
         self.dt, self.substeps, self.t0, self.x0 = dt, substeps, t0, x0
         self.h = dt / substeps
         self.measurements = measurement_names(chain) + (("uplift_support", "m"),)
-        lim = 0.0 if chain.act_body < 0 else CONTROL_LIMIT
-        self.controls = (("force", "N", -lim, lim),)
-        self._lo, self._hi = -lim, lim
+        self.actuator = FEActuator(chain, self._bw, self.h)
+        self.controls = (("force", "N", self.actuator.lo, self.actuator.hi),)
         self.stepper = CoupledStepper(model, chain, self.h, model.p["slack_droppers"])
         self._zigzag, self._span = float(model.p["zigzag"]), model.mesh.span
         self.k = 0
@@ -91,27 +92,26 @@ class FEPlant:
 
     def reset(self) -> list[float]:
         self.k = 0
-        if self._bw is not None:
-            self._bw.reset()
+        self.actuator.reset()
         x = self._position(self.t0)
         self.stepper.static(x, stagger(x, self._span, self._zigzag)[0], self.forces(self.t0, 0.0))
-        return self._observe(self.t0, x, 0.0)
+        return self._observe(self.t0, x)
 
     def step(self, u: Sequence[float]) -> list[float]:
-        _, force = control_force(u, self._lo, self._hi)
-        if self._bw is not None:  # the mean delivered force over the step
-            force = self._bw.step(force)
+        act = self.actuator
+        act.begin_step(u)
         t_k = self.t0 + self.k * self.dt
         x = 0.0
         for i in range(1, self.substeps + 1):
             t = t_k + i * self.h if i < self.substeps else self.t0 + (self.k + 1) * self.dt
             x = self._position(t)
-            self.stepper.step(x, stagger(x, self._span, self._zigzag)[0], self.forces(t, force))
+            self.stepper.step(x, stagger(x, self._span, self._zigzag)[0], self.forces(t, act.substep()))
         self.k += 1
-        return self._observe(self.t0 + self.k * self.dt, x, force)
+        return self._observe(self.t0 + self.k * self.dt, x)
 
-    def _observe(self, t: float, x: float, force: float) -> list[float]:
-        return observe_pantograph(self.stepper, self.stepper.u, self.chain, self.model, self.speed, t, x, force)
+    def _observe(self, t: float, x: float) -> list[float]:
+        return observe_pantograph(self.stepper, self.stepper.u, self.chain, self.model, self.speed, t, x,
+                                  self.actuator.outputs())
 
     def support_uplifts(self) -> np.ndarray:
         """Uplift of the contact wire at every support now (0 at the anchored ends), m."""
@@ -182,8 +182,7 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
         raise ValueError(f"pantograph {last['name']!r}, {last['position']:g} m behind the leading one, would start at "
                          f"x = {x0 - last['position']:g} m, before the FE catenary's start: give x0 (run.x0) >= "
                          f"{last['position']:g} m, the leading pantograph's start")
-    chains = [build_chain(par, actuator=s["actuator"], k_mean=fem.k_mean, direction=s["direction"],
-                          v_ref=speed.velocity(float(t0))) for s, (par, _) in zip(specs, built)]
+    chains = [_chain(s, par, fem.k_mean, speed.velocity(float(t0))) for s, (par, _) in zip(specs, built)]
     if pantographs is None:
         return FEPlant(params=params, chain=chains[0], model=fem, speed=speed, catenary_name=catenary,
                        direction=direction, dt=float(dt), substeps=substeps, t0=float(t0), x0=float(x0),
@@ -196,7 +195,8 @@ def make_fe_plant(*, model: str, catenary: str = "fe:en50318", catenary_params: 
 
 
 def _build_pantograph(spec: dict, *, catenary: str, dt, substeps, t0, x0) -> tuple:
-    """(parameter set with its preload, bandwidth or None) of one pantograph; ValueError names it."""
+    """(parameter set with its preload, bandwidth or None) of one pantograph; ValueError names it.
+    The air spring's actuator_params are checked when its chain is built (_chain)."""
     who = f"pantograph {spec['name']!r}: " if spec["name"] is not None else ""
     actuator, actuator_params = spec["actuator"], spec["actuator_params"]
     try:
@@ -205,8 +205,8 @@ def _build_pantograph(spec: dict, *, catenary: str, dt, substeps, t0, x0) -> tup
                              f"{', '.join(FE_ACTUATORS)}")
         if actuator_params and actuator == "none":
             raise ValueError("actuator_params: actuator 'none' has none (frame | head take "
-                             f"{', '.join(BANDWIDTH_PARAMS)})")
-        bandwidth = make_bandwidth(actuator_params, dt) if actuator != "none" else None
+                             f"{', '.join(BANDWIDTH_PARAMS)}; air-spring {', '.join(ACTUATOR_PARAMS)})")
+        bandwidth = make_bandwidth(actuator_params, dt) if actuator in ("frame", "head") else None
         overrides = check_run_args(direction=spec["direction"], dt=dt, substeps=substeps, t0=t0, x0=x0,
                                    overrides=spec["overrides"], preload=spec["preload"])
         params = choose_preload(load_params(spec["model"], overrides), spec["preload"], catenary)
@@ -216,6 +216,17 @@ def _build_pantograph(spec: dict, *, catenary: str, dt, substeps, t0, x0) -> tup
     except ValueError as e:
         raise ValueError(f"{who}{e}") from None
     return params, bandwidth
+
+
+def _chain(spec: dict, params: PantographParams, k_mean: float, v_ref: float) -> Chain:
+    """One pantograph's chain on the FE catenary (the air spring with its actuator_params);
+    ValueError names the pantograph."""
+    air = spec["actuator"] == "air-spring"
+    try:
+        return build_chain(params, actuator=spec["actuator"], k_mean=k_mean, direction=spec["direction"],
+                           v_ref=v_ref, actuator_params=spec["actuator_params"] if air else None)
+    except ValueError as e:
+        raise ValueError(f"pantograph {spec['name']!r}: {e}" if spec["name"] is not None else str(e)) from None
 
 
 def check_pantographs(pantographs: Sequence[dict], defaults: dict) -> list[dict]:

@@ -9,7 +9,8 @@ grouped per pantograph (plants/groups.py).
 
 Pantograph i rides the same wires at x_i(t) = x(t) - position_i (x(t): the run's position, the
 leading pantograph's; position_i: metres behind it), with its own set, preload, direction,
-actuator, bandwidth, stops, aero and control force; the catenary carries every pantograph's
+actuator (its bandwidth, or its own air spring: plants/fe_actuator.py), stops, aero and
+control force; the catenary carries every pantograph's
 waves to the others (models/fe/multi_step.py steps them together). One pantograph is stepped
 by models/fe/step.py exactly as the single-pantograph plant (plants/fe.py) steps it: the same
 numbers, bit for bit, only the names prefixed.
@@ -28,7 +29,8 @@ from plant_server.models.fe.multi_step import MultiStepper
 from plant_server.models.fe.step import CoupledStepper
 from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.params import PantographParams
-from plant_server.plants.base import CONTROL_LIMIT, control_force, measurement_names
+from plant_server.plants.base import measurement_names
+from plant_server.plants.fe_actuator import FEActuator
 from plant_server.plants.fe_pantograph import (INTEGRATOR, describe_catenary, describe_pantograph, observe_pantograph,
                                                on_catenary, pantograph_forces)
 from plant_server.plants.groups import ChannelGroup, qualified
@@ -45,7 +47,7 @@ class FEPantograph:
     position: float
     params: PantographParams
     chain: Chain
-    bandwidth: object | None  # models/bandwidth.py, for the frame/head actuators
+    bandwidth: object | None  # models/bandwidth.py, for the frame/head actuators (the air spring: chain.air)
     direction: str
 
 
@@ -67,10 +69,11 @@ class GroupedFEPlant:
         else:
             self.stepper = MultiStepper(model, chains, self.h, slack)
             self.heads = tuple(self.stepper.heads)
-        self._bws = tuple(pg.bandwidth if pg.chain.act_body >= 0 else None for pg in self.pantographs)
-        self._limits = tuple(0.0 if pg.chain.act_body < 0 else CONTROL_LIMIT for pg in self.pantographs)
-        self._own = [(measurement_names(pg.chain) + (("uplift_support", "m"),),
-                      (("force", "N", -lim, lim),)) for pg, lim in zip(self.pantographs, self._limits)]
+        self._bws = tuple(pg.bandwidth if pg.chain.act_body >= 0 and pg.chain.air is None else None
+                          for pg in self.pantographs)
+        self.actuators = tuple(FEActuator(pg.chain, bw, self.h) for pg, bw in zip(self.pantographs, self._bws))
+        self._own = [(measurement_names(pg.chain) + (("uplift_support", "m"),), (("force", "N", act.lo, act.hi),))
+                     for pg, act in zip(self.pantographs, self.actuators)]
         self.measurements = tuple((qualified(pg.name, m), unit) for pg, (ms, _) in zip(self.pantographs, self._own)
                                   for m, unit in ms)
         self.controls = tuple((qualified(pg.name, c), unit, lo, hi) for pg, (_, cs) in zip(self.pantographs, self._own)
@@ -109,9 +112,8 @@ class GroupedFEPlant:
 
     def reset(self) -> list[float]:
         self.k = 0
-        for bw in self._bws:
-            if bw is not None:
-                bw.reset()
+        for act in self.actuators:
+            act.reset()
         xs = self._positions(self.t0)
         zero = [0.0] * len(self.heads)
         fs, ys = self._forces(self.t0, zero), self._staggers(xs)
@@ -119,33 +121,31 @@ class GroupedFEPlant:
             self.stepper.static(xs[0], ys[0], fs[0])
         else:
             self.stepper.static(xs, ys, fs)
-        return self._observe(self.t0, xs, zero)
+        return self._observe(self.t0, xs)
 
     def step(self, u: Sequence[float]) -> list[float]:
         if len(u) != len(self.heads):
             raise ValueError(f"expected {len(self.heads)} control values "
                              f"({', '.join(c[0] for c in self.controls)}), got {len(u)}")
-        forces = []
-        for ui, lim, bw in zip(u, self._limits, self._bws):
-            _, force = control_force((ui,), -lim, lim)
-            forces.append(bw.step(force) if bw is not None else force)  # the mean delivered force
+        for ui, act in zip(u, self.actuators):
+            act.begin_step((ui,))
         t_k = self.t0 + self.k * self.dt
         xs = []
         for i in range(1, self.substeps + 1):
             t = t_k + i * self.h if i < self.substeps else self.t0 + (self.k + 1) * self.dt
             xs = self._positions(t)
-            ys, fs = self._staggers(xs), self._forces(t, forces)
+            ys, fs = self._staggers(xs), self._forces(t, [act.substep() for act in self.actuators])
             if len(self.heads) == 1:
                 self.stepper.step(xs[0], ys[0], fs[0])
             else:
                 self.stepper.step(xs, ys, fs)
         self.k += 1
-        return self._observe(self.t0 + self.k * self.dt, xs, forces)
+        return self._observe(self.t0 + self.k * self.dt, xs)
 
-    def _observe(self, t: float, xs, forces) -> list[float]:
+    def _observe(self, t: float, xs) -> list[float]:
         out = []
-        for hd, pg, x, f in zip(self.heads, self.pantographs, xs, forces):
-            out += observe_pantograph(hd, self.stepper.u, pg.chain, self.model, self.speed, t, x, f)
+        for hd, pg, x, act in zip(self.heads, self.pantographs, xs, self.actuators):
+            out += observe_pantograph(hd, self.stepper.u, pg.chain, self.model, self.speed, t, x, act.outputs())
         return out
 
     def support_uplifts(self):

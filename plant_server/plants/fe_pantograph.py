@@ -14,7 +14,7 @@ from plant_server.models.fe.model import NEWMARK_BETA, NEWMARK_GAMMA, FEModel
 from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.linearize import linear_model
 from plant_server.models.pantograph.params import PantographParams
-from plant_server.plants.lumped import actuator_description, with_bandwidth
+from plant_server.plants.lumped import actuator_description, linear_with_actuator
 
 INTEGRATOR = "newmark-average-acceleration"
 END_TOLERANCE = 1.0  # m the contact point may run past the model's last anchor (a last step)
@@ -41,9 +41,10 @@ def on_catenary(model: FEModel, x: float) -> float:
 
 
 def observe_pantograph(st, u: np.ndarray, chain: Chain, model: FEModel, speed, t: float, x: float,
-                       force: float) -> list[float]:
+                       control: list[float]) -> list[float]:
     """One pantograph's measurements (measurement_names + uplift_support) at time t, its contact
-    point at x: `st` holds its state (q, qd, qdd, F, f_stop), u the catenary's displacements."""
+    point at x: `st` holds its state (q, qd, qdd, F, f_stop), u the catenary's displacements,
+    `control` its actuator's measurements (FEActuator.outputs: control_force, ...)."""
     zigzag, span = float(model.p["zigzag"]), model.mesh.span
     gi, gv, h0 = model.contact_vector(x)
     f_c = float(st.F)
@@ -56,8 +57,7 @@ def observe_pantograph(st, u: np.ndarray, chain: Chain, model: FEModel, speed, t
         out += (float(q[chain.i_roll]), float(qd[chain.i_roll]))
     aero = chain.aero_ref if speed.constant else chain.aero(speed.velocity(t))
     j = model.nearest_support(x)
-    out += (float(st.f_stop), float(aero), force if chain.act_body >= 0 else 0.0,
-            float(u[j]) if j >= 0 else 0.0)
+    out += (float(st.f_stop), float(aero), *control, float(u[j]) if j >= 0 else 0.0)
     return out
 
 
@@ -101,7 +101,7 @@ def describe_pantograph(plant, params: PantographParams, chain: Chain, bandwidth
         "controls": [list(c) for c in controls],
         "linear_model": linear_model(chain),
         "linear": linear_model(chain),
-        "linear_with_actuator": with_bandwidth(linear_model(chain), bandwidth),
+        "linear_with_actuator": linear_with_actuator(chain, bandwidth),
     }
 
 

@@ -79,6 +79,14 @@ def with_bandwidth(linear: dict, bandwidth: ForceBandwidth | None) -> dict:
                      "requested force"}
 
 
+def linear_with_actuator(chain: Chain, bandwidth: ForceBandwidth | None = None) -> dict:
+    """describe()'s linear_with_actuator: the plant and its actuator in series, input = the
+    control channel (the air spring's request; the ideal actuators' through their bandwidth)."""
+    if chain.air is not None or chain.act_body < 0:
+        return linear_model_with_actuator(chain)
+    return with_bandwidth(linear_model(chain), bandwidth)
+
+
 class PantographPlant:
     """Pantograph + lumped catenary, stepped at dt with the control held (ZOH)."""
 
@@ -198,8 +206,7 @@ class PantographPlant:
             "controls": [list(c) for c in self.controls],
             "linear_model": linear,  # = "linear" (kept for existing readers)
             "linear": linear,
-            "linear_with_actuator": (linear_model_with_actuator(chain) if chain.air is not None or chain.act_body < 0
-                                     else with_bandwidth(linear, self._bw)),
+            "linear_with_actuator": linear_with_actuator(chain, self._bw),
         }
         if chain.modal:
             out["modal_catenary"] = {"m_c": float(chain.m_c), "c_c": float(chain.c_c),

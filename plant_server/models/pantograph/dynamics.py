@@ -86,8 +86,7 @@ def evaluate(t: float, s, u: float, chain: Chain, catenary, speed):
     if chain.modal:
         deriv.append(a_cat)
     if air is not None:
-        v_valve, g = s[ia], s[ia + 2]
-        deriv += (air.valve_rate(v_valve, u), g, air.wn2 * (v_valve - s[ia + 1]) - air.two_zeta_wn * g)
+        deriv += air.rates(s[ia], s[ia + 1], s[ia + 2], u)
     return deriv, f_c, f_stop, aero, k_cat, w, y, x
 
 
