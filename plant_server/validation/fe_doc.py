@@ -161,9 +161,28 @@ def _formulation(data: dict) -> str:
   span, repeated span by span), finite everywhere; `wire_height` the CW's actual height at the
   contact point; describe() carries the catenary table and `linear_model(chain)` with the chain
   at this mean static stiffness ({m.k_mean:.0f} N/m for EN 50318), so the LQR designs work unchanged.
-- **Not supported** (ValueError says so): the air-spring actuator's dynamics (actuator none,
-  frame, head), actuator_params, pantograph sets with a modal catenary mass (thesis-3mass: it
-  is a catenary model itself), fewer than 3 spans. Speed profiles are supported.
+- **Actuators.** `none`, `frame`, `head` (ideal forces through the declared bandwidth, as on
+  the lumped plant: the filter's mean output over the step at every substep) and `air-spring`
+  (`plant_server/plants/fe_actuator.py`): the control is the requested force deviation, and the
+  air spring's valve and bellows states are integrated beside the catenary, one classical RK4
+  step per Newmark substep with the request held: the lumped plant's own RK4 arithmetic on
+  those states (they do not depend on the mechanics), so at the same step both plants deliver
+  the same force bit for bit. RK4 rather than the exact discretisation of the linear part,
+  because the rate limit and the clip switch within a step; its error at 1 ms is
+  (|pole| h)^5 / 120 ~ 5e-9 of the state per step. Newmark's average-acceleration step holds
+  equilibrium at the substep's end, so the frame gets the delivered force at that instant,
+  which is the `control_force` measurement at t_k+1, as on the lumped plant, followed by
+  `actuator_force`, `actuator_request`, `actuator_saturated`, `actuator_rate_limited`.
+  describe() gives the actuator and `linear_with_actuator` as the lumped plant does, so
+  `lqr-actuator` designs on it. Each pantograph of a grouped plant has its own. Tests
+  (`tests/plant_server/plants/test_fe_air_spring.py`): the delivered force against scipy's step
+  and ZOH sine response of G(s) (1e-6 of the step), against the lumped plant's for a request
+  history through the rate limit and both range limits (equal, bit for bit), an ideal frame
+  force fed that delivered force giving the same mechanics bit for bit; the passive runs
+  with `none`, `frame`, `head` are bit for bit what they were before the air spring came in.
+- **Not supported** (ValueError says so): pantograph sets with a modal catenary mass
+  (thesis-3mass: it is a catenary model itself), fewer than 3 spans. Speed profiles are
+  supported.
 
 """
 

@@ -279,7 +279,9 @@ def test_the_control_force_acts_on_the_frame_within_the_limits():
     ({"catenary_params": {"spans": 2}}, ["spans"]),
     ({"model": "thesis-3mass"}, ["modal", "thesis-2mass"]),
     ({"actuator_params": {"tau": 0.1}}, ["actuator_params"]),
-    ({"actuator": "air-spring"}, ["none", "frame", "head"]),
+    ({"actuator": "pneumatic"}, ["none", "frame", "head", "air-spring"]),
+    ({"actuator": "air-spring", "actuator_params": {"bandwidth_hz": 5.0}}, ["bandwidth_hz", "valve_hz"]),
+    ({"actuator": "none", "actuator_params": {"rate": 5.0}}, ["actuator_params", "valve_hz"]),
     ({"x0": 700.0}, ["x0"]),
     ({"speed_kmh": None}, ["speed"]),
 ])

@@ -280,7 +280,9 @@ def test_compiled_and_numpy_paths_of_the_multi_step_agree_to_rounding():
     ([{"name": "lead.x"}], "group"),
     ([{"name": "lead"}, {"name": "trail", "position": 10.0, "speed": 3}], "unknown key"),
     ([{"name": "lead"}, {"name": "trail", "position": 100.0}], "x0 (run.x0) >= 100"),
-    ([{"name": "lead"}, {"name": "trail", "position": 10.0, "actuator": "air-spring"}], "pantograph 'trail'"),
+    ([{"name": "lead"}, {"name": "trail", "position": 10.0, "actuator": "air-spring",
+       "actuator_params": {"valve_hz": -1.0}}], "pantograph 'trail': actuator parameter 'valve_hz'"),
+    ([{"name": "lead"}, {"name": "trail", "position": 10.0, "actuator": "pneumatic"}], "pantograph 'trail'"),
 ])
 def test_bad_pantographs_say_what_and_which(pantographs, words):
     with pytest.raises(ValueError, match=None) as e:
