@@ -346,7 +346,9 @@ def _reference_key(c) -> tuple:
 
 def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> list[Case]:
     """A reference run for every (model, speed, catenary, layout) that has none: a copy of the first
-    case of the group with the baseline controller and no controller parameters."""
+    case of the group with the baseline controller and no controller parameters (a case with a
+    controller per pantograph, [controllers.GROUP], gets the baseline in each group, so that the
+    reference runs as the case does: a process per pantograph)."""
     have = {_reference_key(c) for c in cases if c.controller == baseline and not c.invalid}
     added, done = [], set()
     for c in cases:
@@ -355,8 +357,11 @@ def _missing_references(cases: list[Case], baseline: str, sets: list[str]) -> li
             continue
         done.add(key)
         raw = copy.deepcopy(c.raw)
-        raw["controller"] = {"name": baseline, "params": {}}  # several pantographs: it answers them all
-        raw.pop("controllers", None)
+        groups = raw.pop("controllers", None)
+        if isinstance(groups, dict) and groups:  # a controller per pantograph: the baseline on each, alike
+            raw["controllers"] = {g: {"name": baseline, "params": {}} for g in groups}
+        else:
+            raw["controller"] = {"name": baseline, "params": {}}  # several pantographs: it answers them all
         raw.pop("swap", None)
         raw.pop("standby", None)
         if c.expanded:

@@ -57,7 +57,10 @@ def test_without_its_passive_case_the_study_adds_the_reference_of_the_same_layou
     refs = [c for c in study.cases if c.added]
     assert [c.name for c in refs] == ["passive_thesis-2mass_air-spring_300_fe-SYT-15-15"]
     ref = refs[0]
-    assert ref.raw["controller"]["name"] == "passive" and "controllers" not in ref.raw  # one answers both
+    # the baseline in each group, as the case runs: a process per pantograph
+    assert ref.raw["controllers"] == {"lead": {"name": "passive", "params": {}},
+                                      "trail": {"name": "passive", "params": {}}}
+    assert "controller" not in ref.raw and ref.controller == "passive"
     assert ref.layout == "lead@0 trail@200" and ref.invalid is None
 
 
