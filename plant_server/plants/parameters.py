@@ -72,7 +72,7 @@ def _near(key: str, keys) -> str:
 
 def plant_parameter_problems(plant) -> list[str]:
     """Every key of plant.overrides, plant.catenary_params and plant.actuator_params the chosen
-    models do not use (plant: config.scenario.PlantCfg), each with its key path."""
+    models do not use (plant: config.types.PlantCfg), each with its key path."""
     from plant_server.models.pantograph.params import load_params, parameter_names
     problems, modal = [], False
     try:

@@ -6,7 +6,6 @@ messages; physics lives in the plant, files in the recorder, membership in the r
 """
 from __future__ import annotations
 
-import copy
 import threading
 import time
 import uuid
@@ -23,6 +22,7 @@ from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
 from plant_server.serving.groups import lane_for, lanes_of, plant_groups
 from plant_server.serving.lane import Lane
+from plant_server.serving.loss import LossPolicy
 from plant_server.serving.observers import Observers
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, RunStopped, ServeOptions
 from plant_server.serving.pacing import Pacer
@@ -45,7 +45,6 @@ class PlantServer:
         self.opts = options
         self.rec = recorder
         self.progress = progress
-        self.fallback = fallback  # an in-process controller for on_controller_loss = "fallback"
         self.session = uuid.uuid4().hex[:12]
         self.measurements = tuple(Signal(n, u) for n, u in plant.measurements)
         self.controls = tuple(ControlSignal(n, u, lo, hi) for n, u, lo, hi in plant.controls)
@@ -72,6 +71,10 @@ class PlantServer:
             handshake_timeout=options.handshake_timeout, make_welcome=self._welcome_for,
             on_admit=self._admit, on_event=recorder.event, on_lost=self._welcome_lost,
             tap_for=recorder.tap_for, controller_token=options.controller_token)
+        # `fallback`: an in-process controller for on_controller_loss = "fallback" (serving/loss.py)
+        self.loss = LossPolicy(options, self.lanes, recorder, anonymous=self.anonymous, fallback=fallback,
+                               welcome=self.welcome, await_active=self._await_active,
+                               others_wait=self._others_wait, on_hold=lambda: self.on_hold)
 
     @property
     def timeline(self) -> list[dict]:
@@ -110,7 +113,7 @@ class PlantServer:
         if len(self.lanes) < 2:
             return 0.0
         hold = self.opts.hold_timeout if self.opts.on_controller_loss == "hold" else 0.0
-        return self._first_deadline() + hold
+        return self.loss.first_deadline() + hold
 
     def _welcome_for(self, hello: Hello) -> Welcome | Reject:
         if hello.role == "observer":
@@ -252,7 +255,7 @@ class PlantServer:
                             one.drop(peer, k, why)
                     # A controller's first answer may include its gain design (python-control, a
                     # Riccati sweep): it gets the start deadline, every later step the step deadline.
-                    u = active.channel.recv_step(deadline if active is one.warm else self._first_deadline(),
+                    u = active.channel.recv_step(deadline if active is one.warm else self.loss.first_deadline(),
                                                  CONTROL, step=k).values
                     one.t_got = clock()
                     if one.warm is None and pacer is not None:
@@ -260,9 +263,9 @@ class PlantServer:
                     one.warm = active
                     active.proven = True
                 except (E.TransportError, E.RemoteProtocolError) as e:
-                    if self._unproven_gone(one, active, k, e):
+                    if self.loss.unproven_gone(one, active, k, e):
                         continue  # a raw peer that never answered (a probe, a squatter): step k waits for the next
-                    u = self._recover(one, active, k, y, e, times, t_start)
+                    u = self.loss.recover(one, active, k, y, e, times, t_start)
                     if u is None:
                         continue  # a new controller takes step k again (hold)
                 one.history.append((k, y))
@@ -321,10 +324,10 @@ class PlantServer:
                     if error is not None:
                         raise error
                     got = active.channel.recv_step(self.opts.step_deadline if active is lane.warm
-                                                   else self._first_deadline(), CONTROL, step=k).values
+                                                   else self.loss.first_deadline(), CONTROL, step=k).values
                     self._answered(lane, active, k, pacer)
                 except (E.TransportError, E.RemoteProtocolError) as e:
-                    got = self._recover(lane, active, k, ys, e, times, t_start)
+                    got = self.loss.recover(lane, active, k, ys, e, times, t_start)
                     error = None
                     if got is None:  # held: the newcomer gets STATE k, the others have answered it
                         try:
@@ -336,21 +339,6 @@ class PlantServer:
             lane.history.append((k, ys))
         return u
 
-    def _recover(self, lane: Lane, active: Peer, k: int, ys, error, times, t_start: float):
-        """The lane's active controller is lost at step k: its policy's answer for step k (fallback),
-        or None after a hold (a new controller is active and takes step k again)."""
-        quiet = t_start - lane.t_got if active is lane.warm and lane.t_got is not None else 0.0  # its wait
-        u = self._lost(lane, active, k, ys, error, times, quiet)
-        if u is not None:
-            for peer, why in lane.shadows.feed(k, ys):  # fallback: shadows still get step k (once)
-                lane.drop(peer, k, why)
-            return u
-        now = time.perf_counter()  # the hold is nobody's quiet: the others' wait starts again now
-        for other in self.lanes:
-            if other.t_got is not None:
-                other.t_got = now
-        return None
-
     def _overrun(self, k: int, pacer: Pacer) -> None:
         """A paced step started a period or more late: the first is an event; abort stops there."""
         late_ms, period_ms = pacer.lateness[-1] * 1e3, pacer.period * 1e3
@@ -361,95 +349,6 @@ class PlantServer:
             raise RunFailed(f"real time lost at step {k}: it started {late_ms:.2f} ms late, the period is "
                             f"{period_ms:g} ms (realtime factor {pacer.factor:g}); run.overrun = \"warn\" goes on, "
                             "a smaller factor leaves each step more time", step=k)
-
-    def _unproven_gone(self, lane: Lane, peer: Peer, k: int, error) -> bool:
-        """raw+tcp: a peer that closed or was displaced before it ever answered was not the
-        controller (a port probe, a silent squatter): drop it and wait for the next one, with the
-        start deadline, instead of ending the run over it."""
-        if peer.proven or not self.anonymous or isinstance(error, E.RemoteProtocolError):
-            return False
-        if not peer.displaced and isinstance(error, E.PeerTimeout):
-            return False  # it held the place for the whole start deadline and nobody came
-        self.rec.event("controller_unproven", name=peer.name, peer=peer.channel.peer, step=k,
-                       error=str(error), displaced=peer.displaced)
-        lane.roster.drop(peer)
-        peer.channel.close()
-        lane.timeline.forget_unstarted(peer.name, k)  # it never controlled a step
-        if not peer.displaced:
-            lane.roster.open_vacancy(k)
-        self._await_active(k, self._first_deadline(), [lane])
-        return True
-
-    def _first_deadline(self) -> float:
-        return max(self.opts.step_deadline, self.opts.start_deadline)
-
-    def _drop(self, peer: Peer, k: int, error: E.PantocosimError) -> None:
-        self.lanes[0].drop(peer, k, error)
-
-    # --- losing the active controller ---------------------------------------------------------
-
-    def _lost(self, lane: Lane, peer: Peer, k: int, y, error, times, quiet: float = 0.0):
-        """A lane's active controller is gone or broke the protocol: record it, tell it, then apply
-        the loss policy. Returns the u for step k (fallback), None to redo step k (hold).
-        `quiet`: the plant's own time from the last CONTROL to STATE k; longer than the step
-        deadline (which the controller waits for each STATE), and the plant side is to blame.
-        Only this lane's controller is blamed: another group's is neither named nor dropped."""
-        detail = error.message
-        if isinstance(error, E.PeerTimeout) and times:
-            p99 = sorted(times)[int(0.99 * (len(times) - 1))]
-            detail += f" (deadline {self.opts.step_deadline:g} s; p99 step time so far {p99 * 1e6:.0f} µs)"
-        wait = self.opts.step_deadline + (self._others_wait() if self.grouped else 0.0)  # what it waits per STATE
-        blame = "plant" if quiet > wait else "controller"
-        lane.rec.event("controller_lost", peer=peer.channel.peer, name=peer.name, step=k, error=detail,
-                       error_code=error.code, error_type=type(error).__name__,
-                       policy=self.opts.on_controller_loss, blame=blame, plant_quiet_s=round(quiet, 6))
-        who = f"controller {peer.name!r}" + (f" of group {lane.group!r}" if lane.group is not None else "")
-        if blame == "plant":
-            detail = (f"the plant side stalled: {quiet:.3g} s passed between CONTROL {k - 1} and STATE {k} (a slow "
-                      f"plant step, the recording, or an overloaded machine), longer than the {wait:g} s that "
-                      f"{who} waits for each STATE, so it gave up [{error.code}: {error.message}]. This is not "
-                      "the controller's fault: find what held the plant, or raise run.step_deadline")
-        lane.roster.drop(peer)
-        peer.channel.give_up(error)
-        lane.timeline.close(k - 1)
-        policy = self.opts.on_controller_loss
-        if policy == "fallback" and self.fallback is not None:
-            return self._fall_back(lane, peer, k, y)
-        if policy == "hold":
-            return self._hold(lane, peer, k, detail, who)
-        if blame == "plant":
-            raise RunFailed(f"run stopped at step {k}: {detail}", step=k) from None
-        lost = RunFailed(f"{who} lost at step {k} [{error.code}]: {detail} ({peer.channel.peer})", step=k)
-        lost.peer_said = isinstance(error, E.PeerError)
-        lost.group = lane.group
-        raise lost from None
-
-    def _fall_back(self, lane: Lane, lost: Peer, k: int, y):
-        from plant_server.serving.fallback import InProcessPeer
-        # every group falls back to a controller of its own: the run's one is a template, never shared
-        controller = self.fallback if lane is self.lanes[0] else copy.deepcopy(self.fallback)
-        peer = InProcessPeer(controller, self.welcome(active=True, start_step=k, lane=lane), k)
-        lane.roster.take_active(peer)
-        lane.timeline.open(peer.name, k)
-        lane.rec.event("fallback", lost=lost.name, to=peer.name, step=k)
-        return peer.answer(k, y)
-
-    def _hold(self, lane: Lane, lost: Peer, k: int, detail: str, who: str):
-        lane.roster.open_vacancy(k)  # before the event: whoever it wakes finds the vacancy open
-        lane.rec.event("hold", lost=lost.name, step=k, timeout_s=self.opts.hold_timeout)
-        if self.on_hold is not None:
-            self.on_hold(lost.name, k, lane.group)
-        t0 = time.monotonic()
-        try:
-            self._await_active(k, self.opts.hold_timeout, [lane])
-        except RunFailed as e:  # what ended the wait: the timeout, or the process it waited for
-            failed = RunFailed(f"{who} lost at step {k} ({detail}); held "
-                               f"{time.monotonic() - t0:.1f} s (run.hold_timeout = {self.opts.hold_timeout:g} s) "
-                               f"and no controller came back: {e.message}", step=k)
-            failed.group = lane.group
-            raise failed from None
-        lane.rec.event("resume", name=lane.roster.active.name, step=k)
-        return None
 
     def _peers(self) -> list[Peer]:
         return [peer for lane in self.lanes for peer in lane.roster.peers.values()]
