@@ -1,90 +1,33 @@
 """PNG figures of a run (matplotlib, no display needed).
 
 Figures are built with :class:`matplotlib.figure.Figure` and the Agg canvas
-directly - pyplot (and so any GUI backend or global figure registry) is never
-touched, nothing is shown, and every figure is released after saving.
+directly (results/figure_base.py) - pyplot (and so any GUI backend or global
+figure registry) is never touched, nothing is shown, and every figure is
+released after saving.
 
 :func:`make_plots` writes ``plots/contact_force.png``, ``spectrum.png``,
 ``band_rms.png``, ``head.png`` and, for a speed-profile run, ``periods.png``;
-figures whose inputs are missing are left out. :func:`compare_runs` overlays
-several runs.
+figures whose inputs are missing are left out. :func:`compare_runs`
+(results/compare_plot.py) overlays several runs.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Mapping
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from plant_server.analysis.contact import lowpass
 from plant_server.analysis.spectra import spectrum
-from plant_server.results.plot_marks import (content_fmax, fit_y, legend_beside, mark_swaps, robust_range,
-                                             run_context)
+# the canvas and the comparison live beside: importable from here as they always were
+from plant_server.results.compare_plot import compare_runs
+from plant_server.results.figure_base import DPI, MAX_POINTS, column, envelope, figure, save_png, window_mask
+from plant_server.results.plot_marks import content_fmax, fit_y, legend_beside, mark_swaps, robust_range, run_context
 
 __all__ = ["make_plots", "compare_runs", "plot_contact_force", "plot_spectrum",
            "plot_band_rms", "plot_head", "plot_periods", "figure", "save_png", "envelope", "force_panel",
-           "control_panel", "displacement_panel", "spectrum_panel", "band_panel", "control_series"]
-
-DPI = 110
-MAX_POINTS = 20000
-
-
-def figure(nrows: int = 1, ncols: int = 1, height: float = 4.5, **kw):
-    """A Figure on the Agg canvas (no pyplot) and its grid of axes, every one with a grid."""
-    fig = Figure(figsize=(10, height), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
-    for ax in axes.flat:
-        ax.grid(True, alpha=0.4)
-    return fig, axes
-
-
-def save_png(fig: Figure, path: Path, context: str = "") -> str:
-    """Write `fig` to `path` as PNG (whole or not at all), release it; returns the path.
-    `context` (scenario · speed · controllers) becomes the figure's top title."""
-    if context:
-        fig.suptitle(context, fontsize=10, color="0.25")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, format="png")
-    fig.clear()
-    os.replace(tmp, path)
-    return str(path)
-
-
-def envelope(x: np.ndarray, y: np.ndarray, n_max: int = MAX_POINTS):
-    """Min/max decimation for drawing: keeps every peak, at most ~n_max points."""
-    n = x.size
-    if n <= n_max:
-        return x, y
-    nb = n_max // 2
-    size = n // nb
-    m = nb * size
-    yb = y[:m].reshape(nb, size)
-    base = np.arange(nb) * size
-    i_min, i_max = base + yb.argmin(1), base + yb.argmax(1)
-    idx = np.sort(np.concatenate((i_min, i_max, np.arange(m, n)[-1:])))
-    return x[idx], y[idx]
-
-
-def _col(trace, name):
-    return np.asarray(trace[name], dtype=float) if name in trace else None
-
-
-def _window_mask(trace, analysis: Mapping) -> np.ndarray | None:
-    win = analysis.get("window") or {}
-    x = _col(trace, "x")
-    t = _col(trace, "t")
-    if x is not None and win.get("x_start") is not None and not win.get("reduced"):
-        eps = 1e-9 * (win.get("span_m") or 1.0)
-        return (x >= win["x_start"] - eps) & (x <= win["x_end"] + eps)
-    if t is not None:
-        return np.isfinite(t)
-    return None
-
+           "control_panel", "displacement_panel", "spectrum_panel", "band_panel", "control_series",
+           "column", "window_mask", "DPI", "MAX_POINTS"]
 
 def _mark_passing(ax, passing: Mapping | None, label: bool = True):
     if not passing:
@@ -101,14 +44,14 @@ def control_series(trace) -> list[tuple[str, np.ndarray, dict]]:
     """The control force as applied (control_force) and as requested (u_ columns), when any is not 0."""
     out = []
     if "control_force" in trace:
-        out.append(("applied control_force", _col(trace, "control_force"), dict(color="tab:blue", lw=0.9)))
+        out.append(("applied control_force", column(trace, "control_force"), dict(color="tab:blue", lw=0.9)))
     for name in [n for n in getattr(trace, "names", trace) if str(n).startswith("u_")]:
-        out.append((f"requested {name}", _col(trace, name), dict(color="tab:red", lw=0.7, ls="--")))
+        out.append((f"requested {name}", column(trace, name), dict(color="tab:red", lw=0.7, ls="--")))
     return out if any(np.any(v != 0) for _, v, _ in out) else []
 
 
 def plot_contact_force(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
-    t, f = _col(trace, "t"), _col(trace, "contact_force")
+    t, f = column(trace, "t"), column(trace, "contact_force")
     if f is None or t is None:
         return None
     controls = control_series(trace)
@@ -120,14 +63,14 @@ def plot_contact_force(trace, analysis: Mapping, path: Path, context: str = "") 
 
 
 def _position(trace):
-    x, t = _col(trace, "x"), _col(trace, "t")
+    x, t = column(trace, "x"), column(trace, "t")
     return (x, "position along the track x [m]") if x is not None else (t, "time t [s]")
 
 
 def control_panel(axc, trace, analysis: Mapping, controls, prefix: str = "") -> None:
     """The control force applied and requested (`controls`: _control_series) on `axc`."""
     pos, xlabel = _position(trace)
-    inside = _window_mask(trace, analysis)
+    inside = window_mask(trace, analysis)
     for label, v, style in controls:
         axc.plot(*envelope(pos, v), label=label, **style)
     mark_swaps(axc, pos, trace, label=False)
@@ -141,10 +84,10 @@ def control_panel(axc, trace, analysis: Mapping, controls, prefix: str = "") -> 
 
 def force_panel(ax, trace, analysis: Mapping, *, xlabel: bool = True, prefix: str = "") -> None:
     """The contact force, filtered and not, with the window, mean and mean ± 3σ, on `ax`."""
-    x, t, f = _col(trace, "x"), _col(trace, "t"), _col(trace, "contact_force")
+    x, t, f = column(trace, "x"), column(trace, "t"), column(trace, "contact_force")
     pos, pos_label = _position(trace)
     cf = analysis.get("contact_force") or {}
-    inside = _window_mask(trace, analysis)
+    inside = window_mask(trace, analysis)
     ax.plot(*envelope(pos, f), color="0.65", lw=0.6, label="unfiltered")
     shown = [_extent(f, inside)]
     fhz = cf.get("filter_hz")
@@ -192,8 +135,8 @@ def _extent(v: np.ndarray, inside: np.ndarray | None) -> tuple[float, float] | N
 
 
 def plot_spectrum(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
-    t = _col(trace, "t")
-    mask = _window_mask(trace, analysis)
+    t = column(trace, "t")
+    mask = window_mask(trace, analysis)
     sigs = [(n, lab, u) for n, lab, u in (("contact_force", "contact force", "N"),
                                           ("z_head", "head displacement", "m"))
             if n in trace]
@@ -208,7 +151,7 @@ def plot_spectrum(trace, analysis: Mapping, path: Path, context: str = "") -> st
 
 def spectrum_panel(ax, trace, analysis: Mapping, name: str, label: str, unit: str, prefix: str = "") -> None:
     """The amplitude spectrum of one column over the evaluation window, the passing frequencies."""
-    f, amp = spectrum(_col(trace, "t"), _col(trace, name), _window_mask(trace, analysis))
+    f, amp = spectrum(column(trace, "t"), column(trace, name), window_mask(trace, analysis))
     passing = analysis.get("passing")
     fmax = content_fmax(f, amp, passing)  # each signal's axis ends where its content does
     sel = f <= fmax
@@ -278,7 +221,7 @@ def band_panel(ax, bands: Mapping, prefix: str = "") -> bool:
 
 
 def plot_head(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
-    x, t = _col(trace, "x"), _col(trace, "t")
+    x, t = column(trace, "x"), column(trace, "t")
     pos, xlabel = (x, "position along the track x [m]") if x is not None else (t, "time t [s]")
     rows = [(n, lab, u) for n, lab, u in (("z_head", "head displacement z_head", "m"),
                                           ("roll", "head roll angle", "rad")) if n in trace]
@@ -321,16 +264,16 @@ def plot_head(trace, analysis: Mapping, path: Path, context: str = "") -> str | 
 
 def displacement_panel(ax, trace, analysis: Mapping, name: str, label: str, unit: str, prefix: str = "") -> None:
     """One displacement (z_head with z_frame, or roll) along the track, its window and supports."""
-    x = _col(trace, "x")
+    x = column(trace, "x")
     pos, _ = _position(trace)
     span = (analysis.get("window") or {}).get("span_m")
-    inside = _window_mask(trace, analysis)
-    ax.plot(*envelope(pos, _col(trace, name)), color="tab:blue", lw=0.9, label=label)
-    shown = [_extent(_col(trace, name), inside)]
+    inside = window_mask(trace, analysis)
+    ax.plot(*envelope(pos, column(trace, name)), color="tab:blue", lw=0.9, label=label)
+    shown = [_extent(column(trace, name), inside)]
     if name == "z_head" and "z_frame" in trace:
-        ax.plot(*envelope(pos, _col(trace, "z_frame")), color="tab:orange", lw=0.9,
+        ax.plot(*envelope(pos, column(trace, "z_frame")), color="tab:orange", lw=0.9,
                 label="frame displacement z_frame")
-        shown.append(_extent(_col(trace, "z_frame"), inside))
+        shown.append(_extent(column(trace, "z_frame"), inside))
     block = analysis.get("head" if name == "z_head" else "roll") or {}
     title = prefix + label.capitalize()
     if block.get("pp_max") is not None:
@@ -352,7 +295,7 @@ def displacement_panel(ax, trace, analysis: Mapping, name: str, label: str, unit
 
 def plot_periods(trace, analysis: Mapping, path: Path, context: str = "") -> str | None:
     periods = analysis.get("periods")
-    t, v = _col(trace, "t"), _col(trace, "v")
+    t, v = column(trace, "t"), column(trace, "v")
     if not periods or t is None or v is None:
         return None
     fig, axes = figure(2, 1, height=6, sharex=True)
@@ -392,49 +335,3 @@ def make_plots(trace, analysis: Mapping, run_meta: Mapping | None, out_dir) -> l
         plot_periods(trace, analysis, out / "periods.png", context),
     ]
     return [p for p in written if p]
-
-
-def compare_runs(runs: Sequence[tuple[str, Any, Mapping]], out_png) -> str:
-    """One figure comparing runs [(label, trace, analysis), ...]: contact-force
-    spectra overlaid (each over its own evaluation window) and bars of std/max/min."""
-    if not runs:
-        raise ValueError("compare_runs needs at least one run")
-    fig, axes = figure(2, 1, height=8)
-    ax = axes[0, 0]
-    colors = [f"C{i % 10}" for i in range(len(runs))]
-    fmax = 25.0
-    for (label, trace, analysis), c in zip(runs, colors):
-        t, mask = _col(trace, "t"), _window_mask(trace, analysis)
-        if t is None or mask is None or "contact_force" not in trace or mask.sum() < 8:
-            continue
-        f, amp = spectrum(t, _col(trace, "contact_force"), mask)
-        sel = f <= fmax
-        ax.plot(f[sel], amp[sel], color=c, lw=1.0, label=label)
-        passing = analysis.get("passing") or {}
-        if passing.get("span_hz"):
-            ax.axvline(passing["span_hz"], color=c, ls="--", lw=0.8, alpha=0.7)
-        if passing.get("dropper_hz"):
-            ax.axvline(passing["dropper_hz"], color=c, ls="-.", lw=0.8, alpha=0.7)
-    ax.set_xlim(0, fmax)
-    ax.set_xlabel("frequency [Hz]  (dashed: span passing v/L, dash-dot: dropper passing)")
-    ax.set_ylabel("amplitude [N]")
-    ax.set_title("Contact force amplitude spectra")
-    if ax.lines:
-        legend_beside(ax)
-    ax2 = axes[1, 0]
-    keys = ("std", "max", "min")
-    width = 0.8 / len(runs)
-    xs = np.arange(len(keys))
-    for i, ((label, _, analysis), c) in enumerate(zip(runs, colors)):
-        cf = analysis.get("contact_force") or {}
-        vals = [cf.get(k) if cf.get(k) is not None else np.nan for k in keys]
-        bars = ax2.bar(xs + (i - (len(runs) - 1) / 2) * width, vals, width, color=c, label=label)
-        for b, val in zip(bars, vals):
-            if np.isfinite(val):
-                ax2.annotate(f"{val:.1f}", (b.get_x() + b.get_width() / 2, val),
-                             ha="center", va="bottom", fontsize=7)
-    ax2.set_xticks(xs, ["std", "max", "min"])
-    ax2.set_ylabel("contact force [N]")
-    ax2.set_title("Contact force statistics (filtered, evaluation window)")
-    legend_beside(ax2)
-    return save_png(fig, Path(out_png))

@@ -6,10 +6,12 @@ import math
 
 from plant_server.analysis.en50318 import QUANTITIES as EN_QUANTITIES
 from plant_server.analysis.en50318 import inside
+# its sections of their own, each beside; render_ch8 and CH8_HEADING importable from here as they were
+from plant_server.validation.fe_ch8_doc import CH8_HEADING, render_ch8
 from plant_server.validation.fe_fast import render_fast
+from plant_server.validation.fe_notes_doc import plant_notes, representative_values
 
 QUANTITIES = tuple((key, label, unit) for key, _, label, unit in EN_QUANTITIES)
-CH8_HEADING = "## Thesis chapter 8: lumped against FE"
 
 __all__ = ["render", "render_ch8", "QUANTITIES", "PRESAG_BEFORE", "CH8_HEADING"]
 
@@ -44,8 +46,8 @@ def render(data: dict) -> str:
         "Every quantity lies inside its range.\n\n"
     return "".join([_en50318_case(data, table), verdict, _discussion(data, outside), _data_sources(data),
                     _sensitivity(data), _windows(data), _formulation(data), _convergence(data), render_fast(data),
-                    _wave(data), _static(data), render_ch8(data), _cost(data), _plant_notes(data),
-                    _representative(data)])
+                    _wave(data), _static(data), render_ch8(data), _cost(data), plant_notes(data),
+                    representative_values(data)])
 
 
 def _en50318_case(data: dict, table: str) -> str:
@@ -329,80 +331,6 @@ def _static(data) -> str:
                                "supports), as it physically does: its length scale sqrt(EI/T) is ~0.1 m.\n\n")
 
 
-def _below_parting(rows: list[dict], key: str, speed: float, rel: float) -> str:
-    """' Below that, it also differs by more than rel at ...' or ''."""
-    off = [r for r in rows if r["speed"] < speed and abs(r[key] / r["fe"] - 1.0) > rel]
-    if not off:
-        return ""
-    said = ", ".join(f"{r['speed']:g} km/h ({r[key] / r['fe']:.2f} x FE)" for r in off)
-    return f" Below that it also differs by more than {100 * rel:.0f} % at {said}."
-
-
-def render_ch8(data) -> str:
-    ch8 = data["ch8"]
-    rows, cat, mode = ch8["rows"], ch8["catenary"], ch8["modal"]
-    lines = [CH8_HEADING, "",
-             f"std of the contact force (20 Hz, spans 4-7 of 10, i.e. `skip_spans = 3`) against speed, the "
-             f"thesis pantograph (`thesis-2mass`, {ch8['preload']:g} N preload, closed knee, its aerodynamic uplift) "
-             f"on {cat}: the lumped 2-mass model (k(x) spring, `catenary = \"{cat}\"`), the lumped 3-mass model "
-             f"(`thesis-3mass`, modal mass m_c = {mode['m_c']:.1f} kg on the catenary's lowest mode, "
-             f"{mode['target_hz']:.3f} Hz, below) and the FE plant (`fe:{cat}`). {cat} because the thesis's "
-             f"comparison, and the 0.80 Hz it took from it, is on a {ch8['span']:g} m span: this is the thesis's own "
-             f"{ch8['span']:g} m catenary, run with the thesis pantograph as in its Table 3.2 (EN 50318's 60 m line "
-             f"belongs to the reference pantograph). Wave speed of the contact wire: sqrt({ch8['tension']:g} / "
-             f"{ch8['rho']:g}) = {ch8['c_kmh'] / 3.6:.1f} m/s = {ch8['c_kmh']:.0f} km/h; the sweep stops at "
-             f"{rows[-1]['frac']:.2f} of it.", "",
-             f"![std against speed]({data['figures'].get('ch8', 'img/fe_ch8_std_vs_speed.png')})", "",
-             "| speed [km/h] | v / c | FE [N] | 2-mass [N] | 3-mass [N] | 2-mass / FE | 3-mass / FE | FE loss [%] |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        lines.append(f"| {r['speed']:g} | {r['frac']:.2f} | {r['fe']:.1f} | {r['l2']:.1f} | {r['l3']:.1f} | "
-                     f"{r['l2'] / r['fe']:.2f} | {r['l3'] / r['fe']:.2f} | {r['fe_loss']:.2f} |")
-    lines.append("")
-    rel = ch8["parting_rel"]
-    for key, label in (("l2", "2-mass"), ("l3", "3-mass")):
-        p = ch8["parting"][key]
-        if p["speed"] is None:
-            off = _below_parting(rows, key, float("inf"), rel)
-            lines.append(f"- The lumped {label} model stays within {100 * rel:.0f} % of the FE std over the whole sweep."
-                         if not off else f"- The lumped {label} model does not part from the FE one for good (within "
-                         f"{100 * rel:.0f} % at the highest speed of the sweep)." + off.replace("Below that it also",
-                                                                                               "It"))
-        elif p["speed"] <= rows[0]["speed"]:
-            lines.append(f"- The lumped {label} model differs from the FE one by more than {100 * rel:.0f} % already at "
-                         f"the lowest speed of the sweep ({rows[0]['speed']:g} km/h, v/c = {rows[0]['frac']:.2f}).")
-        else:
-            lines.append(f"- The lumped {label} model parts from the FE one (their std differ by more than "
-                         f"{100 * rel:.0f} %, and keep differing, from there on) at **{p['speed']:.0f} km/h = "
-                         f"{p['frac']:.2f} of the wave speed** (linear interpolation between the sampled speeds)."
-                         + _below_parting(rows, key, p["speed"], rel))
-    lines.append("")
-    lines.append("The thesis found the lumped model good to about 60 % of the wave speed. The FE catenary's SYT "
-                 "data are partly representative (bending stiffness, stitch mass, damping; last section), which "
-                 "bears on where exactly the curves part. The criterion "
-                 f"(a {100 * rel:.0f} % difference in std) is ours, fixed before the sweep was run.")
-    lines += ["", "### The catenaries' lowest modes (the 3-mass model's target)", "",
-              "`thesis-3mass` puts its modal mass on the lowest vertical eigenfrequency of the catenary it runs on "
-              "(`models/pantograph/modal.py` modal_target; `catenary_mode_hz` overrides it; the `analytic` catenary "
-              "has no wires and keeps the thesis's 0.80 Hz). That frequency is the FE plant's own: K phi = "
-              "(2 pi f)^2 M phi on its matrices (10 spans, undamped, droppers linear), scipy's eigsh in shift-invert "
-              "mode (`models/fe/modes.py`, cached on disk). Each span's first string mode becomes a band of one mode "
-              "per span: at its top neighbouring spans move in opposition and the supports are nodes, which is the "
-              "span string of both wires, sqrt((T_c + T_m)/(rho_c + rho_m)) / 2L; at its bottom all spans move "
-              "together and the contact wire moves at the supports too (a soft steady arm holds it there), which "
-              "makes the lowest mode lower. Tests (`tests/plant_server/models/fe/test_fe_modes.py`): bare wires "
-              "give the taut strings' n c / 2L to 1e-6; EN 50318's band top is the string rule within 0.5 %.", "",
-              "| catenary | span [m] | lowest mode [Hz] | top of the first band [Hz] | string rule [Hz] |",
-              "|---|---:|---:|---:|---:|"]
-    for m in ch8["modes"]:
-        lines.append(f"| {m['name']} | {m['span']:g} | **{m['lowest']:.3f}** | {m['top']:.3f} | {m['rule']:.3f} |")
-    own = next(m for m in ch8["modes"] if m["name"] == cat)
-    lines += ["", f"On the {own['span']:g} m {cat} the lowest mode meets the thesis's 0.80 Hz within "
-              f"{100 * abs(own['lowest'] / 0.80 - 1):.0f} %; the stitch wires of the SYT catenaries lift the "
-              "band's top above the rule by about 2 %.", "", ""]
-    return "\n".join(lines)
-
-
 def _cost(data) -> str:
     c300 = data["cases"][300.0]
     cpu = c300.get("cpu_s")
@@ -413,67 +341,3 @@ def _cost(data) -> str:
             f"({c300['wall_s'] / c300['steps'] * 1e6:.0f} us per step){cpu_txt}; in process, on this machine (2 cores "
             "shared with other work while it ran). Budget: under 60 s. Measure again with `python bench/fe_plant.py` "
             "(per step, the real-time factor, before and after: [benchmarks.md](benchmarks.md#the-finite-element-plant)).\n\n")
-
-
-def _plant_notes(data) -> str:
-    n = data["model"].n
-    return f"""## Parameter sets and run length on the FE catenary
-
-- **A parameter set's `[catenary]` rules** (a calibrated set's, e.g.
-  `plant_server/data/thesis-2mass-calibrated.toml`): the pre-sag rules (`presag_design_force`,
-  `presag`) shape the FE catenary's design state on the SYT catenaries as they shape the lumped
-  k(x) and w(x); the lumped dashpot (`damping`, `damping_factor`) is not applied, because it
-  stands in for the waves that the FE catenary carries itself (its own damping is Rayleigh's).
-  run.json's `plant.model.catenary.parameter_set_rules` says what was applied and what not, with
-  the reason; the scenario's own `[plant.catenary_params]` win, as on the lumped plant. On
-  `fe:en50318` a rule that would change the reference model's pre-sag is refused
-  (`tests/plant_server/plants/test_fe_parameter_sets.py`).
-- **Sized to the run**: without `catenary_params.spans` the model has as many spans as the run's
-  distance needs (its end position rounded up to whole spans, speed profiles included; at least
-  the catenary's default of 10, at most 100). The EN 50318 case's 600 m keep their 10 spans; the
-  thesis cases' 725 m on `fe:SYT 7.0/9.8` get 13
-  (`plant-server run scenarios/thesis/syt7-open-50N.toml --set 'plant.catenary="fe:SYT 7.0/9.8"'`
-  runs as it is).
-- **The lumped plant's limit**: a lumped run faster than 0.6 of its catenary's contact-wire wave
-  speed (the thesis's lumped-vs-FE agreement limit) warns on the console and in summary.json's
-  `validity` block, naming the FE catenary (`plant_server/analysis/validity.py`).
-
-## The step, compiled
-
-The step runs in C where a C compiler was there at install (optional; the numpy/LAPACK twin in
-`models/fe/kernel.py` and step.py's Python small system run otherwise, and under
-`PANTOCOSIM_PURE_PYTHON=1`): `models/fe/_fekernel.c`, the large linear part (the catenary's {n}
-dofs on EN 50318), and `models/fe/_fesmall.c`, the small system. The same equations, arranged
-for speed:
-
-- **No product with K.** With S = s_K K + s_M M (s_K = 1 + a1 beta, s_M = a0 + a1 alpha), the
-  right-hand side b = M w_m + K w_k gives S^-1 b = S^-1 M (w_m - s_M/s_K w_k) + w_k / s_K.
-- **A unit-diagonal factor.** S = U^T U = W^T D^2 W with W = D^-1 U: each row of the two
-  substitutions waits for the one before by one multiply-subtract, and the band product with M
-  is fused into the forward pass.
-- **The contact load's response on a window.** G = S^-1 g(x) decays exponentially away from
-  the contact point (a0 M dominates S at a 1 ms step): it is computed on the rows where it is
-  above 1e-30 of its peak (a few metres), exactly 0 elsewhere.
-- **The small system in one call**: the pantograph's load, the contact / slack-dropper / stop
-  system iterated over its active sets (Gaussian elimination with partial pivoting, as numpy's
-  solve), the pantograph's update; no allocation (the stepper's arrays).
-
-Compiled against the twin (`tests/plant_server/models/fe/test_fe_kernel.py`): over 2000 steps
-at 300 km/h with slack droppers the contact force agrees within 1e-6 N and the catenary within
-1e-10 m; through a rolling head's stops the active sets are the same at every step; u0 and G
-equal LAPACK's direct solves to 1e-12 relative, at the model's ends too (`python
-bench/fe_plant.py` prints the EN 50318 quantities of both).
-
-"""
-
-
-def _representative(data) -> str:
-    q = data["params_syt"]
-    return ("## Values not in the data\n\n"
-            "- SYT catenaries: bending stiffness scaled from the EN 50318 wires by the square of the mass per "
-            f"length (same material, I ~ A^2): SYT 15/15 CW EI = {q['contact_EI']:.0f} N m^2, MW EI = {q['messenger_EI']:.0f} N m^2; "
-            f"stitch wire {q['stitch_mass']:g} kg/m (Bz 35 mm^2); damping ratio {q['damping_ratio']:g} as EN 50318; dropper and "
-            "steady-arm stiffness and the fixed messenger supports as the static model (models/fe/static.py) has them.\n"
-            "- EN 50318: the data gives no stagger; 0.3 m is used (it only feeds the `stagger` output, the "
-            "reference pantograph does not roll).\n"
-            "- No point masses (clamps, steady arms) anywhere: the data has none.\n")
