@@ -1,5 +1,5 @@
 """Shared pieces of the transport tests: one endpoint per transport kind, a tiny plant,
-and a child process that holds one end of a connection (run as a script).
+a deadline on a call expected to raise (raises_within), and a child process that holds one end of a connection (run as a script).
 
     python tests/protocol/transports/transport_kit.py connect ENDPOINT   # send b"ready", then wait
     python tests/protocol/transports/transport_kit.py listen KIND        # print address, accept, send b"ready", wait
@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -22,6 +23,28 @@ def spawn(spec: str, address: str, name: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "controller_client", spec, "--endpoint", address,
                              "--name", name, "--quiet", "--connect-timeout", "20"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+
+def raises_within(exc, seconds: float, fn, *args):
+    """`fn(*args)` raises `exc` within `seconds` (a deadline: a call that blocks for good fails
+    the test instead of hanging it). Returns (the error, seconds it took)."""
+    box: dict = {}
+
+    def call():
+        t0 = time.monotonic()
+        try:
+            fn(*args)
+        except BaseException as e:  # noqa: BLE001 - checked below, in the test's thread
+            box["e"] = e
+        box["took"] = time.monotonic() - t0
+    t = threading.Thread(target=call, daemon=True)
+    t.start()
+    t.join(seconds)
+    assert "took" in box, f"{getattr(fn, '__name__', fn)} still blocked after {seconds} s (expected {exc.__name__})"
+    assert isinstance(box.get("e"), exc), f"expected {exc.__name__}, got {box.get('e')!r}"
+    return box["e"], box["took"]
+
+
 KINDS = ("memory", "tcp", "zenoh")
 PROCESS_KINDS = ("tcp", "zenoh")  # transports that cross a process boundary
 RUN_KINDS = KINDS + ("inline",)  # what a whole run may use (inline: no Connection of its own to test alone)
