@@ -1,12 +1,13 @@
 """The shape rules of the repository, enforced: which package may import which (over the
 import graph of import_graph.py: every import statement, lazy ones included), where
-I/O may happen, and that no private name crosses modules (private_names.py)."""
+I/O may happen, that no private name crosses modules (private_names.py), and that no
+source file grows above MAX_LINES."""
 import ast
 from pathlib import Path
 
 import pytest
 from tests.import_graph import import_graph, inside
-from tests.private_names import crossings, project_crossings
+from tests.private_names import FOLDERS, crossings, project_crossings
 
 ROOT = Path(__file__).resolve().parents[1]
 IO_MODULES = {"socket", "selectors", "asyncio", "threading", "zenoh", "ssl", "subprocess", "time"}
@@ -151,3 +152,49 @@ def test_the_private_name_rule_reports_a_crossing(source):
 @pytest.mark.parametrize("source", NOT_CROSSINGS)
 def test_the_private_name_rule_leaves_a_module_its_own(source):
     assert crossings(source, NOT_CROSSINGS[source]) == []
+
+
+# --- files stay at a few hundred lines (docs/architecture.md) -------------------------------
+MAX_LINES = 400
+SOURCE_SUFFIXES = ("*.py", "*.c")
+
+
+def source_files(root: Path = ROOT) -> list[Path]:
+    """Every .py and .c file of the project: the packages, tests, bench, examples, the top level."""
+    found = [p for folder in FOLDERS for pattern in SOURCE_SUFFIXES for p in (root / folder).rglob(pattern)]
+    found += [p for pattern in SOURCE_SUFFIXES for p in root.glob(pattern)]
+    return sorted(p for p in found if p.is_file() and not any(
+        part.startswith(".") or part in ("__pycache__", "build") or part.endswith(".egg-info")
+        for part in p.relative_to(root).parts))
+
+
+def too_long(files: list[Path], root: Path = ROOT) -> list[str]:
+    """What to tell about each file above MAX_LINES: its path, its length and what to do."""
+    out = []
+    for path in files:
+        n = len(path.read_text(encoding="utf-8", errors="replace").splitlines())
+        if n > MAX_LINES:
+            out.append(f"{path.relative_to(root).as_posix()}: {n} lines, above the limit of {MAX_LINES}; carve it "
+                       "by idea (not by line count) into modules of their own, keeping its public names importable "
+                       "where they were (docs/architecture.md: files stay at a few hundred lines, one idea each)")
+    return out
+
+
+def test_no_source_file_is_above_the_line_limit():
+    found = too_long(source_files())
+    assert found == [], "files too long:\n" + "\n".join(f"  {line}" for line in found)
+
+
+def test_the_line_limit_reports_a_long_file(tmp_path):
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "plant_server" / "serving").mkdir(parents=True)
+    (tmp_path / "plant_server" / "serving" / "long.py").write_text("x = 1\n" * (MAX_LINES + 1))
+    (tmp_path / "plant_server" / "serving" / "just.py").write_text("x = 1\n" * MAX_LINES)
+    (tmp_path / "tests" / "long.c").write_text("int x;\n" * (MAX_LINES + 7))
+    (tmp_path / ".venv").mkdir()
+    (tmp_path / ".venv" / "theirs.py").write_text("x = 1\n" * 1000)  # not the project's
+    found = too_long(source_files(tmp_path), tmp_path)
+    assert [line.split(";")[0] for line in found] == [
+        f"plant_server/serving/long.py: {MAX_LINES + 1} lines, above the limit of {MAX_LINES}",
+        f"tests/long.c: {MAX_LINES + 7} lines, above the limit of {MAX_LINES}"]
+    assert all("carve it by idea" in line for line in found)
