@@ -1,5 +1,5 @@
-"""Which lanes a run has, and which lane a controller's HELLO joins (protocol/SPEC.md §4.2
-`group`, §4.3 `group`).
+"""Which lanes a run has, which lane a controller's HELLO joins (protocol/SPEC.md §4.2
+`group`, §4.3 `group`) and which roster an admin's SWAP for a group goes to.
 
 - A plant without groups, or a grouped plant run with one controller for all channels
   (`ServeOptions.per_group` false: `[controller]` in the scenario, a v1 HELLO): one lane of
@@ -62,3 +62,17 @@ def lane_for(hello: Hello, lanes: list[Lane], group_names: tuple[str, ...]) -> L
         if lane.group == hello.group:
             return lane
     return Reject("group", f"this plant has no group {hello.group!r}; its groups are {names}")
+
+
+def roster_for_swap(group: str | None, lanes: list[Lane], group_names: tuple[str, ...]):
+    """The roster a SWAP for `group` goes to, or why there is none (SWAP_RESULT's reason)."""
+    if lanes[0].group is None:  # one controller for every channel
+        if group is None:
+            return lanes[0].roster
+        return (f"this run has one controller for all channels: a swap names no group (got {group!r})"
+                if group_names else f"this plant has no channel groups: there is no group {group!r}")
+    names = ", ".join(lane.group for lane in lanes)
+    if group is None:
+        return f"this run has one controller per group ({names}): say which group's controller to swap (--group)"
+    lane = next((lane for lane in lanes if lane.group == group), None)
+    return lane.roster if lane is not None else f"this plant has no group {group!r}; its groups are {names}"

@@ -2,7 +2,8 @@
 lane (channel group, lane.py) and to shadows, then wait with a deadline for each CONTROL (so
 the groups' controllers compute in parallel), assemble u, record, advance the plant. Between
 steps it applies what arrived: new controllers, swap requests, scheduled swaps. It only moves
-messages; physics lives in the plant, files in the recorder, membership in the rosters.
+messages; physics lives in the plant, files in the recorder, membership in the rosters,
+what a lost controller leads to in loss.py.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from protocol.transports.base import AnonymousPeers, Listener
 
 from plant_server.serving.admin import serve_admin
 from plant_server.serving.admission import Admission, Admitted
-from plant_server.serving.groups import lane_for, lanes_of, plant_groups
+from plant_server.serving.groups import lane_for, lanes_of, plant_groups, roster_for_swap
 from plant_server.serving.lane import Lane
 from plant_server.serving.loss import LossPolicy
 from plant_server.serving.observers import Observers
@@ -149,8 +150,8 @@ class PlantServer:
 
     def _admit(self, a: Admitted) -> None:
         if a.hello.role == "admin":
-            serve_admin(a.channel, a.hello, self._roster_for_swap, self.roster.admins, self.rec,
-                        self.opts.step_deadline, lambda: self._k)
+            serve_admin(a.channel, a.hello, lambda group: roster_for_swap(group, self.lanes, self.group_names),
+                        self.roster.admins, self.rec, self.opts.step_deadline, lambda: self._k)
             return
         if a.hello.role == "observer":
             a.channel.tap = None  # its handshake is in the wire recording; copies of steps are not
@@ -159,19 +160,6 @@ class PlantServer:
         peer = Peer(a.hello.name, a.channel, a.hello, shadow=a.hello.shadow)
         lane = lane_for(a.hello, self.lanes, self.group_names)  # decided at its WELCOME: the same lane
         lane.roster.admit(peer, active=a.active)
-
-    def _roster_for_swap(self, group: str | None):
-        """The roster a SWAP for `group` goes to, or why there is none (SWAP_RESULT's reason)."""
-        if not self.grouped:
-            if group is None:
-                return self.roster
-            return (f"this run has one controller for all channels: a swap names no group (got {group!r})"
-                    if self.group_names else f"this plant has no channel groups: there is no group {group!r}")
-        names = ", ".join(lane.group for lane in self.lanes)
-        if group is None:
-            return f"this run has one controller per group ({names}): say which group's controller to swap (--group)"
-        lane = next((lane for lane in self.lanes if lane.group == group), None)
-        return lane.roster if lane is not None else f"this plant has no group {group!r}; its groups are {names}"
 
     def _welcome_lost(self, hello: Hello) -> None:
         if hello.role == "observer":
