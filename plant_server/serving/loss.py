@@ -22,7 +22,9 @@ from plant_server.serving.roster import Peer
 class LossPolicy:
     """The run's answer to a lost active controller, lane by lane.
 
-    `rec` is the run's recorder (lane events go to the lane's own),
+    `rec` is the run's recorder (lane events go to the lane's own), `anonymous` says the
+    peers have no credentials (raw+tcp), `fallback` is the in-process controller of
+    on_controller_loss = "fallback" (the first lane's; every other lane gets a copy),
     `welcome(active=, start_step=, lane=)` builds a lane's WELCOME (for a fallback),
     `await_active(k, timeout, lanes)` blocks until those lanes have an active controller,
     `others_wait()` is what a group's controller adds to step_deadline per STATE (SPEC §8),
