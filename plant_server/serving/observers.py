@@ -158,7 +158,8 @@ class Observers:
         with self._lock:
             self._reserved = max(0, self._reserved - 1)
             bye, late = self._bye, self._bye is not None or self._closed
-            if not late:
+            if not late:  # started under the lock: finish() and close() join only started threads
+                feed.start()
                 self.feeds = self.feeds + (feed,)
         if late:
             if bye is not None:  # admitted after the last step: the run's BYE, not a bare close
@@ -167,8 +168,6 @@ class Observers:
                 except E.PantocosimError:
                     pass
             channel.close()
-            return
-        feed.start()
 
     def _remove(self, feed: ObserverFeed) -> None:
         with self._lock:
