@@ -262,6 +262,13 @@ class ZenohConnection:
             except Exception:
                 pass
 
+    def wait_receivers(self, timeout: float) -> bool:
+        """Wait up to `timeout` for a recv() on another thread to leave (its zenoh calls done)."""
+        if not self._rx_lock.acquire(timeout=timeout):
+            return False
+        self._rx_lock.release()
+        return True
+
     def close(self) -> None:
         if self.closed:
             return

@@ -12,6 +12,8 @@ from typing import Protocol
 from protocol.errors import ConnectError
 from protocol.transports.zenoh.config import tidy_error, zenoh_api
 
+RECEIVERS_S = 1.0  # how long a session's close waits for woken recv() calls to leave zenoh
+
 
 class Watched(Protocol):
     """What the watchdog reads and calls on a connection it tracks (link.ZenohConnection)."""
@@ -22,6 +24,8 @@ class Watched(Protocol):
     def wake(self) -> None: ...
 
     def close(self) -> None: ...
+
+    def wait_receivers(self, timeout: float) -> bool: ...
 
 
 _sessions: "weakref.WeakSet[ZenohSession]" = weakref.WeakSet()
@@ -110,6 +114,12 @@ class ZenohSession:
             self.z.close()  # also unblocks any recv() still waiting in this session
         except Exception:
             pass
+        # A woken recv() still undeclares its subscriber (a zenoh call): at exit, a thread left
+        # inside zenoh when the interpreter finalises aborts the process ("FATAL: exception not
+        # rethrown"), so the close waits for them, within one deadline.
+        deadline = time.monotonic() + RECEIVERS_S
+        for c in conns:
+            c.wait_receivers(max(0.0, deadline - time.monotonic()))
 
 
 def open_sessions() -> list[ZenohSession]:
