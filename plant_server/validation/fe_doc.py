@@ -9,7 +9,7 @@ from plant_server.analysis.en50318 import inside
 # its sections of their own, each beside; render_ch8 and CH8_HEADING importable from here as they were
 from plant_server.validation.fe_ch8_doc import CH8_HEADING, render_ch8
 from plant_server.validation.fe_fast import render_fast
-from plant_server.validation.fe_notes_doc import plant_notes, representative_values
+from plant_server.validation.fe_notes_doc import plant_notes, representative_values, several_pantographs
 
 QUANTITIES = tuple((key, label, unit) for key, _, label, unit in EN_QUANTITIES)
 
@@ -47,7 +47,7 @@ def render(data: dict) -> str:
     return "".join([_en50318_case(data, table), verdict, _discussion(data, outside), _data_sources(data),
                     _sensitivity(data), _windows(data), _formulation(data), _convergence(data), render_fast(data),
                     _wave(data), _static(data), render_ch8(data), _cost(data), plant_notes(data),
-                    representative_values(data)])
+                    several_pantographs(data), representative_values(data)])
 
 
 def _en50318_case(data: dict, table: str) -> str:

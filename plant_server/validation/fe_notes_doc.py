@@ -3,7 +3,7 @@ the run length apply to it, how its compiled step is arranged, and the values no
 
 from __future__ import annotations
 
-__all__ = ["plant_notes", "representative_values"]
+__all__ = ["plant_notes", "several_pantographs", "representative_values"]
 
 
 def plant_notes(data) -> str:
@@ -57,6 +57,14 @@ equal LAPACK's direct solves to 1e-12 relative, at the model's ends too (`python
 bench/fe_plant.py` prints the EN 50318 quantities of both).
 
 """
+
+
+def several_pantographs(data) -> str:
+    """Where the page of several pantographs on one catenary is (written from its tests, not here)."""
+    return ("## Several pantographs on one catenary\n\n"
+            "A train's pantographs on the same wires (issue #27), their step, its checks against truths outside\n"
+            "the multi-contact algebra and the shipped two-pantograph scenarios' figures:\n"
+            "[fe-several-pantographs.md](fe-several-pantographs.md).\n\n")
 
 
 def representative_values(data) -> str:
