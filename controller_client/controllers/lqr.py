@@ -5,9 +5,14 @@
     K = control.lqr(A, B, Q, R, method='scipy'),   u = sat(-K (x - x_ref))
 
 x is read from the measurements of the same names as the model's states (z_frame, z_head,
-roll, vz_frame, ...; a modal catenary mass relative to the head's roll at the stagger, see
-design.StateReader); x_ref = 0 is the static equilibrium at the mean stiffness (the
-linear model's origin). Stateless, so a live swap is bumpless up to the gain change.
+roll, vz_frame, ...), less the operating point (design.StateReader): the positions' mean
+over the last span with the control's own static effect taken out, started at the
+plant's operating point (linear_model.operating_point.state, the mean static equilibrium
+along the wire; design/mean_tracker.py says why a running mean is needed on top of it), so
+that the law leaves the mean contact force where the passive pantograph has it; x_ref = 0.
+mean_window (1 span; 0: the plant's operating point held) is that mean's length. No other
+memory: a live swap is bumpless up to the gain change once the history (run.swap_history)
+has run through the mean.
 
 Defaults q_force 1 /N^2, q_head 0; r (the effort weight) from the actuator's range: the
 smallest r >= R_FLOOR = 0.1 /N^2 whose predicted control on the line (design/effort.py: the
@@ -33,12 +38,15 @@ R_FLOOR = 0.1  # 1/N^2 against q_force = 1 /N^2: the effort weight when the rang
 
 
 class LQR:
-    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float | None = None):
+    def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float | None = None, mean_window: float = 1.0):
         self.q_force, self.q_head = float(q_force), float(q_head)
         self.r_given = None if r is None else float(r)
         self.r = self.r_given
+        self.mean_window = float(mean_window)
         if not (self.q_force >= 0 and self.q_head >= 0 and (self.r is None or self.r > 0)):
             raise ValueError("lqr: q_force, q_head >= 0 and r > 0 needed")
+        if not self.mean_window >= 0:
+            raise ValueError(f"lqr: mean_window must be >= 0 spans, got {mean_window!r}")
 
     def weights(self, lp, r: float | None = None):
         cf = lp.output_row("contact_force")[0]
@@ -72,15 +80,15 @@ class LQR:
 
     def reset(self, welcome) -> None:
         self.design(welcome.model)
-        self.read = StateReader(self.lp, welcome)
+        self.read = StateReader(self.lp, welcome, self.mean_window)
         self._k = self.K[0].copy()
         self._lo, self._hi, self._u0, self._rest = control_channel(welcome)
 
     def warm_start(self, k: int, history) -> None:
-        """No memory but the last stagger sample (modal catenary, see design.StateReader)."""
-        rows = [r for r in history if r[0] < k]
-        if rows:
-            self.read.prime(list(rows[-1])[1:])
+        """No memory but the operating point's running mean (design.StateReader): the rows before
+        step k go through it, as if this controller had read them."""
+        for row in (r for r in history if r[0] < k):
+            self.read.prime(list(row)[1:])
 
     def state(self, y) -> np.ndarray:
         return self.read(y)

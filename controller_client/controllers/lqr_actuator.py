@@ -20,7 +20,9 @@ control.dlqe, used in the current form
 
     x_pred = Ad x_hat + Bd r_prev,  x_hat = x_pred + M (y - C x_pred),  M = P C'(C P C' + R)^-1.
 
-The law uses the measured mechanical states and the estimated actuator states. The request
+The law uses the measured mechanical states, about the operating point as `lqr` reads them
+(design.StateReader; the actuator's states are deviations from the preload already), and
+the estimated actuator states. The request
 is rate-limited to the actuator's `rate` (so the valve's own limit, which acts on its state,
 is not reached: a first-order stage fed a rate-limited request moves no faster) and
 saturated to the control's limits; the estimator is fed the request actually sent.
@@ -32,7 +34,8 @@ smallest r >= R_FLOOR = 0.001 /N^2 whose predicted request stays inside 70 % of 
 as `lqr` chooses it, here on the augmented loop; design/effort.py);
 sigma_head (50 N), sigma_act (2 N), sigma_pos (1e-5 m), sigma_vel (1e-4 m/s), sigma_force
 (0.1 N); rate_limit (True); delivered / request: the measurement names of the delivered force
-and of the request the plant applied (warm start and estimator), used when present.
+and of the request the plant applied (warm start and estimator), used when present;
+mean_window (1) as `lqr`.
 Through the air spring (-10 ... +100 N about the preload) a fixed r = 0.03 drove the request onto
 the -10 N limit; the weight chosen from the range keeps it off (r ~ 1 on the thesis 3-mass model
 at SYT 15/15; the sweep scenarios/study/air-spring-weights.toml and docs/control-study.md show
@@ -56,8 +59,11 @@ class LQRActuator:
     def __init__(self, q_force: float = 1.0, q_head: float = 0.0, q_act: float = 0.0, r: float | None = None,
                  sigma_head: float = 50.0, sigma_act: float = 2.0, sigma_pos: float = 1e-5,
                  sigma_vel: float = 1e-4, sigma_force: float = 0.1, rate_limit: bool = True,
-                 delivered: str = "actuator_force", request: str = "actuator_request"):
+                 delivered: str = "actuator_force", request: str = "actuator_request", mean_window: float = 1.0):
         self.q_force, self.q_head, self.q_act = float(q_force), float(q_head), float(q_act)
+        self.mean_window = float(mean_window)
+        if not self.mean_window >= 0:
+            raise ValueError(f"lqr-actuator: mean_window must be >= 0 spans, got {mean_window!r}")
         self.r_given = self.r = None if r is None else float(r)
         if not (self.q_force >= 0 and self.q_head >= 0 and self.q_act >= 0 and (self.r is None or self.r > 0)):
             raise ValueError("lqr-actuator: q_force, q_head, q_act >= 0 and r > 0 needed")
@@ -140,7 +146,7 @@ class LQRActuator:
         self._i_delivered = names.index(self.delivered) if self.delivered in names else None
         self._i_request = names.index(self.request) if self.request in names else None
         self.design(welcome.model, welcome.dt, measure_delivered=self._i_delivered is not None)
-        self.read = StateReader(self.lp, welcome)
+        self.read = StateReader(self.lp, welcome, self.mean_window)
         self._lo, self._hi, self._u0, self._rest = control_channel(welcome)
         rate = self.act.rate if (self.rate_limit and self.act.rate) else math.inf
         self._du = rate * welcome.dt
@@ -176,7 +182,11 @@ class LQRActuator:
             self.r_prev = float(rows[-1][1 + self._i_request]) - self._u0
 
     def _estimate(self, y) -> np.ndarray:
-        ym = self.read(y)
+        """The mechanical states for the law (about the tracked operating point); the estimator
+        reads them about the plant's fixed one, where its model's dynamics hold (a slowly moving
+        origin would be taken for forces on the actuator)."""
+        xm = self.read(y)
+        ym = xm + self.read.shift
         if self.measures_delivered:
             ym = np.r_[ym, y[self._i_delivered]]
         if self.xhat is None:
@@ -185,7 +195,7 @@ class LQRActuator:
         else:
             pred = self.Ad @ self.xhat + self.Bd[:, 0] * self.r_prev
             self.xhat = pred + self.M @ (ym - self.Cm @ pred)
-        return ym[:self.n]
+        return xm
 
     def __call__(self, k: int, y) -> list[float]:
         xm = self._estimate(y)

@@ -13,9 +13,11 @@ solution at the mean stiffness; terminal="zero" gives S_f = 0). The first span, 
 from the horizon's end, is the periodic part: its gains K(x) = R^-1 B' P(x/V) are kept as a
 table against x mod L and looked up (linear, periodic interpolation) from the measured x:
 
-    u = sat(-K(x mod L) (x_state - x_ref)),  x_ref = 0.
+    u = sat(-K(x mod L) (x_state - x_ref)),  x_ref = 0,
 
-Params: q_force, q_head, r as `lqr` (r from the actuator's range unless given, at the mean
+x_state about the operating point as `lqr` reads it (design.StateReader).
+
+Params: q_force, q_head, r, mean_window as `lqr` (r from the actuator's range unless given, at the mean
 stiffness); spans (4) integrated, points (400) in the table,
 terminal "care" | "zero", speed_kmh (default: the model's reference speed), rtol (1e-7) and
 atol_rel (1e-9, times max|S_inf|) of LSODA. With a constant k(x) the table equals the `lqr`
@@ -35,8 +37,8 @@ from .lqr import LQR
 class LQRTimeVarying(LQR):
     def __init__(self, q_force: float = 1.0, q_head: float = 0.0, r: float | None = None, spans: int = 4,
                  points: int = 400, terminal: str = "care", speed_kmh: float | None = None,
-                 rtol: float = 1e-7, atol_rel: float = 1e-9):
-        super().__init__(q_force, q_head, r)
+                 rtol: float = 1e-7, atol_rel: float = 1e-9, mean_window: float = 1.0):
+        super().__init__(q_force, q_head, r, mean_window)
         if terminal not in ("care", "zero"):
             raise ValueError(f"lqr-tv: terminal must be 'care' or 'zero', got {terminal!r}")
         if int(spans) < 2 or int(points) < 8:
@@ -96,7 +98,7 @@ class LQRTimeVarying(LQR):
 
     def reset(self, welcome) -> None:
         self.design(welcome.model)
-        self.read = StateReader(self.lp, welcome)
+        self.read = StateReader(self.lp, welcome, self.mean_window)
         self._ix = welcome.measurement_index("x")
         self._lo, self._hi, self._u0, self._rest = control_channel(welcome)
         # the table closed periodically, for a fast per-step lookup

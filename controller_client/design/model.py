@@ -3,9 +3,11 @@
 What a design reads from ``welcome.model`` (plant_server/plants/lumped.py ``describe()``):
 
 * ``linear_model``: A, B, C, D (nested lists), ``states``, ``outputs``, ``operating_point``
-  {contact_force F0, k_cat k_mean}: the chain linearised about the static equilibrium at
-  the mean catenary stiffness; states are deviations, named like the measurements
-  (z_frame, vz_frame, roll, z_cat, ...); output ``contact_force`` is F_c - F0.
+  {contact_force F0, k_cat k_mean, state}: the chain linearised at the mean catenary
+  stiffness; states are deviations from the operating point ``state`` (the positions there,
+  by name, in the measurements' coordinates; velocities 0; a state it does not name, or an
+  older plant without it, is at 0), named like the measurements (z_frame, vz_frame, roll,
+  z_cat, ...); output ``contact_force`` is F_c - F0.
 * ``catenary``: ``span``, ``x``/``k`` (the k(x) table over one span), ``k_mean``; ``w`` (the
   unloaded wire's height at the same x, pre-sag) and ``zigzag`` for design/effort.py.
 * ``speed``: ``v_kmh`` (the reference speed, for the Riccati sweep in time).
@@ -76,6 +78,7 @@ class LinearPlant:
     k_mean: float  # catenary stiffness at the operating point [N/m]
     masses: dict[str, float] = field(default_factory=dict)  # by position-state name (z_head: 7.2)
     k_wire: float = float("inf")  # modal: the wire's local stiffness (operating_point.k_wire)
+    origin: np.ndarray | None = None  # the operating point in measurement coordinates, per state (None: 0)
 
     @property
     def n(self) -> int:
@@ -213,7 +216,25 @@ def linear_plant(model: dict) -> LinearPlant:
         raise DesignError("the model description gives no mean catenary stiffness "
                           "(linear_model.operating_point.k_cat or catenary.k_mean)")
     return LinearPlant(A, B, C, D, states, outputs, f0, float(k_mean), _derive_masses(A, B, states),
-                       float(op.get("k_wire", float("inf"))))
+                       float(op.get("k_wire", float("inf"))), _origin(op.get("state"), states))
+
+
+def _origin(state, states: list[str]) -> np.ndarray:
+    """operating_point.state as a vector over the states (0 where it names none); DesignError if malformed."""
+    origin = np.zeros(len(states))
+    if state is None:
+        return origin
+    if not isinstance(state, dict):
+        raise DesignError(f"welcome.model['linear_model']['operating_point']['state'] must map state names to "
+                          f"numbers, got {state!r}")
+    for name, value in state.items():
+        if name not in states:
+            raise DesignError(f"linear_model.operating_point.state names {name!r}, not a state of the linear "
+                              f"model ({', '.join(states)})")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise DesignError(f"linear_model.operating_point.state[{name!r}] must be a finite number, got {value!r}")
+        origin[states.index(name)] = float(value)
+    return origin
 
 
 def state_measurement_indices(lp: LinearPlant, welcome, states: list[str] | None = None) -> list[int]:
@@ -227,23 +248,47 @@ def state_measurement_indices(lp: LinearPlant, welcome, states: list[str] | None
 
 
 class StateReader:
-    """The linear model's state from a measurement vector, by name.
+    """The linear model's state from a measurement vector, by name: the measured value less
+    the operating point (LinearPlant.origin, linear_model.operating_point.state).
 
     Every state is measured as it is (z_cat, on a modal catenary mass, is the modal mass's
-    deflection from the unloaded wire: a body coordinate like the others). What the linear
-    model leaves out -- the wire's profile w(x) and the contact point's roll offset y(x) roll
-    at the stagger -- lengthens the contact link as a disturbance (design/effort.py), on the
-    2-mass model (head to wire) and the 3-mass one (head to z_cat) alike.
+    deflection from the unloaded wire: a body coordinate like the others) and taken about the
+    operating point, where the pantograph runs on average; fed back about the linear model's
+    origin instead, u = -K x would add a constant force (-K times the origin's offset, some
+    40 mm on fe:SYT 15/15) and move the mean contact force. What the linear model leaves out about
+    that mean -- the wire's profile w(x) and the contact point's roll offset y(x) roll at the
+    stagger -- lengthens the contact link as a disturbance (design/effort.py, less its mean),
+    on the 2-mass model (head to wire) and the 3-mass one (head to z_cat) alike.
     """
 
-    def __init__(self, lp: "LinearPlant", welcome):
+    def __init__(self, lp: "LinearPlant", welcome, mean_window: float = 1.0):
+        """mean_window: the operating point's positions tracked as the mean over that many spans
+        (design/mean_tracker.py); 0: the plant's operating point as it is."""
+        from .mean_tracker import MeanTracker, window_samples
+
         self.idx = state_measurement_indices(lp, welcome)
+        self.origin = np.zeros(len(self.idx)) if lp.origin is None else lp.origin.copy()
+        names = [s.name for s in welcome.measurements]
+        n = window_samples(welcome.model or {}, welcome.dt, mean_window)
+        self.tracker = None
+        self.shift = np.zeros(len(self.idx))  # the tracked mean less the plant's point, at the last read
+        if n and "control_force" in names:
+            self._nq, self._i_force = lp.nq, names.index("control_force")
+            self.tracker = MeanTracker(lp.A, lp.B, self.origin[:lp.nq], n)
 
     def __call__(self, y) -> np.ndarray:
-        return np.fromiter((y[i] for i in self.idx), float, len(self.idx))
+        x = np.fromiter((y[i] for i in self.idx), float, len(self.idx))
+        if self.tracker is None:
+            return x - self.origin
+        nq = self._nq
+        mean = self.tracker.push(x[:nq], float(y[self._i_force]))
+        self.shift[:nq] = mean - self.origin[:nq]
+        x[:nq] -= mean
+        return x
 
     def prime(self, y) -> None:
-        """No memory: nothing to take from a previous sample (kept for the controllers' warm start)."""
+        """Take a sample of the past (a warm start's history row) into the operating point's mean."""
+        self(y)
 
 
 def catenary_table(model: dict) -> tuple[float, np.ndarray, np.ndarray]:

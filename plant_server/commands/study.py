@@ -69,7 +69,8 @@ per span in the window; mm) and std, u RMS / u peak (of the control force acting
 pantograph over the window; for the air spring the delivered force deviation; N), u >20 Hz
 (% of its variation above the analysis filter), sat (% of the window with the request at or
 beyond the actuator's range), flags (HF: the reduction may come from content above the
-filter: a console warning says why), std red. = 100 (std_ref - std) / std_ref (and the same
+filter; MEAN: the mean contact force is more than 3 % from the reference run's, a std at
+another mean force is not like for like; a console warning says why), std red. = 100 (std_ref - std) / std_ref (and the same
 for std unf., head/frame pp and std) against the reference run of
 the same model, speed and catenary (positive = the contact force varies less than
 passive). The reference has the same actuator when the study ran one; a passive run

@@ -52,8 +52,8 @@ from plant_server.models.bandwidth import BANDWIDTH_PARAMS, make_bandwidth
 from plant_server.models.actuator import ACTUATOR_PARAMS
 from plant_server.config.pantographs import PANTOGRAPH_KEYS
 from plant_server.plants.groups import check_group_name
-from plant_server.plants.fe_pantograph import (INTEGRATOR, describe_catenary, describe_pantograph, observe_pantograph,
-                                               on_catenary, pantograph_forces)
+from plant_server.plants.fe_pantograph import (INTEGRATOR, describe_catenary, describe_pantograph, mean_static_state,
+                                               observe_pantograph, on_catenary, pantograph_forces)
 
 FE_ACTUATORS = ("none", "frame", "head", "air-spring")  # the air spring's states: plants/fe_actuator.py
 
@@ -78,11 +78,19 @@ class FEPlant:
         self.stepper = CoupledStepper(model, chain, self.h, model.p["slack_droppers"])
         self._zigzag, self._span = float(model.p["zigzag"]), model.mesh.span
         self.k = 0
+        self._operating_state: dict | None = None
         self.reset()
 
     @property
     def t(self) -> float:
         return self.t0 + self.k * self.dt
+
+    @property
+    def operating_state(self) -> dict:
+        """The linear model's operating point by position name (fe_pantograph.mean_static_state), once."""
+        if self._operating_state is None:
+            self._operating_state = mean_static_state(self.model, self.chain, self.h)
+        return self._operating_state
 
     def forces(self, t: float, force: float) -> np.ndarray:
         return pantograph_forces(self.stepper, self.chain, self.speed, t, force)
@@ -122,7 +130,7 @@ class FEPlant:
         return {"model": self.params.name, "parameters": self.params.as_dict(),
                 "catenary": describe_catenary(self.model, self.catenary_name, self.catenary_rules, self.h),
                 **describe_pantograph(self, self.params, self.chain, self._bw, self.direction, self.x0,
-                                      self.measurements, self.controls)}
+                                      self.measurements, self.controls, self.operating_state)}
 
 
 def sized_spans(speed, t0: float, duration: float, span: float, default: int) -> int:

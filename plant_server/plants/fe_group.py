@@ -31,8 +31,8 @@ from plant_server.models.pantograph.chain import Chain
 from plant_server.models.pantograph.params import PantographParams
 from plant_server.plants.base import measurement_names
 from plant_server.plants.fe_actuator import FEActuator
-from plant_server.plants.fe_pantograph import (INTEGRATOR, describe_catenary, describe_pantograph, observe_pantograph,
-                                               on_catenary, pantograph_forces)
+from plant_server.plants.fe_pantograph import (INTEGRATOR, describe_catenary, describe_pantograph, mean_static_state,
+                                               observe_pantograph, on_catenary, pantograph_forces)
 from plant_server.plants.groups import ChannelGroup, qualified
 
 __all__ = ["FEPantograph", "GroupedFEPlant"]
@@ -92,11 +92,13 @@ class GroupedFEPlant:
         return self.t0 + self.k * self.dt
 
     def _model_of(self, i: int) -> dict:
-        """What a single-pantograph FE plant of pantograph i describes (a group's model)."""
+        """What a single-pantograph FE plant of pantograph i describes (a group's model): its
+        operating point too is that plant's, the pantograph alone on the catenary."""
         pg, (ms, cs) = self.pantographs[i], self._own[i]
+        state = mean_static_state(self.model, pg.chain, self.h)
         return {"model": pg.params.name, "parameters": pg.params.as_dict(), "catenary": self._catenary,
                 **describe_pantograph(self, pg.params, pg.chain, self._bws[i], pg.direction, self.x0 - pg.position,
-                                      ms, cs)}
+                                      ms, cs, state)}
 
     def _positions(self, t: float) -> list[float]:
         x = self.speed.position(t)

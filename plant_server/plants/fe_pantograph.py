@@ -12,7 +12,8 @@ import numpy as np
 from plant_server.models.catenary import stagger
 from plant_server.models.fe.model import NEWMARK_BETA, NEWMARK_GAMMA, FEModel
 from plant_server.models.pantograph.chain import Chain
-from plant_server.models.pantograph.linearize import linear_model
+from plant_server.models.fe.step import CoupledStepper
+from plant_server.models.pantograph.linearize import linear_model, operating_state
 from plant_server.models.pantograph.params import PantographParams
 from plant_server.plants.lumped import actuator_description, linear_with_actuator
 
@@ -20,7 +21,9 @@ INTEGRATOR = "newmark-average-acceleration"
 END_TOLERANCE = 1.0  # m the contact point may run past the model's last anchor (a last step)
 
 __all__ = ["pantograph_forces", "on_catenary", "observe_pantograph", "describe_catenary", "describe_pantograph",
-           "INTEGRATOR", "END_TOLERANCE"]
+           "mean_static_state", "INTEGRATOR", "END_TOLERANCE", "OPERATING_POINTS_PER_SPAN"]
+
+OPERATING_POINTS_PER_SPAN = 32  # static solves per span: the mean to ~5 um on fe:SYT 15/15 (64: the reference)
 
 
 def pantograph_forces(st, chain: Chain, speed, t: float, force: float) -> np.ndarray:
@@ -61,6 +64,30 @@ def observe_pantograph(st, u: np.ndarray, chain: Chain, model: FEModel, speed, t
     return out
 
 
+def mean_static_state(model: FEModel, chain: Chain, h: float, points: int = OPERATING_POINTS_PER_SPAN) -> dict:
+    """The linear model's operating point (operating_point.state) on the FE catenary: the
+    pantograph's static equilibrium with the catenary (every dropper's slack as the run has
+    it) averaged over the central span (the one the k(x) table is taken from), or the two
+    spans about the model's middle with a rolling head (the stagger alternates: its period),
+    at the reference speed's constant forces (the same definition as the lumped plant's,
+    models/pantograph/equilibrium.py; the FE coordinates' 0 is a wire of height 0, some
+    40 mm below where the head runs on fe:SYT 15/15). Its own stepper: the plant's state is
+    not touched. About 30 ms for 64 solves (fe:SYT 15/15, 5600 dofs)."""
+    st = CoupledStepper(model, chain, h, model.p["slack_droppers"], compiled=False)
+    span, zigzag = model.mesh.span, float(model.p["zigzag"])
+    spans = model.mesh.spans
+    two = chain.i_roll >= 0 and zigzag and spans >= 2
+    n = 2 * points if two else points
+    first = (0.5 * spans - 1.0) * span if two else (spans // 2) * span
+    f_ext = st.e_head * chain.f_static
+    qs = []
+    for j in range(n):
+        x = first + (j + 0.5) * span / points
+        st.static(x, stagger(x, span, zigzag)[0], f_ext)
+        qs.append(st.q.copy())
+    return operating_state(chain, np.mean(qs, axis=0))
+
+
 def describe_catenary(model: FEModel, catenary_name: str, rules: dict, h: float) -> dict:
     """describe()'s `catenary`: the FE model, its parameters and its integration."""
     p, mesh = model.p, model.mesh
@@ -86,9 +113,10 @@ def describe_catenary(model: FEModel, catenary_name: str, rules: dict, h: float)
 
 
 def describe_pantograph(plant, params: PantographParams, chain: Chain, bandwidth, direction: str, x0: float,
-                        measurements, controls) -> dict:
+                        measurements, controls, state: dict) -> dict:
     """describe()'s part for one pantograph (all but `catenary`), as a single-pantograph FE plant
-    of it gives it: its set, actuator, linear models, its channels; the run's speed, dt, t0, x0."""
+    of it gives it: its set, actuator, linear models (about the operating point `state`,
+    mean_static_state), its channels; the run's speed, dt, t0, x0."""
     speed = plant.speed.describe()
     speed["x0"] = float(x0)
     return {
@@ -99,9 +127,9 @@ def describe_pantograph(plant, params: PantographParams, chain: Chain, bandwidth
         "integrator": INTEGRATOR,
         "measurements": [list(m) for m in measurements],
         "controls": [list(c) for c in controls],
-        "linear_model": linear_model(chain),
-        "linear": linear_model(chain),
-        "linear_with_actuator": linear_with_actuator(chain, bandwidth),
+        "linear_model": linear_model(chain, state),
+        "linear": linear_model(chain, state),
+        "linear_with_actuator": linear_with_actuator(chain, bandwidth, state),
     }
 
 

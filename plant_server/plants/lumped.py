@@ -22,7 +22,6 @@ is the plant without the actuator, describe()["linear_with_actuator"] the two in
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
@@ -32,10 +31,10 @@ from plant_server.models.catenary import catenary_from_name, merge_params
 from plant_server.models.pantograph.chain import ACTUATORS, Chain
 from plant_server.models.pantograph.build import build_chain
 from plant_server.models.pantograph.dynamics import evaluate, rhs
-from plant_server.models.pantograph.equilibrium import static_equilibrium
+from plant_server.models.pantograph.equilibrium import mean_static_equilibrium, mechanical_chain, static_equilibrium
 from plant_server.models.pantograph.fast_two_body import make_two_body_stepper
 from plant_server.models.integrator import INTEGRATOR, rk4_exchange_step
-from plant_server.models.pantograph.linearize import linear_model, linear_model_with_actuator
+from plant_server.models.pantograph.linearize import linear_model, linear_model_with_actuator, operating_state
 from plant_server.models.pantograph.params import PantographParams, load_params
 from plant_server.models.speed import make_speed
 from plant_server.plants.base import CONTROL_LIMIT, choose_preload, check_run_args, control_force, measurement_names
@@ -79,12 +78,13 @@ def with_bandwidth(linear: dict, bandwidth: ForceBandwidth | None) -> dict:
                      "requested force"}
 
 
-def linear_with_actuator(chain: Chain, bandwidth: ForceBandwidth | None = None) -> dict:
+def linear_with_actuator(chain: Chain, bandwidth: ForceBandwidth | None = None, state: dict | None = None) -> dict:
     """describe()'s linear_with_actuator: the plant and its actuator in series, input = the
-    control channel (the air spring's request; the ideal actuators' through their bandwidth)."""
+    control channel (the air spring's request; the ideal actuators' through their bandwidth);
+    `state`: the operating point's positions (the bandwidth's states are 0 there, as the air spring's)."""
     if chain.air is not None or chain.act_body < 0:
-        return linear_model_with_actuator(chain)
-    return with_bandwidth(linear_model(chain), bandwidth)
+        return linear_model_with_actuator(chain, state)
+    return with_bandwidth(linear_model(chain, state), bandwidth)
 
 
 class PantographPlant:
@@ -115,6 +115,7 @@ class PantographPlant:
         self._control_out = chain.act_body >= 0
         self.k = 0
         self.state: list[float] = []
+        self._operating_state: dict | None = None
         self.reset()
 
     @property
@@ -131,15 +132,21 @@ class PantographPlant:
         """The actuator's bandwidth filter (models/bandwidth.py) with its state; None: ideal."""
         return self._bw
 
+    @property
+    def operating_state(self) -> dict:
+        """The linear model's operating point by position name: the mean static equilibrium along
+        the wire at the reference speed (models/pantograph/equilibrium.py says why), computed once."""
+        if self._operating_state is None:
+            v_ref = self.speed.velocity(self.t0)
+            self._operating_state = operating_state(self.chain, mean_static_equilibrium(self.chain, self.catenary, v_ref))
+        return self._operating_state
+
     def reset(self) -> list[float]:
         """Back to t0, in static equilibrium at x0 on the local stiffness; y_0."""
         self.k = 0
         chain = self.chain
-        if chain.air is not None:  # the actuator rests at zero deviation: equilibrium of the rest
-            mech = replace(chain, air=None, n_act=0, state_names=chain.state_names[:chain.n_plant_states])
-            self.state = static_equilibrium(self.t0, mech, self.catenary, self.speed) + [0.0] * chain.n_act
-        else:
-            self.state = static_equilibrium(self.t0, chain, self.catenary, self.speed)
+        # the actuator rests at zero deviation: equilibrium of the rest
+        self.state = static_equilibrium(self.t0, mechanical_chain(chain), self.catenary, self.speed) + [0.0] * chain.n_act
         self._request = 0.0
         if self._bw is not None:
             self._bw.reset()
@@ -189,7 +196,7 @@ class PantographPlant:
         """Plain data (str/int/float/bool/list/dict) for WELCOME and the run metadata."""
         chain = self.chain
         catenary = {"name": self.catenary_name, **self.catenary.describe()}
-        linear = linear_model(chain)
+        linear = linear_model(chain, self.operating_state)
         out = {
             "model": self.params.name,
             "parameters": self.params.as_dict(),
@@ -206,7 +213,7 @@ class PantographPlant:
             "controls": [list(c) for c in self.controls],
             "linear_model": linear,  # = "linear" (kept for existing readers)
             "linear": linear,
-            "linear_with_actuator": linear_with_actuator(chain, self._bw),
+            "linear_with_actuator": linear_with_actuator(chain, self._bw, self.operating_state),
         }
         if chain.modal:
             out["modal_catenary"] = {"m_c": float(chain.m_c), "c_c": float(chain.c_c),

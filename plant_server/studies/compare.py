@@ -28,7 +28,7 @@ def lumped_vs_fe_table(rows: Sequence[Mapping], baseline: str = "passive") -> st
         for k, _, spec in PAIRED:
             a, b = r.get(k), f.get(k)
             cells.append(f"{'' if a is None else format(a, spec)} / {'' if b is None else format(b, spec)}")
-        cells.append(" ".join(x for x in (r.get("flags") and "lumped HF", f.get("flags") and "FE HF") if x))
+        cells.append(" ".join(f"{where} {r_['flags']}" for where, r_ in (("lumped", r), ("FE", f)) if r_.get("flags")))
         lines.append("| " + " | ".join(cells) + " |")
     if not lines:
         return ""

@@ -18,6 +18,7 @@ from plant_server.analysis.spectra import spectrum
 from plant_server.results.plot_marks import fit_y, legend_beside, robust_range
 from plant_server.results.plots import envelope, figure, save_png
 from plant_server.studies.cases import slug
+from plant_server.studies.flags import FLAG_HF, FLAG_MEAN, flagged
 from plant_server.studies.pantographs import groups_of, pantograph_row
 
 __all__ = ["study_figures", "plot_group", "plot_reductions", "controller_colors"]
@@ -151,7 +152,8 @@ def _group_panels(axes, runs, title: str, colors, baseline: str) -> None:
 def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: str = "passive") -> str | None:
     """Against speed, a line per (controller, actuator), a column per actuator class (ideal |
     air-spring): top, the std reduction [%] (solid: 20 Hz low-pass, dashed: unfiltered; a red
-    ring where the result is flagged HF: it may come from content above the filter); bottom,
+    ring where the result is flagged HF: it may come from content above the filter; a black
+    square where it is flagged MEAN: its mean contact force is not passive's); bottom,
     the head's peak-to-peak reduction [%]."""
     classes = [c for c in ("ideal", "air-spring")  # a panel only where a controller other than the baseline ran
                if any(_actuator_class(r["actuator"]) == c and r["controller"] != baseline for r in rows)]
@@ -174,10 +176,11 @@ def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: s
             get = (lambda key: [float("nan") if r.get(key) is None else float(r[key]) for r in rs])  # noqa: E731
             ax.plot(v, get("std_reduction_pct"), "o-", color=c, label=lab)
             ax.plot(v, get("std_unfiltered_reduction_pct"), "--", color=c, lw=0.9)
-            hf = [r for r in rs if r.get("flags")]
-            if hf:
-                ax.plot([float(r["speed"]) for r in hf], [float(r["std_reduction_pct"]) for r in hf], "o",
-                        mfc="none", mec="red", ms=11, mew=1.5)
+            for flag, marker, edge in ((FLAG_HF, "o", "red"), (FLAG_MEAN, "s", "black")):
+                marked = [r for r in rs if flagged(r, flag)]
+                if marked:
+                    ax.plot([float(r["speed"]) for r in marked], [float(r["std_reduction_pct"]) for r in marked],
+                            marker, mfc="none", mec=edge, ms=11 if flag == FLAG_HF else 14, mew=1.5)
             ax_h.plot(v, get("head_pp_reduction_pct"), "o-", color=c, label=lab)
         kind = "ideal actuators" if cls == "ideal" else cls
         for a, what in ((ax, "contact-force std reduction vs passive [%]"), (ax_h, "head pp reduction vs passive [%]")):
@@ -185,7 +188,7 @@ def plot_reductions(rows: Sequence[Mapping], path: Path, title: str, baseline: s
             a.set_xlabel("speed [km/h]")
             a.set_ylabel(what)
         ax.set_title(f"{kind}: contact-force std reduction\n(solid: 20 Hz low-pass, dashed: unfiltered, "
-                     "red ring: flagged HF)", fontsize=8)
+                     "red ring: flagged HF, black square: flagged MEAN)", fontsize=8)
         ax_h.set_title(f"{kind}: head peak-to-peak reduction", fontsize=8)
         if lines:
             legend_beside(ax, fontsize=7, ncol=2 if len(lines) > 8 else 1)

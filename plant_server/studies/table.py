@@ -15,9 +15,10 @@ from pathlib import Path
 
 from plant_server.analysis.effort import FILTER_GAP_FLAG_PCT, HF_SHARE_FLAG_PCT, above_filter_flags
 from plant_server.studies.cases import Study
+from plant_server.studies.flags import FLAG_HF, FLAG_MEAN, MEAN_FLAG_PCT, mean_shift_flags
 from plant_server.studies.pantographs import PANTOGRAPH_MD, add_pantograph_reductions, pantograph_columns
 
-__all__ = ["COLUMNS", "add_reductions", "flag_warnings", "REDUCED", "FLAG_HF", "sort_rows", "markdown_table", "csv_text", "write_outputs", "update_doc",
+__all__ = ["COLUMNS", "add_reductions", "flag_warnings", "REDUCED", "sort_rows", "markdown_table", "csv_text", "write_outputs", "update_doc",
            "BEGIN", "END", "LOST_CONTACT_PCT"]
 
 IDEAL = ("none", "head", "frame")
@@ -68,7 +69,6 @@ MD_KEYS = ("scenario", "controller", "speed", "model", "actuator", "catenary", "
 REDUCED = (("std", "std_reduction_pct"), ("std_unfiltered", "std_unfiltered_reduction_pct"),
            ("head_pp_mm", "head_pp_reduction_pct"), ("head_std_mm", "head_std_reduction_pct"),
            ("frame_pp_mm", "frame_pp_reduction_pct"), ("frame_std_mm", "frame_std_reduction_pct"))
-FLAG_HF = "HF"  # the reduction may come from content above the analysis filter (analysis/effort.py)
 
 
 LOST_CONTACT_PCT = 50.0  # a run without contact over this share of the window is no control result
@@ -105,17 +105,27 @@ def add_reductions(rows: list[dict], baseline: str = "passive") -> list[dict]:
             why += [f"{g}: {w}" for w in above_filter_flags(r.get(f"{g}.std_reduction_pct"),
                                                             r.get(f"{g}.std_unfiltered_reduction_pct"),
                                                             r.get(f"{g}.control_hf_pct"))]
-        r["flags"] = FLAG_HF if why else None
+        moved = mean_shift_flags(r, ref) if r["controller"] != baseline else []
+        r["flags"] = " ".join(f for f, on in ((FLAG_HF, why), (FLAG_MEAN, moved)) if on) or None
         if r.get("sweep"):
             r["sweep_text"] = " ".join(f"{k}={v:g}" for k, v in r["sweep"].items())
         r["flag_reasons"] = "; ".join(why) or None
+        r["mean_reasons"] = "; ".join(moved) or None
     return rows
 
 
 def flag_warnings(rows: list[dict]) -> list[str]:
-    """One console line per row whose result may come from content above the analysis filter."""
-    return [f"warning: {r['scenario']}: {r['flag_reasons']}: its std reduction may come from force content "
-            "the analysis filter hides" for r in rows if r.get("flags")]
+    """One console line per flag of a row: content above the analysis filter (HF), a mean
+    contact force away from the baseline's (MEAN)."""
+    out = []
+    for r in rows:
+        if r.get("flag_reasons"):
+            out.append(f"warning: {r['scenario']}: {r['flag_reasons']}: its std reduction may come from force "
+                       "content the analysis filter hides")
+        if r.get("mean_reasons"):
+            out.append(f"warning: {r['scenario']}: {r['mean_reasons']}: its std reduction is at another mean "
+                       "force, not like for like")
+    return out
 
 
 def _fmt(key: str, value, fmt: str) -> str:
@@ -220,7 +230,8 @@ def _markdown(study: Study, rows, figures, rel_to: Path, command: str, heading: 
               "delivered force deviation); u >20 Hz: % of its variation above the analysis filter; sat: % of the "
               "window with the request at or beyond the actuator's range; flags HF: the reduction may come from "
               f"content above the filter (filtered reduction > unfiltered + {FILTER_GAP_FLAG_PCT:g} points, or "
-              f"u >20 Hz > {HF_SHARE_FLAG_PCT:g} %). table.csv has every column (std unf., head/frame std, "
+              f"u >20 Hz > {HF_SHARE_FLAG_PCT:g} %); MEAN: the mean contact force is more than {MEAN_FLAG_PCT:g} % "
+              "from the passive run's (a std at another mean force is not like for like). table.csv has every column (std unf., head/frame std, "
               "their reductions, max, min).", ""]
     if any(r.get("groups") for r in rows):
         parts += ["Several pantographs on one catenary: each pantograph's columns (`lead std [N]`, `trail loss "

@@ -4,8 +4,11 @@ matrices, for controller design.
 
     dx/dt = A x + B u,   y = C x + D u
 
-x: the plant state (deviations from the static equilibrium), u: the control force.
+x: the plant state (deviations from the operating point), u: the control force.
 Outputs are deviations too: contact_force is F_c - F0 (F0 in 'operating_point').
+'operating_point.state' (when the plant gives it: equilibrium.mean_static_equilibrium) is
+where x = 0 sits in the plant's coordinates, the positions by name (velocities 0): a
+controller subtracts it from the measured positions.
 
 `linear_model` is the plant WITHOUT actuator dynamics: its input is the force on the
 actuated body (for the air spring: the delivered force deviation, named
@@ -20,7 +23,7 @@ import numpy as np
 
 from plant_server.models.pantograph.chain import Chain, modal_spring, series_damping
 
-__all__ = ["mck_matrices", "linear_model", "linear_model_with_actuator", "state_matrix"]
+__all__ = ["mck_matrices", "linear_model", "linear_model_with_actuator", "state_matrix", "operating_state"]
 
 
 def mck_matrices(chain: Chain, k_cat: float | None = None):
@@ -72,8 +75,14 @@ def state_matrix(chain: Chain, k_cat: float | None = None) -> tuple[np.ndarray, 
     return A, B
 
 
-def linear_model(chain: Chain) -> dict:
-    """A, B, C, D (nested lists) with state, input and output names."""
+def operating_state(chain: Chain, positions) -> dict:
+    """operating_point.state: the positions q (chain coordinates, in order) by state name."""
+    return {name: float(v) for name, v in zip(chain.state_names[:chain.n_q], positions)}
+
+
+def linear_model(chain: Chain, state: dict | None = None) -> dict:
+    """A, B, C, D (nested lists) with state, input and output names; `state`: the operating
+    point's positions by name (operating_state), stated in operating_point.state."""
     A, B = state_matrix(chain)
     nq, h = chain.n_q, chain.n_bodies - 1
     ns = 2 * nq
@@ -109,8 +118,10 @@ def linear_model(chain: Chain) -> dict:
         "states": list(chain.state_names[:ns]), "inputs": ["actuator_force" if air else "force"],
         "outputs": names,
         "operating_point": {"contact_force": chain.f_static, "k_cat": chain.k_mean,
-                            **({"k_wire": chain.k_wire} if chain.modal and chain.k_wire < float("inf") else {})},
-        "about": "deviations from the static equilibrium at the mean catenary stiffness; contact closed, "
+                            **({"k_wire": chain.k_wire} if chain.modal and chain.k_wire < float("inf") else {}),
+                            **({"state": dict(state)} if state is not None else {})},
+        "about": "deviations from the operating point (operating_point.state: the mean static equilibrium "
+                 "along the wire), linearised at the mean catenary stiffness; contact closed, "
                  "stop inactive, no stagger",
         "actuator_included": False,
         "label": ("plant only: input = the air spring's DELIVERED force at the frame (no actuator dynamics)"
@@ -118,11 +129,12 @@ def linear_model(chain: Chain) -> dict:
     }
 
 
-def linear_model_with_actuator(chain: Chain) -> dict:
+def linear_model_with_actuator(chain: Chain, state: dict | None = None) -> dict:
     """The plant in series with the actuator: x = [plant states, actuator states], u = the
     control channel 'force' (the air spring's request). Outputs: the plant's, with
-    control_force = the delivered force, plus actuator_force and actuator_request."""
-    plant = linear_model(chain)
+    control_force = the delivered force, plus actuator_force and actuator_request. The
+    actuator's states are deviations from the preload already: operating_point.state has none."""
+    plant = linear_model(chain, state)
     if chain.air is None:
         return {**plant, "actuator_included": True,
                 "label": f"ideal actuator '{chain.actuator}': identical to the plant-only model"}

@@ -45,11 +45,21 @@ def test_closed_loop_is_stable_continuous_and_sampled(designed):
 
 
 def test_the_law_reads_states_from_measurements_by_name(designed):
+    """By name, about the operating point: the plant's, and the mean of the positions with the
+    control's static effect taken out (design/mean_tracker.py), here after one sample."""
     p, c = designed
+    w = welcome_for(p)
+    c.reset(w)
     names = [n for n, _ in p.measurements]
     y = np.random.default_rng(0).normal(size=len(names)) * 1e-3
     x = np.array([y[names.index(s)] for s in c.lp.states])
-    assert c(0, list(y))[0] == pytest.approx(-float(c.K[0] @ x), rel=1e-12)
+    op = w.model["linear_model"]["operating_point"]["state"]
+    origin = np.array([op.get(s, 0.0) for s in c.lp.states])
+    nq, n = c.lp.nq, c.read.tracker.n
+    g0 = -np.linalg.solve(c.lp.A, c.lp.B[:, 0])[:nq]
+    mean = origin.copy()
+    mean[:nq] += (x[:nq] - g0 * y[names.index("control_force")] - origin[:nq]) / n
+    assert c(0, list(y))[0] == pytest.approx(-float(c.K[0] @ (x - mean)), rel=1e-9)
     y[names.index("z_frame")] = 1.0  # far out: saturated
     assert c(0, list(y)) == [-2000.0]
 

@@ -5,6 +5,8 @@ import copy
 import numpy as np
 import pytest
 
+from controller_client.design.model import StateReader
+
 from tests.controller_client.ctl_helpers import plant, run, stats, welcome_for
 from controller_client.controllers import make_controller
 from controller_client.controllers.lqr import LQR
@@ -95,9 +97,12 @@ def test_lookup_by_position(both):
     p, lqr, tv = both
     names = [n for n, _ in p.measurements]
     y = list(np.random.default_rng(3).normal(size=len(names)) * 1e-3)
-    xstate = np.array([y[names.index(s)] for s in tv.lp.states])
+    w = welcome_for(p)
+    tv.reset(w)
+    mirror = StateReader(tv.lp, w)  # reads the same samples as tv's own: the same states
     for pos in (0.0, 10.3, 64.99, 65.0 * 7 + 31.2):
         y[names.index("x")] = pos
+        xstate = mirror(y)
         assert tv(0, y)[0] == pytest.approx(-float(tv.gains_at(pos) @ xstate), rel=1e-9)
     assert np.allclose(tv.gains_at(0.0), tv.Ktab[0]) and np.allclose(tv.gains_at(tv.xs[5]), tv.Ktab[5])
 

@@ -109,7 +109,8 @@ def test_zoh_equals_python_control():
 
 
 def test_the_modal_contact_link_carries_the_wire_path():
-    """Modal catenary + rolling head: the states are read as measured, and the linear contact
+    """Modal catenary + rolling head: the states are read as measured less the operating point,
+    and the linear contact
     row plus the wire's path on the link (its profile w(x) and the roll offset y roll at the
     stagger, which the linear model leaves to the disturbance: design/effort.py) reproduces
     the measured force: F_c - F0 = row x - k_link (w - y roll) - c_link d/dt(w - y roll)
@@ -117,7 +118,7 @@ def test_the_modal_contact_link_carries_the_wire_path():
     p = plant("frame", model="thesis-3mass")
     w = welcome_for(p)
     lp = linear_plant(w.model)
-    read = StateReader(lp, w)
+    read = StateReader(lp, w, mean_window=0)  # the plant's operating point, held
     cf = lp.output_row("contact_force")[0]
     names = [m.name for m in w.measurements]
     i_x, i_f, i_r, i_rr = (names.index(n) for n in ("x", "contact_force", "roll", "roll_rate"))
@@ -127,8 +128,8 @@ def test_the_modal_contact_link_carries_the_wire_path():
         _, wire, stagger, dw_dx, dy_dx = p.catenary.at_with_slopes(y[i_x])
         path = wire - stagger * y[i_r]
         rate = dw_dx * v - stagger * y[i_rr] - dy_dx * v * y[i_r]
-        err.append(cf @ read(y) - k_link * path - c_link * rate - (y[i_f] - lp.f0))
+        err.append(cf @ (read(y) + read.origin) - k_link * path - c_link * rate - (y[i_f] - lp.f0))
         y = p.step([0.0])
     assert np.max(np.abs(err)) < 1e-6  # N, of a force varying by ~+-20 N
-    x = read(p.reset())
-    assert np.array_equal(x, np.array(p.state[:len(x)]))  # as measured: the plant's own state
+    x = read(p.reset()) + read.origin
+    assert np.allclose(x, np.array(p.state[:len(x)]), rtol=0, atol=1e-15)  # as measured: the plant's own state
