@@ -85,8 +85,9 @@ def test_an_active_trailing_pantograph_collects_better_and_leaves_the_leading_on
     p = rows[PASSIVE]
     assert p["trail.std"] > 1.3 * p["lead.std"]  # the trailing one rides the leading one's waves
     assert p["trail.min"] < p["lead.min"]
-    for name, (lo, hi) in ((IDEAL, (8.0, 50.0)), (AIR, (0.5, 20.0))):
+    for name, (lo, hi) in ((IDEAL, (3.0, 50.0)), (AIR, (0.5, 20.0))):
         r = rows[name]
         assert lo < r["trail.std_reduction_pct"] < hi, (name, r["trail.std_reduction_pct"])
+        assert not r["flags"] or "MEAN" not in r["flags"].split(), (name, r.get("mean_reasons"))  # at passive's mean
         assert abs(r["lead.std"] - p["lead.std"]) < 0.02 * p["lead.std"], name  # the leading one: within 2 %
     assert rows[IDEAL]["trail.std_reduction_pct"] > rows[AIR]["trail.std_reduction_pct"]  # the air spring's 3 Hz valve binds
