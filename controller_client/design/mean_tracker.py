@@ -4,7 +4,7 @@ full-state laws take their deviations from (design.StateReader).
 The plant states its operating point (linear_model.operating_point.state: the mean static
 equilibrium along the wire). Running, the mean sits elsewhere by what statics leaves out: on
 the FE catenary the waves lift the wire under a moving head (the passive mean of z_head on
-fe:SYT 15/15 is 5 / 11 / 17 mm above the static mean at 200 / 250 / 300 km/h), on the lumped
+fe:SYT 15/15 is 6 / 11 / 23 mm above the static mean at 200 / 250 / 300 km/h), on the lumped
 plant the dynamics shift it by 0.5 mm. A law u = -K (x - x_op) about the static point then
 still adds -K times that shift: -5 % / -7 % / -11 % of the mean contact force on the FE
 plant. The tracker estimates the passive mean instead, as

@@ -254,8 +254,8 @@ class StateReader:
     Every state is measured as it is (z_cat, on a modal catenary mass, is the modal mass's
     deflection from the unloaded wire: a body coordinate like the others) and taken about the
     operating point, where the pantograph runs on average; fed back about the linear model's
-    origin instead, u = -K x would add a constant force (-K times the origin's offset, some
-    40 mm on fe:SYT 15/15) and move the mean contact force. What the linear model leaves out about
+    origin instead, u = -K x would add a constant force (-K times the origin's offset, 28-48
+    mm on fe:SYT 15/15 at 200-300 km/h) and move the mean contact force. What the linear model leaves out about
     that mean -- the wire's profile w(x) and the contact point's roll offset y(x) roll at the
     stagger -- lengthens the contact link as a disturbance (design/effort.py, less its mean),
     on the 2-mass model (head to wire) and the 3-mass one (head to z_cat) alike.

@@ -70,8 +70,8 @@ def mean_static_state(model: FEModel, chain: Chain, h: float, points: int = OPER
     it) averaged over the central span (the one the k(x) table is taken from), or the two
     spans about the model's middle with a rolling head (the stagger alternates: its period),
     at the reference speed's constant forces (the same definition as the lumped plant's,
-    models/pantograph/equilibrium.py; the FE coordinates' 0 is a wire of height 0, some
-    40 mm below where the head runs on fe:SYT 15/15). Its own stepper: the plant's state is
+    models/pantograph/equilibrium.py; the FE coordinates' 0 is a wire of height 0, 28-48 mm
+    below where the head rests on fe:SYT 15/15 at 200-300 km/h). Its own stepper: the plant's state is
     not touched. About 30 ms for 64 solves (fe:SYT 15/15, 5600 dofs)."""
     st = CoupledStepper(model, chain, h, model.p["slack_droppers"], compiled=False)
     span, zigzag = model.mesh.span, float(model.p["zigzag"])

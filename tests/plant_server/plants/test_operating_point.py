@@ -54,5 +54,5 @@ def test_fe_point_is_the_mean_of_the_plants_own_static_states_over_the_central_s
     assert np.allclose(col["z_head"] + col["stagger"] * col["roll"] - col["wire_height"], excess, rtol=0, atol=1e-9)
     assert state["z_head"] == pytest.approx(ys[:, names.index("z_head")].mean(), abs=3e-4)
     assert state["z_frame"] == pytest.approx(ys[:, names.index("z_frame")].mean(), abs=3e-4)
-    assert 0.02 < state["z_head"] < 0.06  # some 40 mm above the FE coordinates' 0 (a wire of height 0)
+    assert 0.02 < state["z_head"] < 0.06  # 38 mm above the FE coordinates' 0 (a wire of height 0)
     assert abs(stagger(xs[0], span, zigzag)[0]) > 0  # the points meet the stagger
