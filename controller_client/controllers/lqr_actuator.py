@@ -5,18 +5,18 @@ Model (welcome.model): the mechanical linear model `linear_model` (input: the de
 force) in series with the actuator `actuator` = {kind, num, den, lo, hi, rate[, state_space]}
 (num/den: requested -> delivered force, s-domain). The plant's own realisation
 `actuator.state_space` is used when given (its states are the plant's: act_valve, act_force,
-act_force_rate), else scipy's tf2ss of num/den:
+act_force_rate), else num/den in controller canonical form (scipy's tf2ss):
 
     x'  = A x + B (Ca xa + Da r),   xa' = Aa xa + Ba r        (r: the request)
 
     J = integral of q_force (C_f x)^2 + q_head z_head^2 + q_act (Ca xa + Da r)^2 + r r_req^2 dt
-    K = control.lqr(Aaug, Baug, Q, R[, N], method='scipy'),  r = -K [x; xa_hat]
+    K = lqr(Aaug, Baug, Q, R[, N]) (design/lq.py, held to control.lqr),  r = -K [x; xa_hat]
 
 Estimator: the ZOH model of the augmented plant at the exchange step; process noise w =
 [force on the head (the catenary; sigma_head N), force at the actuator input (model error,
 saturation; sigma_act N)]; measured: the mechanical states (sigma_pos m, sigma_vel m/s) and,
-when the plant measures it, the delivered force `actuator_force` (sigma_force N). L, P from
-control.dlqe, used in the current form
+when the plant measures it, the delivered force `actuator_force` (sigma_force N). P from the
+DARE as control.dlqe solves it (design/lq.py), used in the current form
 
     x_pred = Ad x_hat + Bd r_prev,  x_hat = x_pred + M (y - C x_pred),  M = P C'(C P C' + R)^-1.
 
@@ -46,7 +46,7 @@ import numpy as np
 
 from ..design.effort import Predictor, fit_weight
 from ..design.model import StateReader, actuator_model, control_channel, linear_plant
-from ..design.lq import augment_with_actuator, lqr_gain, zoh
+from ..design.lq import augment_with_actuator, kalman_gain_discrete, lqr_gain, zoh
 R_FLOOR = 0.001  # 1/N^2: the floor of the effort weight, chosen on the trade-off front (docs/control-study.md):
 # on the 2-mass model through the ideal actuator's 10 Hz bandwidth the front's knee at 200/250/300 km/h is
 # r = 0.03 / 0.001 / 0.001, the median 0.001. The air spring's range binds far above it (r ~ 0.8)
@@ -67,8 +67,6 @@ class LQRActuator:
         self.delivered, self.request = delivered, request
 
     def design(self, model: dict, dt: float, measure_delivered: bool = False):
-        import control as ct
-
         lp = linear_plant(model)
         act = actuator_model(model)
         self.lp, self.act = lp, act
@@ -93,7 +91,7 @@ class LQRActuator:
         def gain(r: float):
             R = np.array([[r + self.q_act * float(Da[0, 0]) ** 2]])
             if np.any(Ncross):
-                return (*ct.lqr(A, B, Q, R, Ncross, method="scipy"), R)
+                return (*lqr_gain(A, B, Q, R, Ncross), R)
             return (*lqr_gain(A, B, Q, R), R)
 
         self.r = self.r_given
@@ -127,7 +125,7 @@ class LQRActuator:
             _, Gd = zoh(A, np.hstack([bh, B]), dt)  # force on the head, force at the actuator input
             QN = np.diag([self.sigma["head"] ** 2, self.sigma["act"] ** 2])
             RN = np.diag(noise)
-            _, P, E_est = ct.dlqe(self.Ad, Gd, Cm, QN, RN, method="scipy")
+            _, P, E_est = kalman_gain_discrete(self.Ad, Gd, Cm, QN, RN)
             self.P, self.E_est = np.asarray(P), np.asarray(E_est)
             self.M = self.P @ Cm.T @ np.linalg.inv(Cm @ self.P @ Cm.T + RN)
         else:

@@ -66,6 +66,7 @@ import math
 import numpy as np
 
 from ..controller import actuator_kind
+from ..design.lq import tustin, zoh
 from ..design.model import DesignError
 
 
@@ -161,14 +162,18 @@ def head_loop_gains(model: dict, kz: float | None, cz: float | None, zeta_z: flo
 
 def _controller_ss(dt: float, kp: float, ki: float, kd: float, n_filter: float, kz: float, cz: float,
                    tau_z: float):
-    """The discrete controller from (F_c, z_head, vz_head) to -u, as the controller computes it:
-    Tustin PID on F_c, kz (z - z_mean) with z_mean's forward-Euler recursion, cz vz."""
-    import control as ct
-
-    s = ct.tf("s")
-    pid = ct.ss(ct.sample_system(kp + ki / s + (kd * n_filter * s / (s + n_filter) if kd else 0), dt, "tustin"))
+    """(A, B, C, D) of the discrete controller from (F_c, z_head, vz_head) to -u, as the
+    controller computes it: Tustin PID on F_c, kz (z - z_mean) with z_mean's forward-Euler
+    recursion, cz vz. The PID Kp + Ki/s + Kd N s/(s + N) in state space before Tustin: the
+    integral of e and the filter state xf' = -N xf + e, out Ki xi - Kd N^2 xf + (Kp + Kd N) e
+    (the filter state only with a derivative)."""
+    if kd:
+        Ac, Bc = np.diag([0.0, -n_filter]), np.ones((2, 1))
+        Cc, Dc = np.array([[ki, -kd * n_filter ** 2]]), np.array([[kp + kd * n_filter]])
+    else:
+        Ac, Bc, Cc, Dc = np.zeros((1, 1)), np.ones((1, 1)), np.array([[ki]]), np.array([[kp]])
+    Ap, Bp, Cp, Dp = tustin(Ac, Bc, Cc, Dc, dt)
     a = dt / tau_z
-    Ap, Bp, Cp, Dp = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (pid.A, pid.B, pid.C, pid.D))
     n = Ap.shape[0]
     A = np.zeros((n + 1, n + 1))
     A[:n, :n], A[n, n] = Ap, 1.0 - a
@@ -176,7 +181,7 @@ def _controller_ss(dt: float, kp: float, ki: float, kd: float, n_filter: float, 
     B[:n, 0], B[n, 1] = Bp[:, 0], a
     C = np.hstack([Cp, [[-kz]]])
     D = np.array([[Dp[0, 0], kz, cz]])
-    return ct.ss(A, B, C, D, dt)
+    return A, B, C, D
 
 
 class _Loop:
@@ -184,8 +189,6 @@ class _Loop:
     grid max|S| is read on: computed once, then each candidate controller costs little."""
 
     def __init__(self, model: dict, dt: float):
-        import control as ct
-
         from ..design.model import LinearPlant, linear_plant
 
         lp = linear_plant(model)
@@ -197,15 +200,15 @@ class _Loop:
         rows = [lp.output_row(name) for name in ("contact_force", *head)]
         C = np.vstack([np.ravel(c) for c, _ in rows])
         D = np.vstack([np.ravel(d)[:1] for _, d in rows])
-        G = ct.sample_system(ct.ss(lp.A, lp.B, C, D), dt, "zoh")
-        self.A, self.B, self.C, self.D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (G.A, G.B, G.C, G.D))
+        Ad, Bd = zoh(lp.A, lp.B, dt)  # the ZOH leaves C and D as they are
+        self.A, self.B, self.C, self.D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (Ad, Bd, C, D))
         self.dt = dt
         w = np.logspace(-1, np.log10(0.999 * math.pi / dt), 4000)  # dense: the undamped head mode is a narrow peak
         self.zs = np.exp(1j * w * dt)
         self.Gz = _frequency_response(self.A, self.B, self.C, self.D, self.zs)  # (3, points)
 
     def quality(self, K) -> tuple[bool, float]:
-        Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (K.A, K.B, K.C, K.D))
+        Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in K)
         # u = -(Ck xc + Dk y), y = C x (+ D u, zero for these outputs of a force input through ZOH)
         if np.any(self.D):
             raise DesignError("pid-ideal: the linear model's force, head and head-rate outputs feed through the "
