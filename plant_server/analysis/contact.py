@@ -5,16 +5,17 @@ Conventions (the numbers in summary.json mean exactly this):
 
 * **Contact-force statistics** - the force is low-pass filtered at ``filter_hz``
   (default 20 Hz, EN 50317) with a 4th-order Butterworth applied forwards and
-  backwards (``scipy.signal.sosfiltfilt``: zero phase, magnitude |H|^2) over the
-  whole record, *then* windowed. mean, std (population, ddof = 0), max, min,
+  backwards (``scipy.signal.sosfiltfilt``: zero phase, magnitude |H|^2; computed as scipy
+  does by butterworth.py, without importing scipy.signal) over the whole record, *then*
+  windowed. mean, std (population, ddof = 0), max, min,
   stat_max = mean + 3 std, stat_min = mean - 3 std over the window samples.
   ``loss_pct`` = 100 * (window samples with the *unfiltered* force <= 0) / n.
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal as sps
 
+from plant_server.analysis.butterworth import butter_lowpass_sos, padlen, sosfiltfilt
 from plant_server.analysis.window import evaluation_window
 
 __all__ = [
@@ -49,12 +50,15 @@ def lowpass(t, y, filter_hz: float | None, order: int = FILTER_ORDER) -> np.ndar
                          f"{fs / 2:g} Hz of the trace (sample rate {fs:g} Hz)")
     if not np.all(np.isfinite(y)):
         raise ValueError("cannot filter a signal with NaN/inf values")
-    sos = sps.butter(order, filter_hz, btype="low", fs=fs, output="sos")
-    padlen = 3 * (2 * len(sos) + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum())))
-    if y.size <= padlen:
+    if order % 2 == 0:
+        sos = butter_lowpass_sos(order, filter_hz, fs)
+    else:  # a first-order section, paired as scipy pairs it
+        from scipy.signal import butter
+        sos = butter(order, filter_hz, btype="low", fs=fs, output="sos")
+    if y.size <= padlen(sos):
         raise ValueError(f"record too short for the {filter_hz:g} Hz zero-phase filter: "
-                         f"{y.size} samples, sosfiltfilt needs more than {padlen}")
-    return sps.sosfiltfilt(sos, y)
+                         f"{y.size} samples, sosfiltfilt needs more than {padlen(sos)}")
+    return sosfiltfilt(sos, y)
 
 
 def force_statistics(stat_force, raw_force, mask=None) -> dict:

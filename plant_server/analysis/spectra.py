@@ -25,8 +25,8 @@ import math
 from typing import Mapping, Sequence
 
 import numpy as np
-from scipy import signal as sps
 
+from plant_server.analysis.butterworth import hann_periodic
 from plant_server.analysis.contact import sample_rate
 
 __all__ = [
@@ -37,9 +37,17 @@ __all__ = [
 HANN_ENBW = 1.5
 
 
+def get_window(window: str, n: int) -> np.ndarray:
+    """scipy.signal.get_window(window, n): the Hann window without importing scipy.signal (~1 s)."""
+    if window == "hann":
+        return hann_periodic(n)
+    from scipy.signal import get_window as scipys
+    return scipys(window, n)
+
+
 def window_enbw(window: str, n: int) -> float:
     """Equivalent noise bandwidth in bins: n sum(w^2) / (sum w)^2."""
-    w = sps.get_window(window, n)
+    w = get_window(window, n)
     return float(n * np.sum(w * w) / np.sum(w) ** 2)
 
 
@@ -60,7 +68,7 @@ def spectrum(t, sig, mask=None, *, window: str = "hann") -> tuple[np.ndarray, np
     if not np.all(np.isfinite(s)):
         raise ValueError("spectrum: signal has NaN/inf values")
     fs = sample_rate(t)
-    w = sps.get_window(window, n)
+    w = get_window(window, n)
     amp = np.abs(np.fft.rfft((s - s.mean()) * w)) / np.sum(w)
     amp[1:] *= 2.0
     if n % 2 == 0:
