@@ -57,14 +57,14 @@ def test_the_cli_reports_success_exactly_when_the_swap_took_effect(tmp_path):
         at = len(trace_steps(out)) + 60000
         r = swap(ep, "--to", "other", "--at-step", str(at), "--timeout", "3")
         assert r.returncode == 1 and "withdrawn" in r.stderr, r.stderr
-        wait_for_rows(out / "trace.csv", at + 200, timeout=120 + LOAD_SLACK)
-        assert not [e for e in events(out) if e["event"] == "swap"]
-        # 2. near: the CLI waits for it and says when it took effect
-        at = len(trace_steps(out)) + 30000
-        r = swap(ep, "--to", "other", "--at-step", str(at), "--timeout", "60")
-        assert r.returncode == 0 and f"swapped to 'other' at step {at}" in r.stdout, r.stderr
+        # 2. just after it: the CLI waits for it and says when it took effect; the one swap the
+        # run then made is this one (the withdrawn one, 1000 steps earlier, was never applied:
+        # had it been, 'other' would be active and this one "already active")
+        later = at + 1000
+        r = swap(ep, "--to", "other", "--at-step", str(later), "--timeout", str(120 + LOAD_SLACK))
+        assert r.returncode == 0 and f"swapped to 'other' at step {later}" in r.stdout, r.stderr
         sw = [e for e in events(out) if e["event"] == "swap"]
-        assert len(sw) == 1 and sw[0]["effective_step"] == at
+        assert len(sw) == 1 and sw[0]["effective_step"] == later, sw
         # 3. to the controller that is already active: nothing to do, and it says so
         r = swap(ep, "--to", "other")
         assert r.returncode == 0 and "already active" in r.stdout, r.stdout

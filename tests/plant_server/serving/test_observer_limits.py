@@ -67,6 +67,21 @@ def start_run(out, *sets, scenario=CI / "passive.toml"):
     raise AssertionError(f"the plant did not say where it listens: {p.communicate()[1]}")
 
 
+def last_step(trace) -> int | None:
+    """The step of the trace's last complete row, from its tail (the file grows while it is read)."""
+    try:
+        with open(trace, "rb") as f:
+            f.seek(max(0, f.seek(0, os.SEEK_END) - 400))
+            tail = f.read().decode(errors="replace")
+    except OSError:
+        return None
+    rows = tail.split("\n")[:-1]  # what follows the last newline may be half a row
+    try:
+        return int(rows[-1].split(",", 1)[0]) if len(rows) > 1 else None
+    except ValueError:
+        return None
+
+
 def most_observers_at_once(evs) -> int:
     """From the events: the most observer feeds alive at one time."""
     alive = most = 0
@@ -224,6 +239,8 @@ def test_fifty_slow_observers_cost_the_run_nothing_but_their_own_feeds(tmp_path)
                 time.sleep(0.2)
         except OSError:
             return
+        finally:
+            ch.close()
 
     readers = [threading.Thread(target=slow_reader, args=(i,), daemon=True) for i in range(50)]
     for t in readers:
@@ -231,6 +248,10 @@ def test_fifty_slow_observers_cost_the_run_nothing_but_their_own_feeds(tmp_path)
     try:
         while plant.poll() is None:
             most_threads[0] = max(most_threads[0], threads_of(plant.pid))
+            # the last step is in the trace: the readers leave, so that the run's end does not
+            # wait the 2 s it gives each of its 16 stalled feeds (32 s) to send what it holds
+            if not stop.is_set() and last_step(out / "trace.csv") == 20000 - 1:
+                stop.set()
             time.sleep(0.05)
         rc = plant.wait(300)
     finally:
@@ -286,7 +307,7 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
     the plant closes is opened again): the controller `plant-server run` starts still gets in."""
     port = free_port()
     stop = threading.Event()
-    opened = [0]
+    opened, tried = [0], set()
 
     def squat(n):
         socks = []
@@ -299,6 +320,8 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
                 except OSError:
                     time.sleep(0.01)
                     break
+                finally:
+                    tried.add(threading.get_ident())
             time.sleep(0.01)
         for s in socks:
             s.close()
@@ -308,7 +331,9 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
         t.start()
     try:
         deadline = time.monotonic() + 30
-        while opened[0] == 0 and time.monotonic() < deadline:  # they are ready before the plant listens
+        # they are ready before the plant listens: each has tried to connect (refused: nothing
+        # listens yet), so each tries again within 10 ms of the plant's listen
+        while len(tried) < len(squatters) and time.monotonic() < deadline:
             time.sleep(0.01)
         out = tmp_path / "locked"
         r = subprocess.run([sys.executable, "-m", "plant_server", "run", str(CI / "passive.toml"), "--out", str(out),

@@ -105,7 +105,7 @@ def test_every_default_controller_beats_passive_at_200_and_300(tmp_path):
     """The same claim at two more speeds: about the controllers, not the transport (the 250 km/h
     study runs them as processes over TCP), so they are called in the plant's thread
     (`--transport inline`, which gives the TCP run's results: test_conformance_scenarios.py)."""
-    proc = run_study([CI_SPEEDS], tmp_path, "--transport", "inline")
+    proc = run_study([CI_SPEEDS], tmp_path, "--transport", "inline", "--no-plots")  # figures: ci_study_run's
     assert proc.returncode == 0, proc.stderr
     rows = {r["scenario"]: r for r in csv.DictReader((tmp_path / "out" / "table.csv").open())}
     assert set(rows) == {*passive_rows(200), *passive_rows(300), *controller_rows(200), *controller_rows(300)}
