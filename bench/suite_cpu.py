@@ -13,12 +13,12 @@ table can be compared between a loaded machine and an idle one; the wall-clock c
 how the workers were kept busy (a worker's busy time against the run's span: the rest it
 idled, waiting for a group or at the end).
 
-At the end of the run the terminal shows the total, each worker's share, and the tests with
-the most CPU (SUITE_CPU_TOP, 25 by default). With --suite-cpu-processes every Python process
-started below the session logs its argv and CPU when it ends (bench/suite_cpu_site/
-sitecustomize.py, through PYTHONPATH), and a second table groups them by kind: `plant-server
-run`, `controller-client lqr`, a pytest-xdist worker, a multiprocessing child. SUITE_CPU_LOG=FILE
-keeps the log (one JSON line per process). Measured numbers and the command: docs/development.md."""
+At the end of the run the terminal shows the total, each worker's share, the tests with the
+most CPU and those that waited most (wall - CPU; SUITE_CPU_TOP lines each, 25 by default).
+With --suite-cpu-processes every Python process started below the session logs its argv and
+CPU when it ends (bench/suite_cpu_site/sitecustomize.py, through PYTHONPATH), and a second
+table groups them by kind: `plant-server run`, `controller-client lqr`, a pytest-xdist worker,
+a multiprocessing child. SUITE_CPU_LOG=FILE keeps the log (one JSON line per process). Measured numbers and the command: docs/development.md."""
 from __future__ import annotations
 
 import json
@@ -87,6 +87,10 @@ class Table:
         tr.write_line(f"{'CPU [s]':>8} {'wall [s]':>9}  worker  test")
         for nodeid, cpu, t0, t1, worker in sorted(rows, key=lambda r: -r[1])[:top]:
             tr.write_line(f"{cpu:8.1f} {t1 - t0:9.1f}  {worker:6}  {nodeid}")
+        tr.write_line("the tests that waited most (wall - CPU: sleeps, paced runs, deadlines, or a busy machine):")
+        tr.write_line(f"{'wait [s]':>8} {'CPU [s]':>9}  worker  test")
+        for nodeid, cpu, t0, t1, worker in sorted(rows, key=lambda r: r[1] - (r[3] - r[2]))[:top]:
+            tr.write_line(f"{t1 - t0 - cpu:8.1f} {cpu:9.1f}  {worker:6}  {nodeid}")
 
 
 def process_kind(orig_argv: list[str]) -> str:
