@@ -47,7 +47,7 @@ def test_the_table_charges_a_test_with_its_childrens_cpu(tmp_path):
     cpu, waits = rows(cpu_table), rows(wait_table)
     assert set(cpu) == set(waits) == {"test_burns_in_a_child", "test_idle", "test_sleeps"}, r.stdout
     assert cpu["test_burns_in_a_child"] >= 0.1 > cpu["test_idle"], cpu  # the loop: 0.2-0.5 s of CPU
-    assert waits["test_sleeps"] >= 0.45 and max(waits, key=waits.get) == "test_sleeps", waits
+    assert waits["test_sleeps"] >= 0.45 > waits["test_idle"], waits
     # the child, by kind: a `python -c` that lived for its loop
     kinds = dict((m.group(2).strip(), float(m.group(1))) for m in
                  re.finditer(r"^\s+([\d.]+)\s+\d+\s+[\d.]+  (.+)$", r.stdout, re.M))

@@ -38,6 +38,21 @@ def trace_steps(out: Path) -> list[int]:
     return [int(r.split(",", 1)[0]) for r in (out / "trace.csv").read_text().splitlines()[1:]]
 
 
+def last_step(trace) -> int | None:
+    """The step of the trace's last complete row, from its tail (the file grows while it is read)."""
+    try:
+        with open(trace, "rb") as f:
+            f.seek(max(0, f.seek(0, os.SEEK_END) - 400))
+            tail = f.read().decode(errors="replace")
+    except OSError:
+        return None
+    rows = tail.split("\n")[:-1]  # what follows the last newline may be half a row
+    try:
+        return int(rows[-1].split(",", 1)[0]) if len(rows) > 1 else None
+    except ValueError:
+        return None
+
+
 def summary(out: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 

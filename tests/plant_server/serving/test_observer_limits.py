@@ -16,7 +16,7 @@ import msgpack
 import pytest
 
 from tests.kit import ROOT, wait_for_rows
-from tests.plant_server.run_kit import controller, events, serve, summary
+from tests.plant_server.run_kit import controller, events, last_step, serve, summary
 from protocol import errors as E
 from protocol.handshake import client_handshake
 from protocol.messages import Bye, State
@@ -65,21 +65,6 @@ def start_run(out, *sets, scenario=CI / "passive.toml"):
         time.sleep(0.01)
     p.kill()
     raise AssertionError(f"the plant did not say where it listens: {p.communicate()[1]}")
-
-
-def last_step(trace) -> int | None:
-    """The step of the trace's last complete row, from its tail (the file grows while it is read)."""
-    try:
-        with open(trace, "rb") as f:
-            f.seek(max(0, f.seek(0, os.SEEK_END) - 400))
-            tail = f.read().decode(errors="replace")
-    except OSError:
-        return None
-    rows = tail.split("\n")[:-1]  # what follows the last newline may be half a row
-    try:
-        return int(rows[-1].split(",", 1)[0]) if len(rows) > 1 else None
-    except ValueError:
-        return None
 
 
 def most_observers_at_once(evs) -> int:
