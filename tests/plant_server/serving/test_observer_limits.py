@@ -16,7 +16,7 @@ import msgpack
 import pytest
 
 from tests.kit import ROOT, wait_for_rows
-from tests.plant_server.run_kit import controller, events, serve, summary
+from tests.plant_server.run_kit import controller, events, last_step, serve, summary
 from protocol import errors as E
 from protocol.handshake import client_handshake
 from protocol.messages import Bye, State
@@ -224,6 +224,8 @@ def test_fifty_slow_observers_cost_the_run_nothing_but_their_own_feeds(tmp_path)
                 time.sleep(0.2)
         except OSError:
             return
+        finally:
+            ch.close()
 
     readers = [threading.Thread(target=slow_reader, args=(i,), daemon=True) for i in range(50)]
     for t in readers:
@@ -231,6 +233,10 @@ def test_fifty_slow_observers_cost_the_run_nothing_but_their_own_feeds(tmp_path)
     try:
         while plant.poll() is None:
             most_threads[0] = max(most_threads[0], threads_of(plant.pid))
+            # the last step is in the trace: the readers leave, so that the run's end does not
+            # wait the 2 s it gives each of its 16 stalled feeds (32 s) to send what it holds
+            if not stop.is_set() and last_step(out / "trace.csv") == 20000 - 1:
+                stop.set()
             time.sleep(0.05)
         rc = plant.wait(300)
     finally:
@@ -286,7 +292,7 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
     the plant closes is opened again): the controller `plant-server run` starts still gets in."""
     port = free_port()
     stop = threading.Event()
-    opened = [0]
+    opened, tried = [0], set()
 
     def squat(n):
         socks = []
@@ -299,6 +305,8 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
                 except OSError:
                     time.sleep(0.01)
                     break
+                finally:
+                    tried.add(threading.get_ident())
             time.sleep(0.01)
         for s in socks:
             s.close()
@@ -308,7 +316,9 @@ def test_silent_connections_do_not_keep_the_spawned_controller_out(tmp_path):
         t.start()
     try:
         deadline = time.monotonic() + 30
-        while opened[0] == 0 and time.monotonic() < deadline:  # they are ready before the plant listens
+        # they are ready before the plant listens: each has tried to connect (refused: nothing
+        # listens yet), so each tries again within 10 ms of the plant's listen
+        while len(tried) < len(squatters) and time.monotonic() < deadline:
             time.sleep(0.01)
         out = tmp_path / "locked"
         r = subprocess.run([sys.executable, "-m", "plant_server", "run", str(CI / "passive.toml"), "--out", str(out),
