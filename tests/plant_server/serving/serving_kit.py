@@ -84,6 +84,38 @@ class Gain:
         return [-2.0 * y[self.ix] + self.bias]
 
 
+def admin_asks_at(run: "Run", swap, box: dict):
+    """A hook for a controller's step (Gain's hold_at): an admin asks for `swap` (a Swap, or the
+    name of the controller to swap to; swap_result(box) is its SWAP_RESULT), and the step waits
+    until the request is in the loop's inbox, so the loop answers it at the next step boundary
+    (without the wait a loaded machine can end the run before the admin is in)."""
+    from protocol.handshake import client_handshake
+    from protocol.messages import Swap
+    from protocol.transports import connect
+
+    def admin():
+        conn = connect(run.address, WAIT)
+        ch, _ = client_handshake(conn, name="ops", role="admin", token=None, timeout=WAIT)
+        ch.send(swap if isinstance(swap, Swap) else Swap(swap))
+        box["result"] = ch.recv(WAIT)
+        ch.close()
+
+    def hook():
+        box["admin"] = threading.Thread(target=admin, daemon=True)
+        box["admin"].start()
+        wait_until(lambda: run.server.roster.inbox, "the admin's request")
+    return hook
+
+
+def swap_result(box: dict):
+    """The SWAP_RESULT admin_asks_at's admin got (its thread may still be reading it when the
+    run returns: joined, within WAIT)."""
+    assert "admin" in box, "the admin never asked (its step was not reached)"
+    box["admin"].join(WAIT)
+    assert "result" in box, f"the admin got no SWAP_RESULT within {WAIT} s"
+    return box["result"]
+
+
 def wait_until(cond, what: str, timeout: float = WAIT) -> None:
     deadline = time.monotonic() + timeout
     while not cond():

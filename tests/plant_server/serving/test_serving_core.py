@@ -1,18 +1,15 @@
 """The serving loop's logic in one process, on the memory transport: a run, scheduled and admin
 swaps, a takeover, hold (the vacancy and who may fill it), fallback, abort and shadows. Each test
 takes milliseconds; test_reliability.py does the same things with real processes and sockets."""
-import threading
 
 import pytest
-from tests.plant_server.serving.serving_kit import WAIT, Gain, Run, uninterrupted, wait_until
+from tests.plant_server.serving.serving_kit import Gain, Run, admin_asks_at, swap_result, uninterrupted, wait_until
 
 from controller_client.controller import Controller, WarmStart
 from plant_server.plants.base import Plant
 from plant_server.serving.options import RunFailed, RunOutcome, RunRecorder, ScheduledSwap
 from protocol import errors as E
-from protocol.handshake import client_handshake
-from protocol.messages import Swap, SwapResult
-from protocol.transports import connect
+from protocol.messages import SwapResult
 
 N = 200
 
@@ -58,30 +55,13 @@ def test_a_scheduled_swap_hands_over_at_its_step_with_the_recent_past(reference)
     assert a.result.bye.reason == b.result.bye.reason == "finished"  # a stays, standby, until the end
 
 
-def admin_asks_at(run: Run, to: str, box: dict):
-    """A hook for a controller's step: an admin asks for a swap to `to` (SWAP_RESULT into
-    box["result"]), and the step waits until the request is in the loop's inbox, so the
-    loop applies (or refuses) it at the next step boundary."""
-    def admin():
-        conn = connect(run.address, WAIT)
-        ch, _ = client_handshake(conn, name="ops", role="admin", token=None, timeout=WAIT)
-        ch.send(Swap(to))
-        box["result"] = ch.recv(WAIT)
-        ch.close()
-
-    def hook():
-        threading.Thread(target=admin, daemon=True).start()
-        wait_until(lambda: run.server.roster.inbox, "the admin's request")
-    return hook
-
-
 def test_an_admin_swap_takes_effect_at_the_next_step_boundary():
     box = {}
     run = Run(N, {"wait_for": ("a", "b")})
     run.controller("a", Gain(hold_at={100: admin_asks_at(run, "b", box)}))  # applies at step 101
     run.controller("b", standby=True)
     outcome = run.serve()
-    assert box["result"] == SwapResult(True, "b", None, 101)
+    assert swap_result(box) == SwapResult(True, "b", None, 101)
     assert [(c["name"], c["from_step"]) for c in outcome.controllers] == [("a", 0), ("b", 101)]
     assert "swap_requested" in run.rec.kinds() and run.rec.first("swap")["requested_by"] == "admin 'ops'"
 
@@ -91,7 +71,8 @@ def test_an_admin_swap_to_nobody_is_refused_and_the_run_goes_on():
     run = Run(N)
     run.controller("a", Gain(hold_at={100: admin_asks_at(run, "nobody", box)}))
     outcome = run.serve()
-    assert box["result"].ok is False and "no controller named 'nobody'" in box["result"].reason
+    got = swap_result(box)
+    assert got.ok is False and "no controller named 'nobody'" in got.reason
     assert outcome.steps == N and [c["name"] for c in outcome.controllers] == ["a"]
 
 

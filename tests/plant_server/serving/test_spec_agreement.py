@@ -6,15 +6,12 @@ wire-level rules (duplicate-control, DEACTIVATE leave, ACTIVATE history) are in
 tests/protocol/test_lockstep.py."""
 from __future__ import annotations
 
-import threading
-
 import msgpack
 import pytest
-from tests.plant_server.serving.serving_kit import WAIT, Gain, Run, wait_until
+from tests.plant_server.serving.serving_kit import WAIT, Gain, Run, admin_asks_at, swap_result, wait_until
 
 from protocol.auth import auth_tag
-from protocol.handshake import client_handshake
-from protocol.messages import MsgType, Swap, SwapResult
+from protocol.messages import MsgType, Swap
 from protocol.transports import connect
 
 pytestmark = pytest.mark.processes
@@ -42,30 +39,18 @@ def test_standby_with_takeover_takes_over_at_the_next_boundary():
     assert [(c["name"], c["from_step"]) for c in outcome.controllers] == [("a", 0), ("t", 61)]
 
 
-def _admin_swap(run, swap: Swap) -> SwapResult:
-    conn = connect(run.address, WAIT)
-    ch, _ = client_handshake(conn, name="ops", role="admin", token=None, timeout=WAIT)
-    ch.send(swap)
-    result = ch.recv(WAIT)
-    ch.close()
-    return result
-
-
 @pytest.mark.parametrize("swap, ok, reason", [
     (Swap("a"), True, "already active"),
     (Swap("a", 2 ** 62), False, "beyond the run's last step 199"),
     (Swap("a", N), False, "beyond the run's last step 199"),
 ])
 def test_swap_answers(swap, ok, reason):
-    got = []
-
-    def at_step_50():
-        got.append(_admin_swap(run, swap))
-
+    box = {}
     run = Run(N)
-    run.controller("a", Gain(hold_at={50: lambda: threading.Thread(target=at_step_50).start()}))
+    run.controller("a", Gain(hold_at={50: admin_asks_at(run, swap, box)}))
     outcome = run.serve()
-    assert outcome.steps == N and got and got[0].ok is ok and reason in got[0].reason, got
+    got = swap_result(box)
+    assert outcome.steps == N and got and got.ok is ok and reason in got.reason, got
     assert not [e for e in run.rec.events if e["event"] == "swap"]  # nothing changed hands
 
 
