@@ -35,6 +35,23 @@ static inline void release(Buf *bufs, int n) {
         if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
 }
 
+/* The caller's arrays o[0..n) into b (fmts[i]: 'd' | 'q' | '?'), b[i] writable where bit i of
+ * `writable` is set (WRITABLE_FROM(k): index k and after); -1 with every one released and the
+ * error set when one is not what it must be. */
+static inline int get_bufs(PyObject **o, Buf *b, int n, const char *fmts, const char *const *names,
+                           unsigned long long writable) {
+    for (int i = 0; i < n; i++) b[i].held = 0;
+    for (int i = 0; i < n; i++) {
+        if (get_buf(o[i], &b[i], (char[]){fmts[i], 0}, (int)((writable >> i) & 1u), names[i]) != 0) {
+            release(b, n);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+#define WRITABLE_FROM(k) (~0ULL << (k))
+
 #define LEN(b) ((b).view.len / (b).view.itemsize)
 #define D(b) ((double *)(b).view.buf)
 #define I(b) ((long long *)(b).view.buf)

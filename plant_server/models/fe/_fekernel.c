@@ -90,13 +90,7 @@ static PyObject *predict(PyObject *self, PyObject *args) {
     double inv_sk, sm_sk;
     if (!PyArg_ParseTuple(scale, "dd", &inv_sk, &sm_sk)) return NULL;
     Buf b[NB];
-    for (int i = 0; i < NB; i++) b[i].held = 0;
-    for (int i = 0; i < NB; i++) {
-        if (get_buf(o[i], &b[i], (char[]){fmts[i], 0}, i >= U0, names[i]) != 0) {
-            release(b, NB);
-            return NULL;
-        }
-    }
+    if (get_bufs(o, b, NB, fmts, names, WRITABLE_FROM(U0)) != 0) return NULL;
     Py_ssize_t n = LEN(b[U]), ng = LEN(b[GI]);
     Py_ssize_t width = n ? LEN(b[WB]) / n : 0;
     int ok = n > 0 && width >= 1 && width * n == LEN(b[WB]) && LEN(b[MB]) == LEN(b[WB]) && LEN(b[RD]) == n &&
@@ -155,13 +149,7 @@ static PyObject *response(PyObject *self, PyObject *args) {
     static const char *names[NB] = {"w_band", "rdiag", "gi", "gv", "G", "win"};
     static const char fmts[NB] = {'d', 'd', 'q', 'd', 'd', 'q'};
     Buf b[NB];
-    for (int i = 0; i < NB; i++) b[i].held = 0;
-    for (int i = 0; i < NB; i++) {
-        if (get_buf(o[i], &b[i], (char[]){fmts[i], 0}, i >= G, names[i]) != 0) {
-            release(b, NB);
-            return NULL;
-        }
-    }
+    if (get_bufs(o, b, NB, fmts, names, WRITABLE_FROM(G)) != 0) return NULL;
     Py_ssize_t n = LEN(b[RD]), ng = LEN(b[GI]);
     Py_ssize_t width = n ? LEN(b[WB]) / n : 0;
     int ok = n > 0 && width >= 1 && width * n == LEN(b[WB]) && LEN(b[G]) == n && LEN(b[GV]) == ng && ng >= 1 &&
@@ -196,13 +184,7 @@ static PyObject *update(PyObject *self, PyObject *args) {
     static const char *names[NB] = {"u", "v", "a", "u0", "G", "Zt", "s", "c", "work"};
     static const char fmts[NB] = {'d', 'd', 'd', 'd', 'd', 'd', 'q', 'd', 'd'};
     Buf b[NB];
-    for (int i = 0; i < NB; i++) b[i].held = 0;
-    for (int i = 0; i < NB; i++) {
-        if (get_buf(o[i], &b[i], (char[]){fmts[i], 0}, i <= A || i == W, names[i]) != 0) {
-            release(b, NB);
-            return NULL;
-        }
-    }
+    if (get_bufs(o, b, NB, fmts, names, ((1ULL << (A + 1)) - 1) | (1ULL << W)) != 0) return NULL;
     Py_ssize_t n = LEN(b[U]), ns = LEN(b[S]);
     Py_ssize_t nd = n ? LEN(b[Z]) / n : 0;
     if (LEN(b[V]) != n || LEN(b[A]) != n || LEN(b[U0]) != n || LEN(b[G]) != n || LEN(b[C]) != ns || LEN(b[W]) != n ||

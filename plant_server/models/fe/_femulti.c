@@ -42,13 +42,7 @@ PyObject *fe_multi(PyObject *self, PyObject *args) {
     int max_passes = (int)PyLong_AsLong(PyTuple_GET_ITEM(args, E_ON + 1));
     if (slack_on < 0 || PyErr_Occurred()) return NULL;
     Buf b[E_NB];
-    for (int i = 0; i < E_NB; i++) b[i].held = 0;
-    for (int i = 0; i < E_NB; i++) {
-        if (get_buf(o[i], &b[i], (char[]){fmts[i], 0}, i >= E_ON, names[i]) != 0) {
-            release(b, E_NB);
-            return NULL;
-        }
-    }
+    if (get_bufs(o, b, E_NB, fmts, names, WRITABLE_FROM(E_ON)) != 0) return NULL;
     const Py_ssize_t P = LEN(b[E_MS]), nd = LEN(b[E_N0]);
     const long long *ms = I(b[E_MS]), *nus = I(b[E_NU]);
     Py_ssize_t mq = 0, mm = 0, nu_all = 0, dv_all = 0;

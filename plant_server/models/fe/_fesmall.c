@@ -44,13 +44,7 @@ PyObject *fe_small(PyObject *self, PyObject *args) {
     max_passes = (int)PyLong_AsLong(PyTuple_GET_ITEM(args, E_ON + 1));
     if (slack_on < 0 || PyErr_Occurred()) return NULL;
     Buf b[E_NB];
-    for (int i = 0; i < E_NB; i++) b[i].held = 0;
-    for (int i = 0; i < E_NB; i++) {
-        if (get_buf(o[i], &b[i], (char[]){fmts[i], 0}, i >= E_ON, names[i]) != 0) {
-            release(b, E_NB);
-            return NULL;
-        }
-    }
+    if (get_bufs(o, b, E_NB, fmts, names, WRITABLE_FROM(E_ON)) != 0) return NULL;
     const Py_ssize_t m = LEN(b[E_R]), nu = LEN(b[E_SK]), n = LEN(b[E_U0]), ng = LEN(b[E_GI]), nd = LEN(b[E_N0]);
     const Py_ssize_t Nmax = m + 1 + nd;
     int ok = m >= 1 && LEN(b[E_MATS]) == 3 * m * m && LEN(b[E_F]) == m && LEN(b[E_Q]) == m && LEN(b[E_QD]) == m &&
