@@ -29,16 +29,11 @@ def lqr_gain(A, B, Q, R, N=None):
     stabilising solution of the CARE, K = R^-1 (B'S + N'), E the closed loop's eigenvalues."""
     import scipy.linalg as la
 
-    A, B, Q = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, Q))
-    R = np.atleast_2d(np.asarray(R, dtype=float))
-    if N is None:
-        S = la.solve_continuous_are(A, B, Q, R)
-        K = np.linalg.solve(R, B.T @ S)
-        return K, S, np.linalg.eig(A - B @ K)[0]
-    N, I = np.atleast_2d(np.asarray(N, dtype=float)), np.eye(A.shape[0])
-    S = la.solve_continuous_are(A, B, Q, R, s=N, e=I)
-    K = np.linalg.solve(R, B.T @ S + N.T)
-    return K, S, la.eig(A - B @ K, I)[0]
+    A, B, Q, R = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, Q, R))
+    N = None if N is None else np.atleast_2d(np.asarray(N, dtype=float))
+    S = la.solve_continuous_are(A, B, Q, R, s=N)
+    K = np.linalg.solve(R, B.T @ S if N is None else B.T @ S + N.T)
+    return K, S, np.linalg.eig(A - B @ K)[0]
 
 
 def kalman_gain_discrete(A, G, C, QN, RN):
